@@ -1,0 +1,2 @@
+"""confbench: benchmark stereo disparity-confidence estimation."""
+__version__ = "0.1.0"

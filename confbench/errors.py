@@ -1,0 +1,72 @@
+"""The error types of confbench.
+
+Every *expected* failure (a bad file, a wrong layout, an unknown name, a
+mismatched input) raises a subclass of :class:`ConfbenchError`.  The CLI turns
+these into one-line messages with exit code 1; anything else is a bug.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable, Optional
+
+
+class ConfbenchError(Exception):
+    """Base class of every error confbench raises on purpose."""
+
+
+class FormatError(ConfbenchError):
+    """A file could not be read as the expected format.
+
+    ``path`` names the file, ``problem`` says what is wrong (and ideally what
+    was expected).
+    """
+
+    def __init__(self, path, problem: str):
+        self.path = Path(path) if path is not None else None
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+class DatasetError(ConfbenchError):
+    """A dataset layout is missing, incomplete or inconsistent."""
+
+
+class InputError(ConfbenchError):
+    """An input (prediction, relative depth, confidence map) does not fit its frame."""
+
+
+class ConfigError(ConfbenchError):
+    """A configuration file or command-line combination is invalid."""
+
+
+class UnknownNameError(ConfbenchError, KeyError):
+    """A name was looked up in a registry that does not hold it."""
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]):
+        import difflib
+
+        known = sorted(known)
+        close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+        msg = f"unknown {kind} '{name}'"
+        if close:
+            msg += f"; did you mean {', '.join(repr(c) for c in close)}?"
+        msg += f" (known: {', '.join(known) if known else 'none'})"
+        self.kind, self.name, self.known = kind, name, known
+        super().__init__(msg)
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return self.args[0]
+
+
+class MissingInputError(ConfbenchError):
+    """A method needs an input the runner cannot provide for this frame.
+
+    The runner records these as a counted skip with the message, not a crash.
+    """
+
+    def __init__(self, method: str, need: str, why: Optional[str] = None):
+        self.method, self.need = method, need
+        msg = f"method '{method}' needs '{need}'"
+        if why:
+            msg += f": {why}"
+        super().__init__(msg)

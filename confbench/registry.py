@@ -1,0 +1,74 @@
+"""A small generic registry: one per kind of thing (methods, datasets, inputs, ...).
+
+Usage::
+
+    METHODS = Registry("confidence method", entry_point_group="confbench.methods")
+
+    @METHODS.register("my-method", family="hand-crafted")
+    class MyMethod(...): ...
+
+``get`` raises :class:`~confbench.errors.UnknownNameError` with close-match
+suggestions. Third-party packages add entries through the entry-point group;
+they are loaded lazily the first time the registry is queried.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Dict, Iterator, Optional
+
+from .errors import ConfbenchError, UnknownNameError
+
+
+class Registry:
+    def __init__(self, kind: str, entry_point_group: Optional[str] = None):
+        self.kind = kind
+        self.entry_point_group = entry_point_group
+        self._items: Dict[str, Any] = {}
+        self._meta: Dict[str, dict] = {}
+        self._plugins_loaded = entry_point_group is None
+        self.plugin_errors: Dict[str, str] = {}
+
+    def register(self, name: str, obj: Any = None, *, overwrite: bool = False, **meta) -> Callable:
+        """Register ``obj`` under ``name``; usable as ``@reg.register("name", **meta)``."""
+
+        def deco(o):
+            if name in self._items and not overwrite and self._items[name] is not o:
+                raise ConfbenchError(f"{self.kind} '{name}' is already registered")
+            self._items[name] = o
+            self._meta[name] = dict(meta)
+            return o
+
+        return deco(obj) if obj is not None else deco
+
+    def _load_plugins(self) -> None:
+        if self._plugins_loaded:
+            return
+        self._plugins_loaded = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=self.entry_point_group):
+            try:
+                ep.load()  # importing the module registers its entries
+            except Exception as exc:  # a broken plugin must not break confbench
+                self.plugin_errors[ep.name] = f"{type(exc).__name__}: {exc}"
+
+    def get(self, name: str) -> Any:
+        self._load_plugins()
+        try:
+            return self._items[name]
+        except KeyError:
+            raise UnknownNameError(self.kind, name, self._items) from None
+
+    def meta(self, name: str) -> dict:
+        self.get(name)
+        return self._meta[name]
+
+    def names(self) -> list:
+        self._load_plugins()
+        return sorted(self._items)
+
+    def __contains__(self, name: str) -> bool:
+        self._load_plugins()
+        return name in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
