@@ -1,0 +1,232 @@
+"""Train the CNN baselines on the non-evaluation frames of ../shared/data (CPU, resumable).
+
+Usage::
+
+    python -m baselines.train ccnn --out baselines/checkpoints/ccnn.pt --minutes 10
+    python -m baselines.train otb  --out baselines/checkpoints/otb.pt  --minutes 18
+    python -m baselines.train lgc  --out baselines/checkpoints/lgc.pt  --minutes 20 \
+        --ccnn baselines/checkpoints/ccnn.pt
+
+``--minutes`` is the *total* budget: a restarted command loads ``--out`` and
+continues until the accumulated training time reaches it. A checkpoint is
+written every ``--save-every`` seconds, at the end and on SIGTERM/SIGINT.
+One torch thread per training (the machine is shared).
+
+Data: :mod:`baselines.data` (frames listed in ``TRAIN_FRAMES``, SGBM input).
+* CCNN: random 9x9 patches centred on pixels with valid GT and valid SGBM,
+  label |d - GT| <= 3, batch 64, sigmoid cross-entropy.
+* LGC: stage 1 (65 % of the budget) ConfNet on 128x128 crops (masked sigmoid
+  cross-entropy, same labels); stage 2 the late-fusion net with the CCNN
+  (loaded from ``--ccnn``) and ConfNet frozen, on 128x128 crops.
+* OTB: 128x128 crops, proxy targets from :func:`baselines.data.otb_proxy_targets`
+  (P = t*a*u, Q = (1-t)(1-a)), loss = sigmoid CE on P(1-Q) weighted by P + Q.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from . import data as D
+from .models import CCNN, LGC, OTB
+
+CROP = 128
+
+
+class Stop:
+    flag = False
+
+
+def _on_signal(signum, frame):
+    Stop.flag = True
+
+
+def _masked_bce(logit, target, weight):
+    l = F.binary_cross_entropy_with_logits(logit, target, reduction="none")
+    return (l * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def _t(a):
+    return torch.from_numpy(np.ascontiguousarray(a))
+
+
+class Crops:
+    """Random aligned crops of (disp px filled 0, rgb 0-255, target, weight) over frames."""
+
+    def __init__(self, frames, targets, rng, size=CROP):
+        self.items = []
+        for f, (tg, w) in zip(frames, targets):
+            self.items.append((np.nan_to_num(f.disp, nan=0.0).astype(np.float32),
+                               f.left.transpose(2, 0, 1).astype(np.float32), tg, w))
+        self.rng, self.size = rng, size
+        sizes = np.array([w.sum() for *_, w in self.items], float)
+        self.p = sizes / sizes.sum()
+
+    def batch(self, n):
+        out = [[], [], [], []]
+        s = self.size
+        for _ in range(n):
+            d, rgb, tg, w = self.items[self.rng.choice(len(self.items), p=self.p)]
+            y = self.rng.integers(0, d.shape[0] - s + 1)
+            x = self.rng.integers(0, d.shape[1] - s + 1)
+            if self.rng.random() < 0.5:  # vertical flip keeps the stereo geometry
+                sl = (slice(y + s - 1, None if y == 0 else y - 1, -1), slice(x, x + s))
+            else:
+                sl = (slice(y, y + s), slice(x, x + s))
+            out[0].append(d[sl][None])
+            out[1].append(rgb[(slice(None),) + sl])
+            out[2].append(tg[sl][None])
+            out[3].append(w[sl][None])
+        return [_t(np.stack(o)) for o in out]
+
+
+class Patches:
+    """Random 9x9 disparity patches (zero-filled, zero-padded by 4) with centre labels."""
+
+    def __init__(self, frames, rng):
+        self.views, self.coords, self.labels = [], [], []
+        for i, f in enumerate(frames):
+            lab, w = D.correctness_labels(f.disp, f.gt)
+            pad = np.pad(np.nan_to_num(f.disp, nan=0.0).astype(np.float32), 4)
+            self.views.append(np.lib.stride_tricks.sliding_window_view(pad, (9, 9)))
+            ys, xs = np.nonzero(w > 0)
+            self.coords.append(np.stack([np.full_like(ys, i), ys, xs], 1))
+            self.labels.append(lab[ys, xs])
+        self.coords = np.concatenate(self.coords)
+        self.labels = np.concatenate(self.labels).astype(np.float32)
+        self.rng = rng
+
+    def batch(self, n):
+        idx = self.rng.integers(0, len(self.coords), n)
+        c = self.coords[idx]
+        x = np.empty((n, 1, 9, 9), np.float32)
+        for i in np.unique(c[:, 0]):  # loop over frames, not pixels
+            m = c[:, 0] == i
+            x[m, 0] = self.views[i][c[m, 1], c[m, 2]]
+        return _t(x), _t(self.labels[idx].reshape(n, 1, 1, 1))
+
+
+def _make(name, ccnn_path=None):
+    if name == "ccnn":
+        m = CCNN()
+        return m, {"main": torch.optim.Adam(m.parameters(), lr=1e-3)}
+    if name == "otb":
+        m = OTB()
+        return m, {"main": torch.optim.Adam(m.parameters(), lr=1e-4)}
+    m = LGC()
+    if ccnn_path:
+        ck = torch.load(ccnn_path, map_location="cpu", weights_only=False)
+        m.local.load_state_dict(ck["state"])
+    return m, {"confnet": torch.optim.Adam(m.glob.parameters(), lr=1e-4),
+               "fusion": torch.optim.Adam(m.fusion.parameters(), lr=1e-4)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m baselines.train")
+    ap.add_argument("model", choices=["ccnn", "lgc", "otb"])
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--minutes", type=float, required=True)
+    ap.add_argument("--ccnn", type=Path, help="trained CCNN checkpoint (LGC's local net)")
+    ap.add_argument("--shared", type=Path, default=None)
+    ap.add_argument("--save-every", type=float, default=120.0, help="seconds")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+
+    model, opts = _make(a.model, a.ccnn)
+    state = {"iteration": 0, "elapsed_s": 0.0, "losses": [], "stage_iters": {}}
+    if a.out.exists():
+        ck = torch.load(a.out, map_location="cpu", weights_only=False)
+        model.load_state_dict(ck["state"])
+        for k, o in opts.items():
+            o.load_state_dict(ck["opts"][k])
+        state = ck["train"]
+        print(f"resumed {a.out}: iteration {state['iteration']}, {state['elapsed_s'] / 60:.1f} min", flush=True)
+    elif a.model == "lgc" and not a.ccnn:
+        ap.error("lgc needs --ccnn (the trained local network)")
+    budget = a.minutes * 60.0
+    if state["elapsed_s"] >= budget:
+        print("budget already reached; nothing to do")
+        return 0
+
+    rng = np.random.default_rng(a.seed + state["iteration"])
+    frames = D.load_training_frames(a.shared)
+    if a.model == "ccnn":
+        src = Patches(frames, rng)
+    elif a.model == "lgc":
+        src = Crops(frames, [D.correctness_labels(f.disp, f.gt) for f in frames], rng)
+    else:
+        src = Crops(frames, [D.otb_proxy_targets(f.left, f.right, f.disp) for f in frames], rng)
+
+    meta = {"model": a.model, "frames": [f.name for f in frames], "sgbm": D.SGBM_PARAMS,
+            "ndisp": {f.name: f.ndisp for f in frames}}
+
+    def save():
+        tmp = a.out.with_suffix(".tmp")
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        torch.save({"state": model.state_dict(), "opts": {k: o.state_dict() for k, o in opts.items()},
+                    "train": state, "meta": meta}, tmp)
+        tmp.replace(a.out)
+
+    t_last_save = time.time()
+    t0 = time.time() - state["elapsed_s"]
+    ema = None
+    model.train()
+    while not Stop.flag:
+        el = time.time() - t0
+        if el >= budget:
+            break
+        if a.model == "ccnn":
+            x, y = src.batch(64)
+            loss = F.binary_cross_entropy_with_logits(model(x, logits=True), y)
+            opt, stage = opts["main"], "ccnn"
+        elif a.model == "otb":
+            d, _, tg, w = src.batch(2)
+            loss = _masked_bce(model(d, logits=True), tg, w)
+            opt, stage = opts["main"], "otb"
+        else:
+            d, rgb, tg, w = src.batch(2)
+            if el < 0.65 * budget:
+                stage, opt = "confnet", opts["confnet"]
+                loss = _masked_bce(model.glob(d, rgb, logits=True), tg, w)
+            else:
+                stage, opt = "fusion", opts["fusion"]
+                model.local.eval(); model.glob.eval()
+                with torch.no_grad():
+                    loc = model.local(F.pad(d, (4, 4, 4, 4)))
+                    glo = model.glob(d, rgb)
+                p = lambda t: F.pad(t, (4, 4, 4, 4))
+                loss = _masked_bce(model.fusion(p(d), p(loc), p(glo), logits=True), tg, w)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        state["iteration"] += 1
+        state["stage_iters"][stage] = state["stage_iters"].get(stage, 0) + 1
+        lv = loss.item()
+        ema = lv if ema is None else 0.98 * ema + 0.02 * lv
+        state["elapsed_s"] = time.time() - t0
+        if state["iteration"] % 50 == 0:
+            state["losses"].append((state["iteration"], stage, ema))
+            print(f"it {state['iteration']} {stage} loss(ema) {ema:.4f} "
+                  f"{state['elapsed_s'] / 60:.1f}/{a.minutes} min", flush=True)
+        if time.time() - t_last_save > a.save_every:
+            save()
+            t_last_save = time.time()
+    state["final_loss_ema"] = ema if ema is not None else state.get("final_loss_ema")
+    save()
+    print(f"saved {a.out} at iteration {state['iteration']} ({state['elapsed_s'] / 60:.1f} min)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

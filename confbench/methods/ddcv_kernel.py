@@ -1,0 +1,313 @@
+"""Compiled (numba) kernels for DDCV; the plain NumPy reference lives in :mod:`confbench.methods.ddcv`.
+
+Every kernel here computes *exactly* what its NumPy counterpart computes:
+
+* the same float32 differences ``R(p) - R(q)``, ``D(p) - D(q)`` and float32 comparisons;
+* integer vote / neighbour counts (paper variant, uniform weights), so that
+  ``count / m`` is bitwise identical;
+* weighted sums accumulated in float64 in the same tap order per pixel (gather kernel), so
+  that the float32 result is bitwise identical;
+* gamma sums accumulated per pixel in float64 in the same offset order, reduced per row
+  sequentially; the caller reduces the per-row sums with one shared NumPy call.
+
+No ``fastmath`` anywhere: reassociating float sums would break the equality above.
+Invalid pixels are coded as NaN in both float32 maps by the ``prep_*`` kernels, so a pair is
+valid iff both differences are non-NaN (``x == x``).
+
+Kernels are compiled lazily on first use and cached on disk (``cache=True``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+_F32 = np.float32
+
+
+# --------------------------------------------------------------------------------------------
+# input preparation: any dtype / layout -> C-contiguous float32 with NaN for invalid
+# --------------------------------------------------------------------------------------------
+@njit(parallel=True, cache=True)
+def prep_paper(D, R, negate):
+    """float32 copies of D and R; both NaN where D or R is non-finite; R negated if ``negate``."""
+    H, W = D.shape
+    Do = np.empty((H, W), np.float32)
+    Ro = np.empty((H, W), np.float32)
+    nan = np.float32(np.nan)
+    for i in prange(H):
+        for j in range(W):
+            d = np.float32(D[i, j])
+            r = np.float32(R[i, j])
+            if negate:
+                r = -r
+            if np.isfinite(d) and np.isfinite(r):
+                Do[i, j] = d
+                Ro[i, j] = r
+            else:
+                Do[i, j] = nan
+                Ro[i, j] = nan
+    return Do, Ro
+
+
+@njit(parallel=True, cache=True)
+def prep_ref(D, R, negate):
+    """Reference-variant inputs: D NaN where non-finite or <= 0, R NaN where non-finite."""
+    H, W = D.shape
+    Do = np.empty((H, W), np.float32)
+    Ro = np.empty((H, W), np.float32)
+    nan = np.float32(np.nan)
+    zero = np.float32(0.0)
+    for i in prange(H):
+        for j in range(W):
+            d = np.float32(D[i, j])
+            r = np.float32(R[i, j])
+            if negate:
+                r = -r
+            Do[i, j] = d if (np.isfinite(d) and d > zero) else nan
+            Ro[i, j] = r if np.isfinite(r) else nan
+    return Do, Ro
+
+
+# --------------------------------------------------------------------------------------------
+# gamma sums
+# --------------------------------------------------------------------------------------------
+@njit(parallel=True, cache=True)
+def gamma_rows_pairs(D, R, odi, odj):
+    """Per-row sums of |dR| and |dD| over valid pairs (p, p + o) for the given offsets.
+
+    ``D``/``R`` NaN-coded float32. For each pixel p the float32 absolute differences are added
+    to a float64 accumulator in offset order; each row's accumulators are then summed
+    sequentially in column order. Returns (rowsR, rowsD) float64 of length H.
+    """
+    H, W = D.shape
+    K = odi.shape[0]
+    rowsR = np.zeros(H, np.float64)
+    rowsD = np.zeros(H, np.float64)
+    for i in prange(H):
+        accR = np.zeros(W, np.float64)
+        accD = np.zeros(W, np.float64)
+        for k in range(K):
+            di = odi[k]
+            dj = odj[k]
+            iq = i + di
+            if iq < 0 or iq >= H:
+                continue
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            for j in range(j0, j1):
+                dr = R[i, j] - R[iq, j + dj]
+                dd = D[i, j] - D[iq, j + dj]
+                ok = (dr == dr) and (dd == dd)
+                accR[j] += np.float64(abs(dr)) if ok else 0.0
+                accD[j] += np.float64(abs(dd)) if ok else 0.0
+        sR = 0.0
+        sD = 0.0
+        for j in range(W):
+            sR += accR[j]
+            sD += accD[j]
+        rowsR[i] = sR
+        rowsD[i] = sD
+    return rowsR, rowsD
+
+
+@njit(parallel=True, cache=True)
+def gamma_rows_clamped(D, R, odi, odj):
+    """Reference-variant gamma sums: offsets with replicate (clamped) borders, no validity mask.
+
+    ``D`` is the disparity with invalid pixels set to 0 (as the authors' code sees it), ``R``
+    may hold NaN: R-pairs with a NaN are left out of the R sum and count. Returns
+    (rowsR, rowsD, rowsNR, rowsND): per-row float64 sums of |dR|, |dD| and their pair counts.
+    """
+    H, W = D.shape
+    K = odi.shape[0]
+    rowsR = np.zeros(H, np.float64)
+    rowsD = np.zeros(H, np.float64)
+    rowsNR = np.zeros(H, np.float64)
+    rowsND = np.zeros(H, np.float64)
+    for i in prange(H):
+        accR = np.zeros(W, np.float64)
+        accD = np.zeros(W, np.float64)
+        cntR = np.zeros(W, np.int64)
+        for k in range(K):
+            iq = min(max(i + odi[k], 0), H - 1)
+            dj = odj[k]
+            for j in range(W):
+                jq = min(max(j + dj, 0), W - 1)
+                dr = R[iq, jq] - R[i, j]
+                dd = D[iq, jq] - D[i, j]
+                okr = dr == dr
+                accR[j] += np.float64(abs(dr)) if okr else 0.0
+                cntR[j] += 1 if okr else 0
+                accD[j] += np.float64(abs(dd))
+        sR = 0.0
+        sD = 0.0
+        nR = 0
+        for j in range(W):
+            sR += accR[j]
+            sD += accD[j]
+            nR += cntR[j]
+        rowsR[i] = sR
+        rowsD[i] = sD
+        rowsNR[i] = nR
+        rowsND[i] = K * W
+    return rowsR, rowsD, rowsNR, rowsND
+
+
+# --------------------------------------------------------------------------------------------
+# votes
+# --------------------------------------------------------------------------------------------
+@njit(inline="always")
+def _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed):
+    """1 for a positive vote of the paper variant (prose or as-printed F_VC), else 0."""
+    zero = np.float32(0.0)
+    adr = abs(dr)
+    add = abs(dd)
+    rc = not ((dr > zero and dd < zero) or (dr < zero and dd > zero))
+    stable = adr <= g_lo
+    disc = adr >= g_hi
+    if printed:
+        vc = ((not disc) or add <= jump) and ((not stable) or add >= mild)
+    else:
+        vc = ((not stable) or add <= mild) and ((not disc) or add >= jump)
+    return 1 if (rc and vc) else 0
+
+
+@njit(parallel=True, cache=True)
+def paper_counts_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
+    """Vote and neighbour counts of the paper variant with uniform weights.
+
+    ``odi``/``odj``: the *forward* half of the window (each unordered pair once; di >= 0).
+    Each pair's vote is added to both ends. Rows are split into ``nblocks`` blocks, each with a
+    private int32 buffer that extends ``max(di)`` rows below the block (no write races); the
+    buffers are merged afterwards. Returns (votes, m) int32 (H, W).
+    """
+    H, W = D.shape
+    K = odi.shape[0]
+    maxdi = 0
+    for k in range(K):
+        maxdi = max(maxdi, odi[k])
+    rows_per = (H + nblocks - 1) // nblocks
+    nb = (H + rows_per - 1) // rows_per
+    BR = rows_per + maxdi
+    buf = np.zeros((nb, BR, W), np.int32)
+    for b in prange(nb):
+        r0 = b * rows_per
+        r1 = min(H, r0 + rows_per)
+        tmp = np.empty(W, np.int32)
+        for i in range(r0, r1):
+            li = i - r0
+            for k in range(K):
+                di = odi[k]
+                dj = odj[k]
+                iq = i + di
+                if iq >= H:
+                    continue
+                j0 = max(0, -dj)
+                j1 = min(W, W - dj)
+                if j1 <= j0:
+                    continue
+                for j in range(j0, j1):
+                    dr = R[i, j] - R[iq, j + dj]
+                    dd = D[i, j] - D[iq, j + dj]
+                    ok = (dr == dr) and (dd == dd)
+                    v = _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
+                    tmp[j] = (v + 65536) if ok else 0  # low 16 bits: vote, high: neighbour
+                for j in range(j0, j1):
+                    buf[b, li, j] += tmp[j]
+                lq = li + di
+                for j in range(j0, j1):
+                    buf[b, lq, j + dj] += tmp[j]
+    votes = np.empty((H, W), np.int32)
+    m = np.empty((H, W), np.int32)
+    for i in prange(H):
+        b = i // rows_per
+        for j in range(W):
+            c = buf[b, i - b * rows_per, j]
+            bb = b - 1
+            while bb >= 0 and i - bb * rows_per < BR:
+                c += buf[bb, i - bb * rows_per, j]
+                bb -= 1
+            votes[i, j] = c & 65535
+            m[i, j] = c >> 16
+    return votes, m
+
+
+@njit(parallel=True, cache=True)
+def paper_conf_from_counts(D, votes, m, count_centre):
+    """C = votes / m in float32 (or (votes + 1) / (m + 1)); 0 for invalid centres or m == 0."""
+    H, W = D.shape
+    out = np.empty((H, W), np.float32)
+    one = np.float32(1.0)
+    for i in prange(H):
+        for j in range(W):
+            d = D[i, j]
+            mm = m[i, j]
+            if d != d or mm == 0:
+                out[i, j] = np.float32(0.0)
+            elif count_centre:
+                out[i, j] = (np.float32(votes[i, j]) + one) / (np.float32(mm) + one)
+            else:
+                out[i, j] = np.float32(votes[i, j]) / np.float32(mm)
+    return out
+
+
+@njit(parallel=True, cache=True)
+def gather_weighted(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
+    """Weighted per-pixel gather over taps (di, dj, w), float64 sums in tap order.
+
+    ``rule`` 0: paper vote (dR = R(p) - R(q)); thresholds t1 = gamma*stable, t2 = gamma*jump
+    scale, t3 = mild px, t4 = jump px; returns num / den with num = sum w*vote.
+    ``rule`` 1: reference against-vote (dR = R(q) - R(p)); t1 = direction threshold,
+    t2 = jump threshold, t3 = stable threshold, t4 = flat px, t5 = jump px; returns
+    1 - num / den with num = sum w*against.
+    ``wc`` is the centre weight added first to den (and, for rule 0, to num); the centre must
+    be excluded from the taps. Invalid centre or den == 0 -> 0. float32 (H, W).
+    """
+    H, W = D.shape
+    K = tdi.shape[0]
+    out = np.empty((H, W), np.float32)
+    zero = np.float32(0.0)
+    for i in prange(H):
+        num = np.empty(W, np.float64)
+        den = np.empty(W, np.float64)
+        for j in range(W):
+            den[j] = wc
+            num[j] = wc if rule == 0 else 0.0
+        for k in range(K):
+            di = tdi[k]
+            dj = tdj[k]
+            w = tw[k]
+            iq = i + di
+            if iq < 0 or iq >= H:
+                continue
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            if rule == 0:
+                for j in range(j0, j1):
+                    dr = R[i, j] - R[iq, j + dj]
+                    dd = D[i, j] - D[iq, j + dj]
+                    ok = (dr == dr) and (dd == dd)
+                    v = _paper_vote(dr, dd, t1, t2, t3, t4, printed)
+                    num[j] += w if (ok and v == 1) else 0.0
+                    den[j] += w if ok else 0.0
+            else:
+                for j in range(j0, j1):
+                    dr = R[iq, j + dj] - R[i, j]
+                    dd = D[iq, j + dj] - D[i, j]
+                    ok = (dr == dr) and (dd == dd)
+                    adr = abs(dr)
+                    add = abs(dd)
+                    bad = ((dr > t1 and dd < zero) or (dr < -t1 and dd > zero)
+                           or (adr > t2 and add < t4) or (adr < t3 and add > t5))
+                    num[j] += w if (ok and bad) else 0.0
+                    den[j] += w if ok else 0.0
+        for j in range(W):
+            d = D[i, j]
+            r = R[i, j]
+            if d != d or r != r or den[j] == 0.0:
+                out[i, j] = zero
+            elif rule == 0:
+                out[i, j] = np.float32(num[j] / den[j])
+            else:
+                out[i, j] = np.float32(1.0 - num[j] / den[j])
+    return out

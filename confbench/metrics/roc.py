@@ -1,0 +1,288 @@
+"""Density-error ROC curves, their AUC and the optimal (oracle) curve.
+
+Pure functions on 1-D arrays of the evaluated pixels:
+
+* ``err``: the per-pixel quantity averaged along the curve: the absolute
+  disparity error in **px** for density-EPE curves, or a 0/1 indicator for
+  density-bad-τ (and D1) curves;
+* ``conf``: the confidence, **higher = more confident**; ``-inf`` is allowed
+  (the caller maps NaN confidences to ``-inf``, "lowest"); NaN is refused.
+
+A curve is sampled at densities ``δ`` (fractions of the pixels retained, most
+confident first; :func:`density_grid`); its value at ``δ`` is the mean error of
+the retained pixels. By SEDNet's convention the value at ``δ = 0`` is 0.
+
+Prefix length (how many pixels density ``δ`` retains out of N):
+
+* ``"trunc"``: ``floor(δ·N)`` (integer truncation, what SEDNet intends);
+* ``"sednet"``: ``int(np.linspace(0, N, steps+1)[j])``, SEDNet's literal
+  arithmetic on a uniform grid, which is one less than ``floor(j·N/steps)``
+  for some N (e.g. N = 164) because of floating-point rounding;
+* ``"exact"``: the fractional length ``δ·N``; the expected prefix sum is
+  interpolated linearly inside the next pixel (or tie block).
+
+When ``δ > 0`` retains no pixel (N < 1/δ) the value is the limit of the
+prefix mean as the length goes to 0, i.e. the (expected) error of the most
+confident pixel, so curves are never NaN.
+
+Ties (pixels of equal confidence):
+
+* ``"sort"``: the prefix of a STABLE descending sort by confidence (tied
+  pixels kept in input order);
+* ``"exact"``: the expected curve under uniformly random tie breaking: with
+  threshold ``t`` the confidence of the k-th pixel, the expected prefix sum is
+  ``sum(err[conf > t]) + (k - #(conf > t)) * mean(err[conf == t])``, linear
+  inside each tie block.
+
+Everything is vectorised: one ``np.partition`` plus a bucketing by at most
+``2·len(densities)`` thresholds, O(N log len(densities)). Sums are in float64.
+"""
+from __future__ import annotations
+
+from typing import Sequence, Tuple
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "density_grid", "prefix_lengths", "prefix_sums", "roc_curve", "optimal_curve",
+    "auc", "optimal_bad_auc_closed_form", "auc_ratio", "percentile_thresholds",
+    "percentile_curve", "percentile_auc", "TIES", "PREFIXES",
+]
+
+TIES = ("exact", "sort")
+PREFIXES = ("trunc", "exact", "sednet")
+
+
+def density_grid(steps: int = 20) -> np.ndarray:
+    """Densities ``0, 1/steps, ..., 1`` (float64, length ``steps + 1``)."""
+    steps = int(steps)
+    if steps < 1:
+        raise InputError(f"density steps must be >= 1, got {steps}")
+    return np.arange(steps + 1, dtype=np.float64) / steps
+
+
+def _is_uniform_grid(densities: np.ndarray) -> bool:
+    n = densities.size - 1
+    return n >= 1 and np.allclose(densities, np.arange(n + 1) / n, rtol=0, atol=1e-12)
+
+
+def _check_densities(densities) -> np.ndarray:
+    d = np.asarray(densities, dtype=np.float64).ravel()
+    if d.size == 0 or not np.isfinite(d).all() or (d < 0).any() or (d > 1).any():
+        raise InputError("densities must be a non-empty array of fractions in [0, 1]")
+    return d
+
+
+def prefix_lengths(n: int, densities, prefix: str = "trunc") -> np.ndarray:
+    """How many pixels each density retains out of ``n`` (float64; integral unless ``"exact"``)."""
+    d = _check_densities(densities)
+    if prefix == "trunc":
+        k = np.floor(d * n)
+    elif prefix == "exact":
+        k = d * n
+    elif prefix == "sednet":
+        if not _is_uniform_grid(d):
+            raise InputError("prefix 'sednet' needs the uniform grid density_grid(steps)")
+        k = np.linspace(0, n, d.size).astype(np.int64).astype(np.float64)
+    else:
+        raise InputError(f"unknown prefix rule '{prefix}' (expected one of {PREFIXES})")
+    return np.clip(k, 0, n)
+
+
+def _check_pair(err, conf) -> Tuple[np.ndarray, np.ndarray]:
+    e = np.asarray(err)
+    c = np.asarray(conf)
+    if e.ndim == 1:
+        e = e[None, :]
+    if e.ndim != 2 or c.ndim != 1 or e.shape[1] != c.size:
+        raise InputError(f"err and conf must be 1-D arrays of one length, got shapes "
+                         f"{np.shape(err)} and {np.shape(conf)}")
+    if c.size == 0:
+        raise InputError("no pixels: a curve over an empty set is undefined")
+    if np.isnan(c).any():
+        raise InputError("confidence contains NaN; map it to -inf first (protocol nan_confidence='lowest')")
+    if not np.isfinite(e).all():
+        raise InputError("errors must be finite")
+    if c.dtype.kind != "f":
+        c = c.astype(np.float64)
+    return e, c
+
+
+def prefix_sums(err, conf, ks, ties: str = "exact") -> np.ndarray:
+    """Sum of ``err`` over the first ``k`` pixels (descending confidence) for each integer ``k``.
+
+    ``err`` may be (N,) or (C, N) (several value channels ordered by the same
+    confidence); returns float64 of shape (C, len(ks)) (C = 1 for 1-D input).
+    ``ties`` as in the module docstring ("exact": expected value).
+    """
+    e, c = _check_pair(err, conf)
+    if ties not in TIES:
+        raise InputError(f"unknown ties mode '{ties}' (expected one of {TIES})")
+    n = c.size
+    ks = np.asarray(ks, dtype=np.int64).ravel()
+    if (ks < 0).any() or (ks > n).any():
+        raise InputError(f"prefix lengths must lie in [0, {n}]")
+    out = np.zeros((e.shape[0], ks.size), dtype=np.float64)
+    pos_k = np.unique(ks[ks > 0])
+    if pos_k.size == 0:
+        return out
+    # threshold of each prefix: the k-th largest confidence
+    kth = n - pos_k
+    thr_k = np.partition(c, kth)[kth]
+    u = np.unique(thr_k)                       # ascending, m distinct thresholds
+    m = u.size
+    # bucket every pixel: 2i+1 if conf == u[i]; 2i if u[i-1] < conf < u[i]; 2m if conf > u[-1]
+    pos = np.searchsorted(u, c, side="left")
+    eq = np.zeros(n, dtype=bool)
+    inside = pos < m
+    eq[inside] = u[pos[inside]] == c[inside]
+    cat = 2 * pos + eq
+    nb = 2 * m + 1
+    cnt = np.bincount(cat, minlength=nb).astype(np.int64)
+    sums = np.stack([np.bincount(cat, weights=row, minlength=nb) for row in e.astype(np.float64)])
+    # above[j] = totals over buckets >= j
+    cnt_above = np.cumsum(cnt[::-1])[::-1]
+    sum_above = np.cumsum(sums[:, ::-1], axis=1)[:, ::-1]
+    ti = np.searchsorted(u, thr_k)             # threshold index of each positive k
+    c_gt = np.append(cnt_above, 0)[2 * ti + 2]
+    s_gt = np.concatenate([sum_above, np.zeros((e.shape[0], 1))], axis=1)[:, 2 * ti + 2]
+    c_eq = cnt[2 * ti + 1]
+    s_eq = sums[:, 2 * ti + 1]
+    take = pos_k - c_gt                        # 1 <= take <= c_eq
+    if ties == "exact":
+        vals = s_gt + take * (s_eq / c_eq)
+    else:
+        vals = s_gt.copy()
+        for i in np.unique(ti):
+            sel = np.flatnonzero(ti == i)
+            block = e[:, cat == 2 * i + 1].astype(np.float64)  # tied pixels, input order
+            csum = np.cumsum(block, axis=1)
+            vals[:, sel] += csum[:, take[sel] - 1]
+    out[:, ks > 0] = vals[:, np.searchsorted(pos_k, ks[ks > 0])]
+    return out
+
+
+def _curve_from_sums(sum_at, lengths: np.ndarray, densities: np.ndarray) -> np.ndarray:
+    """Mean error at each (possibly fractional) prefix length; ``sum_at(ks)`` gives (C, len(ks))."""
+    lo = np.floor(lengths).astype(np.int64)
+    frac = lengths - lo
+    hi = lo + (frac > 0)
+    first = np.ones(1, dtype=np.int64)
+    s = sum_at(np.concatenate([lo, hi, first]))
+    L = lengths.size
+    s_lo, s_hi, s_first = s[:, :L], s[:, L:2 * L], s[:, 2 * L:]
+    total = s_lo + frac * (s_hi - s_lo)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curve = np.where(lengths > 0, total / np.where(lengths > 0, lengths, 1), s_first)
+    curve[:, densities == 0] = 0.0
+    return curve
+
+
+def roc_curve(err, conf, densities=None, ties: str = "exact", prefix: str = "trunc") -> np.ndarray:
+    """Mean ``err`` of the most confident ``δ`` share of the pixels, for each density ``δ``.
+
+    ``densities`` defaults to :func:`density_grid` (20 steps). Returns float64
+    of ``len(densities)`` (or (C, len) for (C, N) ``err``). See the module
+    docstring for ``ties`` and ``prefix``.
+    """
+    d = density_grid() if densities is None else _check_densities(densities)
+    e, c = _check_pair(err, conf)
+    lengths = prefix_lengths(c.size, d, prefix)
+    curve = _curve_from_sums(lambda ks: prefix_sums(e, c, ks, ties), lengths, d)
+    return curve[0] if np.ndim(err) == 1 else curve
+
+
+def optimal_curve(err, densities=None, prefix: str = "trunc") -> np.ndarray:
+    """The oracle curve: pixels retained in ascending order of ``err`` (ties do not matter)."""
+    e = np.asarray(err)
+    return roc_curve(e, -e.astype(np.float64), densities, ties="exact", prefix=prefix)
+
+
+def auc(curve, densities=None) -> float:
+    """Trapezoidal area under ``curve`` over ``densities`` (same units as the curve).
+
+    On the uniform grid ``density_grid(steps)`` this is SEDNet's
+    ``np.trapz(curve, dx=1/steps)``; otherwise the trapezoid over the given
+    densities. Not scaled (protocols multiply by ``scale``).
+    """
+    y = np.asarray(curve, dtype=np.float64)
+    d = density_grid(y.size - 1) if densities is None else _check_densities(densities)
+    if d.size != y.size:
+        raise InputError(f"curve has {y.size} points but {d.size} densities")
+    if _is_uniform_grid(d):
+        return float(np.trapezoid(y, dx=1.0 / (d.size - 1)))
+    return float(np.trapezoid(y, x=d))
+
+
+def optimal_bad_auc_closed_form(eps) -> float:
+    """Area under the optimal density-bad curve for a bad rate ``eps`` (fraction, not ×100).
+
+    With continuous density, the oracle keeps error 0 up to density 1 − ε and
+    then (δ − 1 + ε)/δ, whose integral is ``ε + (1 − ε)·ln(1 − ε)`` (SEDNet's
+    ``AUC_opt_D1``; 1 at ε = 1).
+    """
+    from scipy.special import xlogy
+
+    e = float(eps)
+    if not 0.0 <= e <= 1.0:
+        raise InputError(f"bad rate must be a fraction in [0, 1], got {eps}")
+    return float(e + xlogy(1.0 - e, 1.0 - e))
+
+
+def auc_ratio(auc_value: float, opt_auc: float) -> float:
+    """``auc / optimal auc`` (≥ 1 for sensible curves): 1.0 when both are 0, inf when only the optimum is 0."""
+    a, o = float(auc_value), float(opt_auc)
+    if o == 0.0:
+        return 1.0 if a == 0.0 else float("inf")
+    return a / o
+
+
+# ---------------------------------------------------------------------------
+# Percentile-threshold curve (mattpoggi/self-adapting-confidence, AUC.py)
+# ---------------------------------------------------------------------------
+
+def percentile_thresholds(conf, steps: int = 20) -> np.ndarray:
+    """``np.percentile(conf, q)`` for ``q = 100/steps · t``, t = 1..steps-1 (ascending q)."""
+    c = np.asarray(conf)
+    qs = [100.0 / steps * t for t in range(1, steps)]
+    return np.asarray([np.percentile(c, q) for q in qs])
+
+
+def percentile_curve(err, conf, steps: int = 20) -> np.ndarray:
+    """AUC.py's curve, returned in ascending nominal density ``0, 1/steps, ..., 1``.
+
+    Subset ``t`` keeps the pixels with ``conf >= percentile(conf, 100·t/steps)``
+    (tied pixels enter together, so its real density may exceed the nominal
+    ``1 − t/steps``); the value is the mean ``err`` of the subset. The point at
+    density 1 is the mean over all pixels and the point at 0 is 0. Use
+    :func:`percentile_auc` for AUC.py's area (its point order, dx = 1/steps).
+    """
+    e, c = _check_pair(err, conf)
+    if e.shape[0] != 1:
+        raise InputError("percentile_curve takes one error channel")
+    e = e[0].astype(np.float64)
+    thr = percentile_thresholds(c, steps)                 # ascending in q
+    cc = c if thr.dtype == c.dtype else c.astype(np.result_type(c, thr))
+    u = np.unique(thr)
+    # number of distinct thresholds <= conf, i.e. bucket b holds u[b-1] <= conf < u[b]
+    b = np.searchsorted(u, cc, side="right")
+    cnt = np.bincount(b, minlength=u.size + 1)
+    sm = np.bincount(b, weights=e, minlength=u.size + 1)
+    cnt_ge = np.cumsum(cnt[::-1])[::-1][1:]              # pixels with conf >= u[i]
+    sum_ge = np.cumsum(sm[::-1])[::-1][1:]
+    idx = np.searchsorted(u, thr)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pts = sum_ge[idx] / cnt_ge[idx]                 # cnt >= 1: the maximum is >= any percentile
+    ref = np.concatenate([[e.sum() / e.size], pts, [0.0]])  # AUC.py order: density 1 -> 0
+    return ref[::-1].copy()
+
+
+def percentile_auc(curve, steps: int = None) -> float:
+    """AUC.py's area: ``np.trapz`` over the points in its order (density 1 → 0) with dx = 1/steps."""
+    y = np.asarray(curve, dtype=np.float64)
+    steps = y.size - 1 if steps is None else int(steps)
+    if y.size != steps + 1:
+        raise InputError(f"percentile curve has {y.size} points, expected {steps + 1}")
+    return float(np.trapezoid(y[::-1], dx=1.0 / steps))

@@ -1,0 +1,138 @@
+"""Relative depth read from files the user computed beforehand (any monocular network).
+
+Layout: ``<root>/<frame_id>.<ext>`` (or ``<root>/<dataset>/<frame_id>.<ext>``),
+``ext`` one of ``npy``, ``npz``, ``pfm``, ``png``, ``tiff``/``tif``; or a
+``pattern`` such as ``"{frame_id}_depth.png"`` / ``"{dataset}/{frame_id}.npy"``
+(without a suffix, every known suffix is tried). Values are read raw
+(float32; PNG/TIFF integer values unscaled — the scale does not matter, the
+prior is affine-invariant); ``invalid`` marks a raw value as unknown (NaN).
+
+``orientation`` declares what the file holds:
+
+* ``"closer"`` (default): larger = closer (inverse depth, disparity, Depth
+  Anything / MiDaS outputs): used as is;
+* ``"farther"``: larger = farther (depth): converted to larger = closer by
+  ``convert="negate"`` (default: −x, an exact order reversal that keeps the
+  map affine in depth) or ``convert="inverse"`` (1/x, which makes a *metric*
+  depth map proportional to disparity; non-positive values become NaN). Both
+  preserve the ranking; DDCV is only affine-invariant, so for a metric depth
+  map ``inverse`` is the faithful choice, for an affine-ambiguous depth
+  (``a·depth + b``) neither is exact and ``negate`` avoids dividing by values
+  near an arbitrary zero.
+
+A file whose shape differs from the frame's raises :class:`InputError`
+naming the file.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..errors import ConfigError, FormatError, InputError, MissingInputError
+from ..frame import Frame
+from .base import RELDEPTH, RelDepthProvider
+
+SUFFIXES = (".npy", ".npz", ".pfm", ".png", ".tiff", ".tif")
+ORIENTATIONS = ("closer", "farther")
+CONVERSIONS = ("negate", "inverse")
+
+
+def read_reldepth_file(path, invalid: Optional[float] = None) -> np.ndarray:
+    """Read one relative-depth file as raw float32 (H, W) values (NaN where ``invalid`` or non-finite)."""
+    path = Path(path)
+    suf = path.suffix.lower()
+    if suf in (".npy", ".npz"):
+        from ..io.arrays import as_2d, read_array
+
+        a = as_2d(path, read_array(path, keys=("depth", "reldepth", "disparity", "disp")))
+    elif suf == ".pfm":
+        from ..io.pfm import read_pfm
+
+        a = read_pfm(path)
+        if a.ndim != 2:
+            raise FormatError(path, f"PFM has {a.shape[2]} channels, expected a single-channel relative depth map")
+    elif suf in (".png", ".tiff", ".tif"):
+        from ..io.png import imdecode_unchanged, single_channel
+
+        a = single_channel(path, imdecode_unchanged(path), what="relative depth")
+    else:
+        raise FormatError(path, f"unknown relative-depth file suffix '{suf}', expected one of {', '.join(SUFFIXES)}")
+    raw = np.asarray(a)
+    out = raw.astype(np.float32)
+    if invalid is not None:
+        out[raw == invalid] = np.nan
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+def to_closer(values: np.ndarray, orientation: str, convert: str = "negate") -> np.ndarray:
+    """Convert raw values of the given orientation to larger = closer (float32)."""
+    if orientation == "closer":
+        return values.astype(np.float32, copy=False)
+    if convert == "negate":
+        return (-values).astype(np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(values > 0, 1.0 / values, np.nan)
+    return out.astype(np.float32)
+
+
+@RELDEPTH.register("files", description="priors precomputed by any monocular network, read from files")
+class FilesRelDepth(RelDepthProvider):
+    """Relative depth read from ``root`` (see the module docstring for layout and conventions)."""
+
+    kind = "files"
+    cacheable = False  # reading is as cheap as the cache
+
+    def __init__(self, root, orientation: str = "closer", convert: str = "negate", fmt: str = "auto",
+                 pattern: Optional[str] = None, invalid: Optional[float] = None, name: Optional[str] = None):
+        if orientation not in ORIENTATIONS:
+            raise ConfigError(f"relative-depth files: orientation must be one of {ORIENTATIONS}, got {orientation!r}")
+        if convert not in CONVERSIONS:
+            raise ConfigError(f"relative-depth files: convert must be one of {CONVERSIONS}, got {convert!r}")
+        fmt = str(fmt).lower().lstrip(".")
+        if fmt != "auto" and "." + fmt not in SUFFIXES:
+            raise ConfigError(f"relative-depth files: fmt must be 'auto' or one of {[s[1:] for s in SUFFIXES]}, got {fmt!r}")
+        self.root = Path(root).expanduser()
+        if not self.root.is_dir():
+            raise ConfigError(f"relative-depth files: root {self.root} does not exist or is not a folder")
+        self.orientation, self.convert, self.fmt = orientation, convert, fmt
+        self.pattern, self.invalid = pattern, invalid
+        self.name = name or f"files({self.root.name})"
+
+    def params(self) -> dict:
+        return {"root": str(self.root), "orientation": self.orientation, "convert": self.convert,
+                "fmt": self.fmt, "pattern": self.pattern, "invalid": self.invalid}
+
+    def _candidates(self, frame: Frame):
+        sufs = SUFFIXES if self.fmt == "auto" else ("." + self.fmt,)
+        if self.pattern:
+            rel = self.pattern.format(frame_id=frame.frame_id, dataset=frame.dataset)
+            if Path(rel).suffix.lower() in SUFFIXES:
+                return [self.root / rel]
+            return [self.root / (rel + s) for s in sufs]
+        return [base / (frame.frame_id + s) for base in (self.root, self.root / frame.dataset) for s in sufs]
+
+    def find(self, frame: Frame) -> Path:
+        cands = self._candidates(frame)
+        for c in cands:
+            if c.is_file():
+                return c
+        shown = ", ".join(str(c) for c in cands[:3]) + (", ..." if len(cands) > 3 else "")
+        raise MissingInputError(self.name, "reldepth", f"no relative-depth file for frame {frame.frame_id} (looked for {shown})")
+
+    def compute(self, frame, left_image, gt):
+        path = self.find(frame)
+        raw = read_reldepth_file(path, self.invalid)
+        shape = tuple(np.shape(left_image)[:2]) if left_image is not None else (
+            tuple(np.shape(gt)) if gt is not None else None)
+        if shape is not None and raw.shape != shape:
+            raise InputError(f"{path}: relative depth has shape {raw.shape[0]}x{raw.shape[1]}, expected "
+                             f"{shape[0]}x{shape[1]} (the size of frame {frame.frame_id}); resize it to the image size")
+        return to_closer(raw, self.orientation, self.convert)
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d["root"] = str(self.root)
+        return d

@@ -1,0 +1,616 @@
+"""The benchmark runner: datasets x input networks x methods -> a results folder.
+
+The unit of work is a :class:`Task`: one (dataset, frame, input network) with
+all its methods. A task loads the frame, obtains the input disparity (from
+files or a built-in matcher), the relative depth prior and the images, runs
+every method (timed), and evaluates each confidence map under the protocol.
+Tasks are independent and picklable, so an executor (serial, a process pool,
+a Dask cluster; see :mod:`confbench.executors`) can run them anywhere; only the
+driver writes the results folder.
+
+Results folder (the interface between ``run`` and ``table``/``plot``)::
+
+    run.json          config, protocol (with its description), methods, versions,
+                      machine, git revision, counts of skipped frames
+    tasks/            one JSON per finished task (+ .npz with the evaluated pixels
+                      when the protocol pools pixels over a dataset); written
+                      atomically; a restarted run skips tasks already there
+    per_frame.csv     one row per (dataset, input, frame, method)
+    summary.csv       one row per (dataset, input, method), incl. "optimal"
+    curves.npz        aggregated ROC curves, key "dataset|input|method"
+    maps/             confidence maps of the first frame(s), for figures
+    tables/, plots/   written by ``confbench table`` / ``confbench plot``
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import re
+import subprocess
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Optional, Tuple
+
+import numpy as np
+
+from .atomic import atomic_write_json, atomic_write_text, atomic_write_with
+from .config import DatasetSpec, MethodSpec, RunConfig
+from .errors import ConfbenchError, ConfigError, InputError, MissingInputError
+from .frame import Frame, Inputs
+
+RESULTS_FORMAT = 1
+OPTIMAL = "optimal"
+
+#: methods not run when ``methods = "auto"``: they need parameters a user must give
+_NOT_AUTO_FAMILIES = {"precomputed"}
+_NOT_AUTO_METHODS = {"onnx"}
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+@dataclass
+class Task:
+    dataset: str                 # dataset label
+    frame: Frame
+    input_spec: Dict[str, Any]
+    methods: List[Tuple[str, str, Dict[str, Any]]]   # (label, registered name, params)
+    reldepth: Any
+    protocol: Dict[str, Any]
+    cache_dir: Optional[str]
+    warmup: int = 1
+    repeats: int = 1
+    save_pixels: bool = False
+    save_maps: bool = False
+
+    @property
+    def input_name(self) -> str:
+        return self.input_spec["name"]
+
+    @property
+    def key(self) -> str:
+        return f"{self.dataset}|{self.input_name}|{self.frame.frame_id}"
+
+    def relpath(self) -> str:
+        return f"{slug(self.dataset)}/{slug(self.input_name)}/{slug(self.frame.frame_id)}"
+
+    def fingerprint(self) -> str:
+        d = {"input": self.input_spec, "methods": self.methods, "reldepth": self.reldepth,
+             "protocol": self.protocol, "frame": self.frame.frame_id, "dataset": self.dataset,
+             "gt": str(self.frame.gt.path) if self.frame.gt else None}
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def slug(text: str) -> str:
+    """A file-name-safe version of a label (frame ids may contain '/')."""
+    return re.sub(r"[^A-Za-z0-9._+-]+", "_", text).strip("_") or "_"
+
+
+_METHOD_CACHE: Dict[str, Any] = {}
+_WARM: set = set()
+
+
+def _get_method_cached(name: str, params: Dict[str, Any]):
+    from .methods import get_method
+
+    key = name + json.dumps(params, sort_keys=True, default=str)
+    if key not in _METHOD_CACHE:
+        _METHOD_CACHE[key] = get_method(name, **params)
+    return _METHOD_CACHE[key]
+
+
+_SOURCE_CACHE: Dict[str, Any] = {}
+
+
+def _get_source(spec: Dict[str, Any]):
+    from .inputs.base import make_input
+
+    key = json.dumps(spec, sort_keys=True, default=str)
+    if key not in _SOURCE_CACHE:
+        _SOURCE_CACHE[key] = make_input(spec)
+    return _SOURCE_CACHE[key]
+
+
+_PRIOR_CACHE: Dict[str, Any] = {}
+
+
+def _get_prior(spec):
+    from .reldepth import make_reldepth
+
+    key = json.dumps(spec, sort_keys=True, default=str)
+    if key not in _PRIOR_CACHE:
+        _PRIOR_CACHE[key] = make_reldepth(spec)
+    return _PRIOR_CACHE[key]
+
+
+def rank_confidence(conf: np.ndarray, higher_is_better: bool) -> np.ndarray:
+    """Confidence oriented so that larger = more confident; non-finite -> -inf (least confident)."""
+    c = conf.astype(np.float32, copy=True)
+    if not higher_is_better:
+        np.negative(c, out=c)
+    c[~np.isfinite(c)] = -np.inf
+    return c
+
+
+def run_task(task: Task) -> Dict[str, Any]:
+    """Run one (dataset, frame, input) with all its methods. Never raises on expected problems:
+    they become rows with status 'skipped' and a reason (counted in the summary)."""
+    from .metrics.disparity import disparity_errors, fill_holes_kitti
+    from .metrics.pooling import frame_result
+    from .metrics.protocol import Protocol, valid_pixels
+
+    protocol = Protocol.from_dict(task.protocol)
+    frame = task.frame
+    base = {"dataset": task.dataset, "input": task.input_name, "frame": frame.frame_id}
+    out: Dict[str, Any] = {"key": task.key, "fingerprint": task.fingerprint(), "rows": [],
+                           "curves": {}, "meta": {"host": platform.node(), "pid": os.getpid()}}
+
+    def skip_all(reason: str, status: str = "skipped"):
+        for label, _, _ in task.methods:
+            out["rows"].append({**base, "method": label, "status": status, "reason": reason})
+        out["rows"].append({**base, "method": OPTIMAL, "status": status, "reason": reason})
+        return out
+
+    try:
+        gt = frame.load_gt()
+        masks = frame.load_masks(gt)
+        source = _get_source(task.input_spec)
+        maps = source.provide(frame, Path(task.cache_dir) / "inputs" if task.cache_dir else None)
+    except ConfbenchError as exc:
+        return skip_all(f"{type(exc).__name__}: {exc}")
+    disp = maps.disparity
+    if disp.shape != gt.shape:
+        return skip_all(f"InputError: input '{task.input_name}' disparity is {disp.shape[0]}x{disp.shape[1]} "
+                        f"but the GT of {frame.frame_id} is {gt.shape[0]}x{gt.shape[1]}")
+    if protocol.mask not in masks:
+        return skip_all(f"mask '{protocol.mask}' not available for this frame (has {sorted(masks)})")
+    eval_disp = fill_holes_kitti(disp) if protocol.holes == "fill" else disp
+    valid = valid_pixels(gt, masks, eval_disp, protocol)
+    n_gt = int(valid_pixels(gt, masks, None, protocol).sum())
+    n_eval = int(valid.sum())
+    h, w = disp.shape
+    common = {**base, "height": h, "width": w, "n_gt": n_gt, "n_eval": n_eval,
+              "coverage": (n_eval / n_gt) if n_gt else 0.0}
+    if n_eval == 0:
+        return skip_all("no valid pixel to evaluate (empty mask)" if n_gt == 0 else
+                        "the input disparity covers none of the valid GT pixels", status="empty")
+    errs = disparity_errors(eval_disp, gt, valid)
+    common.update({"input_epe": errs["epe"], "input_bad3": errs["bad3"], "input_d1": errs["d1"]})
+    abs_err = np.abs(eval_disp[valid] - gt[valid]).astype(np.float64)
+
+    # Inputs for the methods; load only what some method needs
+    needs = set()
+    methods = []
+    for label, name, params in task.methods:
+        try:
+            m = _get_method_cached(name, params)
+        except ConfbenchError as exc:
+            out["rows"].append({**common, "method": label, "status": "skipped", "reason": str(exc)})
+            continue
+        methods.append((label, m))
+        needs |= set(m.needs)
+    inputs = Inputs(disparity=disp, right_disparity=maps.right_disparity, stack=maps.stack,
+                    frame_id=frame.frame_id, dataset=task.dataset, input_name=task.input_name,
+                    ndisp=frame.ndisp)
+    problems: Dict[str, str] = {}
+    if needs & {"left_image", "reldepth"}:
+        try:
+            inputs.left_image = frame.load_left()
+        except ConfbenchError as exc:
+            problems["left_image"] = problems["reldepth"] = str(exc)
+    if "right_image" in needs:
+        try:
+            inputs.right_image = frame.load_right()
+        except ConfbenchError as exc:
+            problems["right_image"] = str(exc)
+    if "reldepth" in needs and task.reldepth not in (None, "none") and "reldepth" not in problems:
+        try:
+            prior = _get_prior(task.reldepth)
+            rel = prior.provide(frame, inputs.left_image, gt,
+                                cache_dir=Path(task.cache_dir) / "reldepth" if task.cache_dir else None)
+            if rel.shape != disp.shape:
+                raise InputError(f"relative depth for {frame.frame_id} is {rel.shape}, disparity is {disp.shape}")
+            inputs.reldepth = rel
+            out["meta"]["reldepth"] = prior.describe()
+        except ConfbenchError as exc:
+            problems["reldepth"] = str(exc)
+    out["meta"]["input"] = source.describe()
+
+    pixels = {"err": abs_err.astype(np.float32)} if task.save_pixels else None
+    conf_maps = {}
+    mp = h * w / 1e6
+    for label, m in methods:
+        row = {**common, "method": label, "family": m.family}
+        missing = sorted(set(m.needs) - inputs.available())
+        if missing:
+            why = problems.get(missing[0], "not provided by this input/dataset")
+            row.update(status="unavailable", reason=f"needs '{missing[0]}': {why}")
+            out["rows"].append(row)
+            continue
+        try:
+            wkey = label + str(m.params)
+            if wkey not in _WARM:
+                for _ in range(max(task.warmup, 0)):
+                    m(inputs)
+                _WARM.add(wkey)
+            times = []
+            for _ in range(max(task.repeats, 1)):
+                t0 = time.perf_counter()
+                conf = m(inputs)
+                times.append(time.perf_counter() - t0)
+        except MissingInputError as exc:
+            row.update(status="unavailable", reason=str(exc))
+            out["rows"].append(row)
+            continue
+        except ConfbenchError as exc:
+            row.update(status="skipped", reason=f"{type(exc).__name__}: {exc}")
+            out["rows"].append(row)
+            continue
+        t = float(np.median(times))
+        ranked = rank_confidence(conf, m.higher_is_better)
+        res = frame_result(abs_err, ranked[valid].astype(np.float64), protocol)
+        row.update(status="ok", reason="", auc=res["auc"], opt_auc=res["opt_auc"], ratio=res["ratio"],
+                   time_ms=t * 1e3, ms_per_mp=t * 1e3 / mp)
+        out["rows"].append(row)
+        out["curves"][label] = np.asarray(res["curve"], dtype=np.float64).tolist()
+        if pixels is not None:
+            pixels["conf/" + label] = ranked[valid]
+        if task.save_maps:
+            conf_maps[label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
+    opt = frame_result(abs_err, None, protocol)
+    out["rows"].append({**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
+                        "auc": opt["opt_auc"], "opt_auc": opt["opt_auc"], "ratio": 1.0})
+    out["curves"][OPTIMAL] = np.asarray(opt["opt_curve"], dtype=np.float64).tolist()
+    out["pixels"] = pixels
+    if task.save_maps:
+        out["maps"] = {"disparity": disp, "gt": gt, "valid": valid, **({"reldepth": inputs.reldepth}
+                       if inputs.reldepth is not None else {}), **{"conf/" + k: v for k, v in conf_maps.items()}}
+    return out
+
+
+# --------------------------------------------------------------------------- planning
+
+
+def resolve_methods(cfg: RunConfig) -> List[MethodSpec]:
+    from .methods import METHODS, method_names
+
+    if cfg.methods_auto or not cfg.methods:
+        specs = []
+        for name in method_names():
+            meta = METHODS.get(name)
+            if meta["family"] in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS:
+                continue
+            specs.append(MethodSpec(name=name))
+        return specs
+    labels = [m.key for m in cfg.methods]
+    dup = sorted({l for l in labels if labels.count(l) > 1})
+    if dup:
+        raise ConfigError(f"method labels must be unique; repeated: {dup} (give each a label)")
+    for m in cfg.methods:
+        METHODS.get(m.name)  # did-you-mean error early
+    return list(cfg.methods)
+
+
+def resolve_reldepth(cfg: RunConfig):
+    if cfg.reldepth == "auto":
+        from .reldepth import best_offline_provider
+
+        return best_offline_provider()
+    return cfg.reldepth
+
+
+def discover(cfg: RunConfig) -> Tuple[Dict[str, List[Frame]], Dict[str, List[str]]]:
+    """Frames per dataset label (sorted) and the problems seen (reported, never silent)."""
+    from .datasets import get_dataset
+
+    frames, problems = {}, {}
+    labels = [d.key for d in cfg.datasets]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"dataset labels must be unique: {labels}")
+    for d in cfg.datasets:
+        ad = get_dataset(d.name)
+        root = Path(d.root) if d.root else None
+        ad_root = ad._root(root)
+        found, probs = ad.discover(ad_root, d.split)
+        found = sorted(found, key=lambda f: f.frame_id)
+        if probs and not (d.skip_missing or cfg.skip_missing):
+            from .errors import DatasetError
+
+            raise DatasetError(f"{d.key} at {root}: " + "; ".join(probs[:5]) +
+                               (f" ... ({len(probs)} problems)" if len(probs) > 5 else "") +
+                               " (use --skip-missing to evaluate the complete frames only)")
+        if d.frames:
+            ids = {f.frame_id: f for f in found}
+            unknown = [i for i in d.frames if i not in ids]
+            if unknown:
+                raise ConfigError(f"{d.key}: frames {unknown} not found (found: {sorted(ids)[:10]}...)")
+            found = [ids[i] for i in d.frames]
+        if d.limit:
+            found = found[: d.limit]
+        if not found:
+            raise ConfigError(f"{d.key} at {root}: no frames")
+        found = [f if f.dataset == d.key else _relabel(f, d.key) for f in found]
+        frames[d.key] = found
+        problems[d.key] = list(probs)
+    return frames, problems
+
+
+def _relabel(frame: Frame, label: str) -> Frame:
+    from dataclasses import replace
+
+    return replace(frame, meta={**frame.meta, "adapter_dataset": frame.dataset}, dataset=label)
+
+
+def plan(cfg: RunConfig, protocol, out: Path) -> Tuple[List[Task], Dict[str, Any]]:
+    methods = resolve_methods(cfg)
+    reldepth = resolve_reldepth(cfg)
+    frames, problems = discover(cfg)
+    input_names = [s["name"] for s in cfg.inputs]
+    if len(set(input_names)) != len(input_names):
+        raise ConfigError(f"input names must be unique: {input_names}")
+    cache = cfg.cache_dir or str(out / "cache")
+    tasks = []
+    pooled = protocol.pooling == "pooled"
+    for d in cfg.datasets:
+        for spec in cfg.inputs:
+            only = spec.get("datasets")
+            if only is not None and d.key not in only:
+                continue
+            if d.inputs is not None and spec["name"] not in d.inputs:
+                continue
+            src_spec = {k: v for k, v in spec.items() if k != "datasets"}
+            for i, fr in enumerate(frames[d.key]):
+                tasks.append(Task(dataset=d.key, frame=fr, input_spec=src_spec,
+                                  methods=[(m.key, m.name, m.params) for m in methods],
+                                  reldepth=reldepth, protocol=protocol.to_dict(), cache_dir=cache,
+                                  warmup=cfg.warmup, repeats=cfg.repeats, save_pixels=pooled,
+                                  save_maps=i < cfg.save_maps))
+    info = {"methods": methods, "reldepth": reldepth, "frames": {k: [f.frame_id for f in v] for k, v in frames.items()},
+            "dataset_problems": problems}
+    return tasks, info
+
+
+# --------------------------------------------------------------------------- the results folder
+
+
+def git_revision() -> Optional[str]:
+    try:
+        here = Path(__file__).resolve().parent
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        if r.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            return r.stdout.strip() + ("+dirty" if dirty else "")
+    except Exception:
+        pass
+    return None
+
+
+def _write_task(out: Path, task: Task, result: Dict[str, Any]) -> None:
+    base = out / "tasks" / task.relpath()
+    pixels = result.pop("pixels", None)
+    maps = result.pop("maps", None)
+    if pixels is not None:
+        atomic_write_with(base.with_suffix(".npz"), lambda b: np.savez(b, **pixels))
+        result["pixels_file"] = base.with_suffix(".npz").name
+    if maps:
+        atomic_write_with(out / "maps" / (task.relpath() + ".npz"), lambda b: np.savez_compressed(b, **maps))
+    # the JSON is written last: its presence marks the task (and its npz) complete
+    atomic_write_json(base.with_suffix(".json"), result)
+
+
+def _task_done(out: Path, task: Task) -> bool:
+    p = out / "tasks" / (task.relpath() + ".json")
+    if not p.exists():
+        return False
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return False  # unreadable: recompute (cannot happen with atomic writes, but be safe)
+    if d.get("fingerprint") != task.fingerprint():
+        return False
+    if d.get("pixels_file") and not (p.parent / d["pixels_file"]).exists():
+        return False
+    return True
+
+
+def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
+        log=print) -> Path:
+    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``."""
+    from .executors import SerialExecutor
+    from .metrics.protocol import get_protocol
+
+    out = Path(out)
+    protocol = get_protocol(cfg.protocol)
+    cfg_dict = cfg.to_dict()
+    runjson = out / "run.json"
+    if runjson.exists() and not force:
+        try:
+            prev = json.loads(runjson.read_text())
+        except ValueError:
+            raise ConfigError(f"{runjson} exists but is not valid JSON; use a new --out or --force") from None
+        if prev.get("fingerprint") != cfg.fingerprint():
+            raise ConfigError(f"{out} holds a run with a different configuration "
+                              f"(fingerprint {prev.get('fingerprint')} vs {cfg.fingerprint()}); "
+                              f"use a new --out, or --force to start over there")
+    tasks, info = plan(cfg, protocol, out)
+    executor = executor or SerialExecutor()
+    meta = {
+        "format": RESULTS_FORMAT, "tool": "confbench", "fingerprint": cfg.fingerprint(),
+        "config": cfg_dict, "protocol": protocol.to_dict(), "protocol_text": protocol.describe(),
+        "reldepth": info["reldepth"], "frames": info["frames"], "dataset_problems": info["dataset_problems"],
+        "inputs": cfg.inputs, "executor": executor.describe(), "git": git_revision(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    from .methods import get_method
+    from .timing import machine_info
+
+    meta["methods"] = {}
+    for m in info["methods"]:
+        try:
+            meta["methods"][m.key] = get_method(m.name, **m.params).describe()
+        except ConfbenchError as exc:
+            meta["methods"][m.key] = {"name": m.name, "error": str(exc)}
+    meta["machine"] = machine_info()
+    meta["timing"] = {"warmup": cfg.warmup, "repeats": cfg.repeats, "statistic": "median of repeats",
+                      "excludes": "file I/O, input matching, relative-depth inference"}
+    meta["reldepth_simulated"] = _is_simulated(info["reldepth"])
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(runjson, {**meta, "status": "running"})
+
+    todo = [t for t in tasks if not _task_done(out, t)]
+    done_before = len(tasks) - len(todo)
+    if done_before and log:
+        log(f"resuming: {done_before} of {len(tasks)} tasks already finished in {out}")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), initial=done_before, unit="task", desc="confbench run", dynamic_ncols=True)
+    try:
+        for task, result in executor.map_unordered(run_task, todo):
+            _write_task(out, task, result)
+            if bar:
+                bar.set_postfix_str(task.key[-40:])
+                bar.update(1)
+    finally:
+        if bar:
+            bar.close()
+    summarize(out)
+    meta["status"] = "complete"
+    meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    atomic_write_json(runjson, meta)
+    return out
+
+
+def _is_simulated(spec) -> bool:
+    if spec in (None, "none"):
+        return False
+    if spec == "simulated":
+        return True
+    return isinstance(spec, dict) and spec.get("type") == "simulated"
+
+
+# --------------------------------------------------------------------------- aggregation
+
+PER_FRAME_COLUMNS = ["dataset", "input", "frame", "method", "family", "status", "reason", "height", "width",
+                     "n_gt", "n_eval", "coverage", "input_epe", "input_bad3", "input_d1", "auc", "opt_auc",
+                     "ratio", "time_ms", "ms_per_mp"]
+SUMMARY_COLUMNS = ["dataset", "input", "method", "family", "n_frames", "n_skipped", "n_pixels", "coverage",
+                   "input_epe", "input_bad3", "input_d1", "auc", "opt_auc", "ratio", "ms_per_mp"]
+
+
+def load_task_results(out: Path) -> List[Dict[str, Any]]:
+    files = sorted((out / "tasks").rglob("*.json"))
+    res = []
+    for f in files:
+        d = json.loads(f.read_text())
+        d["_path"] = str(f)
+        res.append(d)
+    return res
+
+
+def summarize(out) -> None:
+    """(Re)build per_frame.csv, summary.csv and curves.npz from the task files."""
+    import pandas as pd
+
+    from .metrics.pooling import CurveAccumulator
+    from .metrics.protocol import Protocol
+
+    out = Path(out)
+    meta = json.loads((out / "run.json").read_text())
+    protocol = Protocol.from_dict(meta["protocol"])
+    results = load_task_results(out)
+    rows = [r for d in results for r in d["rows"]]
+    pf = pd.DataFrame(rows)
+    for c in PER_FRAME_COLUMNS:
+        if c not in pf.columns:
+            pf[c] = np.nan
+    pf = pf[PER_FRAME_COLUMNS].sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
+    atomic_write_text(out / "per_frame.csv", pf.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+
+    summary, curves = [], {}
+    groups = {}
+    for d in results:
+        ds, inp, _ = d["key"].split("|", 2)
+        groups.setdefault((ds, inp), []).append(d)
+    for (ds, inp), items in sorted(groups.items()):
+        items.sort(key=lambda d: d["key"])
+        sub = pf[(pf.dataset == ds) & (pf.input == inp)]
+        methods = list(dict.fromkeys(sub.method))
+        frame_ok = sub[(sub.method == OPTIMAL) & (sub.status == "ok")]
+        n_eval = frame_ok.n_eval.sum()
+        if protocol.pooling == "pooled" and n_eval > 0:
+            w = frame_ok.n_eval / n_eval
+            epe, bad3, d1 = (float((frame_ok[c] * w).sum()) for c in ("input_epe", "input_bad3", "input_d1"))
+        else:
+            epe, bad3, d1 = (float(frame_ok[c].mean()) if len(frame_ok) else np.nan
+                             for c in ("input_epe", "input_bad3", "input_d1"))
+        cov = float(frame_ok.n_eval.sum() / frame_ok.n_gt.sum()) if len(frame_ok) and frame_ok.n_gt.sum() else np.nan
+        opt_auc = np.nan
+        for meth in [OPTIMAL] + [m for m in methods if m != OPTIMAL]:
+            ms = sub[sub.method == meth]
+            ok = ms[ms.status == "ok"]
+            if ok.empty and (ms.status == "unavailable").all():
+                continue  # the method cannot run on this input at all: not a table entry
+            rec = {"dataset": ds, "input": inp, "method": meth,
+                   "family": ok.family.iloc[0] if len(ok) else (ms.family.dropna().iloc[0] if ms.family.notna().any() else ""),
+                   "n_frames": int(len(ok)), "n_skipped": int(len(ms) - len(ok)), "n_pixels": int(ok.n_eval.sum()),
+                   "coverage": cov, "input_epe": epe, "input_bad3": bad3, "input_d1": d1}
+            if ok.empty:
+                rec.update(auc=np.nan, opt_auc=np.nan, ratio=np.nan, ms_per_mp=np.nan)
+                summary.append(rec)
+                continue
+            if protocol.pooling == "pooled":
+                acc = CurveAccumulator(protocol)
+                for d in items:
+                    if not d.get("pixels_file"):
+                        continue
+                    frows = {r["method"]: r for r in d["rows"]}
+                    if frows.get(meth, {}).get("status") != "ok":
+                        continue
+                    with np.load(Path(d["_path"]).parent / d["pixels_file"]) as z:
+                        if meth == OPTIMAL:
+                            acc.add(z["err"], None)
+                        else:
+                            acc.add(z["err"], z["conf/" + meth])
+                r = acc.result()
+                auc, curve = float(r["auc"]), np.asarray(r["curve"], dtype=np.float64)
+            else:
+                auc = float(ok.auc.mean())
+                cs = [np.asarray(d["curves"][meth]) for d in items if meth in d.get("curves", {})]
+                curve = np.mean(cs, axis=0)
+            if meth == OPTIMAL:
+                opt_auc = auc
+            rec.update(auc=auc, opt_auc=opt_auc, ratio=auc / opt_auc if opt_auc and np.isfinite(opt_auc) else np.nan,
+                       ms_per_mp=float(ok.ms_per_mp.median()) if meth != OPTIMAL else np.nan)
+            curves[f"{ds}|{inp}|{meth}"] = curve
+            summary.append(rec)
+    sm = pd.DataFrame(summary, columns=SUMMARY_COLUMNS)
+    atomic_write_text(out / "summary.csv", sm.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    from .metrics.roc import density_grid
+
+    curves["__densities__"] = np.asarray(density_grid(protocol.density_steps), dtype=np.float64)
+    atomic_write_with(out / "curves.npz", lambda b: np.savez(b, **curves))
+
+
+def read_results(out) -> Tuple[dict, "pd.DataFrame", "pd.DataFrame", Dict[str, np.ndarray]]:
+    """Load a results folder: (run.json, per_frame, summary, curves). Errors name the missing file."""
+    import pandas as pd
+
+    out = Path(out)
+    need = ["run.json", "per_frame.csv", "summary.csv", "curves.npz"]
+    for n in need:
+        if not (out / n).exists():
+            raise ConfigError(f"{out}: not a complete confbench results folder ({n} missing); "
+                              f"rerun 'confbench run --out {out}' to resume it")
+    meta = json.loads((out / "run.json").read_text())
+    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
+    sm = pd.read_csv(out / "summary.csv", keep_default_na=False, na_values=[""])
+    with np.load(out / "curves.npz") as z:
+        curves = {k: z[k] for k in z.files}
+    return meta, pf, sm, curves
