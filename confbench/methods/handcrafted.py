@@ -482,15 +482,9 @@ def _call(inputs, fn, *args, **kw):
         raise InputError(f"{_ctx(inputs)}: {exc}") from exc
 
 
-#: name -> (array function, needs, short description); all higher_is_better=True
-HANDCRAFTED_METHODS = {}
-
-
 def _register(name, needs, provenance, adapter):
-    fn = adapter
-    HANDCRAFTED_METHODS[name] = fn
     return register_method(name, family=FAMILY, needs=needs, higher_is_better=True,
-                           provenance=provenance)(fn)
+                           provenance=provenance)(adapter)
 
 
 _D = ("disparity",)
@@ -592,3 +586,7 @@ for _name, _needs, _prov, _fn in [
 ]:
     _register(_name, _needs, _prov, _fn)
 del _name, _needs, _prov, _fn
+
+#: the registered names, all family "hand-crafted" and ``higher_is_better=True``
+HANDCRAFTED_METHODS = ("da", "ds", "mdd", "med", "var", "dvar", "rng", "dvm", "dtd", "db", "dlb",
+                       "lrc", "ucd", "dte", "tex")

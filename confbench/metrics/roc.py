@@ -34,14 +34,16 @@ Ties (pixels of equal confidence):
   ``sum(err[conf > t]) + (k - #(conf > t)) * mean(err[conf == t])``, linear
   inside each tie block.
 
-Everything is vectorised: one ``np.partition`` plus a bucketing by at most
-``2·len(densities)`` thresholds, O(N log len(densities)). Sums are in float64.
+Cost: one ``np.sort`` of the confidence to find the thresholds, then one
+compiled pass (numba) bucketing the pixels by at most ``2·len(densities)``
+thresholds, O(N log N); sums are float64, accumulated in pixel order.
 """
 from __future__ import annotations
 
 from typing import Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 
@@ -110,12 +112,108 @@ def _check_pair(err, conf) -> Tuple[np.ndarray, np.ndarray]:
     return e, c
 
 
+@njit(cache=True, nogil=True)
+def _bucket_pass(conf, vals, u, cnt, sums, need_ptr, need_m, run_cnt, run_sum, nxt, partial):
+    """One pass over pixels (in order) bucketing them by the sorted thresholds ``u``.
+
+    Bucket ``2i + 1``: ``conf == u[i]``; ``2i``: ``u[i-1] < conf < u[i]``;
+    ``2M``: above ``u[-1]``. Adds counts and float64 sums of each value
+    channel per bucket into ``cnt`` / ``sums``. For the "sort" tie rule it also
+    follows each tie block in pixel order: ``need_m[need_ptr[i]:need_ptr[i+1]]``
+    (ascending) are the numbers of tied pixels wanted from block ``i``; when
+    the running count reaches one, the running sums go to ``partial``. The
+    running state (``run_cnt``, ``run_sum``, ``nxt``) persists across calls so
+    chunks can be streamed in order.
+    """
+    n = conf.shape[0]
+    m = u.shape[0]
+    nch = vals.shape[0]
+    track = need_m.shape[0] > 0
+    for j in range(n):
+        x = conf[j]
+        lo = 0
+        for i in range(m):                    # m <= 2*len(densities): a branch-free count
+            lo += u[i] < x                    # beats a binary search here
+        b = 2 * lo
+        if lo < m:
+            if u[lo] == x:
+                b += 1
+        cnt[b] += 1
+        for ch in range(nch):
+            sums[ch, b] += vals[ch, j]
+        if track and (b & 1) == 1:
+            run_cnt[lo] += 1
+            for ch in range(nch):
+                run_sum[ch, lo] += vals[ch, j]
+            while nxt[lo] < need_ptr[lo + 1] and need_m[nxt[lo]] == run_cnt[lo]:
+                for ch in range(nch):
+                    partial[ch, nxt[lo]] = run_sum[ch, lo]
+                nxt[lo] += 1
+
+
+class _TieSums:
+    """Per-threshold bucket totals, filled by one or more in-order :func:`_bucket_pass` calls."""
+
+    def __init__(self, u: np.ndarray, nch: int, takes_per_thr=None):
+        m = u.size
+        self.u = u
+        self.cnt = np.zeros(2 * m + 1, dtype=np.int64)
+        self.sums = np.zeros((nch, 2 * m + 1), dtype=np.float64)
+        if takes_per_thr is None:
+            self.need_ptr = np.zeros(m + 1, dtype=np.int64)
+            self.need_m = np.zeros(0, dtype=np.int64)
+        else:
+            lens = np.array([len(t) for t in takes_per_thr], dtype=np.int64)
+            self.need_ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+            self.need_m = (np.concatenate([np.asarray(t, dtype=np.int64) for t in takes_per_thr])
+                           if lens.sum() else np.zeros(0, dtype=np.int64))
+        self.run_cnt = np.zeros(m, dtype=np.int64)
+        self.run_sum = np.zeros((nch, m), dtype=np.float64)
+        self.nxt = self.need_ptr[:-1].copy()
+        self.partial = np.zeros((nch, self.need_m.size), dtype=np.float64)
+
+    def add(self, conf: np.ndarray, vals: np.ndarray) -> None:
+        _bucket_pass(conf, np.ascontiguousarray(vals), self.u, self.cnt, self.sums, self.need_ptr,
+                     self.need_m, self.run_cnt, self.run_sum, self.nxt, self.partial)
+
+    def partial_sum(self, i: int, take: int) -> np.ndarray:
+        """Sum of the first ``take`` tied pixels of block ``i`` (needs were registered)."""
+        lo, hi = self.need_ptr[i], self.need_ptr[i + 1]
+        j = lo + int(np.searchsorted(self.need_m[lo:hi], take))
+        return self.partial[:, j]
+
+
+def _takes(pos_k: np.ndarray, ti: np.ndarray, c_gt: np.ndarray, m: int):
+    """For each threshold index, the sorted distinct numbers of tied pixels the prefixes need."""
+    take = pos_k - c_gt
+    return [np.unique(take[ti == i]) for i in range(m)]
+
+
+def _finish(pos_k, ti, c_gt, c_eq, ts: "_TieSums", ties: str) -> np.ndarray:
+    """Expected (exact) or stable-order (sort) prefix sums, shape (C, len(pos_k))."""
+    cnt_above = np.append(np.cumsum(ts.cnt[::-1])[::-1], 0)
+    sum_above = np.concatenate([np.cumsum(ts.sums[:, ::-1], axis=1)[:, ::-1],
+                                np.zeros((ts.sums.shape[0], 1))], axis=1)
+    if not (np.array_equal(cnt_above[2 * ti + 2], c_gt) and np.array_equal(ts.cnt[2 * ti + 1], c_eq)):
+        raise AssertionError("internal error: threshold counts disagree between passes")
+    s_gt = sum_above[:, 2 * ti + 2]
+    s_eq = ts.sums[:, 2 * ti + 1]
+    take = pos_k - c_gt                       # 1 <= take <= c_eq
+    if ties == "exact":
+        return s_gt + take * (s_eq / c_eq)
+    out = s_gt.copy()
+    for j in range(pos_k.size):
+        out[:, j] += ts.partial_sum(int(ti[j]), int(take[j]))
+    return out
+
+
 def prefix_sums(err, conf, ks, ties: str = "exact") -> np.ndarray:
     """Sum of ``err`` over the first ``k`` pixels (descending confidence) for each integer ``k``.
 
     ``err`` may be (N,) or (C, N) (several value channels ordered by the same
     confidence); returns float64 of shape (C, len(ks)) (C = 1 for 1-D input).
-    ``ties`` as in the module docstring ("exact": expected value).
+    ``ties`` as in the module docstring ("exact": expected value). Sums are
+    accumulated in float64 in pixel order.
     """
     e, c = _check_pair(err, conf)
     if ties not in TIES:
@@ -128,38 +226,15 @@ def prefix_sums(err, conf, ks, ties: str = "exact") -> np.ndarray:
     pos_k = np.unique(ks[ks > 0])
     if pos_k.size == 0:
         return out
-    # threshold of each prefix: the k-th largest confidence
-    kth = n - pos_k
-    thr_k = np.partition(c, kth)[kth]
-    u = np.unique(thr_k)                       # ascending, m distinct thresholds
-    m = u.size
-    # bucket every pixel: 2i+1 if conf == u[i]; 2i if u[i-1] < conf < u[i]; 2m if conf > u[-1]
-    pos = np.searchsorted(u, c, side="left")
-    eq = np.zeros(n, dtype=bool)
-    inside = pos < m
-    eq[inside] = u[pos[inside]] == c[inside]
-    cat = 2 * pos + eq
-    nb = 2 * m + 1
-    cnt = np.bincount(cat, minlength=nb).astype(np.int64)
-    sums = np.stack([np.bincount(cat, weights=row, minlength=nb) for row in e.astype(np.float64)])
-    # above[j] = totals over buckets >= j
-    cnt_above = np.cumsum(cnt[::-1])[::-1]
-    sum_above = np.cumsum(sums[:, ::-1], axis=1)[:, ::-1]
-    ti = np.searchsorted(u, thr_k)             # threshold index of each positive k
-    c_gt = np.append(cnt_above, 0)[2 * ti + 2]
-    s_gt = np.concatenate([sum_above, np.zeros((e.shape[0], 1))], axis=1)[:, 2 * ti + 2]
-    c_eq = cnt[2 * ti + 1]
-    s_eq = sums[:, 2 * ti + 1]
-    take = pos_k - c_gt                        # 1 <= take <= c_eq
-    if ties == "exact":
-        vals = s_gt + take * (s_eq / c_eq)
-    else:
-        vals = s_gt.copy()
-        for i in np.unique(ti):
-            sel = np.flatnonzero(ti == i)
-            block = e[:, cat == 2 * i + 1].astype(np.float64)  # tied pixels, input order
-            csum = np.cumsum(block, axis=1)
-            vals[:, sel] += csum[:, take[sel] - 1]
+    s = np.sort(c)
+    thr_k = s[n - pos_k]                       # the k-th largest confidence
+    u = np.unique(thr_k).astype(np.float64)
+    ti = np.searchsorted(u, thr_k.astype(np.float64))
+    c_gt = n - np.searchsorted(s, thr_k, side="right")
+    c_eq = np.searchsorted(s, thr_k, side="right") - np.searchsorted(s, thr_k, side="left")
+    ts = _TieSums(u, e.shape[0], _takes(pos_k, ti, c_gt, u.size) if ties == "sort" else None)
+    ts.add(c, e)
+    vals = _finish(pos_k, ti, c_gt, c_eq, ts, ties)
     out[:, ks > 0] = vals[:, np.searchsorted(pos_k, ks[ks > 0])]
     return out
 
