@@ -61,7 +61,10 @@ SCALE_WEIGHTS = (0.5, 0.5, 0.7, 1.0)
 N_BINS = 11
 INLIER_STD = 3.0
 DEFAULT_LR = 1e-3
-PIXELS_PER_ITER = 32768
+PIXELS_PER_ITER = 8192
+#: training-time preconditioning: the network sees features * FEATURE_SCALE and the exported
+#: first layer weights are multiplied by it (exactly the same function of SEDNet's features)
+FEATURE_SCALE = MAXDISP
 SEED = 0
 #: SGBM input for the stacks: the runtime's matcher name and parameters
 INPUT_METHOD = "sgbm"
@@ -139,9 +142,8 @@ def sednet_loss(log_sigma, disps, gt, bins=None) -> Tuple[object, Dict[str, floa
         else:
             term = nll.mean() + kl
         total = total + w * term
-        stats[f"nll{k}"] = float(nll[inl].mean()) if inl.any() else float(nll.mean())
-        stats[f"kl{k}"] = float(kl)
-    stats["loss"] = float(total)
+        stats[f"kl{k}"] = float(kl.detach())
+    stats["loss"] = float(total.detach())
     return total, stats
 
 
@@ -202,8 +204,16 @@ def load_training_data(shared: Optional[Path] = None, maxdisp: float = MAXDISP,
 
 # ----------------------------------------------------------------------------- training
 def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool = False,
-          pixels: int = PIXELS_PER_ITER, shared: Optional[Path] = None, max_iters: Optional[int] = None):
-    """Train for ``minutes`` of wall time (resuming ``ckpt`` unless ``fresh``); saves every 30 s."""
+          pixels: int = PIXELS_PER_ITER, shared: Optional[Path] = None, max_iters: Optional[int] = None,
+          feature_scale: float = FEATURE_SCALE):
+    """Train for ``minutes`` of wall time (resuming ``ckpt`` unless ``fresh``); saves every 30 s.
+
+    ``feature_scale`` preconditions the first layer: SEDNet's features
+    ((a - b) / maxdisp)^2 are ~1e-5 for 1-px disagreements, so the network is
+    trained on features * feature_scale (default maxdisp: squared pixel
+    differences / maxdisp, ~1 for a 14-px disagreement) and :func:`export` folds the factor into fc1's weights,
+    giving exactly SEDNet's architecture on SEDNet's features.
+    """
     torch = _torch()
     torch.set_num_threads(1)
     data, how = load_training_data(shared)
@@ -214,6 +224,7 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
     torch.manual_seed(SEED)
     if ckpt.exists() and not fresh:
         ck = torch.load(ckpt, map_location="cpu", weights_only=False)
+        feature_scale = ck["config"].get("feature_scale", 1.0)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         for g in opt.param_groups:
@@ -222,8 +233,8 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
         rng.bit_generator.state = ck["numpy_rng"]
         torch.set_rng_state(ck["torch_rng"])
         print(f"resumed {ckpt} at iteration {state['iteration']}", flush=True)
-    tensors = [(torch.from_numpy(d["features"]), torch.from_numpy(d["disps"]), torch.from_numpy(d["gt"]))
-               for d in data]
+    tensors = [(torch.from_numpy(d["features"] * np.float32(feature_scale)), torch.from_numpy(d["disps"]),
+                torch.from_numpy(d["gt"])) for d in data]
     bins = log_bins()
     model.train()
 
@@ -233,6 +244,7 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "state": state,
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                     "config": {"lr": lr, "pixels": pixels, "maxdisp": MAXDISP, "input": how,
+                               "feature_scale": float(feature_scale),
                                "frames": [d["name"] for d in data]}}, tmp)
         tmp.replace(ckpt)
 
@@ -244,10 +256,14 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
         i = int(rng.integers(len(tensors)))
         f, d, g = tensors[i]
         if len(g) > pixels:
-            idx = torch.from_numpy(rng.choice(len(g), pixels, replace=False))
+            idx = torch.from_numpy(rng.integers(0, len(g), pixels))
             f, d, g = f[idx], d[idx], g[idx]
         loss, st = sednet_loss(model(f), d, g, bins)
         opt.zero_grad()
+        if not math.isfinite(st["loss"]):
+            state["skipped_nonfinite"] = state.get("skipped_nonfinite", 0) + 1
+            state["iteration"] += 1
+            continue
         loss.backward()
         opt.step()
         state["iteration"] += 1
@@ -276,6 +292,13 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
 
 
 # ----------------------------------------------------------------------------- export
+def fold_feature_scale(state_dict: dict, feature_scale: float) -> dict:
+    """State dict of the same function on unscaled features: fc1.weight * feature_scale."""
+    sd = {k: v.detach().clone() if hasattr(v, "detach") else v for k, v in state_dict.items()}
+    sd["fc1.weight"] = sd["fc1.weight"] * float(feature_scale)
+    return sd
+
+
 def onnx_from_state(state_dict: dict, path: Path, opset: int = 17) -> None:
     """Write the head as a 1×1-convolution ONNX graph: ``features`` (1,6,H,W) → ``log_sigma`` (1,4,H,W)."""
     import onnx
@@ -319,7 +342,7 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
     """Export the checkpoint to ONNX plus a JSON sidecar; returns the sidecar dict."""
     torch = _torch()
     ck = torch.load(ckpt, map_location="cpu", weights_only=False)
-    onnx_from_state(ck["model"], out)
+    onnx_from_state(fold_feature_scale(ck["model"], ck["config"].get("feature_scale", 1.0)), out)
     sha = hashlib.sha256(out.read_bytes()).hexdigest()
     st, cfg = ck["state"], ck["config"]
     meta = {
@@ -343,6 +366,9 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
                            "filled with the full-resolution value (nan_policy='fill')",
         "optimizer": f"Adam lr {cfg['lr']}, {cfg['pixels']} random pixels of one frame per iteration, "
                      f"torch.set_num_threads(1), seed {SEED}",
+        "feature_scale": cfg.get("feature_scale", 1.0),
+        "feature_scale_note": "trained on features * feature_scale; folded into fc1.weight at export, "
+                              "so the ONNX model takes SEDNet's unscaled features",
         "iterations": st["iteration"],
         "training_seconds": round(st.get("seconds", 0.0), 1),
         "final_loss": st.get("final_loss"),
@@ -355,6 +381,8 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
             "(end to end, SceneFlow then KITTI / VKITTI2); here the head alone is trained on fixed "
             "OpenCV SGBM stacks (full, 1/2, 1/4, 1/8 resolution, upsampled) of 12 small training frames",
             "Adam lr 1e-3 instead of the paper's 1e-4 (small MLP trained from scratch)",
+            "first-layer preconditioning during training (features * maxdisp, folded into the "
+            "exported weights: same function class, faster convergence)",
             "one frame per iteration with a random subset of its pixels instead of 256x512 crops",
             "no disparity network loss (the disparities are fixed inputs)",
         ],

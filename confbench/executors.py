@@ -74,13 +74,24 @@ class ProcessExecutor:
         with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(self.threads,)) as pool:
             futs = {pool.submit(fn, t): t for t in tasks}
+            failures = []
             try:
                 for f in as_completed(futs):
-                    yield futs[f], f.result()
+                    try:
+                        res = f.result()
+                    except Exception as exc:  # a crashed worker or a bug: report, keep the rest
+                        failures.append((getattr(futs[f], "key", "?"), f"{type(exc).__name__}: {exc}"))
+                        continue
+                    yield futs[f], res
             except BaseException:
                 for f in futs:
                     f.cancel()
                 raise
+        if failures:
+            from .errors import ConfbenchError
+
+            raise ConfbenchError(f"{len(failures)} task(s) failed (finished tasks are saved; rerun to resume): "
+                                 + "; ".join(f"{k}: {e}" for k, e in failures[:5]))
 
     def describe(self) -> dict:
         return {"type": "processes", "workers": self.workers, "threads_per_worker": self.threads}

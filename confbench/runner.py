@@ -173,7 +173,7 @@ def run_task(task: Task) -> Dict[str, Any]:
     n_gt = int(valid_pixels(gt, masks, None, protocol).sum())
     n_eval = int(valid.sum())
     h, w = disp.shape
-    common = {**base, "height": h, "width": w, "n_gt": n_gt, "n_eval": n_eval,
+    common = {**base, "host": platform.node(), "height": h, "width": w, "n_gt": n_gt, "n_eval": n_eval,
               "coverage": (n_eval / n_gt) if n_gt else 0.0}
     if n_eval == 0:
         return skip_all("no valid pixel to evaluate (empty mask)" if n_gt == 0 else
@@ -499,7 +499,7 @@ def _is_simulated(spec) -> bool:
 
 PER_FRAME_COLUMNS = ["dataset", "input", "frame", "method", "family", "status", "reason", "height", "width",
                      "n_gt", "n_eval", "coverage", "input_epe", "input_bad3", "input_d1", "auc", "opt_auc",
-                     "ratio", "time_ms", "ms_per_mp"]
+                     "ratio", "time_ms", "ms_per_mp", "host"]
 SUMMARY_COLUMNS = ["dataset", "input", "method", "family", "n_frames", "n_skipped", "n_pixels", "coverage",
                    "input_epe", "input_bad3", "input_d1", "auc", "opt_auc", "ratio", "ms_per_mp"]
 

@@ -152,6 +152,16 @@ def test_upsample_nan_aware():
         upsample_disparity(small, (4, 4), "cubic")
 
 
+def test_tiny_images_do_not_crash():
+    """A search range as wide as the image gives all-NaN (OpenCV's SGBM would crash)."""
+    left, right = _shifted_pair(4, h=10, w=15)
+    for name in ("sgbm", "bm"):
+        m = compute_matcher(name, left, right, params={"num_disparities": 16})
+        assert np.isnan(m.disparity).all() and np.isnan(m.stack).all() and m.stack.shape == (4, 10, 15)
+    m = compute_matcher("sgbm", *_shifted_pair(8, h=40, w=120), ndisp=16)  # 1/8 level: 15x5 px
+    assert np.isfinite(m.disparity).any() and np.isnan(m.stack[3]).all()
+
+
 def test_image_errors():
     a = np.zeros((20, 40, 3), np.uint8)
     with pytest.raises(InputError, match="differ"):
@@ -237,3 +247,18 @@ def test_inputmaps_types():
     assert m.disparity.dtype == np.float32 and m.files == {}
     with pytest.raises(ValueError):
         InputMaps(disparity=np.ones((3, 4, 2)))
+
+
+def test_sgbm_on_kitti_sample():
+    """Real KITTI 2015 frame (skips without ../shared): measured EPE 0.85 px, coverage 0.82."""
+    from conftest import need_shared
+    from confbench.io import read_disparity, read_image
+
+    base = need_shared("kitti2015", "training")
+    left = read_image(base / "image_2" / "000046_10.png")
+    right = read_image(base / "image_3" / "000046_10.png")
+    gt = read_disparity(base / "disp_occ_0" / "000046_10.png", fmt="kitti")
+    assert resolve_params("sgbm", left.shape[1])["num_disparities"] == 256
+    m = compute_matcher("sgbm", left, right, with_right=False, with_stack=False)
+    epe, cov = _epe(m.disparity, gt)
+    assert 0.3 < epe < 1.3 and cov > 0.6, (epe, cov)

@@ -79,9 +79,10 @@ class _KittiBase(DatasetAdapter):
             gtf = None
             if gt.is_file():
                 gtf = DispFile(gt, fmt="kitti")
-            elif split == "training" and has_gt_dir:
-                problems.append(f"{pre}{self.gt_dir}/{fid}.png missing (left image {pre}{ldir}/{fid}.png has no ground truth)")
-                bad = True
+            elif split == "training":
+                if has_gt_dir:  # (a missing GT folder is reported once above)
+                    problems.append(f"{pre}{self.gt_dir}/{fid}.png missing (left image {pre}{ldir}/{fid}.png has no ground truth)")
+                bad = True  # frames without GT only in the testing split
             masks = {}
             if noc.is_file():
                 masks["noc"] = MaskFile(noc, fmt="kitti-valid")

@@ -168,8 +168,12 @@ def _run(name: str, left: np.ndarray, right: np.ndarray, p: Dict[str, Any]) -> n
     On images smaller than the block (coarse stack levels of small frames)
     the block size shrinks to the largest odd size that fits (P1/P2 keep
     their resolved values); below BM's minimum of 5 the result is all NaN.
+    So is a search range at least as wide as the image.
     """
     h, w = left.shape[:2]
+    if int(p["min_disparity"]) + int(p["num_disparities"]) >= w:
+        # no pixel has its whole search range inside the image (and OpenCV's SGBM crashes here)
+        return np.full((h, w), np.nan, np.float32)
     fit = min(h, w) if min(h, w) % 2 else min(h, w) - 1
     if int(p["block_size"]) > fit:
         if fit < (5 if name == "bm" else 1):

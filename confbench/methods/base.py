@@ -70,7 +70,10 @@ class ConfidenceMethod:
              "description": self.description, "provenance": self.provenance}
         if self.info is not None:
             try:
-                d.update(self.info())
+                # an info hook taking **kwargs receives the method's params (e.g. a user's model path)
+                takes_kw = any(x.kind == x.VAR_KEYWORD
+                               for x in inspect.signature(self.info).parameters.values())
+                d.update(self.info(**self.params) if takes_kw else self.info())
             except ConfbenchError as exc:
                 d["info_error"] = str(exc)
         return d

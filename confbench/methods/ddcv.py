@@ -177,19 +177,20 @@ def _pair_slices(H, W, di, dj):
 
 def _np_gamma_rows_pairs(D, R, odi, odj):
     H, W = D.shape
-    accR = np.zeros((H, W), np.float64)
-    accD = np.zeros((H, W), np.float64)
+    accR = np.zeros((H, W), np.float32)
+    accD = np.zeros((H, W), np.float32)
+    z = np.float32(0)
     for di, dj in zip(odi.tolist(), odj.tolist()):
         s = _pair_slices(H, W, di, dj)
         if s is None:
             continue
         p, q = s
-        dr = R[p] - R[q]
-        dd = D[p] - D[q]
-        ok = (dr == dr) & (dd == dd)
-        accR[p] += np.where(ok, np.abs(dr), np.float32(0)).astype(np.float64)
-        accD[p] += np.where(ok, np.abs(dd), np.float32(0)).astype(np.float64)
-    rows = lambda a: (np.cumsum(a, axis=1)[:, -1] if W else np.zeros(H))  # sequential per row
+        adr = np.abs(R[p] - R[q])
+        add = np.abs(D[p] - D[q])
+        with np.errstate(invalid="ignore"):
+            accR[p] += np.where(adr > z, adr, z)   # NaN (invalid pair) -> 0
+            accD[p] += np.where(add > z, add, z)
+    rows = lambda a: np.cumsum(a.astype(np.float64), axis=1)[:, -1]  # sequential per row
     return rows(accR), rows(accD)
 
 
@@ -217,7 +218,7 @@ def _np_gamma_rows_clamped(D0, R, odi, odj):
 def _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed):
     z = np.float32(0)
     adr, add = np.abs(dr), np.abs(dd)
-    rc = ~(((dr > z) & (dd < z)) | ((dr < z) & (dd > z)))
+    rc = (dr * dd) >= z  # the paper's Θ(dR·dD), float32 product
     stable, disc = adr <= g_lo, adr >= g_hi
     if printed:
         vc = (~disc | (add <= jump)) & (~stable | (add >= mild))
@@ -294,7 +295,7 @@ def _impl(backend):
     if backend == "numpy":
         return dict(prep_paper=_np_prep_paper, prep_ref=_np_prep_ref,
                     gamma_pairs=_np_gamma_rows_pairs, gamma_clamped=_np_gamma_rows_clamped,
-                    counts=lambda *a: _np_paper_counts(*a[:-1]), conf=_np_conf_from_counts,
+                    counts=lambda *a: _np_paper_counts(*a[:9]), conf=_np_conf_from_counts,
                     gather=_np_gather)
     from . import ddcv_kernel as K
 
@@ -305,7 +306,15 @@ def _impl(backend):
 
     return dict(prep_paper=prep(K.prep_paper), prep_ref=prep(K.prep_ref),
                 gamma_pairs=K.gamma_rows_pairs, gamma_clamped=K.gamma_rows_clamped,
-                counts=K.paper_counts_sym, conf=K.paper_conf_from_counts, gather=K.gather_weighted)
+                counts=_nb_counts, conf=K.paper_conf_from_counts, gather=K.gather_weighted)
+
+
+def _nb_counts(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks, radius, dilation):
+    """numba: votes from the symmetric pair kernel, m from a box count of valid pixels."""
+    from . import ddcv_kernel as K
+
+    votes = K.paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks)
+    return votes, K.neighbour_counts(D, radius, dilation)
 
 
 def _kernel_ready(a):
@@ -379,7 +388,7 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
     if weights == "uniform":
         odi, odj = window_offsets(radius, dilation, forward=True)
         votes, m = f["counts"](D, R, odi, odj, g_lo, g_hi, f32(mild_px), f32(jump_px), printed,
-                               _nblocks(H))
+                               _nblocks(H), radius, dilation)
         out = f["conf"](D, votes, m, bool(count_centre))
     else:
         tdi, tdj = window_offsets(radius, dilation)

@@ -75,17 +75,20 @@ def prep_ref(D, R, negate):
 def gamma_rows_pairs(D, R, odi, odj):
     """Per-row sums of |dR| and |dD| over valid pairs (p, p + o) for the given offsets.
 
-    ``D``/``R`` NaN-coded float32. For each pixel p the float32 absolute differences are added
-    to a float64 accumulator in offset order; each row's accumulators are then summed
-    sequentially in column order. Returns (rowsR, rowsD) float64 of length H.
+    ``D``/``R`` NaN-coded float32 *with NaN at the same pixels* (``prep_paper``). For each pixel
+    p the float32 absolute differences of its valid pairs are added to a float32 accumulator in
+    offset order (``x if x > 0 else 0`` drops the NaN of invalid pairs); each row's
+    accumulators are then summed sequentially in float64 in column order.
+    Returns (rowsR, rowsD) float64 of length H.
     """
     H, W = D.shape
     K = odi.shape[0]
     rowsR = np.zeros(H, np.float64)
     rowsD = np.zeros(H, np.float64)
+    z = np.float32(0.0)
     for i in prange(H):
-        accR = np.zeros(W, np.float64)
-        accD = np.zeros(W, np.float64)
+        accR = np.zeros(W, np.float32)
+        accD = np.zeros(W, np.float32)
         for k in range(K):
             di = odi[k]
             dj = odj[k]
@@ -94,17 +97,25 @@ def gamma_rows_pairs(D, R, odi, odj):
                 continue
             j0 = max(0, -dj)
             j1 = min(W, W - dj)
-            for j in range(j0, j1):
-                dr = R[i, j] - R[iq, j + dj]
-                dd = D[i, j] - D[iq, j + dj]
-                ok = (dr == dr) and (dd == dd)
-                accR[j] += np.float64(abs(dr)) if ok else 0.0
-                accD[j] += np.float64(abs(dd)) if ok else 0.0
+            n = j1 - j0
+            if n <= 0:
+                continue
+            rp = R[i, j0:j1]
+            dp = D[i, j0:j1]
+            rq = R[iq, j0 + dj:j1 + dj]
+            dq = D[iq, j0 + dj:j1 + dj]
+            aR = accR[j0:j1]
+            aD = accD[j0:j1]
+            for t in range(n):
+                adr = abs(rp[t] - rq[t])
+                add = abs(dp[t] - dq[t])
+                aR[t] += adr if adr > z else z
+                aD[t] += add if add > z else z
         sR = 0.0
         sD = 0.0
         for j in range(W):
-            sR += accR[j]
-            sD += accD[j]
+            sR += np.float64(accR[j])
+            sD += np.float64(accD[j])
         rowsR[i] = sR
         rowsD[i] = sD
     return rowsR, rowsD
@@ -158,28 +169,28 @@ def gamma_rows_clamped(D, R, odi, odj):
 # --------------------------------------------------------------------------------------------
 @njit(inline="always")
 def _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed):
-    """1 for a positive vote of the paper variant (prose or as-printed F_VC), else 0."""
+    """True for a positive vote of the paper variant (prose or as-printed F_VC), else False.
+
+    Branch-free (bitwise logic) so that the loops vectorise. F_RC is the paper's
+    ``Θ(dR·dD)`` on the float32 product; NaN (invalid pair) gives False.
+    """
     zero = np.float32(0.0)
     adr = abs(dr)
     add = abs(dd)
-    rc = not ((dr > zero and dd < zero) or (dr < zero and dd > zero))
-    stable = adr <= g_lo
-    disc = adr >= g_hi
+    rc = dr * dd >= zero
     if printed:
-        vc = ((not disc) or add <= jump) and ((not stable) or add >= mild)
-    else:
-        vc = ((not stable) or add <= mild) and ((not disc) or add >= jump)
-    return 1 if (rc and vc) else 0
+        return rc & ((adr < g_hi) | (add <= jump)) & ((adr > g_lo) | (add >= mild))
+    return rc & ((adr > g_lo) | (add <= mild)) & ((adr < g_hi) | (add >= jump))
 
 
 @njit(parallel=True, cache=True)
-def paper_counts_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
-    """Vote and neighbour counts of the paper variant with uniform weights.
+def paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
+    """Positive-vote counts of the paper variant with uniform weights, int32 (H, W).
 
     ``odi``/``odj``: the *forward* half of the window (each unordered pair once; di >= 0).
     Each pair's vote is added to both ends. Rows are split into ``nblocks`` blocks, each with a
     private int32 buffer that extends ``max(di)`` rows below the block (no write races); the
-    buffers are merged afterwards. Returns (votes, m) int32 (H, W).
+    buffers are merged afterwards.
     """
     H, W = D.shape
     K = odi.shape[0]
@@ -204,21 +215,23 @@ def paper_counts_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
                     continue
                 j0 = max(0, -dj)
                 j1 = min(W, W - dj)
-                if j1 <= j0:
+                n = j1 - j0
+                if n <= 0:
                     continue
-                for j in range(j0, j1):
-                    dr = R[i, j] - R[iq, j + dj]
-                    dd = D[i, j] - D[iq, j + dj]
-                    ok = (dr == dr) and (dd == dd)
-                    v = _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
-                    tmp[j] = (v + 65536) if ok else 0  # low 16 bits: vote, high: neighbour
-                for j in range(j0, j1):
-                    buf[b, li, j] += tmp[j]
-                lq = li + di
-                for j in range(j0, j1):
-                    buf[b, lq, j + dj] += tmp[j]
+                rp = R[i, j0:j1]
+                dp = D[i, j0:j1]
+                rq = R[iq, j0 + dj:j1 + dj]
+                dq = D[iq, j0 + dj:j1 + dj]
+                ap = buf[b, li, j0:j1]
+                aq = buf[b, li + di, j0 + dj:j1 + dj]
+                for t in range(n):
+                    v = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                             g_lo, g_hi, mild, jump, printed))
+                    tmp[t] = v
+                    ap[t] += v
+                for t in range(n):
+                    aq[t] += tmp[t]
     votes = np.empty((H, W), np.int32)
-    m = np.empty((H, W), np.int32)
     for i in prange(H):
         b = i // rows_per
         for j in range(W):
@@ -227,9 +240,38 @@ def paper_counts_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
             while bb >= 0 and i - bb * rows_per < BR:
                 c += buf[bb, i - bb * rows_per, j]
                 bb -= 1
-            votes[i, j] = c & 65535
-            m[i, j] = c >> 16
-    return votes, m
+            votes[i, j] = c
+    return votes
+
+
+@njit(parallel=True, cache=True)
+def neighbour_counts(D, radius, dilation):
+    """m(p): valid pixels (D not NaN) among the window taps of p inside the image, centre
+    excluded; separable box sum over the dilated grid. int32 (H, W)."""
+    H, W = D.shape
+    col = np.zeros((H, W), np.int32)
+    for i in prange(H):
+        for a in range(-radius, radius + 1):
+            iq = i + a * dilation
+            if iq < 0 or iq >= H:
+                continue
+            row = D[iq]
+            c = col[i]
+            for j in range(W):
+                c[j] += np.int32(row[j] == row[j])
+    m = np.empty((H, W), np.int32)
+    for i in prange(H):
+        c = col[i]
+        out = m[i]
+        for j in range(W):
+            out[j] = -np.int32(D[i, j] == D[i, j])
+        for b in range(-radius, radius + 1):
+            dj = b * dilation
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            for j in range(j0, j1):
+                out[j] += c[j + dj]
+    return m
 
 
 @njit(parallel=True, cache=True)
@@ -282,25 +324,34 @@ def gather_weighted(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
                 continue
             j0 = max(0, -dj)
             j1 = min(W, W - dj)
+            n = j1 - j0
+            if n <= 0:
+                continue
+            rp = R[i, j0:j1]
+            dp = D[i, j0:j1]
+            rq = R[iq, j0 + dj:j1 + dj]
+            dq = D[iq, j0 + dj:j1 + dj]
+            nm = num[j0:j1]
+            dn = den[j0:j1]
             if rule == 0:
-                for j in range(j0, j1):
-                    dr = R[i, j] - R[iq, j + dj]
-                    dd = D[i, j] - D[iq, j + dj]
-                    ok = (dr == dr) and (dd == dd)
+                for t in range(n):
+                    dr = rp[t] - rq[t]
+                    dd = dp[t] - dq[t]
+                    ok = (dr == dr) & (dd == dd)
                     v = _paper_vote(dr, dd, t1, t2, t3, t4, printed)
-                    num[j] += w if (ok and v == 1) else 0.0
-                    den[j] += w if ok else 0.0
+                    nm[t] += w if (ok & v) else 0.0
+                    dn[t] += w if ok else 0.0
             else:
-                for j in range(j0, j1):
-                    dr = R[iq, j + dj] - R[i, j]
-                    dd = D[iq, j + dj] - D[i, j]
-                    ok = (dr == dr) and (dd == dd)
+                for t in range(n):
+                    dr = rq[t] - rp[t]
+                    dd = dq[t] - dp[t]
+                    ok = (dr == dr) & (dd == dd)
                     adr = abs(dr)
                     add = abs(dd)
-                    bad = ((dr > t1 and dd < zero) or (dr < -t1 and dd > zero)
-                           or (adr > t2 and add < t4) or (adr < t3 and add > t5))
-                    num[j] += w if (ok and bad) else 0.0
-                    den[j] += w if ok else 0.0
+                    bad = (((dr > t1) & (dd < zero)) | ((dr < -t1) & (dd > zero))
+                           | ((adr > t2) & (add < t4)) | ((adr < t3) & (add > t5)))
+                    nm[t] += w if (ok & bad) else 0.0
+                    dn[t] += w if ok else 0.0
         for j in range(W):
             d = D[i, j]
             r = R[i, j]

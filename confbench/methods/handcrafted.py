@@ -150,10 +150,12 @@ def disparity_agreement(disp, radius: int = 5, tol: float = 1.0) -> np.ndarray:
     """
     d = _as_disp(disp)
     r = _radius(radius)
-    agree, n = _k.agreement_counts(d, r, _nonneg(tol, "tol"))
+    valid = np.isfinite(d)
+    agree = _k.agreement_counts(d, r, _nonneg(tol, "tol"))
+    n = np.rint(_box_sum(valid, r)) - 1  # valid neighbours, centre excluded
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.where(n > 0, agree / np.maximum(n, 1), 0.0)
-    return _finish(share, np.isfinite(d))
+    return _finish(share, valid)
 
 
 def disparity_scattering(disp, radius: int = 5) -> np.ndarray:

@@ -17,14 +17,14 @@ import numpy as np
 
 @nb.njit(parallel=True, cache=True)
 def agreement_counts(disp, radius, tol):
-    """Per pixel: (#valid window pixels q != p with |d_q - d_p| <= tol, #valid q != p).
+    """Per pixel: #valid window pixels q != p with |d_q - d_p| <= tol.
 
-    Only computed at valid (finite) centres; invalid centres get (0, 0).
-    Differences are taken in float64.
+    Only computed at valid (finite) centres (0 elsewhere); NaN neighbours
+    never agree (the comparison is False).  Differences in float64.  The
+    number of valid neighbours comes from a box filter in the caller.
     """
     H, W = disp.shape
     agree = np.zeros((H, W), np.int32)
-    nbrs = np.zeros((H, W), np.int32)
     for y in nb.prange(H):
         y0 = max(0, y - radius)
         y1 = min(H, y + radius + 1)
@@ -35,18 +35,12 @@ def agreement_counts(disp, radius, tol):
             x0 = max(0, x - radius)
             x1 = min(W, x + radius + 1)
             a = 0
-            n = 0
             for yy in range(y0, y1):
                 for xx in range(x0, x1):
-                    v = np.float64(disp[yy, xx])
-                    if np.isfinite(v):
-                        n += 1
-                        if abs(v - c) <= tol:
-                            a += 1
-            # the centre itself is valid and always agrees: leave it out
-            agree[y, x] = a - 1
-            nbrs[y, x] = n - 1
-    return agree, nbrs
+                    if abs(np.float64(disp[yy, xx]) - c) <= tol:
+                        a += 1
+            agree[y, x] = a - 1  # the centre always agrees with itself: leave it out
+    return agree
 
 
 @nb.njit(parallel=True, cache=True)
@@ -99,84 +93,89 @@ def distinct_counts(labels, radius, nbins):
     return distinct, count
 
 
-@nb.njit(cache=True)
-def _select(buf, n, k):
-    """The k-th smallest of buf[:n] (0-based), partially reordering buf in place.
-
-    Iterative quickselect with a median-of-three pivot (Hoare partition);
-    afterwards buf[:k] <= buf[k] <= buf[k+1:n].
-    """
-    lo = 0
-    hi = n - 1
-    while hi > lo:
-        mid = (lo + hi) // 2
-        a = buf[lo]
-        b = buf[mid]
-        c = buf[hi]
-        if a > b:
-            a, b = b, a
-        if b > c:
-            b = c
-            if a > b:
-                b = a
-        pivot = b
-        i = lo
-        j = hi
-        while i <= j:
-            while buf[i] < pivot:
-                i += 1
-            while buf[j] > pivot:
-                j -= 1
-            if i <= j:
-                t = buf[i]
-                buf[i] = buf[j]
-                buf[j] = t
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            break
-    return buf[k]
-
-
 @nb.njit(parallel=True, cache=True)
 def window_nanmedian(disp, radius):
     """Median of the valid disparities in each window, at valid centres (NaN elsewhere).
 
     An even number of values gives the mean of the two middle ones (the
     ``numpy.median`` convention), computed in float64.
+
+    Per row, the window's valid values are kept sorted while it slides: the
+    (2r+1)-pixel columns are sorted once (insertion sort), and each step
+    merges the incoming column in and the outgoing column out in one linear
+    pass, so a step costs O((2r+1)^2) without any per-pixel sort.
     """
     H, W = disp.shape
     out = np.full((H, W), np.nan, np.float64)
     k = 2 * radius + 1
     for y in nb.prange(H):
-        buf = np.empty(k * k, np.float64)
         y0 = max(0, y - radius)
         y1 = min(H, y + radius + 1)
+        # sorted valid values of every column of the strip
+        cols = np.empty((W, k), np.float64)
+        cnt = np.zeros(W, np.int64)
         for x in range(W):
-            if not np.isfinite(disp[y, x]):
-                continue
-            x0 = max(0, x - radius)
-            x1 = min(W, x + radius + 1)
-            n = 0
+            m = 0
             for yy in range(y0, y1):
-                for xx in range(x0, x1):
-                    v = disp[yy, xx]
-                    if np.isfinite(v):
-                        buf[n] = v
-                        n += 1
-            h = n // 2
-            hi = _select(buf, n, h)
-            if n % 2 == 1:
-                out[y, x] = hi
-            else:
-                # after the selection buf[:h] holds the h smallest values
-                lo = buf[0]
-                for i in range(1, h):
-                    if buf[i] > lo:
-                        lo = buf[i]
-                out[y, x] = 0.5 * (lo + hi)
+                v = np.float64(disp[yy, x])
+                if np.isfinite(v):
+                    i = m
+                    while i > 0 and cols[x, i - 1] > v:
+                        cols[x, i] = cols[x, i - 1]
+                        i -= 1
+                    cols[x, i] = v
+                    m += 1
+            cnt[x] = m
+        a = np.empty(k * k, np.float64)  # the sorted window
+        b = np.empty(k * k, np.float64)  # scratch for the next one
+        n = 0
+        for xx in range(0, min(W, radius + 1)):  # window of x = 0
+            i = n - 1
+            j = cnt[xx] - 1
+            t = n + cnt[xx] - 1
+            while j >= 0:  # merge from the back, in place
+                if i >= 0 and a[i] > cols[xx, j]:
+                    a[t] = a[i]
+                    i -= 1
+                else:
+                    a[t] = cols[xx, j]
+                    j -= 1
+                t -= 1
+            n += cnt[xx]
+        for x in range(W):
+            if x > 0:
+                xin = x + radius
+                xout = x - radius - 1
+                na = cnt[xin] if xin < W else 0
+                nr = cnt[xout] if xout >= 0 else 0
+                if na > 0 or nr > 0:
+                    i = 0
+                    j = 0
+                    q = 0
+                    t = 0
+                    while i < n:
+                        v = a[i]
+                        if q < nr and cols[xout, q] == v:  # drop one copy of an outgoing value
+                            q += 1
+                            i += 1
+                            continue
+                        while j < na and cols[xin, j] < v:
+                            b[t] = cols[xin, j]
+                            t += 1
+                            j += 1
+                        b[t] = v
+                        t += 1
+                        i += 1
+                    while j < na:
+                        b[t] = cols[xin, j]
+                        t += 1
+                        j += 1
+                    a, b = b, a
+                    n = t
+            if np.isfinite(disp[y, x]):
+                h = n // 2
+                if n % 2 == 1:
+                    out[y, x] = a[h]
+                else:
+                    out[y, x] = 0.5 * (a[h - 1] + a[h])
     return out

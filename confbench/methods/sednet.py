@@ -233,18 +233,18 @@ def sednet_head(inputs: Inputs, maxdisp: float = DEFAULT_MAXDISP, nan_policy: st
     return conf
 
 
-def _read_raw_map(path: Path, fmt: str = "auto") -> np.ndarray:
-    """Read a float map keeping 0 / negative values (npy, npz, pfm, tiff; raw, unscaled).
+def _read_raw_map(layout, path: Path) -> np.ndarray:
+    """Read an uncertainty map keeping 0 / negative values (npy, npz, pfm, tiff; raw, unscaled).
 
-    Uses :func:`confbench.io.disparity.decode_raw` with no invalid value and
-    ``zero_invalid=False`` (not ``read_disparity``, which turns values <= 0 into NaN).
+    ``FileLayout.read`` with a non-disparity kind decodes via
+    :func:`confbench.io.disparity.decode_raw` (``zero_invalid=False``), not
+    ``read_disparity`` (which turns values <= 0 into NaN).
     """
-    from ..io.disparity import decode_raw
-
-    if fmt == "auto" and Path(path).suffix.lower() == ".png":
-        raise FormatError(path, "an uncertainty map as PNG is ambiguous (8/16-bit integers): store "
-                                "float .npy/.pfm/.tiff, or pass fmt='png' explicitly for raw integer values")
-    return decode_raw(path, "png" if fmt == "png" else fmt, scale=1.0, invalid=None, zero_invalid=False)
+    if layout.fmt == "auto" and Path(path).suffix.lower() == ".png":
+        raise FormatError(path, "an uncertainty map as PNG is ambiguous (auto would read it as KITTI "
+                                "uint16/256 with 0 = invalid): store float .npy/.pfm/.tiff, or pass "
+                                "fmt='png' explicitly for raw integer values")
+    return layout.read(path)
 
 
 def _frame_for(inputs: Inputs):
@@ -274,7 +274,7 @@ def sednet_precomputed(inputs: Inputs, root: Optional[str] = None, kind: Optiona
 
     layout = FileLayout(root, kind="uncertainty", fmt=fmt, pattern=pattern)
     path = Path(layout.find(_frame_for(inputs)))
-    unc = np.asarray(_read_raw_map(path, fmt), dtype=np.float32)
+    unc = np.asarray(_read_raw_map(layout, path), dtype=np.float32)
     return confidence_from_uncertainty(unc, kind, inputs.shape, path)
 
 

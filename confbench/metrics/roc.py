@@ -272,7 +272,8 @@ def roc_curve(err, conf, densities=None, ties: str = "exact", prefix: str = "tru
 def optimal_curve(err, densities=None, prefix: str = "trunc") -> np.ndarray:
     """The oracle curve: pixels retained in ascending order of ``err`` (ties do not matter)."""
     e = np.asarray(err)
-    return roc_curve(e, -e.astype(np.float64), densities, ties="exact", prefix=prefix)
+    key = -e if e.dtype.kind == "f" else -e.astype(np.float64)   # negation is exact
+    return roc_curve(e, key, densities, ties="exact", prefix=prefix)
 
 
 def auc(curve, densities=None) -> float:

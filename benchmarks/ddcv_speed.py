@@ -1,0 +1,78 @@
+"""Speed of DDCV (both variants): ms per megapixel, speed-up over the NumPy reference.
+
+    python benchmarks/ddcv_speed.py            # 375×1242 and 1000×1000, 15 repeats
+    python benchmarks/ddcv_speed.py --quick    # fewer repeats, NumPy reference timed once
+
+Inputs are synthetic but realistic (a smooth random prior, a disparity that follows it with
+noise, outliers and 5 % invalid pixels). The first call of each kernel (JIT / cache load) is a
+warm-up and is not timed. Reported: median wall time over the repeats (ms / MP), the median
+process CPU time (``time.process_time``, all threads) as a load indicator, the NumPy
+reference's time measured in the same run and the resulting speed-up, and numba's thread count.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+
+
+def make_inputs(H, W, seed=0):
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:H, 0:W].astype(np.float32)
+    R = (np.sin(x / 37.0) + np.cos(y / 23.0) + 0.002 * x).astype(np.float32)
+    R += (rng.random((H, W)) < 0.01) * np.float32(2.0)
+    D = (20.0 * R + 40.0 + rng.normal(scale=0.7, size=(H, W))).astype(np.float32)
+    out = rng.random((H, W)) < 0.05
+    D[out] = rng.uniform(1, 100, size=int(out.sum())).astype(np.float32)
+    D[rng.random((H, W)) < 0.05] = np.nan
+    return D, R
+
+
+def timeit(fn, repeats):
+    walls, cpus = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus), min(walls)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="3 repeats, NumPy reference once")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--sizes", default="375x1242,1000x1000")
+    args = ap.parse_args(argv)
+
+    import numba
+
+    from confbench.methods.ddcv import ddcv_confidence, ddcv_ref_confidence
+
+    reps = args.repeats or (3 if args.quick else 15)
+    np_reps = 1 if args.quick else 3
+    print(f"numba {numba.__version__}, threads used: {numba.get_num_threads()}, "
+          f"cpus: {os.cpu_count()}, load avg: {os.getloadavg()[0]:.2f}")
+    print(f"{'variant':9s} {'size':>10s} {'ms/MP':>8s} {'min ms/MP':>9s} {'cpu ms/MP':>9s} "
+          f"{'numpy ms/MP':>11s} {'speed-up':>8s}")
+    for size in args.sizes.split(","):
+        H, W = (int(s) for s in size.lower().split("x"))
+        D, R = make_inputs(H, W)
+        mp = H * W / 1e6
+        for name, fn in (("ddcv", ddcv_confidence), ("ddcv-ref", ddcv_ref_confidence)):
+            fast = lambda: fn(D, R, backend="numba")
+            ref = lambda: fn(D, R, backend="numpy")
+            a = fast()  # warm-up: JIT compile or load from cache
+            assert np.array_equal(a, ref()), "numba and numpy backends disagree"
+            wall, cpu, best = timeit(fast, reps)
+            npwall, _, _ = timeit(ref, np_reps)
+            print(f"{name:9s} {size:>10s} {1e3 * wall / mp:8.2f} {1e3 * best / mp:9.2f} "
+                  f"{1e3 * cpu / mp:9.2f} {1e3 * npwall / mp:11.1f} {npwall / wall:7.1f}x")
+    print(f"load avg after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,136 @@
+"""Dask executor: run confbench tasks on a ``dask.distributed`` cluster (optional extra ``[distributed]``).
+
+``confbench run --executor dask --scheduler tcp://HOST:8786`` uses an existing
+cluster; ``--executor dask --workers N`` starts a local cluster of N worker
+processes on the loopback interface (closed again at the end of the run).
+
+* Unit of work: one (dataset, frame, input network) with all its methods
+  (:func:`confbench.runner.run_task`); results come back to the driver, which
+  alone writes the results folder — the same files as a serial run.
+* Data access: workers read dataset/prediction files by path, so paths must be
+  on a filesystem every worker sees. Before submitting, every worker is asked
+  whether it can see the roots; one that cannot is a clear error naming the
+  worker and the path.
+* Threads: each worker process caps onnxruntime / numba / OpenCV / BLAS at
+  ``threads_per_worker`` threads before the first task runs.
+* Failures: a worker that dies mid-task makes the scheduler re-run the task on
+  another worker (``retries``); a task that keeps failing is reported, and every
+  finished task stays written. Ctrl-C cancels the outstanding tasks and closes
+  the local cluster.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Iterable, Iterator, List, Optional, Tuple
+
+from .errors import ConfbenchError, ConfigError
+
+
+_CAPPED = {"n": None}
+
+
+def _capped_call(fn: Callable, task: Any, threads: int):
+    """Runs inside a worker: cap threads once per process, run the task, label the host."""
+    import platform
+
+    if _CAPPED["n"] != threads:
+        from .executors import cap_threads
+
+        cap_threads(threads)
+        _CAPPED["n"] = threads
+    res = fn(task)
+    if isinstance(res, dict):
+        res.setdefault("meta", {})["worker_host"] = platform.node()
+    return res
+
+
+def _can_read(paths: List[str]) -> List[str]:
+    return [p for p in paths if not os.path.exists(p)]
+
+
+class DaskExecutor:
+    name = "dask"
+
+    def __init__(self, workers: Optional[int] = None, threads_per_worker: int = 1, scheduler: Optional[str] = None,
+                 retries: int = 2, check_paths: Iterable[str] = ()):
+        try:
+            import distributed  # noqa: F401
+        except ModuleNotFoundError as exc:
+            raise ConfigError("--executor dask needs the [distributed] extra: pip install 'confbench[distributed]'") from exc
+        self.workers = workers or 2
+        self.threads = threads_per_worker
+        self.scheduler = scheduler
+        self.retries = retries
+        self.check_paths = list(check_paths)
+        self.failures: List[Tuple[str, str]] = []
+
+    def describe(self) -> dict:
+        return {"type": "dask", "scheduler": self.scheduler or "local cluster on 127.0.0.1",
+                "workers": None if self.scheduler else self.workers, "threads_per_worker": self.threads,
+                "retries": self.retries}
+
+    def _client(self):
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            try:
+                return Client(self.scheduler, timeout="20s"), None
+            except OSError as exc:
+                raise ConfigError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from None
+        cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None, silence_logs=40)
+        return Client(cluster), cluster
+
+    def map_unordered(self, fn: Callable, tasks) -> Iterator[Tuple[Any, Any]]:
+        from distributed import as_completed
+
+        tasks = list(tasks)
+        if not tasks:
+            return
+        client, cluster = self._client()
+        futures = []
+        try:
+            paths = sorted(set(self.check_paths) | _task_paths(tasks))
+            if paths:
+                missing = client.run(_can_read, paths)
+                bad = {w: m for w, m in missing.items() if m}
+                if bad:
+                    w, m = next(iter(bad.items()))
+                    raise ConfbenchError(f"Dask worker {w} cannot read {m[0]} ({len(m)} path(s) missing there); "
+                                         f"dataset and prediction folders must be on a filesystem every worker sees")
+            futures = client.map(_capped_call, [fn] * len(tasks), tasks, [self.threads] * len(tasks),
+                                 pure=False, retries=self.retries)
+            index = {f.key: t for f, t in zip(futures, tasks)}
+            for fut in as_completed(futures):
+                task = index[fut.key]
+                try:
+                    res = fut.result()
+                except Exception as exc:  # the task kept failing (e.g. its worker died every time)
+                    self.failures.append((getattr(task, "key", str(task)), f"{type(exc).__name__}: {exc}"))
+                    continue
+                yield task, res
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        if self.failures:
+            lines = "; ".join(f"{k}: {e}" for k, e in self.failures[:5])
+            raise ConfbenchError(f"{len(self.failures)} task(s) failed on the cluster after {self.retries} "
+                                 f"retries (finished tasks are saved; rerun to resume): {lines}")
+
+
+def _task_paths(tasks) -> set:
+    """Folders the workers must be able to read (dataset frames' parent folders, input roots)."""
+    out = set()
+    for t in tasks:
+        fr = getattr(t, "frame", None)
+        if fr is not None and getattr(fr, "left_path", None):
+            out.add(str(os.path.dirname(str(fr.left_path))))
+        spec = getattr(t, "input_spec", {}) or {}
+        if spec.get("root"):
+            out.add(str(spec["root"]))
+    return out

@@ -1,0 +1,204 @@
+"""Per-frame maps a user brought on disk (predicted disparity, relative depth, confidence).
+
+:class:`FileLayout` finds the file of a frame under a root folder, trying, in
+order (``frame_id`` may contain ``/``; ``scene`` = its last component):
+
+1. ``pattern`` if given (e.g. ``"{id}_pred.png"``; placeholders ``{id}``,
+   ``{scene}``, ``{res}``) -- it then replaces every other naming;
+2. ``<root>/<frame_id>.{pfm,png,npy,npz,tif,tiff}``;
+3. KITTI submissions: ``<root>/disp_0/<frame_id>.png``;
+4. MiddEval3 submissions: ``<root>/[training<res>/]<scene>/disp0<NAME>.pfm``,
+   which must match exactly one file (``name`` picks ``disp0<name>.pfm``;
+   sparse ``disp0<NAME>_s.pfm`` files are ignored unless ``sparse=True``);
+5. ETH3D submissions: ``<root>/low_res_two_view/<scene>.pfm``;
+6. ``<root>/<scene>.{...}`` when the id has a prefix (IGEV demo ``<scene>.npy``);
+7. Un-ViTAStereo: ``<root>/<scene>/saved/<name>/disp0.npy`` and
+   ``<root>/saved/<name>/disp/<frame_id>.npy`` (exactly one ``<name>``).
+
+An explicit ``fmt`` keeps only the candidates with that format's suffixes.
+Disparity kinds (``"disparity"``, ``"right disparity"``) are decoded with
+:func:`~confbench.io.disparity.read_disparity` (positive pixels, NaN invalid);
+other kinds (``"relative depth"``, ``"confidence"``) keep every finite value
+(0 and negatives included), only raw ``invalid`` and non-finite become NaN.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from ..frame import Frame
+from ..io.disparity import FORMAT_SUFFIXES, decode_raw, read_disparity
+
+SUFFIXES = (".pfm", ".png", ".npy", ".npz", ".tif", ".tiff")
+DISPARITY_KINDS = ("disparity", "right disparity")
+
+
+def _hw(shape) -> str:
+    return f"{shape[0]}x{shape[1]}"
+
+
+class FileLayout:
+    """Finds per-frame maps a user brought under a root folder (see the module docstring)."""
+
+    def __init__(self, root, *, fmt: str = "auto", scale: float = 1.0, invalid=None, negate: bool = False,
+                 pattern: Optional[str] = None, kind: str = "disparity", name: Optional[str] = None,
+                 sparse: bool = False):
+        self.root = Path(root)
+        self.fmt, self.scale, self.invalid, self.negate = fmt, scale, invalid, negate
+        self.pattern, self.kind, self.name, self.sparse = pattern, kind, name, sparse
+        self._suffixes = FORMAT_SUFFIXES.get(fmt, SUFFIXES)
+
+    # -- naming -------------------------------------------------------------------------
+    @staticmethod
+    def _parts(frame: Frame):
+        fid = frame.frame_id
+        scene = fid.rsplit("/", 1)[-1]
+        res = frame.meta.get("resolution") if isinstance(frame.meta, dict) else None
+        return fid, scene, res
+
+    def _ok(self, p: Path) -> bool:
+        return p.suffix.lower() in self._suffixes
+
+    def _middlebury(self, folder: Path) -> List[Path]:
+        """disp0<NAME>.pfm files in ``folder`` (sparse ones only if asked)."""
+        if self.name is not None:
+            return [folder / f"disp0{self.name}{'_s' if self.sparse else ''}.pfm"]
+        if not folder.is_dir():
+            return [folder / "disp0*.pfm"]
+        hits = sorted(p for p in folder.glob("disp0*.pfm")
+                      if p.name not in ("disp0GT.pfm",) and (self.sparse == p.stem.endswith("_s")))
+        return hits or [folder / "disp0*.pfm"]
+
+    def candidates(self, frame: Frame) -> List[Path]:
+        """Ordered paths tried for ``frame`` (glob-like entries with ``*`` stand for 'no match')."""
+        fid, scene, res = self._parts(frame)
+        r = self.root
+        if self.pattern:
+            return [r / self.pattern.format(id=fid, scene=scene, res=res or "")]
+        out: List[Path] = [r / f"{fid}{s}" for s in SUFFIXES]
+        out.append(r / "disp_0" / f"{fid}.png")
+        folders = [r / fid]
+        if scene != fid:
+            folders.append(r / scene)
+        if res:
+            folders.append(r / f"training{res}" / scene)
+        for fo in folders:
+            out += self._middlebury(fo)
+        out.append(r / "low_res_two_view" / f"{scene}.pfm")
+        if scene != fid:
+            out += [r / f"{scene}{s}" for s in SUFFIXES]
+        for fo in folders[:2]:
+            out += self._glob_one(fo / "saved", "disp0.npy")
+        out += self._glob_one(r / "saved", f"disp/{fid}.npy")
+        seen, uniq = set(), []
+        for p in out:
+            if p not in seen and self._ok(p):
+                seen.add(p)
+                uniq.append(p)
+        return uniq
+
+    @staticmethod
+    def _glob_one(base: Path, tail: str) -> List[Path]:
+        if not base.is_dir():
+            return [base / "*" / tail]
+        hits = sorted(d / tail for d in base.iterdir() if (d / tail).is_file())
+        return hits or [base / "*" / tail]
+
+    def find(self, frame: Frame) -> Path:
+        """The file for ``frame``; InputError naming the root, the frame and every path tried."""
+        cands = self.candidates(frame)
+        hits = [p for p in cands if "*" not in p.name and "*" not in str(p.parent) and p.is_file()]
+        if not hits:
+            tried = ", ".join(str(p) for p in cands)
+            raise InputError(f"no {self.kind} file for frame {frame.frame_id} under {self.root} (tried: {tried})")
+        first = hits[0]
+        # a MiddEval3 / Un-ViTAStereo folder holding several results is ambiguous
+        same = [p for p in hits if p.parent == first.parent and p.name.startswith("disp0") and p.suffix == ".pfm"]
+        saved = [p for p in hits if p.name == first.name and "saved" in p.parts and p.parent.parent == first.parent.parent]
+        for group in (same, saved):
+            if first in group and len(group) > 1:
+                raise InputError(f"{len(group)} {self.kind} files match frame {frame.frame_id} under {self.root}: "
+                                 f"{', '.join(str(p) for p in group)}; pass name=... or pattern=... to pick one")
+        return first
+
+    # -- loading ------------------------------------------------------------------------
+    def read(self, path: Path) -> np.ndarray:
+        """Decode one file with this layout's format options (float32 (H, W), NaN invalid)."""
+        if self.kind in DISPARITY_KINDS:
+            return read_disparity(path, fmt=self.fmt, scale=self.scale, invalid=self.invalid, negate=self.negate)
+        d = decode_raw(path, self.fmt, self.scale, self.invalid, zero_invalid=False)
+        if self.negate:
+            np.negative(d, out=d)
+        d[~np.isfinite(d)] = np.nan
+        return d
+
+    def load(self, frame: Frame, shape: Optional[Sequence[int]] = None) -> np.ndarray:
+        """float32 (H, W) map of ``frame``; a shape differing from ``shape`` -> InputError."""
+        path = self.find(frame)
+        d = self.read(path)
+        if shape is not None and tuple(d.shape) != tuple(shape)[:2]:
+            what = "prediction" if self.kind == "disparity" else self.kind
+            raise InputError(f"{path}: {what} is {_hw(d.shape)} but frame {frame.frame_id} is {_hw(shape)}")
+        return d
+
+
+def load_prediction(frame: Frame, layout: FileLayout, expect_shape) -> np.ndarray:
+    """``layout.load`` plus a check that the map has at least one valid pixel (else InputError)."""
+    d = layout.load(frame, expect_shape)
+    if not np.isfinite(d).any():
+        raise InputError(f"{layout.find(frame)}: {layout.kind} for frame {frame.frame_id} has no valid pixel "
+                         f"(all NaN, non-finite or <= 0 after decoding with fmt={layout.fmt}, scale={layout.scale})")
+    return d
+
+
+def find_stack(frame: Frame, layout: FileLayout) -> Optional[np.ndarray]:
+    """The (4, H, W) multi-scale stack of ``frame`` or None when there is none.
+
+    Looks for ``<root>/<frame_id>_stack.npy`` of shape (4, H, W) (also
+    (1, 4, H, W) or channel-last (H, W, 4)), else ``<root>/<frame_id>_s0..s3.<ext>``
+    (all four; each read with the layout's options, full-resolution pixels).
+    An incomplete set or a mis-shaped stack raises InputError.
+    """
+    from ..io.arrays import read_npy
+
+    fid, r = frame.frame_id, layout.root
+    sp = r / f"{fid}_stack.npy"
+    if sp.is_file():
+        a = read_npy(sp).astype(np.float32)
+        if a.ndim == 4 and a.shape[:2] == (1, 4):
+            a = a[0]
+        elif a.ndim == 3 and a.shape[0] != 4 and a.shape[2] == 4:
+            a = np.ascontiguousarray(np.moveaxis(a, 2, 0))  # (H, W, 4) channel-last
+        if a.ndim != 3 or a.shape[0] != 4:
+            raise InputError(f"{sp}: stack has shape {a.shape}, expected (4, H, W) for frame {fid}")
+        a[~np.isfinite(a) | ~(a > 0)] = np.nan
+        return a
+    levels = []
+    for k in range(4):
+        hit = [r / f"{fid}_s{k}{s}" for s in SUFFIXES if (r / f"{fid}_s{k}{s}").is_file() and layout._ok(r / f"{fid}_s{k}{s}")]
+        levels.append(hit[0] if hit else None)
+    if all(p is None for p in levels):
+        return None
+    if any(p is None for p in levels):
+        missing = [f"{fid}_s{k}.*" for k, p in enumerate(levels) if p is None]
+        raise InputError(f"incomplete stack for frame {fid} under {r}: missing {', '.join(missing)}")
+    maps = [read_disparity(p, fmt=layout.fmt, scale=layout.scale, invalid=layout.invalid, negate=layout.negate)
+            for p in levels]
+    if len({m.shape for m in maps}) != 1:
+        raise InputError(f"stack levels for frame {fid} under {r} differ in size: "
+                         f"{', '.join(f'{p.name} {_hw(m.shape)}' for p, m in zip(levels, maps))}")
+    return np.stack(maps).astype(np.float32)
+
+
+def missing_report(frames: Sequence[Frame], layout: FileLayout) -> List[str]:
+    """One line per frame whose file cannot be found (for ``--skip-missing`` reporting)."""
+    out = []
+    for f in frames:
+        try:
+            layout.find(f)
+        except InputError as exc:
+            out.append(str(exc))
+    return out

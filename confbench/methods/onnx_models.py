@@ -1,0 +1,292 @@
+"""CNN confidence baselines run with onnxruntime: ``ccnn``, ``lgc``, ``otb`` and a generic ``onnx``.
+
+The shipped networks live in ``confbench/models/<name>.onnx`` with a JSON
+sidecar ``<name>.json`` (training frames, input disparity method, iterations,
+sha256, conventions; see ``baselines/README.md``). Trained and exported by
+``baselines/`` (PyTorch); the runtime needs only onnxruntime.
+
+Conventions applied here, before the network sees the data:
+
+* **invalid disparities** (NaN) are filled with 0, as the networks saw the
+  holes of SGBM during training (and as the reference codes see 0 = invalid);
+* **normalisation** (``normalisation`` param): ``"raw"`` feeds disparity in
+  pixels (the shipped graphs normalise internally, e.g. CCNN divides by 255
+  inside the graph), ``"div255"`` divides by 255 first, or a number multiplies
+  the disparity. Default: the sidecar's ``normalisation``, else ``"raw"``. RGB
+  images (LGC) are fed as float 0-255, channel order RGB, NCHW;
+* **borders**: ``pad`` pixels of zeros are added on every side (CCNN: 4 = the
+  radius of its 9x9 patch, its graph uses valid convolutions, so the output
+  has the input's size and the border is not forced to 0); U-Nets (LGC, OTB)
+  need H, W multiples of ``multiple`` = 16: the input is zero-padded at the
+  bottom/right and the output cropped back;
+* **tiling** (``tile`` param, pixels): bounded memory; tiles overlap by
+  ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
+  CCNN, 80 for LGC/OTB (measured receptive-field extent 63 px), window offsets multiples of ``multiple``) so the tiled
+  output equals the untiled one (up to float rounding).
+
+Output: float32 (H, W) confidence in [0, 1], higher = more likely correct
+(|d - GT| <= 3 px for CCNN/LGC; the proxy target for OTB). Values at invalid
+input pixels are computed like any other (from the 0 fill) and usually ignored
+by the protocol.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import threading
+from pathlib import Path
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..errors import ConfigError, FormatError, InputError, MissingInputError
+from ..frame import Inputs
+from .base import register_method
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+
+#: conventions used when a model has no sidecar JSON (per confbench method)
+DEFAULT_SPECS = {
+    "ccnn": dict(inputs=["disparity"], normalisation="raw", pad=4, multiple=1, radius=4),
+    "lgc": dict(inputs=["disparity", "left_image"], normalisation="raw", pad=0, multiple=16, radius=80),
+    "otb": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=16, radius=80),
+    "onnx": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=1, radius=0),
+}
+
+_SESSIONS: Dict[Tuple, object] = {}
+_LOCK = threading.Lock()
+_SHA: Dict[Tuple[str, float], str] = {}
+
+
+def default_model_path(name: str) -> Path:
+    return MODELS_DIR / f"{name}.onnx"
+
+
+def _sha256(path: Path) -> str:
+    key = (str(path), path.stat().st_mtime)
+    if key not in _SHA:
+        _SHA[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return _SHA[key]
+
+
+def read_sidecar(model_path: Path) -> dict:
+    """The model's JSON sidecar (same stem, ``.json``) or ``{}``."""
+    side = Path(model_path).with_suffix(".json")
+    if not side.exists():
+        return {}
+    try:
+        return json.loads(side.read_text())
+    except (OSError, ValueError) as exc:
+        raise FormatError(side, f"cannot be read as the model's JSON sidecar ({exc})") from None
+
+
+def resolve_providers(providers) -> list:
+    """Requested execution providers that this onnxruntime offers (CPU always last).
+
+    ``providers``: None / "cpu" -> CPU; "cuda" -> CUDA if available; or a list of
+    onnxruntime provider names. Unavailable ones are dropped silently.
+    """
+    import onnxruntime as ort
+
+    avail = set(ort.get_available_providers())
+    if providers is None or providers == "cpu":
+        req = []
+    elif providers == "cuda":
+        req = ["CUDAExecutionProvider"]
+    elif isinstance(providers, str):
+        req = [p.strip() for p in providers.split(",") if p.strip()]
+    else:
+        req = list(providers)
+    out = [p for p in req if p in avail and p != "CPUExecutionProvider"]
+    return out + ["CPUExecutionProvider"]
+
+
+def get_session(path, threads: int = 0, providers=None):
+    """A cached onnxruntime InferenceSession per (path, mtime, threads, providers)."""
+    import onnxruntime as ort
+
+    path = Path(path)
+    if not path.is_file():
+        raise FormatError(path, "ONNX model file not found")
+    provs = tuple(resolve_providers(providers))
+    key = (str(path.resolve()), path.stat().st_mtime, int(threads or 0), provs)
+    with _LOCK:
+        sess = _SESSIONS.get(key)
+        if sess is None:
+            so = ort.SessionOptions()
+            so.intra_op_num_threads = int(threads or 0)
+            so.inter_op_num_threads = 1
+            so.log_severity_level = 3
+            try:
+                sess = ort.InferenceSession(str(path), sess_options=so, providers=list(provs))
+            except Exception as exc:  # onnxruntime raises its own exception types
+                raise FormatError(path, f"cannot be loaded as an ONNX model by onnxruntime: {exc}") from None
+            _SESSIONS[key] = sess
+    return sess
+
+
+def _spec(method: str, model_path: Path, **over) -> dict:
+    s = dict(DEFAULT_SPECS[method])
+    side = read_sidecar(model_path)
+    for k in ("inputs", "normalisation", "pad", "multiple", "radius"):
+        if k in side:
+            s[k] = side[k]
+    for k, v in over.items():
+        if v is not None:
+            s[k] = v
+    return s
+
+
+def _normalise_disp(d: np.ndarray, normalisation) -> np.ndarray:
+    d = np.nan_to_num(np.asarray(d, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    if normalisation in (None, "raw"):
+        return d
+    if normalisation == "div255":
+        return d / np.float32(255.0)
+    if isinstance(normalisation, (int, float)) and not isinstance(normalisation, bool):
+        return d * np.float32(normalisation)
+    raise ConfigError(f"normalisation must be 'raw', 'div255' or a number, got {normalisation!r}")
+
+
+def _prepare(inputs: Inputs, spec: dict, method: str) -> np.ndarray:
+    """Stack the model's input planes as float32 (C, H, W)."""
+    planes = []
+    for name in spec["inputs"]:
+        if name in ("disparity", "right_disparity"):
+            a = getattr(inputs, name)
+            if a is None:
+                raise MissingInputError(method, name)
+            planes.append(_normalise_disp(a, spec["normalisation"])[None])
+        elif name in ("left_image", "right_image"):
+            im = getattr(inputs, name)
+            if im is None:
+                raise MissingInputError(method, name)
+            im = np.asarray(im)
+            if im.ndim == 2:
+                im = np.repeat(im[:, :, None], 3, axis=2)
+            if im.shape[:2] != inputs.shape:
+                raise InputError(f"method '{method}': {name} shape {im.shape[:2]} differs from the "
+                                 f"disparity shape {inputs.shape}")
+            planes.append(im.astype(np.float32).transpose(2, 0, 1))
+        elif name == "reldepth":
+            if inputs.reldepth is None:
+                raise MissingInputError(method, name)
+            planes.append(np.nan_to_num(inputs.reldepth.astype(np.float32))[None])
+        else:
+            raise ConfigError(f"method '{method}': unknown model input '{name}'; known "
+                              "disparity, right_disparity, left_image, right_image, reldepth")
+    return np.concatenate(planes, 0)
+
+
+def _split_planes(x: np.ndarray, spec: dict, sess) -> dict:
+    """Feed dict: one graph input per confbench input (images have 3 planes)."""
+    names = [i.name for i in sess.get_inputs()]
+    sizes = [3 if n in ("left_image", "right_image") else 1 for n in spec["inputs"]]
+    if len(names) == 1 and len(sizes) > 1:  # one stacked input
+        return {names[0]: x[None]}
+    if len(names) != len(sizes):
+        raise ConfigError(f"ONNX model takes {len(names)} inputs {names}, but inputs={spec['inputs']} "
+                          f"lists {len(sizes)}")
+    feed, c = {}, 0
+    for n, s in zip(names, sizes):
+        feed[n] = np.ascontiguousarray(x[None, c:c + s])
+        c += s
+    return feed
+
+
+def _run_window(sess, x: np.ndarray, spec: dict) -> np.ndarray:
+    """Run on one (C, h, w) window: zero-pad by ``pad``, crop the output to (h, w)."""
+    p = int(spec["pad"])
+    xp = np.pad(x, ((0, 0), (p, p), (p, p))) if p else x
+    out = sess.run(None, _split_planes(xp, spec, sess))[0]
+    out = np.asarray(out, np.float32).reshape(out.shape[-2:])
+    h, w = x.shape[1:]
+    if out.shape == (h, w):
+        return out
+    if out.shape == xp.shape[1:]:
+        return out[p:p + h, p:p + w]
+    raise InputError(f"ONNX model returned a {out.shape} map for a {xp.shape[1:]} input "
+                     f"(expected {(h, w)} or {xp.shape[1:]}); check its pad convention")
+
+
+def run_model(sess, x: np.ndarray, spec: dict, tile: Optional[int] = None, overlap: Optional[int] = None):
+    """Run a model over the (C, H, W) input, optionally in tiles; returns float32 (H, W)."""
+    C, H, W = x.shape
+    m = max(1, int(spec["multiple"]))
+    Hm, Wm = -(-H // m) * m, -(-W // m) * m
+    if (Hm, Wm) != (H, W):
+        x = np.pad(x, ((0, 0), (0, Hm - H), (0, Wm - W)))
+    if not tile or (tile >= Hm and tile >= Wm):
+        return _run_window(sess, x, spec)[:H, :W]
+    R = int(spec["radius"] if overlap is None else overlap)
+    R = -(-R // m) * m
+    T = max(m, (int(tile) // m) * m)
+    core = T - 2 * R
+    if core < m:
+        raise ConfigError(f"tile {tile} too small for overlap {R} (multiple {m}): need tile >= {2 * R + m}")
+    out = np.empty((Hm, Wm), np.float32)
+    for y0 in range(0, Hm, core):  # loop over tiles, not pixels
+        y1 = min(Hm, y0 + core)
+        wy0, wy1 = max(0, y0 - R), min(Hm, y1 + R)
+        for x0 in range(0, Wm, core):
+            x1 = min(Wm, x0 + core)
+            wx0, wx1 = max(0, x0 - R), min(Wm, x1 + R)
+            o = _run_window(sess, x[:, wy0:wy1, wx0:wx1], spec)
+            out[y0:y1, x0:x1] = o[y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0]
+    return out[:H, :W]
+
+
+def model_info(method: str, model=None) -> dict:
+    """Model path, sha256 and the provenance sidecar, for run.json."""
+    path = Path(model) if model else default_model_path(method)
+    d = {"model_path": str(path)}
+    if path.is_file():
+        d["model_sha256"] = _sha256(path)
+        side = read_sidecar(path)
+        if side:
+            d["model_provenance"] = side
+            if side.get("sha256") and side["sha256"] != d["model_sha256"]:
+                d["model_sha256_mismatch"] = f"sidecar says {side['sha256']}"
+    else:
+        d["model_missing"] = True
+    return d
+
+
+def _make(method: str):
+    def run(inputs: Inputs, model=None, threads: int = 0, providers=None, tile: Optional[int] = None,
+            overlap: Optional[int] = None, normalisation=None, pad: Optional[int] = None,
+            multiple: Optional[int] = None, **extra):
+        path = Path(model) if model else default_model_path(method)
+        if not path.is_file():
+            raise FormatError(path, f"ONNX model for '{method}' not found (train/export with baselines/, "
+                                    "or pass model=<your .onnx>)")
+        ins = extra.pop("input_names", None)
+        if extra:
+            raise ConfigError(f"method '{method}' has no parameter(s) {sorted(extra)}")
+        spec = _spec(method, path, normalisation=normalisation, pad=pad, multiple=multiple,
+                     inputs=list(ins) if ins else None)
+        sess = get_session(path, threads, providers)
+        x = _prepare(inputs, spec, method)
+        return run_model(sess, x, spec, tile=tile, overlap=overlap)
+
+    def info(**params):
+        return model_info(method, params.get("model"))
+
+    run.__name__ = f"{method}_onnx"
+    return run, info
+
+
+_DOCS = {
+    "ccnn": "CCNN (Poggi & Mattoccia 2016): 9x9-patch CNN on the disparity, via onnxruntime",
+    "lgc": "LGC-Net (Tosi et al. 2018): local CCNN + global ConfNet (RGB + disparity) + fusion, via onnxruntime",
+    "otb": "OTB (Poggi et al. 2020): self-supervised U-Net on the disparity, via onnxruntime",
+    "onnx": "a user's own ONNX confidence network (params model=, input_names=, normalisation=, pad=, multiple=)",
+}
+_NEEDS = {"ccnn": {"disparity"}, "lgc": {"disparity", "left_image"}, "otb": {"disparity"},
+          "onnx": {"disparity"}}
+
+for _name in ("ccnn", "lgc", "otb", "onnx"):
+    _f, _i = _make(_name)
+    register_method(_name, family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True,
+                    description=_DOCS[_name], provenance="baselines/README.md", info=_i)(_f)

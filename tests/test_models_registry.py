@@ -1,0 +1,136 @@
+"""The relative-depth model registry: entries, checksum-verified fetch, offline resolution, best provider."""
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+
+from confbench.errors import ConfigError, FormatError, UnknownNameError
+from confbench.reldepth import models as M
+
+
+@pytest.fixture
+def isolated(tmp_path, monkeypatch):
+    """An empty model cache and no configured model."""
+    cache = tmp_path / "models"
+    cache.mkdir()
+    monkeypatch.setenv("CONFBENCH_MODELS", str(cache))
+    monkeypatch.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)
+    return cache
+
+
+@pytest.fixture
+def served(tmp_path):
+    """A 'remote' model file reachable through a file:// URL, registered as an entry."""
+    src = tmp_path / "remote" / "tiny.onnx"
+    src.parent.mkdir()
+    payload = b"pretend model bytes " * 1000
+    src.write_bytes(payload)
+    sha = hashlib.sha256(payload).hexdigest()
+    M.register_model({"name": "tiny-test", "type": "onnx", "url": src.as_uri(), "filename": "tiny-test.onnx",
+                      "sha256": sha}, overwrite=True)
+    yield src, sha, payload
+    M.unregister_model("tiny-test")
+
+
+def test_registry_entries_are_complete():
+    doc = json.loads((Path(M.__file__).resolve().parents[1] / "data" / "models.json").read_text())
+    names = [e["name"] for e in doc["models"]]
+    assert names == ["depth-anything-v2-small", "pydnet++"]
+    for e in doc["models"]:
+        for key in ("type", "url", "filename", "sha256", "licence", "input", "output", "description"):
+            assert key in e, (e["name"], key)
+        assert e["url"].startswith("https://") and e["type"] in ("onnx", "tflite")
+        assert e["output"]["orientation"] in ("closer", "farther")
+    da, pyd = doc["models"]
+    assert da["sha256"] is None  # not verifiable offline: fetch refuses without --sha256
+    assert pyd["output"]["orientation"] == "farther" and pyd["input"]["size"] == [448, 640]
+    assert len(pyd["sha256"]) == 64 and int(pyd["sha256"], 16) >= 0
+
+
+def test_list_models_reports_local_presence(isolated):
+    rows = {r["name"]: r for r in M.list_models()}
+    assert rows["pydnet++"]["local"] is None
+    (isolated / "pydnet++").mkdir()
+    (isolated / "pydnet++" / "optimized_pydnet++.tflite").write_bytes(b"x")
+    rows = {r["name"]: r for r in M.list_models()}
+    assert rows["pydnet++"]["local"].endswith("pydnet++/optimized_pydnet++.tflite")
+
+
+def test_fetch_verifies_and_installs(isolated, served):
+    src, sha, payload = served
+    path = M.fetch_model("tiny-test")
+    assert path == isolated / "tiny-test.onnx" and path.read_bytes() == payload
+    assert M.resolve_model("tiny-test") == path
+    src.write_bytes(b"changed")  # an existing verified file is reused, not downloaded again
+    assert M.fetch_model("tiny-test") == path and path.read_bytes() == payload
+
+
+def test_fetch_checksum_mismatch_removes_partial_file(isolated, served):
+    src, sha, payload = served
+    src.write_bytes(payload + b"tampered")
+    with pytest.raises(FormatError, match=r"sha256 .* expected " + sha):
+        M.fetch_model("tiny-test")
+    assert list(isolated.iterdir()) == []  # neither the final file nor a .part remains
+    with pytest.raises(ConfigError, match="differs from the registry"):
+        M.fetch_model("tiny-test", sha256="0" * 64)
+
+
+def test_fetch_refuses_unknown_checksum_unless_given(isolated, served):
+    src, sha, payload = served
+    M.register_model({"name": "tiny-test", "type": "onnx", "url": src.as_uri(), "filename": "t.onnx",
+                      "sha256": None}, overwrite=True)
+    with pytest.raises(ConfigError, match="no verified sha256.*--sha256"):
+        M.fetch_model("tiny-test")
+    assert M.fetch_model("tiny-test", sha256=sha).read_bytes() == payload
+    with pytest.raises(ConfigError, match="no verified sha256"):
+        M.fetch_model("depth-anything-v2-small")  # never downloads an unverified file
+
+
+def test_fetch_download_failure_is_clean(isolated, tmp_path):
+    M.register_model({"name": "gone", "type": "onnx", "url": (tmp_path / "missing.onnx").as_uri(),
+                      "filename": "gone.onnx", "sha256": "a" * 64}, overwrite=True)
+    try:
+        with pytest.raises(ConfigError, match="download from .* failed"):
+            M.fetch_model("gone")
+        assert list(isolated.iterdir()) == []
+    finally:
+        M.unregister_model("gone")
+
+
+def test_resolve_model_offline(isolated, tmp_path):
+    f = tmp_path / "my.onnx"
+    f.write_bytes(b"x")
+    assert M.resolve_model(str(f)) == f
+    with pytest.raises(ConfigError, match="confbench models fetch pydnet\\+\\+"):
+        M.resolve_model("pydnet++")
+    with pytest.raises(ConfigError, match="does not exist"):
+        M.resolve_model(str(tmp_path / "nope.tflite"))
+    with pytest.raises(UnknownNameError, match="pydnet"):
+        M.resolve_model("pydnet")
+    (isolated / "optimized_pydnet++.tflite").write_bytes(b"x")
+    assert M.resolve_model("pydnet++") == isolated / "optimized_pydnet++.tflite"
+
+
+def test_best_offline_provider(isolated, tmp_path, monkeypatch):
+    best = M.best_offline_provider()
+    assert best["type"] == "simulated" and "SIMULATED" in best["why"]
+    (isolated / "depth-anything-v2-small.onnx").write_bytes(b"x")
+    best = M.best_offline_provider()
+    assert best == {"type": "onnx", "model": "depth-anything-v2-small", "why": best["why"]}
+    f = tmp_path / "other.tflite"
+    f.write_bytes(b"x")
+    monkeypatch.setenv("CONFBENCH_RELDEPTH_MODEL", str(f))
+    assert M.best_offline_provider()["type"] == "tflite"
+    monkeypatch.setenv("CONFBENCH_RELDEPTH_MODEL", str(tmp_path / "missing.onnx"))
+    with pytest.raises(ConfigError):  # an explicit setting never falls back silently
+        M.best_offline_provider()
+
+
+def test_make_reldepth_auto_and_registry_defaults(isolated):
+    from confbench.reldepth import make_reldepth
+
+    p = make_reldepth("auto")
+    assert p.simulated and "simulated" in p.name
+    with pytest.raises(ConfigError, match="not in the local model cache"):
+        make_reldepth("depth-anything-v2-small")
