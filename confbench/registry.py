@@ -19,8 +19,10 @@ from .errors import ConfbenchError, UnknownNameError
 
 
 class Registry:
-    def __init__(self, kind: str, entry_point_group: Optional[str] = None):
+    def __init__(self, kind: str, entry_point_group: Optional[str] = None,
+                 builtin_loader: Optional[Callable[[], None]] = None):
         self.kind = kind
+        self.builtin_loader = builtin_loader
         self.entry_point_group = entry_point_group
         self._items: Dict[str, Any] = {}
         self._meta: Dict[str, dict] = {}
@@ -40,6 +42,9 @@ class Registry:
         return deco(obj) if obj is not None else deco
 
     def _load_plugins(self) -> None:
+        if self.builtin_loader is not None:
+            loader, self.builtin_loader = self.builtin_loader, None
+            loader()
         if self._plugins_loaded:
             return
         self._plugins_loaded = True

@@ -271,3 +271,12 @@ def test_tflite_missing_extra_is_a_clear_error(monkeypatch, tmp_path):
     f.write_bytes(b"x")
     with pytest.raises(ConfigError, match=r"pip install confbench\[tflite\]"):
         make_reldepth({"type": "tflite", "model": str(f)})
+
+
+def test_model_type_dispatches_by_registry_or_suffix(tmp_path):
+    model = _tiny_onnx(tmp_path / "tiny.onnx")
+    p = make_reldepth({"type": "model", "model": str(model), "size": [28, 28]})
+    assert p.kind == "onnx" and p.provide(_frame(), np.zeros((5, 6, 3), np.uint8)).shape == (5, 6)
+    assert make_reldepth({"type": "model", "model": str(tmp_path)}).kind == "files"
+    with pytest.raises(ConfigError, match="bad parameters"):
+        make_reldepth("onnx")  # a type name without its model

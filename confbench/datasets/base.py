@@ -19,7 +19,8 @@ from ..errors import DatasetError
 from ..frame import Frame
 from ..registry import Registry
 
-DATASETS = Registry("dataset", entry_point_group="confbench.datasets")
+DATASETS = Registry("dataset", entry_point_group="confbench.datasets",
+                    builtin_loader=lambda: _ensure_builtin_datasets())
 
 
 @dataclass

@@ -285,8 +285,8 @@ def render_scene(kind: str, seed: int = 0, shape: Tuple[int, int] = (288, 384)) 
     ``kind``: ``"planes"``, ``"sphere"`` or ``"boxes"``. ``shape`` = (H, W);
     any size works (e.g. KITTI's 375 x 1242 for stress tests). Rectified
     pinhole pair: focal ``0.8 W`` px, principal point at the image centre,
-    the right camera displaced along +x, disparity range about
-    ``0.01 W .. 0.2 W`` px.
+    the right camera displaced along +x, disparities of about
+    ``0.015 W .. 0.15 W`` px (a background wall bounds every view).
 
     Returns ``left``, ``right``: uint8 (H, W, 3) RGB; ``gt``: float32 (H, W)
     left-view disparity in pixels (exact, every pixel valid) such that the

@@ -30,7 +30,8 @@ from ..registry import Registry
 #: families, used to group ``confbench methods``
 FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "precomputed", "other")
 
-METHODS = Registry("confidence method", entry_point_group="confbench.methods")
+METHODS = Registry("confidence method", entry_point_group="confbench.methods",
+                   builtin_loader=lambda: _ensure_builtin_methods())
 
 
 @dataclass

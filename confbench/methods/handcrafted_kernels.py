@@ -4,7 +4,13 @@ These are the loops that have no cheap box-filter formulation (counting
 agreeing neighbours, counting distinct values, windowed medians).  They work
 on a square window of radius ``radius`` ((2r+1) x (2r+1) pixels) clipped to
 the image: neighbours outside the image are simply not visited, and invalid
-(non-finite) disparities are skipped.  Rows are processed in parallel.
+(non-finite) disparities are skipped.
+
+They are compiled serial (no ``parallel=True``) and release the GIL: the
+runner parallelises over frames with worker processes, and a process that has
+used numba's OpenMP threading layer cannot safely ``fork()`` (libgomp aborts
+the child with "fork() called from a process already using GNU OpenMP").
+Threads calling these kernels concurrently do run in parallel.
 
 They are private helpers of :mod:`confbench.methods.handcrafted`, which
 validates the inputs and documents the measures; call those instead.
@@ -15,7 +21,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True, nogil=True)
 def agreement_counts(disp, radius, tol):
     """Per pixel: #valid window pixels q != p with |d_q - d_p| <= tol.
 
@@ -25,7 +31,7 @@ def agreement_counts(disp, radius, tol):
     """
     H, W = disp.shape
     agree = np.zeros((H, W), np.int32)
-    for y in nb.prange(H):
+    for y in range(H):
         y0 = max(0, y - radius)
         y1 = min(H, y + radius + 1)
         for x in range(W):
@@ -43,7 +49,7 @@ def agreement_counts(disp, radius, tol):
     return agree
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True, nogil=True)
 def distinct_counts(labels, radius, nbins):
     """Per pixel: (#distinct labels among valid window pixels, #valid window pixels).
 
@@ -54,7 +60,7 @@ def distinct_counts(labels, radius, nbins):
     H, W = labels.shape
     distinct = np.zeros((H, W), np.int32)
     count = np.zeros((H, W), np.int32)
-    for y in nb.prange(H):
+    for y in range(H):
         y0 = max(0, y - radius)
         y1 = min(H, y + radius + 1)
         hist = np.zeros(nbins, np.int32)
@@ -93,7 +99,7 @@ def distinct_counts(labels, radius, nbins):
     return distinct, count
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True, nogil=True)
 def window_nanmedian(disp, radius):
     """Median of the valid disparities in each window, at valid centres (NaN elsewhere).
 
@@ -108,7 +114,7 @@ def window_nanmedian(disp, radius):
     H, W = disp.shape
     out = np.full((H, W), np.nan, np.float64)
     k = 2 * radius + 1
-    for y in nb.prange(H):
+    for y in range(H):
         y0 = max(0, y - radius)
         y1 = min(H, y + radius + 1)
         # sorted valid values of every column of the strip

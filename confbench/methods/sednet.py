@@ -120,10 +120,11 @@ def sednet_features(stack: np.ndarray, maxdisp: float = DEFAULT_MAXDISP,
         invalid = invalid | ~finite[1:].all(axis=0)
     # fill every non-finite level with the full-resolution value (0 where that is missing too)
     ref0 = np.where(finite[0], ref, np.float32(0.0))
-    levels = np.where(finite, s, ref0[None]) / np.float32(maxdisp)
+    levels = np.where(finite, s, ref0[None])
     a = levels[[p[0] for p in PAIRS]]
     b = levels[[p[1] for p in PAIRS]]
-    feats = np.square(a - b).astype(np.float32, copy=False)
+    # (a - b) / maxdisp == a / maxdisp - b / maxdisp, with less float32 cancellation
+    feats = np.square((a - b) / np.float32(maxdisp)).astype(np.float32, copy=False)
     feats[:, invalid] = 0.0
     return np.ascontiguousarray(feats), invalid
 

@@ -21,7 +21,8 @@ Pooled aggregation is exact and memory-bounded: pixels are kept as float32
 chunks up to ``memory_budget`` bytes and the rest is spilled to temporary
 ``.npy`` files; the curve is found with a two-pass radix selection of the
 confidence thresholds at each prefix length (16 high bits, then 16 low bits of
-an order-preserving uint32 key) and one in-order bucketing pass. The numbers
+an order-preserving uint32 key; compiled histogram passes) and one in-order
+bucketing pass. The numbers
 are bit-for-bit those of :func:`confbench.metrics.roc.roc_curve` on the
 concatenated pixels (frames in the order added, pixels in frame order).
 Frames with no evaluated pixel are skipped and counted (``n_skipped``).
@@ -35,6 +36,7 @@ import weakref
 from typing import Callable, Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from .disparity import d1_indicator
@@ -131,6 +133,26 @@ def _keys_to_f32(k: np.ndarray) -> np.ndarray:
     return b.astype(np.uint32).view(np.float32)
 
 
+@njit(cache=True, nogil=True)
+def _hist_hi(bits, hist):
+    """Add the histogram of the high 16 bits of the order keys of float32 ``bits`` (uint32 view)."""
+    for j in range(bits.shape[0]):
+        b = bits[j]
+        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
+        hist[key >> 16] += 1
+
+
+@njit(cache=True, nogil=True)
+def _hist_lo(bits, lut, hist_lo):
+    """Add, for keys whose high half maps to a slot in ``lut``, the histogram of their low 16 bits."""
+    for j in range(bits.shape[0]):
+        b = bits[j]
+        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
+        s = lut[key >> 16]
+        if s >= 0:
+            hist_lo[s, key & 0xFFFF] += 1
+
+
 def _rank_in_hist(hist: np.ndarray, ranks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """For ranks r >= 1 counted from the TOP bin: the bin holding each and #(items above it)."""
     from_top = np.cumsum(hist[::-1])
@@ -150,7 +172,7 @@ def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarr
     hist_hi = np.zeros(65536, dtype=np.int64)
     for c, v in chunks():
         nch = v.shape[0]
-        hist_hi += np.bincount(_f32_keys(c) >> np.uint32(16), minlength=65536)
+        _hist_hi(np.ascontiguousarray(c).view(np.uint32), hist_hi)
     out = np.zeros((nch, ks.size), dtype=np.float64)
     if pos_k.size == 0:
         return out
@@ -161,14 +183,9 @@ def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarr
     lut = np.full(65536, -1, dtype=np.int64)
     lut[bins] = np.arange(bins.size)
     # pass 2: low 16 bits inside the bins that hold a threshold
-    hist_lo = np.zeros(bins.size * 65536, dtype=np.int64)
+    hist_lo = np.zeros((bins.size, 65536), dtype=np.int64)
     for c, _ in chunks():
-        key = _f32_keys(c)
-        slot = lut[key >> np.uint32(16)]
-        sel = slot >= 0
-        comb = slot[sel] * 65536 + (key[sel] & np.uint32(0xFFFF)).astype(np.int64)
-        hist_lo += np.bincount(comb, minlength=hist_lo.size)
-    hist_lo = hist_lo.reshape(bins.size, 65536)
+        _hist_lo(np.ascontiguousarray(c).view(np.uint32), lut, hist_lo)
     keys = np.zeros(pos_k.size, dtype=np.uint32)
     c_gt = np.zeros(pos_k.size, dtype=np.int64)
     c_eq = np.zeros(pos_k.size, dtype=np.int64)

@@ -40,7 +40,7 @@ thresholds, O(N log N); sums are float64, accumulated in pixel order.
 """
 from __future__ import annotations
 
-from typing import Sequence, Tuple
+from typing import Tuple
 
 import numpy as np
 from numba import njit

@@ -185,6 +185,11 @@ class ModelFileMixin:
         self.model_ref = str(model)
         self.model_path = resolve_model(model)
         self.registry_name = self.model_ref if self.model_ref in registry_names() else None
+        if self.registry_name is None:  # a path to a known model file: adopt its entry's conventions
+            for n in registry_names():
+                if get_entry(n)["filename"] == self.model_path.name and get_entry(n)["type"] == self.kind:
+                    self.registry_name = n
+                    break
         self.entry = get_entry(self.registry_name) if self.registry_name else None
 
     @property
@@ -256,7 +261,7 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
 
             return make_reldepth(best_offline_provider())
         if s in RELDEPTH:
-            return RELDEPTH.get(s)()
+            return make_reldepth({"type": s})
         return make_reldepth(_spec_from_string(s))
     if not isinstance(spec, dict):
         raise ConfigError(f"relative-depth spec must be a name or a table/dict, got {type(spec).__name__}: {spec!r}")
@@ -277,6 +282,22 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
         return factory(**params)
     except TypeError as exc:
         raise ConfigError(f"relative-depth '{kind}': bad parameters {sorted(params)}: {exc}") from None
+
+
+def _model_factory(model, **params) -> RelDepthProvider:
+    """Type ``"model"``: a registry name or model path, dispatched to ``onnx`` / ``tflite``."""
+    from .models import MODEL_TYPES_BY_SUFFIX, get_entry, registry_names
+
+    if str(model) in registry_names():
+        kind = get_entry(str(model))["type"]
+    else:
+        kind = MODEL_TYPES_BY_SUFFIX.get(Path(str(model)).suffix.lower())
+        if kind is None:
+            return make_reldepth(dict(_spec_from_string(str(model)), **params))
+    return RELDEPTH.get(kind)(model=model, **params)
+
+
+RELDEPTH.register("model", _model_factory, description="a registry name or model path (picks onnx / tflite)")
 
 
 def _spec_from_string(s: str) -> dict:

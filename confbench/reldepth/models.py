@@ -111,12 +111,15 @@ def _find_local(entry: dict, cache_dir=None) -> Optional[Path]:
 
 
 def list_models(cache_dir=None) -> List[dict]:
-    """All registry entries, each with ``local`` = the path found offline (or None)."""
+    """All registry entries, each with ``local`` = the path found offline (or None), ``cached`` (bool)
+    and ``provider`` (= ``type``)."""
     out = []
     for name in registry_names():
         e = get_entry(name)
         p = _find_local(e, cache_dir)
         e["local"] = str(p) if p else None
+        e["cached"] = p is not None
+        e["provider"] = e["type"]
         out.append(e)
     return out
 

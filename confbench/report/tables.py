@@ -52,7 +52,8 @@ def reldepth_label(meta: dict) -> str:
 
 def footer(meta: dict) -> List[str]:
     mach = meta.get("machine", {})
-    lines = [f"Protocol '{meta['protocol'].get('name', '?')}': {meta.get('protocol_text', '')}",
+    text = meta.get("protocol_text", "")
+    lines = [text if text.startswith("Protocol") else f"Protocol '{meta['protocol'].get('name', '?')}': {text}",
              f"Relative depth prior: {reldepth_label(meta)}.",
              f"Machine: {mach.get('cpu', '?')}; GPU: {mach.get('gpu') or 'none'}; "
              f"confbench git {meta.get('git') or 'unknown'}."]
