@@ -187,7 +187,11 @@ def correctness_labels(disp: np.ndarray, gt: np.ndarray, tau: float = 3.0):
 
 
 def _box3(x: np.ndarray) -> np.ndarray:
-    return cv2.blur(x, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    """3x3 mean over the neighbours inside the image (like TF avg_pool with SAME padding)."""
+    x = np.asarray(x, np.float32)
+    n = cv2.blur(np.ones(x.shape[:2], np.float32), (3, 3), borderType=cv2.BORDER_CONSTANT)
+    s = cv2.blur(x, (3, 3), borderType=cv2.BORDER_CONSTANT)
+    return s / (n[..., None] if x.ndim == 3 else n)
 
 
 def ssim_distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:

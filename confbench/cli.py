@@ -56,8 +56,9 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
                        help="set a method parameter, e.g. ddcv.sigma=3 (repeatable)")
         g.add_argument("--reldepth", default="auto",
                        help="relative-depth prior: auto | simulated | none | files:DIR | onnx:MODEL | tflite:MODEL | a models-registry name")
-    g.add_argument("--reldepth-orientation", default="closer", choices=["closer", "farther"],
-                   help="for files:/onnx:/tflite: priors: larger = closer (inverse depth) or larger = farther (depth)")
+    g.add_argument("--reldepth-orientation", default=None, choices=["closer", "farther"],
+                   help="for files:/onnx:/tflite: priors: larger = closer (inverse depth) or larger = farther "
+                        "(depth); default: the model's registered convention (PyDNet++: farther), files: closer")
     g.add_argument("--skip-missing", action="store_true", help="evaluate complete frames only, counting and reporting the rest")
     pr = p.add_argument_group("protocol")
     pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi")
@@ -90,8 +91,10 @@ def _reldepth_spec(text: str, orientation: str):
         kind, path = text.split(":", 1)
         if kind in ("files", "onnx", "tflite"):
             key = "root" if kind == "files" else "model"
-            return {"type": kind, key: str(Path(path).expanduser().resolve()) if kind == "files" or Path(path).exists() else path,
-                    "orientation": orientation}
+            spec = {"type": kind, key: str(Path(path).expanduser().resolve()) if kind == "files" or Path(path).exists() else path}
+            if orientation:
+                spec["orientation"] = orientation
+            return spec
         if kind == "simulated":
             return {"type": "simulated", "strength": float(path)}
     return {"type": "model", "model": text}

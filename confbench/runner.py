@@ -181,6 +181,7 @@ def run_task(task: Task) -> Dict[str, Any]:
     errs = disparity_errors(eval_disp, gt, valid)
     common.update({"input_epe": errs["epe"], "input_bad3": errs["bad3"], "input_d1": errs["d1"]})
     abs_err = np.abs(eval_disp[valid] - gt[valid]).astype(np.float64)
+    gt_vals = gt[valid].astype(np.float64) if protocol.d1_auc else None
 
     # Inputs for the methods; load only what some method needs
     needs = set()
@@ -221,6 +222,8 @@ def run_task(task: Task) -> Dict[str, Any]:
     out["meta"]["input"] = source.describe()
 
     pixels = {"err": abs_err.astype(np.float32)} if task.save_pixels else None
+    if pixels is not None and gt_vals is not None:
+        pixels["gt"] = gt_vals.astype(np.float32)
     conf_maps = {}
     mp = h * w / 1e6
     for label, m in methods:
@@ -252,18 +255,23 @@ def run_task(task: Task) -> Dict[str, Any]:
             continue
         t = float(np.median(times))
         ranked = rank_confidence(conf, m.higher_is_better)
-        res = frame_result(abs_err, ranked[valid].astype(np.float64), protocol)
+        res = frame_result(abs_err, ranked[valid].astype(np.float64), protocol, gt=gt_vals)
         row.update(status="ok", reason="", auc=res["auc"], opt_auc=res["opt_auc"], ratio=res["ratio"],
                    time_ms=t * 1e3, ms_per_mp=t * 1e3 / mp)
+        if gt_vals is not None:
+            row.update(d1_auc=res["d1_auc"], d1_opt_auc=res["d1_opt_auc"])
         out["rows"].append(row)
         out["curves"][label] = np.asarray(res["curve"], dtype=np.float64).tolist()
         if pixels is not None:
             pixels["conf/" + label] = ranked[valid]
         if task.save_maps:
             conf_maps[label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
-    opt = frame_result(abs_err, None, protocol)
-    out["rows"].append({**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
-                        "auc": opt["opt_auc"], "opt_auc": opt["opt_auc"], "ratio": 1.0})
+    opt = frame_result(abs_err, None, protocol, gt=gt_vals)
+    orow = {**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
+            "auc": opt["opt_auc"], "opt_auc": opt["opt_auc"], "ratio": 1.0}
+    if gt_vals is not None:
+        orow.update(d1_auc=opt["d1_opt_auc"], d1_opt_auc=opt["d1_opt_auc"])
+    out["rows"].append(orow)
     out["curves"][OPTIMAL] = np.asarray(opt["opt_curve"], dtype=np.float64).tolist()
     out["pixels"] = pixels
     if task.save_maps:
@@ -450,6 +458,7 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     from .timing import machine_info
 
     meta["methods"] = {}
+    meta["method_order"] = [m.key for m in info["methods"]]
     for m in info["methods"]:
         try:
             meta["methods"][m.key] = get_method(m.name, **m.params).describe()
@@ -527,10 +536,11 @@ def summarize(out) -> None:
     results = load_task_results(out)
     rows = [r for d in results for r in d["rows"]]
     pf = pd.DataFrame(rows)
-    for c in PER_FRAME_COLUMNS:
+    cols = PER_FRAME_COLUMNS + (["d1_auc", "d1_opt_auc"] if protocol.d1_auc else [])
+    for c in cols:
         if c not in pf.columns:
             pf[c] = np.nan
-    pf = pf[PER_FRAME_COLUMNS].sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
+    pf = pf[cols].sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
     atomic_write_text(out / "per_frame.csv", pf.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
 
     summary, curves = [], {}
@@ -574,14 +584,21 @@ def summarize(out) -> None:
                     if frows.get(meth, {}).get("status") != "ok":
                         continue
                     with np.load(Path(d["_path"]).parent / d["pixels_file"]) as z:
+                        g = z["gt"] if "gt" in z.files else None
                         if meth == OPTIMAL:
-                            acc.add(z["err"], None)
+                            acc.add(z["err"], None, gt=g)
                         else:
-                            acc.add(z["err"], z["conf/" + meth])
+                            acc.add(z["err"], z["conf/" + meth], gt=g)
                 r = acc.result()
+                acc.close()
                 auc, curve = float(r["auc"]), np.asarray(r["curve"], dtype=np.float64)
+                if protocol.d1_auc and r.get("d1_auc") is not None:
+                    rec["d1_auc"] = float(r["d1_auc"]) if meth != OPTIMAL else float(r["d1_opt_auc"])
+                    rec["d1_opt_auc"] = float(r["d1_opt_auc"])
             else:
                 auc = float(ok.auc.mean())
+                if protocol.d1_auc and "d1_auc" in ok:
+                    rec["d1_auc"], rec["d1_opt_auc"] = float(ok.d1_auc.mean()), float(ok.d1_opt_auc.mean())
                 cs = [np.asarray(d["curves"][meth]) for d in items if meth in d.get("curves", {})]
                 curve = np.mean(cs, axis=0)
             if meth == OPTIMAL:
@@ -590,7 +607,8 @@ def summarize(out) -> None:
                        ms_per_mp=float(ok.ms_per_mp.median()) if meth != OPTIMAL else np.nan)
             curves[f"{ds}|{inp}|{meth}"] = curve
             summary.append(rec)
-    sm = pd.DataFrame(summary, columns=SUMMARY_COLUMNS)
+    cols = SUMMARY_COLUMNS + (["d1_auc", "d1_opt_auc"] if protocol.d1_auc else [])
+    sm = pd.DataFrame(summary, columns=cols)
     atomic_write_text(out / "summary.csv", sm.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
     from .metrics.roc import density_grid
 

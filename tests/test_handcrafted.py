@@ -273,12 +273,8 @@ def test_lrc_consistent_pair_is_zero():
     assert np.all(np.isnan(c[:, :5])) and np.all(c[:, 5:] == 0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_ucd_brute(seed):
-    rng = np.random.default_rng(seed)
-    H, W = 5, 14
-    d = (rng.integers(0, 10, size=(H, W)) + rng.random((H, W)) * 0.9).astype(np.float32)
-    d[rng.random((H, W)) < 0.2] = np.nan
+def _ucd_brute(d):
+    W = d.shape[1]
 
     def f(y, x):
         t = math.floor(x - float(d[y, x]) + 0.5)
@@ -286,7 +282,21 @@ def test_ucd_brute(seed):
                 and math.floor(xx - float(d[y, xx]) + 0.5) == t)
         return -(c - 1)
 
-    check(hc.uniqueness_disparity(d), brute(d, f))
+    return brute(d, f)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ucd_brute(seed):
+    rng = np.random.default_rng(seed)
+    H, W = 5, 14
+    d = (rng.integers(0, 10, size=(H, W)) + rng.random((H, W)) * 0.9).astype(np.float32)
+    d[rng.random((H, W)) < 0.2] = np.nan
+    ref = _ucd_brute(d)
+    assert (ref < 0).any()  # collisions happen
+    check(hc.uniqueness_disparity(d), ref)
+    # a wild value forces the sparse counting path
+    d[0, 5] = 1e6
+    check(hc.uniqueness_disparity(d), _ucd_brute(d))
 
 
 # --------------------------------------------------------------------------- image-based

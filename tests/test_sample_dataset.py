@@ -35,8 +35,8 @@ def test_render_gt_reproduces_left_by_warping_right(kind):
     diff = np.abs(_warp_right_to_left(r["right"], r["gt"]) - r["left"].astype(np.float32)).mean(axis=2)
     noc = r["noc"]
     # visible pixels: only interpolation and 1-grey-level sensor noise remain
-    assert np.median(diff[noc]) < 2.0
-    assert np.percentile(diff[noc], 90) < 4.0
+    assert np.median(diff[noc]) < 1.5
+    assert np.percentile(diff[noc], 90) < 3.0  # a 0.5 px or 3 % GT error fails these
     # occluded pixels see another surface: the mask is meaningful
     occ = ~noc & (_warp_right_to_left(r["right"], r["gt"])[..., 0] >= 0)
     assert np.median(diff[occ]) > 10.0

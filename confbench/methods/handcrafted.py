@@ -123,14 +123,18 @@ def _gray(image, shape, name: str = "left_image") -> np.ndarray:
 def _distance_to(mask: np.ndarray) -> np.ndarray:
     """Euclidean distance (px, float32) of every pixel to the nearest True pixel of ``mask``.
 
-    Exact (OpenCV's precise L2 transform).  Without any True pixel the
-    distance is ``hypot(H, W)``, more than any in-image distance.
+    Exact Euclidean distance transform (scipy), identical for any thread
+    count.  Without any True pixel the distance is ``hypot(H, W)``, more than
+    any in-image distance.
     """
     H, W = mask.shape
     if not mask.any():
         return np.full((H, W), math.hypot(H, W), np.float32)
-    src = np.where(mask, 0, 1).astype(np.uint8)
-    return cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
+    # scipy's exact EDT: OpenCV's precise transform differs (~1e-6) with its thread count,
+    # which would make serial and parallel runs disagree in the last digits.
+    from scipy.ndimage import distance_transform_edt
+
+    return distance_transform_edt(~mask).astype(np.float32)
 
 
 def _saturate(a: np.ndarray, saturate) -> np.ndarray:
@@ -428,9 +432,13 @@ def uniqueness_disparity(disp) -> np.ndarray:
     tmin = int(tgt.min())
     span = int(tgt.max()) - tmin + 1
     key = yy.astype(np.int64) * span + (tgt - tmin)
-    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    if H * span <= 8 * H * W:  # the usual case: a dense table of (row, target) counts
+        counts = np.bincount(key, minlength=H * span)[key]
+    else:  # absurd disparities: count the occupied keys only
+        _, inv, c = np.unique(key, return_inverse=True, return_counts=True)
+        counts = c[inv.ravel()]
     out = np.full((H, W), np.nan, np.float32)
-    out[yy, xx] = -(counts[inv.ravel()] - 1)
+    out[yy, xx] = -(counts - 1)
     return out
 
 

@@ -74,6 +74,10 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
             shape = it.get_input_details()[0]["shape"]
             if len(shape) != 4 or shape[3] != 3:
                 raise InputError(f"{self.model_path}: input has shape {list(shape)}, expected 1xHxWx3 (NHWC RGB)")
+            dtype = it.get_input_details()[0]["dtype"]
+            if np.dtype(dtype) != np.float32:
+                raise InputError(f"{self.model_path}: input type is {np.dtype(dtype)}, expected float32 "
+                                 f"(quantised-input models are not supported)")
             self._interp = it
         return self._interp
 
@@ -93,7 +97,7 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
         inp = it.get_input_details()[0]
         img = resize_map(np.asarray(left_image, np.float32), self.input_size(), self.interpolation)
         x = normalise_image(img, self.scale, self.mean, self.std)[None]
-        it.set_tensor(inp["index"], x.astype(inp["dtype"]))
+        it.set_tensor(inp["index"], np.ascontiguousarray(x, np.float32))
         it.invoke()
         outs = it.get_output_details()
         if self.output >= len(outs):

@@ -36,7 +36,7 @@ def fmt_num(x, digits: int = 3) -> str:
 
 
 def method_order(meta: dict, present: List[str]) -> List[str]:
-    order = [m for m in meta.get("methods", {}) if m in present]
+    order = [m for m in meta.get("method_order", list(meta.get("methods", {}))) if m in present]
     return order + [m for m in present if m not in order and m != "optimal"]
 
 
