@@ -59,8 +59,9 @@ def test_converted_ccnn_reproduces_official_pngs(converted):
     diffs = []
     for p in sorted((base / "ad-census").glob("*.png")):
         disp = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-        ref = cv2.imread(str(base / "ccnn-output" / p.name), cv2.IMREAD_UNCHANGED).astype(np.int64)
+        ref = cv2.imread(str(base / "ccnn-output" / p.name), cv2.IMREAD_UNCHANGED)
         assert disp.dtype == np.uint8 and ref.dtype == np.uint16
+        ref = ref.astype(np.int64)
         conf = m(Inputs(disparity=disp.astype(np.float32)))
         mine = np.floor(conf.astype(np.float64) * 65535).astype(np.int64)  # truncation to uint16
         diffs.append(np.abs(mine - ref).ravel())

@@ -24,7 +24,8 @@ def cfg_for(root):
 
 
 def _frame(p):
-    return pd.read_csv(p).drop(columns=TIMING)
+    df = pd.read_csv(p)
+    return df.drop(columns=[c for c in TIMING if c in df.columns])
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,7 @@ def test_dask_local_cluster_matches_serial(dataset, tmp_path):
     a = runner.run(cfg, tmp_path / "serial", progress=False, log=None)
     b = runner.run(cfg, tmp_path / "dask", executor=DaskExecutor(workers=2), progress=False, log=None)
     pd.testing.assert_frame_equal(_frame(a / "per_frame.csv"), _frame(b / "per_frame.csv"))
-    pd.testing.assert_frame_equal(_frame(a / "summary.csv").drop(columns=[]), _frame(b / "summary.csv"))
+    pd.testing.assert_frame_equal(_frame(a / "summary.csv"), _frame(b / "summary.csv"))
 
 
 MARKER_ENV = "CONFBENCH_TEST_KILL_MARKER"

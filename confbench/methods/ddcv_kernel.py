@@ -224,13 +224,20 @@ def paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
                 dq = D[iq, j0 + dj:j1 + dj]
                 ap = buf[b, li, j0:j1]
                 aq = buf[b, li + di, j0 + dj:j1 + dj]
-                for t in range(n):
-                    v = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
-                                             g_lo, g_hi, mild, jump, printed))
-                    tmp[t] = v
-                    ap[t] += v
-                for t in range(n):
-                    aq[t] += tmp[t]
+                if di == 0:  # p and q in the same buffer row: keep the loops alias-free
+                    for t in range(n):
+                        tmp[t] = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                                      g_lo, g_hi, mild, jump, printed))
+                    for t in range(n):
+                        ap[t] += tmp[t]
+                    for t in range(n):
+                        aq[t] += tmp[t]
+                else:  # different rows: one fused loop (runtime alias check passes)
+                    for t in range(n):
+                        v = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                                 g_lo, g_hi, mild, jump, printed))
+                        ap[t] += v
+                        aq[t] += v
     votes = np.empty((H, W), np.int32)
     for i in prange(H):
         b = i // rows_per
@@ -249,28 +256,40 @@ def neighbour_counts(D, radius, dilation):
     """m(p): valid pixels (D not NaN) among the window taps of p inside the image, centre
     excluded; separable box sum over the dilated grid. int32 (H, W)."""
     H, W = D.shape
+    valid = np.empty((H, W), np.int32)
+    for i in prange(H):
+        row = D[i]
+        v = valid[i]
+        for j in range(W):
+            v[j] = np.int32(row[j] == row[j])
     col = np.zeros((H, W), np.int32)
     for i in prange(H):
+        c = col[i]
         for a in range(-radius, radius + 1):
             iq = i + a * dilation
             if iq < 0 or iq >= H:
                 continue
-            row = D[iq]
-            c = col[i]
+            v = valid[iq]
             for j in range(W):
-                c[j] += np.int32(row[j] == row[j])
+                c[j] += v[j]
     m = np.empty((H, W), np.int32)
     for i in prange(H):
         c = col[i]
         out = m[i]
+        v = valid[i]
         for j in range(W):
-            out[j] = -np.int32(D[i, j] == D[i, j])
+            out[j] = -v[j]
         for b in range(-radius, radius + 1):
             dj = b * dilation
             j0 = max(0, -dj)
             j1 = min(W, W - dj)
-            for j in range(j0, j1):
-                out[j] += c[j + dj]
+            n = j1 - j0
+            if n <= 0:
+                continue
+            o = out[j0:j1]
+            cq = c[j0 + dj:j1 + dj]
+            for t in range(n):
+                o[t] += cq[t]
     return m
 
 

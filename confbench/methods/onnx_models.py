@@ -21,8 +21,9 @@ Conventions applied here, before the network sees the data:
   bottom/right and the output cropped back;
 * **tiling** (``tile`` param, pixels): bounded memory; tiles overlap by
   ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
-  CCNN, 80 for LGC/OTB (measured receptive-field extent 63 px), window offsets multiples of ``multiple``) so the tiled
-  output equals the untiled one (up to float rounding).
+  CCNN, 80 for LGC/OTB whose measured receptive-field extent is 63 px) and
+  window offsets are multiples of ``multiple``, so the tiled output equals the
+  untiled one (up to float rounding; tested to 1e-5).
 
 Output: float32 (H, W) confidence in [0, 1], higher = more likely correct
 (|d - GT| <= 3 px for CCNN/LGC; the proxy target for OTB). Values at invalid

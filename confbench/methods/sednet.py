@@ -213,7 +213,7 @@ def head_info(model=DEFAULT_MODEL) -> dict:
     provenance="architecture: Chen et al., CVPR 2023 (lly00412/SEDNet, UncertaintyDecoder); "
                "weights: trained by confbench on SGBM stacks (baselines/sednet_head.py)",
     info=head_info)
-def sednet_head(inputs: Inputs, maxdisp: float = DEFAULT_MAXDISP, nan_policy: str = "fill",
+def sednet_head(inputs: Inputs, maxdisp: float = DEFAULT_MAXDISP, nan_policy: str = "lowest",
                 model: Optional[str] = None, threads: int = 1) -> np.ndarray:
     """SEDNet uncertainty head on the disparity stack; float32 (H, W) confidence = −log σ (σ in px).
 
