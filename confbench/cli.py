@@ -191,6 +191,9 @@ def cmd_run(args) -> int:
     cfg = config_from_args(args)
     out = Path(args.out or cfg.out or default_out(cfg))
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
+    from .runner import resolve_methods
+
+    resolve_methods(cfg)  # unknown method names fail here, before any work or notes
     if cfg.reldepth == "auto":
         from .reldepth import best_offline_provider
 

@@ -262,3 +262,31 @@ def test_precomputed_sednet_pfm_keeps_negative_values(tmp_path):
     inp = Inputs(disparity=np.ones(log_s.shape, np.float32), frame_id="a")
     conf = get_method("sednet", root=str(tmp_path), kind="log_sigma", fmt="pfm")(inp)
     np.testing.assert_array_equal(conf, -log_s)
+
+
+def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
+    torch = pytest.importorskip("torch")
+    import cv2
+
+    from baselines.sednet_pth_to_npy import convert
+
+    rng = np.random.default_rng(0)
+    h, w, H, W = 5, 7, 8, 10            # KITTI pads at the top and on the right
+    maps = rng.normal(size=(3, H, W)).astype(np.float32)
+    torch.save({"disp_est": [torch.from_numpy(maps[:2] + 10), torch.from_numpy(maps[2:] + 10)],
+                "uncert_est": [torch.from_numpy(maps[:2]), torch.from_numpy(maps[2:])]}, tmp_path / "t.pth")
+    (tmp_path / "data" / "image_2").mkdir(parents=True)
+    lines = []
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / "data" / "image_2" / f"00000{i}_10.png"), np.zeros((h, w, 3), np.uint8))
+        lines.append(f"image_2/00000{i}_10.png image_3/00000{i}_10.png")
+    (tmp_path / "list.txt").write_text("\n".join(lines) + "\n")
+    n = convert(tmp_path / "t.pth", tmp_path / "list.txt", tmp_path / "unc", tmp_path / "data", tmp_path / "disp")
+    assert n == 3
+    for i in range(3):
+        u = np.load(tmp_path / "unc" / f"00000{i}_10.npy")
+        np.testing.assert_array_equal(u, maps[i, H - h:, :w])
+        np.testing.assert_array_equal(np.load(tmp_path / "disp" / f"00000{i}_10.npy"), maps[i, H - h:, :w] + 10)
+    inp = Inputs(disparity=np.ones((h, w), np.float32), frame_id="000001_10", dataset="kitti2015")
+    conf = get_method("sednet", root=str(tmp_path / "unc"), kind="log_sigma")(inp)
+    np.testing.assert_array_equal(conf, -maps[1, H - h:, :w])
