@@ -61,7 +61,9 @@ DEVIATIONS = {
             "local network = confbench's own CCNN (which divides by 255 internally)"],
     "otb": ["trained offline on the training frames (not online/self-adapting on the test data)",
             "proxy cues P = texture*agreement*uniqueness, Q = (1-texture)(1-agreement)",
-            "Adam lr 1e-4, 128x128 crops, batch 2, a few minutes of CPU training"],
+            "Adam lr 1e-4, 128x128 crops, batch 2, a few minutes of CPU training",
+            "the first 511 iterations used a texture cue whose 3x3 SSIM means counted zeros outside the image "
+            "(1-px image border only); the resumed iterations average inside the image, as the reference"],
 }
 
 

@@ -230,9 +230,13 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
         for g in opt.param_groups:
             g["lr"] = lr
         state = ck["state"]
+        state.setdefault("lr_schedule", [[0, ck["config"]["lr"]]])
         rng.bit_generator.state = ck["numpy_rng"]
         torch.set_rng_state(ck["torch_rng"])
         print(f"resumed {ckpt} at iteration {state['iteration']}", flush=True)
+    sched = state.setdefault("lr_schedule", [])
+    if not sched or sched[-1][1] != lr:
+        sched.append([state["iteration"], lr])
     tensors = [(torch.from_numpy(d["features"] * np.float32(feature_scale)), torch.from_numpy(d["disps"]),
                 torch.from_numpy(d["gt"])) for d in data]
     bins = log_bins()
@@ -361,10 +365,19 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
                                  "(stack level 3-k); channel 3 = full resolution, used by confbench"},
         "maxdisp": cfg["maxdisp"],
         "input_method": cfg["input"],
+        "input_method_params": "confbench.inputs.matchers defaults (SGBM mode '3way', block_size 5, "
+                               "P1 = 8*3*25, P2 = 32*3*25, uniqueness 10, speckle 100/2, disp12MaxDiff 1, "
+                               "preFilterCap 63), levels 1/2, 1/4, 1/8 via INTER_AREA downscaling, "
+                               "NaN-aware bilinear upsampling x factor; training ndisp per frame = "
+                               "baselines.data rule ceil16(1.05 max GT + 1) <= 256",
+        "runtime_default_nan_policy": "lowest (chosen on the training frames: mean AUC/random 0.71 vs 0.78 "
+                                      "for 'fill')",
         "training_frames": cfg["frames"],
         "training_pixels": "0 < GT < maxdisp and finite full-resolution disparity; coarser NaN levels "
                            "filled with the full-resolution value (nan_policy='fill')",
-        "optimizer": f"Adam lr {cfg['lr']}, {cfg['pixels']} random pixels of one frame per iteration, "
+        "lr_schedule": st.get("lr_schedule", [[0, cfg["lr"]]]),
+        "optimizer": f"Adam (lr per lr_schedule [start iteration, lr]), {cfg['pixels']} random pixels of one "
+                     f"frame per iteration, "
                      f"torch.set_num_threads(1), seed {SEED}",
         "feature_scale": cfg.get("feature_scale", 1.0),
         "feature_scale_note": "trained on features * feature_scale; folded into fc1.weight at export, "
@@ -380,7 +393,8 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
             "SEDNet trains the head jointly with GwcNet-gc's own four multi-scale predictions "
             "(end to end, SceneFlow then KITTI / VKITTI2); here the head alone is trained on fixed "
             "OpenCV SGBM stacks (full, 1/2, 1/4, 1/8 resolution, upsampled) of 12 small training frames",
-            "Adam lr 1e-3 instead of the paper's 1e-4 (small MLP trained from scratch)",
+            "Adam lr 1e-3 (then lower, see lr_schedule) instead of the paper's 1e-4 (small MLP trained "
+            "from scratch)",
             "first-layer preconditioning during training (features * maxdisp, folded into the "
             "exported weights: same function class, faster convergence)",
             "one frame per iteration with a random subset of its pixels instead of 256x512 crops",
@@ -424,7 +438,7 @@ def evaluate(model: Path = MODEL_OUT, shared: Optional[Path] = None) -> None:
             left, right = read_rgb(k / "image_2" / f"{fid}.png"), read_rgb(k / "image_3" / f"{fid}.png")
             g = cv2.imread(str(k / "disp_occ_0" / f"{fid}.png"), cv2.IMREAD_UNCHANGED).astype(np.float32) / 256
             g[g <= 0] = np.nan
-            stack, _ = compute_stack(left, right, 192)
+            stack, _ = compute_stack(left, right, None)  # KITTI has no ndisp: the runtime's width rule
             items.append((f"kitti2015/{fid}", stack, g, "eval"))
         for name, stack, gt, split in items:
             conf = m(Inputs(disparity=stack[0], stack=stack))
@@ -432,11 +446,18 @@ def evaluate(model: Path = MODEL_OUT, shared: Optional[Path] = None) -> None:
             err = np.abs(stack[0] - gt)[valid]
             c = np.nan_to_num(conf[valid], nan=-np.inf)
             rnd = np.mean([density_auc(np.random.default_rng(s).random(err.size), err) for s in range(3)])
-            rows.append((nan_policy, split, name, density_auc(c, err), rnd, density_auc(-err, err),
-                         float(err.mean())))
-    print(f"{'policy':7s} {'split':5s} {'frame':40s} {'AUC':>7s} {'random':>7s} {'opt':>7s} {'EPE':>6s}")
+            # untrained reference: minus the sum of the six features (same NaN policy)
+            from confbench.methods.sednet import sednet_features
+            f, inv = sednet_features(stack, nan_policy=nan_policy)
+            sumf = np.where(inv, -np.inf, -f.sum(0))[valid]
+            rows.append((nan_policy, split, name, density_auc(c, err), density_auc(sumf, err), rnd,
+                         density_auc(-err, err), float(err.mean())))
+    print(f"{'policy':7s} {'split':5s} {'frame':40s} {'AUC':>7s} {'-sum f':>7s} {'random':>7s} {'opt':>7s} "
+          f"{'EPE':>6s}")
     for r in rows:
-        print(f"{r[0]:7s} {r[1]:5s} {r[2]:40s} {r[3]:7.3f} {r[4]:7.3f} {r[5]:7.3f} {r[6]:6.2f}")
+        print(f"{r[0]:7s} {r[1]:5s} {r[2]:40s} {r[3]:7.3f} {r[4]:7.3f} {r[5]:7.3f} {r[6]:7.3f} {r[7]:6.2f}")
+    print("AUC: SEDNet preset (density-EPE, 21 points, trapezoid, x100), per frame, valid = 0 < GT < 192 and "
+          "finite disparity; NaN confidence ranked lowest; random = mean of 3 seeds")
 
 
 def main(argv=None) -> int:

@@ -52,7 +52,7 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, workers: Optional[int] = None, threads_per_worker: int = 1, scheduler: Optional[str] = None,
-                 retries: int = 2, check_paths: Iterable[str] = ()):
+                 retries: int = 2, check_paths: Iterable[str] = (), connect_timeout: str = "20s"):
         try:
             import distributed  # noqa: F401
         except ModuleNotFoundError as exc:
@@ -63,6 +63,7 @@ class DaskExecutor:
         self.retries = retries
         self.check_paths = list(check_paths)
         self.failures: List[Tuple[str, str]] = []
+        self.connect_timeout = connect_timeout
 
     def describe(self) -> dict:
         return {"type": "dask", "scheduler": self.scheduler or "local cluster on 127.0.0.1",
@@ -74,7 +75,7 @@ class DaskExecutor:
 
         if self.scheduler:
             try:
-                return Client(self.scheduler, timeout="20s"), None
+                return Client(self.scheduler, timeout=self.connect_timeout), None
             except OSError as exc:
                 raise ConfigError(f"cannot reach the Dask scheduler at {self.scheduler}: {exc}") from None
         cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,

@@ -92,16 +92,16 @@ class Frame:
         from .io.images import read_image
 
         if self.left_path is None:
-            from .errors import MissingInputError
-            raise MissingInputError("frame " + self.frame_id, "left_image", "dataset has no left image")
+            from .errors import DatasetError
+            raise DatasetError(f"{self.dataset}/{self.frame_id} has no left image")
         return read_image(self.left_path)
 
     def load_right(self) -> np.ndarray:
         from .io.images import read_image
 
         if self.right_path is None:
-            from .errors import MissingInputError
-            raise MissingInputError("frame " + self.frame_id, "right_image", "dataset has no right image")
+            from .errors import DatasetError
+            raise DatasetError(f"{self.dataset}/{self.frame_id} has no right image")
         return read_image(self.right_path)
 
     def load_gt(self) -> np.ndarray:

@@ -287,13 +287,15 @@ def resolve_methods(cfg: RunConfig) -> List[MethodSpec]:
     from .methods import METHODS, method_names
 
     if cfg.methods_auto or not cfg.methods:
+        from .methods.base import FAMILIES
+
         specs = []
         for name in method_names():
             meta = METHODS.get(name)
-            if meta["family"] in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS:
+            if meta["family"] in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS or name.startswith("_"):
                 continue
-            specs.append(MethodSpec(name=name))
-        return specs
+            specs.append((FAMILIES.index(meta["family"]) if meta["family"] in FAMILIES else 99, name))
+        return [MethodSpec(name=n) for _, n in sorted(specs)]
     labels = [m.key for m in cfg.methods]
     dup = sorted({l for l in labels if labels.count(l) > 1})
     if dup:
@@ -320,7 +322,7 @@ def discover(cfg: RunConfig) -> Tuple[Dict[str, List[Frame]], Dict[str, List[str
     if len(set(labels)) != len(labels):
         raise ConfigError(f"dataset labels must be unique: {labels}")
     for d in cfg.datasets:
-        ad = get_dataset(d.name)
+        ad = dataset_adapter(d)
         root = Path(d.root) if d.root else None
         ad_root = ad._root(root)
         found, probs = ad.discover(ad_root, d.split)
@@ -345,6 +347,20 @@ def discover(cfg: RunConfig) -> Tuple[Dict[str, List[Frame]], Dict[str, List[str
         frames[d.key] = found
         problems[d.key] = list(probs)
     return frames, problems
+
+
+def dataset_adapter(d: DatasetSpec):
+    """The adapter for a dataset spec; ``folder`` datasets may carry their layout inline (``layout = {...}``)."""
+    from .datasets import get_dataset
+
+    if d.name == "folder" and "layout" in d.options:
+        from .datasets.generic import FolderDataset, FolderLayout
+
+        return FolderDataset(FolderLayout.from_dict(d.options["layout"], f"dataset '{d.key}' layout"))
+    extra = sorted(set(d.options) - {"layout"})
+    if extra or "layout" in d.options:
+        raise ConfigError(f"dataset '{d.key}': unknown keys {sorted(d.options)} for adapter '{d.name}'")
+    return get_dataset(d.name)
 
 
 def _relabel(frame: Frame, label: str) -> Frame:

@@ -68,5 +68,5 @@ def test_unreachable_scheduler_is_a_clear_error(dataset, tmp_path):
     from confbench.errors import ConfbenchError
 
     with pytest.raises(ConfbenchError, match="cannot reach the Dask scheduler"):
-        runner.run(cfg_for(dataset), tmp_path / "x", executor=DaskExecutor(scheduler="tcp://127.0.0.1:9"),
+        runner.run(cfg_for(dataset), tmp_path / "x", executor=DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout="2s"),
                    progress=False, log=None)

@@ -1,6 +1,7 @@
 """SEDNet in confbench: the precomputed ``sednet`` method and the ``sednet-head`` ONNX head."""
 import hashlib
 import json
+import sys
 from itertools import combinations
 
 import numpy as np
@@ -11,7 +12,10 @@ from confbench.frame import Inputs
 from confbench.methods import get_method
 from confbench.methods import sednet as sd
 
-from conftest import need_shared
+from conftest import ROOT, need_shared
+
+if str(ROOT) not in sys.path:  # baselines/ lives at the repository root (not an installed package)
+    sys.path.insert(0, str(ROOT))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -175,15 +179,23 @@ def test_stack_shape_mismatch_is_input_error():
 
 
 # --------------------------------------------------------------------------- quality
-def test_shipped_head_beats_random_on_generated_scene():
+def test_shipped_head_beats_random_on_generated_scenes():
+    """Pooled over the three rendered scene kinds (seed 11, none of them a training frame)."""
     from confbench.datasets.sample import render_scene
     from confbench.inputs.matchers import compute_matcher
 
-    sc = render_scene("planes", seed=11, shape=(240, 320))
-    stack = compute_matcher("sgbm", sc["left"], sc["right"], ndisp=sc["ndisp"], with_right=False,
-                            with_stack=True).stack
-    ours, rnd, epe = _head_vs_random(stack, sc["gt"])
-    assert epe > 0.2  # the scene gives SGBM real errors to rank
+    errs, confs = [], []
+    for kind in ("planes", "sphere", "boxes"):
+        sc = render_scene(kind, seed=11, shape=(240, 320))
+        stack = compute_matcher("sgbm", sc["left"], sc["right"], ndisp=sc["ndisp"], with_right=False,
+                                with_stack=True).stack
+        conf = get_method("sednet-head")(Inputs(disparity=stack[0], stack=stack))
+        valid = np.isfinite(stack[0])
+        errs.append(np.abs(stack[0] - sc["gt"])[valid])
+        confs.append(conf[valid])
+    err, conf = np.concatenate(errs), np.concatenate(confs)
+    assert err.mean() > 0.2  # the scenes give SGBM real errors to rank
+    ours, rnd = _auc(err, conf), _random_auc(err)
     assert ours < 0.9 * rnd, (ours, rnd)
 
 
@@ -290,3 +302,32 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
     inp = Inputs(disparity=np.ones((h, w), np.float32), frame_id="000001_10", dataset="kitti2015")
     conf = get_method("sednet", root=str(tmp_path / "unc"), kind="log_sigma")(inp)
     np.testing.assert_array_equal(conf, -maps[1, H - h:, :w])
+
+
+def test_sednet_loss_matches_numpy_brute_force():
+    torch = pytest.importorskip("torch")
+    from baselines.sednet_head import SCALE_WEIGHTS, sednet_loss
+
+    rng = np.random.default_rng(4)
+    n = 300
+    gt = rng.uniform(1, 100, n)
+    disps = gt[:, None] + rng.standard_t(2, (n, 4)) * np.array([3.0, 2.0, 1.0, 0.5])
+    log_s = rng.normal(0, 1, (n, 4))
+    loss, _ = sednet_loss(torch.tensor(log_s), torch.tensor(disps), torch.tensor(gt))
+
+    bins = 10 ** np.linspace(0, np.log10(6), 11) - 1          # logspace(0, log10 6, 11) - 1
+    total = 0.0
+    for k, w in enumerate(SCALE_WEIGHTS):
+        epe = np.abs(disps[:, k] - gt)
+        sig = np.exp(log_s[:, k])
+        mu, sd_ = epe.mean(), epe.std(ddof=1)
+        centres = mu + bins * sd_
+        p_e, p_s = np.zeros(11), np.zeros(11)
+        for i in range(n):                                     # soft assignment, one pixel at a time
+            for x, p in ((epe[i], p_e), (sig[i], p_s)):
+                a = 10 * np.exp(-(centres - x) ** 2 / 5)
+                p += np.exp(a) / np.exp(a).sum() / n
+        kl = np.sum(p_e * np.log(p_e / p_s))
+        inl = np.abs(epe - mu) < 3 * sd_
+        total += w * (np.mean(epe[inl] / sig[inl] + log_s[inl, k]) + kl)
+    assert float(loss) == pytest.approx(total, rel=1e-6)

@@ -71,7 +71,7 @@ class TartanAir(DatasetAdapter):
 class FolderLayout:
     """A user-described layout: patterns relative to the root, ``{id}`` = frame id."""
 
-    left: str
+    left: Optional[str] = None
     right: Optional[str] = None
     gt: Optional[str] = None
     gt_fmt: str = "auto"
@@ -82,6 +82,9 @@ class FolderLayout:
     #: mask name -> (pattern, true_values, fmt)
     masks: Dict[str, Tuple[str, Tuple[int, ...], str]] = field(default_factory=dict)
     name: str = "folder"
+    #: for a one-frame folder whose file names hold no id (e.g. the KITTI devkit sample's
+    #: image.png / disp_gt.png): the id of that frame; patterns then need no {id}
+    frame_id: Optional[str] = None
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "layout") -> "FolderLayout":
@@ -90,8 +93,9 @@ class FolderLayout:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ConfigError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
-        if "left" not in d:
-            raise ConfigError(f"{source}: 'left' pattern (e.g. \"left/{{id}}.png\") is required")
+        if "left" not in d and "gt" not in d:
+            raise ConfigError(f"{source}: a 'left' pattern (e.g. \"left/{{id}}.png\") or, for data without "
+                              f"images, a 'gt' pattern is required")
         masks = {}
         for mname, m in (d.pop("masks", None) or {}).items():
             if isinstance(m, str):
@@ -103,7 +107,7 @@ class FolderLayout:
         out = cls(masks=masks, **d)
         for key in ("left", "right", "gt"):
             pat = getattr(out, key)
-            if pat is not None and "{id}" not in pat:
+            if pat is not None and "{id}" not in pat and out.frame_id is None:
                 raise ConfigError(f"{source}: pattern {key}='{pat}' has no {{id}} placeholder")
         return out
 
@@ -165,12 +169,19 @@ class FolderDataset(DatasetAdapter):
     def discover(self, root: Path, split: Optional[str] = None):
         s = self._spec(root)
         frames, problems = [], []
-        for fid in match_ids(root, s.left):
-            left = root / s.left.format(id=fid)
+        key = s.left or s.gt
+        if s.frame_id is not None and "{id}" not in key:
+            ids = [s.frame_id] if (root / key).is_file() else []
+            if not ids:
+                problems.append(f"{key} missing (the one frame '{s.frame_id}' of this layout)")
+        else:
+            ids = match_ids(root, key)
+        for fid in ids:
+            left = root / s.left.format(id=fid) if s.left else None
             right = root / s.right.format(id=fid) if s.right else None
             bad = False
             if right is not None and not right.is_file():
-                problems.append(f"{s.right.format(id=fid)} missing (left image {s.left.format(id=fid)} has no right image)")
+                problems.append(f"{s.right.format(id=fid)} missing (left image {key.format(id=fid)} has no right image)")
                 bad = True
             gt = None
             if s.gt:
@@ -178,7 +189,7 @@ class FolderDataset(DatasetAdapter):
                 if g.is_file():
                     gt = DispFile(g, fmt=s.gt_fmt, scale=s.gt_scale, invalid=s.gt_invalid, negate=s.gt_negate)
                 else:
-                    problems.append(f"{s.gt.format(id=fid)} missing (left image {s.left.format(id=fid)} has no ground truth)")
+                    problems.append(f"{s.gt.format(id=fid)} missing (left image {key.format(id=fid)} has no ground truth)")
                     bad = True
             masks = {}
             for mname, (pat, tv, mfmt) in sorted(s.masks.items()):

@@ -294,9 +294,7 @@ def _np_gather(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
 def _impl(backend):
     if backend == "numpy":
         return dict(prep_paper=_np_prep_paper, prep_ref=_np_prep_ref,
-                    gamma_pairs=_np_gamma_rows_pairs, gamma_clamped=_np_gamma_rows_clamped,
-                    counts=lambda *a: _np_paper_counts(*a[:9]), conf=_np_conf_from_counts,
-                    gather=_np_gather)
+                    gamma_clamped=_np_gamma_rows_clamped, gather=_np_gather)
     from . import ddcv_kernel as K
 
     def prep(fn):
@@ -305,24 +303,13 @@ def _impl(backend):
         return run
 
     return dict(prep_paper=prep(K.prep_paper), prep_ref=prep(K.prep_ref),
-                gamma_pairs=K.gamma_rows_pairs, gamma_clamped=K.gamma_rows_clamped,
-                counts=_nb_counts, conf=K.paper_conf_from_counts, gather=K.gather_weighted)
-
-
-def _nb_counts(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks, radius, dilation):
-    """numba: votes from the symmetric pair kernel, m from a box count of valid pixels."""
-    from . import ddcv_kernel as K
-
-    votes = K.paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks)
-    return votes, K.neighbour_counts(D, radius, dilation)
+                gamma_clamped=K.gamma_rows_clamped, gather=K.gather_weighted)
 
 
 def _kernel_ready(a):
-    """numba kernels take native-endian real arrays; bool / big-endian inputs are converted."""
-    a = np.asarray(a)
-    if a.dtype == np.bool_ or not a.dtype.isnative or a.dtype == np.float16:
-        a = a.astype(np.float32)
-    return a
+    """C-contiguous float32 view/copy (no copy for the common case), so that each numba kernel
+    has a single signature to compile; float64 -> float32 rounds to nearest like NumPy."""
+    return np.ascontiguousarray(a, dtype=np.float32)
 
 
 # --------------------------------------------------------------------------------------------
@@ -376,20 +363,28 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
         D, R = _kernel_ready(D), _kernel_ready(R)
     D, R = f["prep_paper"](D, R, prior_orientation == "farther")
 
-    if gamma is None:
-        gr, gd = (radius, dilation) if gamma_radius is None else (gamma_radius, 1)
-        odi, odj = window_offsets(gr, gd, forward=True)
-        rowsR, rowsD = f["gamma_pairs"](D, R, odi, odj)
-        gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
-
+    gr, gd = (radius, dilation) if gamma_radius is None else (gamma_radius, 1)
+    godi, godj = window_offsets(gr, gd, forward=True)
+    odi, odj = window_offsets(radius, dilation, forward=True)
     f32 = np.float32
-    g_lo, g_hi = f32(gamma * stable_scale), f32(gamma * jump_scale)
     printed = vc == "as-printed"
-    if weights == "uniform":
-        odi, odj = window_offsets(radius, dilation, forward=True)
-        votes, m = f["counts"](D, R, odi, odj, g_lo, g_hi, f32(mild_px), f32(jump_px), printed,
-                               _nblocks(H), radius, dilation)
-        out = f["conf"](D, votes, m, bool(count_centre))
+    uniform = weights == "uniform"
+    if backend == "numba":
+        from . import ddcv_kernel as K
+
+        # 4 parallel passes: prep, gamma sums + column counts, votes, merge + m + C
+        rowsR, rowsD, col = K.gamma_rows_pairs(D, R, godi, godj, radius, dilation, gamma is None)
+    else:
+        rowsR, rowsD = _np_gamma_rows_pairs(D, R, godi, godj) if gamma is None else (None, None)
+    if gamma is None:
+        gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    g_lo, g_hi = f32(gamma * stable_scale), f32(gamma * jump_scale)
+    if uniform and backend == "numba":
+        out = K.paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, f32(mild_px),
+                               f32(jump_px), printed, bool(count_centre), _nblocks(H))
+    elif uniform:
+        votes, m = _np_paper_counts(D, R, odi, odj, g_lo, g_hi, f32(mild_px), f32(jump_px), printed)
+        out = _np_conf_from_counts(D, votes, m, bool(count_centre))
     else:
         tdi, tdj = window_offsets(radius, dilation)
         tw = tap_weights(radius, weights, spatial_sigma)

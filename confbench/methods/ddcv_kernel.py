@@ -72,21 +72,34 @@ def prep_ref(D, R, negate):
 # gamma sums
 # --------------------------------------------------------------------------------------------
 @njit(parallel=True, cache=True)
-def gamma_rows_pairs(D, R, odi, odj):
-    """Per-row sums of |dR| and |dD| over valid pairs (p, p + o) for the given offsets.
+def gamma_rows_pairs(D, R, odi, odj, radius, dilation, do_gamma):
+    """Per-row gamma sums and the column counts of valid pixels, in one parallel pass.
 
-    ``D``/``R`` NaN-coded float32 *with NaN at the same pixels* (``prep_paper``). For each pixel
-    p the float32 absolute differences of its valid pairs are added to a float32 accumulator in
-    offset order (``x if x > 0 else 0`` drops the NaN of invalid pairs); each row's
-    accumulators are then summed sequentially in float64 in column order.
-    Returns (rowsR, rowsD) float64 of length H.
+    ``D``/``R`` NaN-coded float32 *with NaN at the same pixels* (``prep_paper``). If
+    ``do_gamma``: for each pixel p the float32 absolute differences of its valid pairs
+    (p, p + o), o in (odi, odj), are added to a float32 accumulator in offset order
+    (``x if x > 0 else 0`` drops the NaN of invalid pairs); each row's accumulators are then
+    summed sequentially in float64 in column order. Also returns ``col[i, j]`` = number of
+    valid pixels (i + a·dilation, j), |a| <= radius, inside the image (int32), the first half
+    of the separable neighbour count. Returns (rowsR, rowsD, col).
     """
     H, W = D.shape
     K = odi.shape[0]
     rowsR = np.zeros(H, np.float64)
     rowsD = np.zeros(H, np.float64)
+    col = np.zeros((H, W), np.int32)
     z = np.float32(0.0)
     for i in prange(H):
+        c = col[i]
+        for a in range(-radius, radius + 1):
+            iv = i + a * dilation
+            if iv < 0 or iv >= H:
+                continue
+            row = D[iv]
+            for j in range(W):
+                c[j] += np.int32(row[j] == row[j])
+        if not do_gamma:
+            continue
         accR = np.zeros(W, np.float32)
         accD = np.zeros(W, np.float32)
         for k in range(K):
@@ -118,7 +131,7 @@ def gamma_rows_pairs(D, R, odi, odj):
             sD += np.float64(accD[j])
         rowsR[i] = sR
         rowsD[i] = sD
-    return rowsR, rowsD
+    return rowsR, rowsD, col
 
 
 @njit(parallel=True, cache=True)
@@ -184,13 +197,17 @@ def _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed):
 
 
 @njit(parallel=True, cache=True)
-def paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
-    """Positive-vote counts of the paper variant with uniform weights, int32 (H, W).
+def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump, printed,
+                   count_centre, nblocks):
+    """Paper-variant confidence with uniform weights, float32 (H, W).
 
-    ``odi``/``odj``: the *forward* half of the window (each unordered pair once; di >= 0).
-    Each pair's vote is added to both ends. Rows are split into ``nblocks`` blocks, each with a
-    private int32 buffer that extends ``max(di)`` rows below the block (no write races); the
-    buffers are merged afterwards.
+    Votes: ``odi``/``odj`` is the *forward* half of the window (each unordered pair once,
+    di >= 0); each pair's vote (an integer) is added to both ends. Rows are split into
+    ``nblocks`` blocks, each with a private int32 buffer extending ``max(di)`` rows below the
+    block (no write races); the buffers are merged in the second pass, which also finishes the
+    separable neighbour count ``m`` from ``col`` (see ``gamma_rows_pairs``) and writes
+    ``C = votes / m`` (float32 division of exact integers; ``(votes + 1) / (m + 1)`` with
+    ``count_centre``), 0 for an invalid centre or m == 0.
     """
     H, W = D.shape
     K = odi.shape[0]
@@ -238,77 +255,42 @@ def paper_votes_sym(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, nblocks):
                                                  g_lo, g_hi, mild, jump, printed))
                         ap[t] += v
                         aq[t] += v
-    votes = np.empty((H, W), np.int32)
+    out = np.empty((H, W), np.float32)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
     for i in prange(H):
         b = i // rows_per
-        for j in range(W):
-            c = buf[b, i - b * rows_per, j]
-            bb = b - 1
-            while bb >= 0 and i - bb * rows_per < BR:
-                c += buf[bb, i - bb * rows_per, j]
-                bb -= 1
-            votes[i, j] = c
-    return votes
-
-
-@njit(parallel=True, cache=True)
-def neighbour_counts(D, radius, dilation):
-    """m(p): valid pixels (D not NaN) among the window taps of p inside the image, centre
-    excluded; separable box sum over the dilated grid. int32 (H, W)."""
-    H, W = D.shape
-    valid = np.empty((H, W), np.int32)
-    for i in prange(H):
-        row = D[i]
-        v = valid[i]
-        for j in range(W):
-            v[j] = np.int32(row[j] == row[j])
-    col = np.zeros((H, W), np.int32)
-    for i in prange(H):
-        c = col[i]
-        for a in range(-radius, radius + 1):
-            iq = i + a * dilation
-            if iq < 0 or iq >= H:
-                continue
-            v = valid[iq]
+        votes = buf[b, i - b * rows_per].copy()
+        bb = b - 1
+        while bb >= 0 and i - bb * rows_per < BR:
+            prev = buf[bb, i - bb * rows_per]
             for j in range(W):
-                c[j] += v[j]
-    m = np.empty((H, W), np.int32)
-    for i in prange(H):
+                votes[j] += prev[j]
+            bb -= 1
+        m = np.zeros(W, np.int32)
         c = col[i]
-        out = m[i]
-        v = valid[i]
-        for j in range(W):
-            out[j] = -v[j]
-        for b in range(-radius, radius + 1):
-            dj = b * dilation
+        for bo in range(-radius, radius + 1):
+            dj = bo * dilation
             j0 = max(0, -dj)
             j1 = min(W, W - dj)
             n = j1 - j0
             if n <= 0:
                 continue
-            o = out[j0:j1]
+            mo = m[j0:j1]
             cq = c[j0 + dj:j1 + dj]
             for t in range(n):
-                o[t] += cq[t]
-    return m
-
-
-@njit(parallel=True, cache=True)
-def paper_conf_from_counts(D, votes, m, count_centre):
-    """C = votes / m in float32 (or (votes + 1) / (m + 1)); 0 for invalid centres or m == 0."""
-    H, W = D.shape
-    out = np.empty((H, W), np.float32)
-    one = np.float32(1.0)
-    for i in prange(H):
+                mo[t] += cq[t]
+        drow = D[i]
+        orow = out[i]
         for j in range(W):
-            d = D[i, j]
-            mm = m[i, j]
-            if d != d or mm == 0:
-                out[i, j] = np.float32(0.0)
+            d = drow[j]
+            mm = m[j] - 1  # the centre itself is valid whenever it matters
+            if d != d or mm <= 0:
+                orow[j] = zero
             elif count_centre:
-                out[i, j] = (np.float32(votes[i, j]) + one) / (np.float32(mm) + one)
+                orow[j] = (np.float32(votes[j]) + one) / (np.float32(mm) + one)
             else:
-                out[i, j] = np.float32(votes[i, j]) / np.float32(mm)
+                orow[j] = np.float32(votes[j]) / np.float32(mm)
     return out
 
 

@@ -41,8 +41,14 @@ Non-finite stack entries (``nan_policy``):
   NaN (no disparity, no confidence; ranked least confident);
 * ``"fill"``: a non-finite coarser level is replaced by ``stack[0]`` at that
   pixel, so its pairs with the full-resolution level contribute 0;
-* ``"lowest"``: any non-finite coarser level makes the pixel's confidence NaN
-  (least confident).
+* ``"lowest"`` (default, chosen on the training frames): any non-finite
+  coarser level makes the pixel's confidence NaN (least confident).
+
+The shipped weights (``confbench/models/sednet_head.onnx`` + ``.json``
+sidecar; provenance in ``baselines/README_sednet.md``) were trained on the
+OpenCV SGBM stacks of :func:`confbench.inputs.matchers.compute_matcher`; on
+other stacks (BM, a network's scales) the head runs but is off its training
+distribution.
 
 The whole image is run in one onnxruntime call: the model is a 1×1
 convolution graph over a (1, 6, H, W) float32 tensor named ``features``
