@@ -61,7 +61,10 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray]):
         order = method_order(meta, [m for m in ms if m != "optimal"])
         cmap = plt.get_cmap("tab20" if len(order) > 10 else "tab10")
         for i, m in enumerate(order):
-            ax.plot(dens, ms[m], color=cmap(i % cmap.N), lw=1.4, label=m)
+            fam = meta.get("methods", {}).get(m, {}).get("family", "")
+            # the paper's methods stand out; the hand-crafted family is drawn thin and dotted
+            style = {"prior-guided": ("-", 2.2), "learned-onnx": ("-", 1.5), "precomputed": ("-", 1.5)}.get(fam, (":", 1.0))
+            ax.plot(dens, ms[m], color=cmap(i % cmap.N), ls=style[0], lw=style[1], label=m)
         if "optimal" in ms:
             ax.plot(dens, ms["optimal"], "k--", lw=1.6, label="optimal")
         counts[key] = len(order) + ("optimal" in ms)
