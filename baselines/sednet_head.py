@@ -370,7 +370,7 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
                                "preFilterCap 63), levels 1/2, 1/4, 1/8 via INTER_AREA downscaling, "
                                "NaN-aware bilinear upsampling x factor; training ndisp per frame = "
                                "baselines.data rule ceil16(1.05 max GT + 1) <= 256",
-        "runtime_default_nan_policy": "lowest (chosen on the training frames: mean AUC/random 0.71 vs 0.78 "
+        "runtime_default_nan_policy": "lowest (chosen on the training frames: mean AUC/random 0.70 vs 0.78 "
                                       "for 'fill')",
         "training_frames": cfg["frames"],
         "training_pixels": "0 < GT < maxdisp and finite full-resolution disparity; coarser NaN levels "

@@ -46,6 +46,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 repeats, NumPy reference once")
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--sizes", default="375x1242,1000x1000")
+    ap.add_argument("--profile", action="store_true", help="also time each numba stage")
     args = ap.parse_args(argv)
 
     import numba
@@ -71,7 +72,48 @@ def main(argv=None):
             npwall, _, _ = timeit(ref, np_reps)
             print(f"{name:9s} {size:>10s} {1e3 * wall / mp:8.2f} {1e3 * best / mp:9.2f} "
                   f"{1e3 * cpu / mp:9.2f} {1e3 * npwall / mp:11.1f} {npwall / wall:7.1f}x")
+        if args.profile:
+            profile(D, R, reps)
     print(f"load avg after: {os.getloadavg()[0]:.2f}")
+
+
+def profile(D, R, reps):
+    """Per-stage wall / CPU time of the numba pipelines (ms per MP)."""
+    from confbench.methods import ddcv_kernel as K
+    from confbench.methods.ddcv import (_nblocks, ref_weights_1d, ref_weights_int, window_offsets)
+
+    f32 = np.float32
+    mp = D.size / 1e6
+    H = D.shape[0]
+    Dp, Rp = K.prep_paper(D, R, False)
+    odi, odj = window_offsets(5, 1, forward=True)
+    rR, rD, col = K.gamma_rows_pairs(Dp, Rp, odi, odj, 5, 1, True)
+    g = float(rR.sum() / rD.sum())
+    th = (f32(g), f32(2 * g), f32(2), f32(1))
+    Dr, Rr = K.prep_ref(D, R, False)
+    D0 = np.where(Dr == Dr, Dr, f32(0))
+    gdi, gdj = window_offsets(1, 1)
+    gdi, gdj = np.append(gdi, 0), np.append(gdj, 0)
+    w1 = ref_weights_1d(6, "gaussian", 10.0)
+    rdi, rdj, wq = ref_weights_int(6, 4, "gaussian", 10.0)
+    den = K.ref_den(Dr, Rr, w1, 6, 4)
+    tr = (f32(0.67 * g), f32(2 * g), f32(g), f32(1), f32(2))
+    stages = [
+        ("paper: prep", lambda: K.prep_paper(D, R, False)),
+        ("paper: gamma sums + column counts", lambda: K.gamma_rows_pairs(Dp, Rp, odi, odj, 5, 1, True)),
+        ("paper: votes + merge + m + C", lambda: K.paper_conf_sym(Dp, Rp, col, odi, odj, 5, 1, *th, False,
+                                                                  False, _nblocks(H))),
+        ("ref: prep", lambda: K.prep_ref(D, R, False)),
+        ("ref: gamma (3x3 means)", lambda: K.gamma_rows_clamped(D0, Rr, gdi, gdj)),
+        ("ref: weight sums (separable)", lambda: K.ref_den(Dr, Rr, w1, 6, 4)),
+        ("ref: against-votes + merge + C", lambda: K.ref_conf_sym(Dr, Rr, den, rdi, rdj, wq, 2.0 ** -52, *tr,
+                                                                  _nblocks(H))),
+    ]
+    for name, fn in stages:
+        fn()
+        wall, cpu, best = timeit(fn, reps)
+        print(f"   {name:36s} {1e3 * wall / mp:7.2f} ms/MP wall (min {1e3 * best / mp:6.2f}), "
+              f"{1e3 * cpu / mp:7.2f} ms/MP cpu")
 
 
 if __name__ == "__main__":

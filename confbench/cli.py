@@ -111,7 +111,7 @@ def _protocol_from_args(args, base):
     if isinstance(base, dict) and not args.protocol:
         return {**base, **over}
     if over:
-        return {"preset": name or "default", **over}
+        return {"base": name or "default", **over}
     return name or "default"
 
 
@@ -213,7 +213,20 @@ def cmd_run(args) -> int:
     print(render_table2(meta, sm, args.compare_paper)["md"])
     print(render_table3(meta, sm, pf, args.compare_paper)["md"])
     _print_skips(pf)
+    for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
+        for prob in probs:  # only non-empty with --skip-missing: discovery refuses incomplete frames otherwise
+            print(f"skipped incomplete frame: {ds}: {prob}", file=sys.stderr)
     print(f"results: {out}")
+    # a (frame, input) that could not be evaluated at all is an error unless --skip-missing accepted it
+    lost = pf[(pf.method == "optimal") & (pf.status == "skipped")]
+    for w in meta.get("warnings", []):
+        print(f"confbench: WARNING: {w}", file=sys.stderr)
+    accepted = cfg.skip_missing or any(d.skip_missing for d in cfg.datasets)
+    if len(lost) and not accepted:
+        print(f"confbench: error: {len(lost)} (dataset, input, frame) task(s) could not be evaluated: "
+              f"{lost.reason.iloc[0]}; the other results are in {out}; pass --skip-missing to accept "
+              f"a partial evaluation", file=sys.stderr)
+        return 1
     return 0
 
 

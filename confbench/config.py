@@ -179,6 +179,9 @@ def load_config(path) -> RunConfig:
     methods_auto = methods_raw == "auto"
     methods = [] if methods_auto else [_method_spec(m, where) for m in methods_raw]
     timing = raw.get("timing", {})
+    extra = sorted(set(timing) - {"warmup", "repeats"}) if isinstance(timing, dict) else ["(not a table)"]
+    if extra:
+        raise ConfigError(f"{where}: unknown [timing] key(s) {extra}; known: ['repeats', 'warmup']")
     return RunConfig(datasets=datasets, inputs=inputs, methods=methods, methods_auto=methods_auto,
                      reldepth=raw.get("reldepth", "auto"), protocol=raw.get("protocol", "default"),
                      out=raw.get("out"), cache_dir=raw.get("cache_dir"),

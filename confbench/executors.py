@@ -77,12 +77,17 @@ class ProcessExecutor:
             failures = []
             try:
                 for f in as_completed(futs):
+                    # drop the finished future at once: it holds its result (the task's pixel
+                    # arrays), and keeping all of them made the driver's memory grow with the tasks
+                    task = futs.pop(f)
                     try:
                         res = f.result()
                     except Exception as exc:  # a crashed worker or a bug: report, keep the rest
-                        failures.append((getattr(futs[f], "key", "?"), f"{type(exc).__name__}: {exc}"))
+                        failures.append((getattr(task, "key", "?"), f"{type(exc).__name__}: {exc}"))
                         continue
-                    yield futs[f], res
+                    del f
+                    yield task, res
+                    del res
             except BaseException:
                 for f in futs:
                     f.cancel()

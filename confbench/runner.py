@@ -136,6 +136,52 @@ def rank_confidence(conf: np.ndarray, higher_is_better: bool) -> np.ndarray:
     return c
 
 
+def prior_disparity_spearman(rel: np.ndarray, disp: np.ndarray, max_pixels: int = 200_000) -> Optional[float]:
+    """Spearman rank correlation of a relative-depth prior (larger = closer) with a disparity map
+    (larger = closer) on the pixels where both are finite; None with fewer than 100 such pixels or a
+    constant map. A negative value suggests a prior of the wrong orientation (depth given as
+    ``closer``). At most ``max_pixels`` pixels are used (a regular subsample, deterministic)."""
+    from scipy.stats import rankdata
+
+    both = np.flatnonzero(np.isfinite(rel) & np.isfinite(disp))
+    if both.size < 100:
+        return None
+    if both.size > max_pixels:
+        both = both[:: -(-both.size // max_pixels)]
+    a, b = rankdata(rel.ravel()[both]), rankdata(disp.ravel()[both])
+    a -= a.mean()
+    b -= b.mean()
+    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / den) if den > 0 else None
+
+
+def _prior_warnings(out: Path) -> List[str]:
+    """One line per (dataset, input) whose prior is anti-correlated with the input disparity on some frames."""
+    neg: Dict[str, List[Tuple[str, float]]] = {}
+    seen: Dict[str, int] = {}
+    for f in sorted((out / "tasks").rglob("*.json")):
+        try:
+            d = json.loads(f.read_text())
+        except (OSError, ValueError):
+            continue
+        rho = d.get("meta", {}).get("prior_spearman")
+        if rho is None:
+            continue
+        ds, inp, fid = d["key"].split("|", 2)
+        seen[f"{ds}|{inp}"] = seen.get(f"{ds}|{inp}", 0) + 1
+        if rho < 0:
+            neg.setdefault(f"{ds}|{inp}", []).append((fid, rho))
+    lines = []
+    for k, items in sorted(neg.items()):
+        ds, inp = k.split("|", 1)
+        med = float(np.median([r for _, r in items]))
+        lines.append(f"the relative-depth prior is anti-correlated with input '{inp}' on {len(items)} of {seen[k]} "
+                     f"frame(s) of {ds} (median Spearman {med:.2f}, e.g. frame {items[0][0]}): it must be "
+                     f"larger = closer; if the files hold depth, pass --reldepth-orientation farther "
+                     f"(or orientation = \"farther\" in the config)")
+    return lines
+
+
 def run_task(task: Task) -> Dict[str, Any]:
     """Run one (dataset, frame, input) with all its methods. Never raises on expected problems:
     they become rows with status 'skipped' and a reason (counted in the summary)."""
@@ -217,6 +263,12 @@ def run_task(task: Task) -> Dict[str, Any]:
                 raise InputError(f"relative depth for {frame.frame_id} is {rel.shape}, disparity is {disp.shape}")
             inputs.reldepth = rel
             out["meta"]["reldepth"] = prior.describe()
+            rho = prior_disparity_spearman(rel, disp)
+            out["meta"]["prior_spearman"] = rho
+            if rho is not None and rho < 0:
+                out["meta"].setdefault("warnings", []).append(
+                    f"relative depth of {task.dataset}/{frame.frame_id} is anti-correlated with input "
+                    f"'{task.input_name}' (Spearman {rho:.2f})")
         except ConfbenchError as exc:
             problems["reldepth"] = str(exc)
     out["meta"]["input"] = source.describe()
@@ -443,8 +495,11 @@ def _task_done(out: Path, task: Task) -> bool:
 
 
 def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
-        log=print) -> Path:
-    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``."""
+        log=print, memory_budget: Optional[int] = None) -> Path:
+    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``.
+
+    ``memory_budget``: bytes of pooled pixels :func:`summarize` keeps in memory per
+    curve before spilling to disk (None: ``pooling.DEFAULT_MEMORY_BUDGET``)."""
     from .executors import SerialExecutor
     from .metrics.protocol import get_protocol
 
@@ -505,7 +560,8 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     finally:
         if bar:
             bar.close()
-    summarize(out)
+    summarize(out, memory_budget=memory_budget)
+    meta["warnings"] = _prior_warnings(out)
     meta["status"] = "complete"
     meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     atomic_write_json(runjson, meta)
@@ -539,8 +595,12 @@ def load_task_results(out: Path) -> List[Dict[str, Any]]:
     return res
 
 
-def summarize(out) -> None:
-    """(Re)build per_frame.csv, summary.csv and curves.npz from the task files."""
+def summarize(out, memory_budget: Optional[int] = None) -> None:
+    """(Re)build per_frame.csv, summary.csv and curves.npz from the task files.
+
+    Pooled curves are built one (dataset, input, method) at a time by a
+    :class:`~confbench.metrics.pooling.CurveAccumulator` holding at most
+    ``memory_budget`` bytes of pixels (None: its default) and spilling the rest."""
     import pandas as pd
 
     from .metrics.pooling import CurveAccumulator
@@ -592,7 +652,8 @@ def summarize(out) -> None:
                 summary.append(rec)
                 continue
             if protocol.pooling == "pooled":
-                acc = CurveAccumulator(protocol)
+                acc = (CurveAccumulator(protocol) if memory_budget is None
+                       else CurveAccumulator(protocol, memory_budget=memory_budget))
                 for d in items:
                     if not d.get("pixels_file"):
                         continue

@@ -71,10 +71,13 @@ class ConfidenceMethod:
              "description": self.description, "provenance": self.provenance}
         if self.info is not None:
             try:
-                # an info hook taking **kwargs receives the method's params (e.g. a user's model path)
-                takes_kw = any(x.kind == x.VAR_KEYWORD
-                               for x in inspect.signature(self.info).parameters.values())
-                d.update(self.info(**self.params) if takes_kw else self.info())
+                # an info hook receives the method's params it names (or all of them with **kwargs),
+                # e.g. a user's own model path
+                sig = inspect.signature(self.info).parameters
+                if any(x.kind == x.VAR_KEYWORD for x in sig.values()):
+                    d.update(self.info(**self.params))
+                else:
+                    d.update(self.info(**{k: v for k, v in self.params.items() if k in sig}))
             except ConfbenchError as exc:
                 d["info_error"] = str(exc)
         return d

@@ -3,7 +3,8 @@
 ``ddcv`` (variant *paper*)
     The method as the paper describes it. For a pixel p and a window neighbour q,
     ``dR = R(p) - R(q)`` and ``dD = D(p) - D(q)``. Vote ``v = F_RC * F_VC`` with
-    ``F_RC = [dR * dD >= 0]`` (evaluated on signs, so no float underflow) and, with
+    ``F_RC = [dR * dD >= 0]`` (the float32 product, as typeset; a product that underflows to
+    ±0, i.e. |dR·dD| < 1.4e-45, counts as agreement) and, with
     ``gamma`` the global scale and ``sigma`` (= 2):
 
     * ``vc="prose"`` (default, the paper's text and the authors' code):
@@ -25,21 +26,27 @@
     ``sum(w·v) / sum(w)`` (``weights="gaussian"``). With ``count_centre=True`` the centre is an
     extra always-positive vote (``(sum v + 1) / (m + 1)``), which changes no ranking among
     pixels with equal m. Invalid centre (non-finite D or R) → 0; no valid neighbour → 0.
-    ``gamma = Σ|dR| / Σ|dD|`` over all valid window pairs of the image (``gamma_radius``
-    selects a different dilation-1 window for it; ``gamma=`` fixes it).
+    ``gamma = Σ|dR| / Σ|dD|`` over all valid window pairs of the image (each unordered pair
+    once, which leaves the ratio unchanged; per-pixel partial sums in float32, row and image
+    totals in float64). ``gamma_radius`` selects a different dilation-1 window for it;
+    ``gamma=`` fixes it. Thresholds are compared in float32.
 
 ``ddcv-ref`` (variant *reference*)
     What the authors' code computes (CwLiuzzZ/Un-ViTAStereo, ``LoRa_Window_Vote_test`` called
     by ``component_generate``): 13×13 taps with dilation 4, ``dR = R(q) - R(p)``,
     ``dD = D(q) - D(p)``; a neighbour votes AGAINST p when ``|dR| > 0.67γ`` and ``dD`` has the
     opposite sign of ``dR``, or ``|dR| > 2γ`` and ``|dD| < 1``, or ``|dR| < γ`` and
-    ``|dD| > 2``. Weights ``exp(−(a² + b²)/σs²)`` in tap units (σs = 10), normalised over the
-    valid taps *including the centre*; ``C = 1 − Σ w·against / Σ w``. ``gamma`` = mean over the
-    map of the |3×3-neighbour differences| of R (replicate border, invalid D counted as 0, as
-    the authors' code sees it) over the same mean for D. A tap is valid when it is inside the
-    image with finite D > 0 (and finite R: a NaN prior, which the authors' code never gets,
-    makes the tap invalid and is left out of the R mean). Invalid centre → 0 (the authors'
-    code computes a meaningless score there); no valid tap → 0.
+    ``|dD| > 2``. Weights ``exp(−a²/σs²)·exp(−b²/σs²) = exp(−(a² + b²)/σs²)`` in tap units
+    (σs = 10), normalised over the valid taps *including the centre*;
+    ``C = 1 − Σ w·against / Σ w``. ``gamma`` = mean over the map of the |3×3-neighbour
+    differences| of R (replicate border, invalid D counted as 0, as the authors' code sees it)
+    over the same mean for D. A tap is valid when it is inside the image with finite D > 0
+    (and finite R: a NaN prior, which the authors' code never gets, makes the tap invalid and
+    is left out of the R mean). Invalid centre → 0 (the authors' code computes a meaningless
+    score there); no valid tap → 0. Against-votes are symmetric in (p, q), so each unordered
+    pair is evaluated once; the against-weights are summed as exact integers (w·2**52
+    rounded, a relative weight change below 1e-16) and ``Σ w`` over valid taps is a separable
+    float64 sum.
     Left-right step (``lr_check=True`` and a right disparity given): the right disparity is
     warped to the left view the authors' way (bilinear, zero outside, sample position
     ``x − D_L·(W−1)/W``), and the pixels whose ``|D_L − warp(D_R)|`` exceeds the
@@ -51,8 +58,9 @@ closer unless ``prior_orientation="farther"``, which negates it). Output float32
 [0, 1], higher = more confident.
 
 ``backend="numba"`` (default) runs :mod:`confbench.methods.ddcv_kernel`; ``backend="numpy"``
-the plain NumPy reference below. Both give bitwise-identical output (integer counts for the
-uniform paper variant; float64 sums in the same per-pixel order otherwise).
+the plain NumPy reference below. Both give bitwise-identical output: vote counts and the
+reference variant's against-weights are exact integers, and every float sum (gamma sums,
+Gaussian-weight sums) is accumulated in the same per-pixel order by both backends.
 """
 from __future__ import annotations
 
@@ -258,34 +266,84 @@ def _np_conf_from_counts(D, votes, m, count_centre):
     return np.where(bad, np.float32(0), c).astype(np.float32)
 
 
-def _np_gather(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
+def _np_gather(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, printed):
     H, W = D.shape
     den = np.full((H, W), wc, np.float64)
-    num = np.full((H, W), wc if rule == 0 else 0.0, np.float64)
-    z = np.float32(0)
+    num = np.full((H, W), wc, np.float64)
     for di, dj, w in zip(tdi.tolist(), tdj.tolist(), tw.tolist()):
         s = _pair_slices(H, W, di, dj)
         if s is None:
             continue
         p, q = s
-        if rule == 0:
-            dr = R[p] - R[q]
-            dd = D[p] - D[q]
-            ok = (dr == dr) & (dd == dd)
-            good = ok & _np_paper_vote(dr, dd, t1, t2, t3, t4, printed)
-        else:
-            dr = R[q] - R[p]
-            dd = D[q] - D[p]
-            ok = (dr == dr) & (dd == dd)
-            adr, add = np.abs(dr), np.abs(dd)
-            good = ok & (((dr > t1) & (dd < z)) | ((dr < -t1) & (dd > z))
-                         | ((adr > t2) & (add < t4)) | ((adr < t3) & (add > t5)))
+        dr = R[p] - R[q]
+        dd = D[p] - D[q]
+        ok = (dr == dr) & (dd == dd)
+        good = ok & _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
         num[p] += np.where(good, w, 0.0)
         den[p] += np.where(ok, w, 0.0)
-    bad = (D != D) | (R != R) | (den == 0.0)
+    bad = (D != D) | (den == 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        c = num / den if rule == 0 else 1.0 - num / den
+        c = num / den
     return np.where(bad, np.float32(0), c.astype(np.float32)).astype(np.float32)
+
+
+def ref_weights_1d(radius: int, weights: str, spatial_sigma: float) -> np.ndarray:
+    """1-D factor of the reference tap weights: ``exp(-a²/σs²)`` (or 1), float64 (2r+1,)."""
+    a = np.arange(-radius, radius + 1, dtype=np.float64)
+    if weights == "uniform":
+        return np.ones_like(a)
+    return np.exp(-(a * a) / float(spatial_sigma) ** 2)
+
+
+_REF_SHIFT = 52  # integer weights: w · 2**52, exact sums up to 2**11 taps
+
+
+def ref_weights_int(radius, dilation, weights, spatial_sigma):
+    """Forward offsets (di, dj) and their integer weights round(w1[a]·w1[b]·2**52), int64."""
+    w1 = ref_weights_1d(radius, weights, spatial_sigma)
+    odi, odj = window_offsets(radius, dilation, forward=True)
+    w = w1[odi // dilation + radius] * w1[odj // dilation + radius]
+    return odi, odj, np.round(w * 2.0 ** _REF_SHIFT).astype(np.int64)
+
+
+def _np_ref_den(D, R, w1, radius, dilation):
+    H, W = D.shape
+    v = ((D == D) & (R == R)).astype(np.float64)
+    hs = np.zeros((H, W), np.float64)
+    for b in range(-radius, radius + 1):
+        s = _pair_slices(H, W, 0, b * dilation)
+        if s is not None:
+            hs[s[0]] += w1[b + radius] * v[s[1]]
+    den = np.zeros((H, W), np.float64)
+    for a in range(-radius, radius + 1):
+        s = _pair_slices(H, W, a * dilation, 0)
+        if s is not None:
+            den[s[0]] += w1[a + radius] * hs[s[1]]
+    return den
+
+
+def _np_ref_conf(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_px, jump_px):
+    H, W = D.shape
+    num = np.zeros((H, W), np.int64)
+    z = np.float32(0)
+    for di, dj, w in zip(odi.tolist(), odj.tolist(), wq.tolist()):
+        s = _pair_slices(H, W, di, dj)
+        if s is None:
+            continue
+        p, q = s
+        dr = R[q] - R[p]
+        dd = D[q] - D[p]
+        adr, add = np.abs(dr), np.abs(dd)
+        with np.errstate(invalid="ignore"):
+            bad = ((((dr > t_dir) & (dd < z)) | ((dr < -t_dir) & (dd > z)))
+                   | ((adr > t_jump) & (add < flat_px)) | ((adr < t_stable) & (add > jump_px)))
+        inc = np.where(bad, np.int64(w), np.int64(0))
+        num[p] += inc
+        num[q] += inc
+    invalid = (D != D) | (R != R) | (den <= 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = (1.0 - (num.astype(np.float64) * scale) / den).astype(np.float32)
+    return np.where(invalid, np.float32(0), c).astype(np.float32)
 
 
 # --------------------------------------------------------------------------------------------
@@ -389,8 +447,7 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
         tdi, tdj = window_offsets(radius, dilation)
         tw = tap_weights(radius, weights, spatial_sigma)
         wc = 1.0 if count_centre else 0.0
-        out = f["gather"](D, R, tdi, tdj, tw, wc, 0, g_lo, g_hi, f32(mild_px), f32(jump_px),
-                          f32(0), printed)
+        out = f["gather"](D, R, tdi, tdj, tw, wc, g_lo, g_hi, f32(mild_px), f32(jump_px), printed)
     return (out, gamma) if return_gamma else out
 
 
@@ -454,12 +511,19 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
         gamma = gamma_from_sums(sR / cR if cR > 0 else 0.0, sD / cD if cD > 0 else 0.0)
 
     f32 = np.float32
-    tdi, tdj = window_offsets(radius, dilation)
-    tw = tap_weights(radius, weights, spatial_sigma)
-    out = f["gather"](D, R, tdi, tdj, tw, 1.0, 1,
-                      f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
-                      f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]),
-                      False)
+    w1 = ref_weights_1d(radius, weights, spatial_sigma)
+    odi, odj, wq = ref_weights_int(radius, dilation, weights, spatial_sigma)
+    th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
+          f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
+    scale = 2.0 ** -_REF_SHIFT
+    if backend == "numba":
+        from . import ddcv_kernel as K
+
+        den = K.ref_den(D, R, w1, radius, dilation)
+        out = K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, _nblocks(H))
+    else:
+        den = _np_ref_den(D, R, w1, radius, dilation)
+        out = _np_ref_conf(D, R, den, odi, odj, wq, scale, *th)
     if right is not None and lr_check:
         out = np.where(lr_unconfident(D, right, lr_quantile), np.float32(0), out).astype(np.float32)
     return (out, gamma) if return_gamma else out

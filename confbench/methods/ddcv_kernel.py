@@ -139,7 +139,8 @@ def gamma_rows_clamped(D, R, odi, odj):
     """Reference-variant gamma sums: offsets with replicate (clamped) borders, no validity mask.
 
     ``D`` is the disparity with invalid pixels set to 0 (as the authors' code sees it), ``R``
-    may hold NaN: R-pairs with a NaN are left out of the R sum and count. Returns
+    may hold NaN: R-pairs with a NaN are left out of the R sum and count. Per pixel, float64
+    accumulation in offset order; rows summed sequentially. Returns
     (rowsR, rowsD, rowsNR, rowsND): per-row float64 sums of |dR|, |dD| and their pair counts.
     """
     H, W = D.shape
@@ -152,17 +153,41 @@ def gamma_rows_clamped(D, R, odi, odj):
         accR = np.zeros(W, np.float64)
         accD = np.zeros(W, np.float64)
         cntR = np.zeros(W, np.int64)
+        rp = R[i]
+        dp = D[i]
         for k in range(K):
             iq = min(max(i + odi[k], 0), H - 1)
             dj = odj[k]
+            rq = R[iq]
+            dq = D[iq]
+            # interior columns (no clamping needed), vectorisable
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            n = j1 - j0
+            if n > 0:
+                a_r = accR[j0:j1]
+                a_d = accD[j0:j1]
+                c_r = cntR[j0:j1]
+                pr = rp[j0:j1]
+                pd = dp[j0:j1]
+                qr = rq[j0 + dj:j1 + dj]
+                qd = dq[j0 + dj:j1 + dj]
+                for t in range(n):
+                    dr = qr[t] - pr[t]
+                    okr = dr == dr
+                    a_r[t] += np.float64(abs(dr)) if okr else 0.0
+                    c_r[t] += 1 if okr else 0
+                    a_d[t] += np.float64(abs(qd[t] - pd[t]))
+            # clamped border columns
             for j in range(W):
+                if j >= j0 and j < j1:
+                    continue
                 jq = min(max(j + dj, 0), W - 1)
-                dr = R[iq, jq] - R[i, j]
-                dd = D[iq, jq] - D[i, j]
+                dr = rq[jq] - rp[j]
                 okr = dr == dr
                 accR[j] += np.float64(abs(dr)) if okr else 0.0
                 cntR[j] += 1 if okr else 0
-                accD[j] += np.float64(abs(dd))
+                accD[j] += np.float64(abs(dq[jq] - dp[j]))
         sR = 0.0
         sD = 0.0
         nR = 0
@@ -295,16 +320,13 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
 
 
 @njit(parallel=True, cache=True)
-def gather_weighted(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
-    """Weighted per-pixel gather over taps (di, dj, w), float64 sums in tap order.
+def gather_weighted(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, printed):
+    """Paper variant with non-uniform tap weights: per-pixel gather over taps (di, dj, w).
 
-    ``rule`` 0: paper vote (dR = R(p) - R(q)); thresholds t1 = gamma*stable, t2 = gamma*jump
-    scale, t3 = mild px, t4 = jump px; returns num / den with num = sum w*vote.
-    ``rule`` 1: reference against-vote (dR = R(q) - R(p)); t1 = direction threshold,
-    t2 = jump threshold, t3 = stable threshold, t4 = flat px, t5 = jump px; returns
-    1 - num / den with num = sum w*against.
-    ``wc`` is the centre weight added first to den (and, for rule 0, to num); the centre must
-    be excluded from the taps. Invalid centre or den == 0 -> 0. float32 (H, W).
+    ``num = wc + Σ w·vote`` and ``den = wc + Σ w·valid`` accumulated in float64 in tap order
+    (the NumPy reference adds in the same order, so results are bitwise equal); ``wc`` is the
+    centre weight (``count_centre``; the centre must not be among the taps). Returns
+    ``num / den`` as float32 (H, W); invalid centre or den == 0 → 0.
     """
     H, W = D.shape
     K = tdi.shape[0]
@@ -315,7 +337,7 @@ def gather_weighted(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
         den = np.empty(W, np.float64)
         for j in range(W):
             den[j] = wc
-            num[j] = wc if rule == 0 else 0.0
+            num[j] = wc
         for k in range(K):
             di = tdi[k]
             dj = tdj[k]
@@ -334,32 +356,153 @@ def gather_weighted(D, R, tdi, tdj, tw, wc, rule, t1, t2, t3, t4, t5, printed):
             dq = D[iq, j0 + dj:j1 + dj]
             nm = num[j0:j1]
             dn = den[j0:j1]
-            if rule == 0:
-                for t in range(n):
-                    dr = rp[t] - rq[t]
-                    dd = dp[t] - dq[t]
-                    ok = (dr == dr) & (dd == dd)
-                    v = _paper_vote(dr, dd, t1, t2, t3, t4, printed)
-                    nm[t] += w if (ok & v) else 0.0
-                    dn[t] += w if ok else 0.0
-            else:
-                for t in range(n):
-                    dr = rq[t] - rp[t]
-                    dd = dq[t] - dp[t]
-                    ok = (dr == dr) & (dd == dd)
-                    adr = abs(dr)
-                    add = abs(dd)
-                    bad = (((dr > t1) & (dd < zero)) | ((dr < -t1) & (dd > zero))
-                           | ((adr > t2) & (add < t4)) | ((adr < t3) & (add > t5)))
-                    nm[t] += w if (ok & bad) else 0.0
-                    dn[t] += w if ok else 0.0
+            for t in range(n):
+                dr = rp[t] - rq[t]
+                dd = dp[t] - dq[t]
+                ok = (dr == dr) & (dd == dd)
+                v = _paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
+                nm[t] += w if (ok & v) else 0.0
+                dn[t] += w if ok else 0.0
         for j in range(W):
             d = D[i, j]
-            r = R[i, j]
-            if d != d or r != r or den[j] == 0.0:
+            if d != d or den[j] == 0.0:
                 out[i, j] = zero
-            elif rule == 0:
-                out[i, j] = np.float32(num[j] / den[j])
             else:
-                out[i, j] = np.float32(1.0 - num[j] / den[j])
+                out[i, j] = np.float32(num[j] / den[j])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# reference variant: symmetric against-votes with exact integer weights
+# --------------------------------------------------------------------------------------------
+@njit(inline="always")
+def _ref_against(dr, dd, t_dir, t_jump, t_stable, flat_px, jump_px):
+    """True when a neighbour votes against (authors' three rules); False for NaN (invalid)."""
+    zero = np.float32(0.0)
+    adr = abs(dr)
+    add = abs(dd)
+    return ((((dr > t_dir) & (dd < zero)) | ((dr < -t_dir) & (dd > zero)))
+            | ((adr > t_jump) & (add < flat_px)) | ((adr < t_stable) & (add > jump_px)))
+
+
+@njit(parallel=True, cache=True)
+def ref_den(D, R, w1, radius, dilation):
+    """Σ over valid taps (incl. the centre) of w1[a]·w1[b], separable, float64 (H, W).
+
+    Per pixel: ``den = Σ_a w1[a] · (Σ_b w1[b] · valid(i + a·dil, j + b·dil))`` in this order
+    (a and b ascending); a tap is valid when inside the image with D and R not NaN.
+    """
+    H, W = D.shape
+    hs = np.zeros((H, W), np.float64)
+    for i in prange(H):
+        v = np.empty(W, np.float64)
+        drow = D[i]
+        rrow = R[i]
+        for j in range(W):
+            v[j] = 1.0 if ((drow[j] == drow[j]) & (rrow[j] == rrow[j])) else 0.0
+        h = hs[i]
+        for b in range(-radius, radius + 1):
+            dj = b * dilation
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            n = j1 - j0
+            if n <= 0:
+                continue
+            wb = w1[b + radius]
+            ho = h[j0:j1]
+            vq = v[j0 + dj:j1 + dj]
+            for t in range(n):
+                ho[t] += wb * vq[t]
+    den = np.zeros((H, W), np.float64)
+    for i in prange(H):
+        d = den[i]
+        for a in range(-radius, radius + 1):
+            iq = i + a * dilation
+            if iq < 0 or iq >= H:
+                continue
+            wa = w1[a + radius]
+            h = hs[iq]
+            for j in range(W):
+                d[j] += wa * h[j]
+    return den
+
+
+@njit(parallel=True, cache=True)
+def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_px, jump_px,
+                 nblocks):
+    """Reference-variant confidence ``1 − num / den``, float32 (H, W).
+
+    ``num(p) = Σ_q wq·against(p, q)`` over the forward offsets (odi, odj) with integer weights
+    ``wq`` (int64, weight · 2**52 rounded); against-votes are symmetric, so each unordered
+    pair is evaluated once and added to both ends (row blocks with private int64 buffers, as
+    in ``paper_conf_sym``). Integer sums make the result independent of summation order.
+    ``num`` is converted with ``scale`` (2**-52). Invalid centre → 0.
+    """
+    H, W = D.shape
+    K = odi.shape[0]
+    maxdi = 0
+    for k in range(K):
+        maxdi = max(maxdi, odi[k])
+    rows_per = (H + nblocks - 1) // nblocks
+    nb = (H + rows_per - 1) // rows_per
+    BR = rows_per + maxdi
+    buf = np.zeros((nb, BR, W), np.int64)
+    for b in prange(nb):
+        r0 = b * rows_per
+        r1 = min(H, r0 + rows_per)
+        tmp = np.empty(W, np.int64)
+        for i in range(r0, r1):
+            li = i - r0
+            for k in range(K):
+                di = odi[k]
+                dj = odj[k]
+                w = wq[k]
+                iq = i + di
+                if iq >= H:
+                    continue
+                j0 = max(0, -dj)
+                j1 = min(W, W - dj)
+                n = j1 - j0
+                if n <= 0:
+                    continue
+                rp = R[i, j0:j1]
+                dp = D[i, j0:j1]
+                rq = R[iq, j0 + dj:j1 + dj]
+                dq = D[iq, j0 + dj:j1 + dj]
+                ap = buf[b, li, j0:j1]
+                aq = buf[b, li + di, j0 + dj:j1 + dj]
+                if di == 0:
+                    for t in range(n):
+                        tmp[t] = w if _ref_against(rq[t] - rp[t], dq[t] - dp[t], t_dir, t_jump,
+                                                   t_stable, flat_px, jump_px) else 0
+                    for t in range(n):
+                        ap[t] += tmp[t]
+                    for t in range(n):
+                        aq[t] += tmp[t]
+                else:
+                    for t in range(n):
+                        v = w if _ref_against(rq[t] - rp[t], dq[t] - dp[t], t_dir, t_jump,
+                                              t_stable, flat_px, jump_px) else 0
+                        ap[t] += v
+                        aq[t] += v
+    out = np.empty((H, W), np.float32)
+    zero = np.float32(0.0)
+    for i in prange(H):
+        b = i // rows_per
+        num = buf[b, i - b * rows_per].copy()
+        bb = b - 1
+        while bb >= 0 and i - bb * rows_per < BR:
+            prev = buf[bb, i - bb * rows_per]
+            for j in range(W):
+                num[j] += prev[j]
+            bb -= 1
+        drow = D[i]
+        rrow = R[i]
+        dn = den[i]
+        orow = out[i]
+        for j in range(W):
+            if drow[j] != drow[j] or rrow[j] != rrow[j] or dn[j] <= 0.0:
+                orow[j] = zero
+            else:
+                orow[j] = np.float32(1.0 - (np.float64(num[j]) * scale) / dn[j])
     return out
