@@ -81,7 +81,10 @@ def export_model(model: torch.nn.Module, name: str, out: Path, opset: int = 17) 
     dyn = {n: {0: "N", 2: "H", 3: "W"} for n in ins}
     dyn["confidence"] = {0: "N", 2: "Hout", 3: "Wout"}
     out.parent.mkdir(parents=True, exist_ok=True)
-    with torch.no_grad():
+    import warnings
+
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # `logits` is a constant False
         torch.onnx.export(model, _example(name), str(out), input_names=ins, output_names=["confidence"],
                           dynamic_axes=dyn, opset_version=opset, dynamo=False)
     return out

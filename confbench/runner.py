@@ -421,9 +421,31 @@ def _relabel(frame: Frame, label: str) -> Frame:
     return replace(frame, meta={**frame.meta, "adapter_dataset": frame.dataset}, dataset=label)
 
 
+def _validate_prior(reldepth, methods: List[MethodSpec]) -> None:
+    """Build the prior once when some method needs it, so a bad spec (a typo'd key, a missing
+    folder) is a ConfigError before any work instead of every frame's methods being 'unavailable'."""
+    from .methods import METHODS
+
+    needs = set()
+    for m in methods:
+        try:
+            needs |= set(METHODS.get(m.name).get("needs", ()))
+        except ConfbenchError:
+            pass
+    if "reldepth" in needs:
+        try:
+            _get_prior(reldepth)  # cached for the serial executor
+        except ConfigError:
+            raise
+        except ConfbenchError:
+            pass  # other problems (a model that fails to load, ...) stay per-frame, counted as before
+
+
 def plan(cfg: RunConfig, protocol, out: Path) -> Tuple[List[Task], Dict[str, Any]]:
     methods = resolve_methods(cfg)
     reldepth = resolve_reldepth(cfg)
+    if reldepth not in (None, "none"):
+        _validate_prior(reldepth, methods)
     frames, problems = discover(cfg)
     input_names = [s["name"] for s in cfg.inputs]
     if len(set(input_names)) != len(input_names):

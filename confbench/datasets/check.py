@@ -2,7 +2,7 @@
 
 :func:`deep_check` appends to a :class:`~confbench.datasets.base.CheckReport`:
 
-* problems: an unreadable file, left/right/GT/mask size mismatch, GT with no
+* problems: an unreadable file (images are decoded in full), left/right/GT/mask size mismatch, GT with no
   valid pixel (each names the frame and file; every frame is checked);
 * notes: one line per frame (size, valid GT share, disparity range in pixels,
   mask shares, ndisp) and a summary line.
@@ -18,12 +18,12 @@ from .base import CheckReport
 
 
 def _size(path, what, fid, problems) -> Optional[tuple]:
-    from ..io.images import image_size
+    from ..io.images import read_image
 
     if path is None:
         return None
-    try:
-        return tuple(image_size(path))
+    try:  # decoded in full: a PNG with a good header but truncated data must be reported here
+        return tuple(read_image(path).shape[:2])
     except ConfbenchError as exc:
         problems.append(f"{fid}: {what} unreadable: {exc}")
         return None

@@ -179,9 +179,8 @@ def gamma_rows_clamped(D, R, odi, odj):
                     c_r[t] += 1 if okr else 0
                     a_d[t] += np.float64(abs(qd[t] - pd[t]))
             # clamped border columns
-            for j in range(W):
-                if j >= j0 and j < j1:
-                    continue
+            for jj in range(max(0, j0) + max(0, W - j1)):
+                j = jj if jj < j0 else j1 + (jj - j0)
                 jq = min(max(j + dj, 0), W - 1)
                 dr = rq[jq] - rp[j]
                 okr = dr == dr
