@@ -95,7 +95,7 @@ def profile(D, R, reps):
     gdi, gdj = window_offsets(1, 1)
     gdi, gdj = np.append(gdi, 0), np.append(gdj, 0)
     w1 = ref_weights_1d(6, "gaussian", 10.0)
-    rdi, rdj, wq = ref_weights_int(6, 4, "gaussian", 10.0)
+    rdi, rdj, wq, shift = ref_weights_int(6, 4, "gaussian", 10.0)
     den = K.ref_den(Dr, Rr, w1, 6, 4)
     tr = (f32(0.67 * g), f32(2 * g), f32(g), f32(1), f32(2))
     stages = [
@@ -106,7 +106,7 @@ def profile(D, R, reps):
         ("ref: prep", lambda: K.prep_ref(D, R, False)),
         ("ref: gamma (3x3 means)", lambda: K.gamma_rows_clamped(D0, Rr, gdi, gdj)),
         ("ref: weight sums (separable)", lambda: K.ref_den(Dr, Rr, w1, 6, 4)),
-        ("ref: against-votes + merge + C", lambda: K.ref_conf_sym(Dr, Rr, den, rdi, rdj, wq, 2.0 ** -52, *tr,
+        ("ref: against-votes + merge + C", lambda: K.ref_conf_sym(Dr, Rr, den, rdi, rdj, wq, 2.0 ** -shift, *tr,
                                                                   _nblocks(H))),
     ]
     for name, fn in stages:

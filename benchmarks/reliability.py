@@ -57,6 +57,26 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # before cv2 is imported
+
+
+@contextlib.contextmanager
+def quiet_fd2(enabled: bool = True):
+    """Send file descriptor 2 to /dev/null (libpng/libtiff print decoder complaints straight to it)."""
+    if not enabled:
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 2)
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
 
 TIME_COLUMNS = ("time_ms", "ms_per_mp")
 
@@ -147,7 +167,7 @@ def _png_build(chunks) -> bytes:
 def mut_png_header(rng: random.Random, buf: bytes) -> bytes:
     """Edit IHDR (size, bit depth, colour type) keeping a valid CRC, so libpng gets past the CRC check."""
     ch = _png_chunks(buf)
-    if not ch or ch[0][0] != b"IHDR":
+    if not ch or ch[0][0] != b"IHDR" or len(ch[0][1]) != 13:
         return mut_flip(rng, buf)
     w, h, bd, ct, cm, fm, im = struct.unpack(">IIBBBBB", ch[0][1])
     k = rng.randrange(5)
@@ -430,7 +450,11 @@ def fuzz_readers(n: int, rng: random.Random, tmp: Path) -> List[dict]:
                     m = "truncate"
                 if m.startswith("npy") and not data.startswith(b"\x93NUMPY"):
                     m = "zero"
-                data = MUTATIONS[m](rng, data)
+                try:
+                    data = MUTATIONS[m](rng, data)
+                except (struct.error, ValueError, IndexError):  # a structure-aware edit on an already broken file
+                    m = "flip"
+                    data = mut_flip(rng, data)
                 muts.append(m)
         p = tmp / f"case{i % 64}{suffix}"
         p.write_bytes(data)
@@ -686,10 +710,11 @@ def _tmp_files(out: Path) -> int:
     return sum(1 for p in out.rglob("*.tmp")) if out.exists() else 0
 
 
-def run_command(data: Path, out: Path) -> List[str]:
+def run_command(data: Path, out: Path, methods: str = "da,ddcv") -> List[str]:
+    """The run that is killed (no --quiet: confbench's 'resuming: k of N' line is part of the evidence)."""
     return [sys.executable, "-m", "confbench.cli", "run", "--dataset", "folder", "--root", str(data),
-            "--inputs", "sgbm,bm", "--methods", "da,ddcv", "--reldepth", "simulated", "--out", str(out),
-            "--no-plots", "--quiet"]
+            "--inputs", "sgbm,bm", "--methods", methods, "--reldepth", "simulated", "--out", str(out),
+            "--no-plots"]
 
 
 def _env():
@@ -747,14 +772,27 @@ def compare_folders(ref: Path, out: Path) -> dict:
 
 
 def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72, 104),
-              log=print) -> dict:
-    """Reference run, then ``kills`` SIGKILLs at random moments with restarts, then a comparison."""
+              log=print, wait_choices=(0, 1, 1, 2), max_delay: float = 0.4, methods: str = "da,ddcv",
+              in_process_ref_and_final: bool = False) -> dict:
+    """Reference run, then ``kills`` SIGKILLs at random moments with restarts, then a comparison.
+
+    The killed runs are always subprocesses; with ``in_process_ref_and_final`` the reference run and
+    the final restart call ``confbench.cli.main`` with the same arguments in this process (faster, for
+    the tests)."""
     from synth import make_folder_dataset
+
+    def run_to_end(argv):
+        if in_process_ref_and_final:
+            rc, _, err, exc = _cli(argv[3:])
+            if exc:
+                raise RuntimeError(exc)
+            return subprocess.CompletedProcess(argv, rc, "", err)
+        return subprocess.run(argv, env=_env(), capture_output=True, text=True, timeout=600)
 
     data = make_folder_dataset(tmp / "data", n=frames, shape=shape, seed=5)
     ref = tmp / "ref"
     t0 = time.perf_counter()
-    r = subprocess.run(run_command(data, ref), env=_env(), capture_output=True, text=True, timeout=600)
+    r = run_to_end(run_command(data, ref, methods))
     ref_wall = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(f"reference run failed: {r.stderr[-2000:]}")
@@ -764,9 +802,9 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
     while len([c for c in cycles if c["killed"]]) < kills and attempts < kills * 3:
         attempts += 1
         before = _task_files(out)
-        wait_new = rng.choice([0, 1, 1, 2])
-        delay = rng.uniform(0.0, 0.4)
-        p = subprocess.Popen(run_command(data, out), env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        wait_new = rng.choice(list(wait_choices))
+        delay = rng.uniform(0.0, max_delay)
+        p = subprocess.Popen(run_command(data, out, methods), env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True)
         t0 = time.perf_counter()
         while p.poll() is None and len(_task_files(out)) < len(before) + wait_new:
@@ -795,7 +833,7 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
     # the final, uninterrupted restart
     before = _task_files(out)
     t0 = time.perf_counter()
-    r = subprocess.run(run_command(data, out), env=_env(), capture_output=True, text=True, timeout=600)
+    r = run_to_end(run_command(data, out, methods))
     after = _task_files(out)
     resumed = [l for l in r.stderr.splitlines() if l.startswith("resuming:")]
     final = {"rc": r.returncode, "seconds": round(time.perf_counter() - t0, 2), "tasks_before": len(before),
@@ -805,7 +843,8 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
     cmp = compare_folders(ref, out) if r.returncode == 0 else {"error": r.stderr[-2000:]}
     return {"frames": frames, "inputs": 2, "tasks": total, "shape": list(shape), "ref_wall_s": round(ref_wall, 2),
             "kills": sum(c["killed"] for c in cycles), "cycles": cycles, "final": final, "compare": cmp,
-            "command": " ".join(run_command(Path("<data>"), Path("<out>"))[1:])}
+            "command": " ".join(run_command(Path("<data>"), Path("<out>"), methods)[3:]),
+            "methods": methods, "max_delay": max_delay}
 
 
 # =============================================================================== bad inputs
@@ -822,7 +861,7 @@ def _write_preds(data: Path, dst: Path, n: int, noise=0.5):
     return dst
 
 
-def build_bad_inputs(tmp: Path) -> List[dict]:
+def build_bad_inputs(tmp: Path, n: int = 3, shape=(72, 104)) -> List[dict]:
     """Generate the scenario files; returns scenarios (name, argv, expectation)."""
     import cv2
 
@@ -830,8 +869,7 @@ def build_bad_inputs(tmp: Path) -> List[dict]:
     from confbench.reldepth.simulated import fill_nearest
     from synth import make_folder_dataset
 
-    n = 3
-    ds = make_folder_dataset(tmp / "ds", n=n, seed=7)
+    ds = make_folder_dataset(tmp / "ds", n=n, shape=shape, seed=7)
     good = _write_preds(ds, tmp / "pred_good", n)
 
     def variant(name, edit):
@@ -849,7 +887,7 @@ def build_bad_inputs(tmp: Path) -> List[dict]:
         (d / "f001.png").write_bytes(b[: len(b) // 2])
 
     truncpng = variant("pred_truncpng", trunc)
-    nanpred = variant("pred_nan", lambda d: write_pfm(d / "f001.pfm", np.full((72, 104), np.nan, np.float32)))
+    nanpred = variant("pred_nan", lambda d: write_pfm(d / "f001.pfm", np.full(shape, np.nan, np.float32)))
 
     def cmap(d):
         (d / "f001.pfm").unlink()
@@ -866,13 +904,13 @@ def build_bad_inputs(tmp: Path) -> List[dict]:
 
     raftd = variant("pred_raft", raft)
     missing = variant("pred_missing", lambda d: (d / "f001.pfm").unlink())
-    emptygt = make_folder_dataset(tmp / "ds_emptygt", n=n, seed=7)
-    write_pfm(emptygt / "gt" / "f001.pfm", np.zeros((72, 104), np.float32))
-    noright = make_folder_dataset(tmp / "ds_noright", n=n, seed=7)
+    emptygt = make_folder_dataset(tmp / "ds_emptygt", n=n, shape=shape, seed=7)
+    write_pfm(emptygt / "gt" / "f001.pfm", np.zeros(shape, np.float32))
+    noright = make_folder_dataset(tmp / "ds_noright", n=n, shape=shape, seed=7)
     (noright / "right" / "f001.png").unlink()
-    truncgt = make_folder_dataset(tmp / "ds_truncgt", n=n, seed=7)
-    b = (truncgt / "gt" / "f002.pfm").read_bytes()
-    (truncgt / "gt" / "f002.pfm").write_bytes(b[: len(b) * 2 // 3])
+    truncgt = make_folder_dataset(tmp / "ds_truncgt", n=n, shape=shape, seed=7)
+    b = (truncgt / "gt" / "f001.pfm").read_bytes()
+    (truncgt / "gt" / "f001.pfm").write_bytes(b[: len(b) * 2 // 3])
     # priors: 'depth' = 1 / disparity (larger = farther) and the correct 'closer' = disparity-like
     for pname, fn in (("prior_depth", lambda g: 10.0 / g), ("prior_closer", lambda g: g)):
         q = tmp / pname
@@ -910,7 +948,7 @@ def build_bad_inputs(tmp: Path) -> List[dict]:
         return base + ["--inputs", "", "--pred", f"net={d}", *extra]
 
     S = [
-        ("wrong-resolution prediction (36x52 for a 72x104 frame)", pred(wrongres), "error", "f001.pfm"),
+        ("wrong-resolution prediction (half the frame's size)", pred(wrongres), "error", "f001.pfm"),
         ("wrong-resolution prediction, with --skip-missing", pred(wrongres, "--skip-missing"), "skip", "f001.pfm"),
         ("half-written (truncated) PNG prediction", pred(truncpng), "error", "f001.png"),
         ("NaN-filled prediction map", pred(nanpred), "error", "f001.pfm"),
@@ -923,7 +961,7 @@ def build_bad_inputs(tmp: Path) -> List[dict]:
         ("empty GT (all-invalid GT of one frame)", ["run", "--dataset", "folder", "--root", str(emptygt),
          "--inputs", "sgbm", "--methods", "da", "--reldepth", "none", "--no-plots", "--quiet"], "skip", "f001"),
         ("truncated GT file in the dataset", ["run", "--dataset", "folder", "--root", str(truncgt),
-         "--inputs", "sgbm", "--methods", "da", "--reldepth", "none", "--no-plots", "--quiet"], "error", "f002.pfm"),
+         "--inputs", "sgbm", "--methods", "da", "--reldepth", "none", "--no-plots", "--quiet"], "error", "f001.pfm"),
         ("missing right image: datasets check", ["datasets", "check", "--dataset", "folder", "--root", str(noright)],
          "error", "right/f001.png"),
         ("missing right image: run", ["run", "--dataset", "folder", "--root", str(noright), "--inputs", "sgbm",
@@ -997,7 +1035,7 @@ def run_scenario(sc: dict, subprocess_cli: bool) -> dict:
     errl = [l for l in lines if l.startswith("confbench: error:")]
     warn = [l for l in lines if l.startswith("confbench: WARNING:")]
     skip = [l for l in lines if ": skipped: " in l or ": empty: " in l or l.startswith("skipped incomplete frame")
-            or l.startswith("problem:")]
+            or l.startswith("problem:") or l.startswith("not run:")]
     if errl:
         msg = errl[0]
     elif warn:
@@ -1126,7 +1164,7 @@ def write_report(res: dict, out: Path) -> Path:
           f"`confbench {kt['command']}` on a generated `folder` dataset of {kt['frames']} frames "
           f"({kt['shape'][0]}x{kt['shape'][1]}) x {kt['inputs']} inputs = **{kt['tasks']} tasks**; the uninterrupted "
           f"reference run took {kt['ref_wall_s']} s. Each cycle starts the same command as a subprocess, waits for "
-          "0-2 newly written task files plus a random 0-0.4 s, sends **SIGKILL**, and restarts; a final restart "
+          f"0-2 newly written task files plus a random 0-{kt.get('max_delay', 0.4)} s, sends **SIGKILL**, and restarts; a final restart "
           "runs to completion.", "",
           "| cycle | SIGKILL after (s) | tasks on disk before → after | new tasks written | finished tasks recomputed | "
           "leftover .tmp files | confbench said |", "|---|---|---|---|---|---|---|"]
@@ -1213,15 +1251,18 @@ def main(argv=None) -> int:
         tmp = Path(td)
         print(f"fuzzing {n_files} files through the readers ...", file=sys.stderr)
         t0 = time.perf_counter()
-        fz = fuzz_readers(n_files, rng, tmp / "fuzz" / "files")
+        with quiet_fd2():
+            fz = fuzz_readers(n_files, rng, tmp / "fuzz" / "files")
         print(f"  {Counter(c['outcome'] for c in fz)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         print(f"fuzzing {n_trees} dataset trees ...", file=sys.stderr)
         t0 = time.perf_counter()
-        dz = fuzz_datasets(n_trees, n_run, rng, tmp / "fuzz" / "trees")
+        with quiet_fd2():
+            dz = fuzz_datasets(n_trees, n_run, rng, tmp / "fuzz" / "trees")
         print(f"  {Counter(c['outcome'] for c in dz)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         print(f"kill -9 test ({kills} kills) ...", file=sys.stderr)
         t0 = time.perf_counter()
-        kt = kill_test(tmp / "kill", kills, frames=8, rng=rng, log=lambda s: print(s, file=sys.stderr))
+        kt = kill_test(tmp / "kill", kills, frames=8, rng=rng, shape=(144, 208), max_delay=1.0,
+                       log=lambda s: print(s, file=sys.stderr))
         print(f"  done in {time.perf_counter() - t0:.1f} s: {kt['compare']}", file=sys.stderr)
         print("bad-input scenarios ...", file=sys.stderr)
         t0 = time.perf_counter()
@@ -1234,6 +1275,9 @@ def main(argv=None) -> int:
                "fuzz_readers": fz, "fuzz_datasets": dz, "kill": kt, "bad_inputs": bi}
         out = Path(a.out)
         readme = write_report(res, out)
+        crashers = tmp / "fuzz" / "crashers"
+        if crashers.is_dir():  # keep the inputs that broke a reader, for the bug report
+            shutil.copytree(crashers, out / "crashers", dirs_exist_ok=True)
     slim = dict(res)
     slim["fuzz_readers_counts"] = {k: dict(Counter(c["outcome"] for c in fz if c["reader"] == k))
                                    for k in dict.fromkeys(c["reader"] for c in fz)}

@@ -89,8 +89,9 @@ def right_view_disparity(gt_left: np.ndarray) -> np.ndarray:
     pixels nothing maps to are NaN. float32 px."""
     H, W = gt_left.shape
     yy, xx = np.mgrid[0:H, 0:W]
-    xr = np.rint(xx - gt_left).astype(np.int64)
-    ok = np.isfinite(gt_left) & (xr >= 0) & (xr < W)
+    fin = np.isfinite(gt_left)
+    xr = np.rint(xx - np.where(fin, gt_left, 0)).astype(np.int64)
+    ok = fin & (xr >= 0) & (xr < W)
     flat = np.full(H * W, -np.inf, np.float64)
     np.maximum.at(flat, yy[ok] * W + xr[ok], gt_left[ok].astype(np.float64))
     out = flat.reshape(H, W).astype(np.float32)
@@ -305,6 +306,7 @@ class PhaseExecutor:
     def __init__(self, inner, sampler: RSSSampler):
         self.inner, self.sampler = inner, sampler
         self.rss_after: List[float] = []
+        self.t_after: List[float] = []
         self.t_first = self.t_last = None
 
     def map_unordered(self, fn, tasks):
@@ -313,6 +315,7 @@ class PhaseExecutor:
         for item in self.inner.map_unordered(fn, tasks):
             yield item   # the runner writes the task, then asks for the next one
             self.rss_after.append(vmrss_mb())
+            self.t_after.append(time.perf_counter())
         self.t_last = time.perf_counter()
         self.sampler.set_phase("summarize")
 
@@ -355,6 +358,8 @@ def child_run(spec: dict) -> dict:
                 slope = np.polyfit(np.arange(h, n), r[h:], 1)[0]
                 res["rss_slope_mb_per_100_tasks"] = float(slope * 100)
             res["rss_after_task_mb"] = [float(x) for x in r[:: max(1, n // 50)]]
+            if n >= 2:   # steady per-task wall time: median interval between finished tasks (no warm-up)
+                res["median_task_interval_s"] = float(np.median(np.diff(ex.t_after)))
     res["vmrss_peak_mb"] = {k: round(v, 1) for k, v in sampler.peaks.items()}
     res["ru_maxrss_mb"] = maxrss_mb()
     res["ru_maxrss_children_mb"] = maxrss_mb(resource.RUSAGE_CHILDREN)
@@ -469,8 +474,8 @@ def main(argv=None) -> int:
     work = Path(args.work or Path(tempfile.gettempdir()) / "confbench-stress")
     results = Path(args.results)
     if args.quick:
-        args.frames, args.sweep, args.full_frames, args.parallel_frames, args.cnn_frames = 8, "4,8", 2, 2, 1
-        args.inputs = min(args.inputs, 2)
+        args.frames, args.sweep, args.full_frames, args.parallel_frames, args.cnn_frames = 4, "2,4", 2, 2, 2
+        args.inputs = 1
         results = work / "quick-results"
     sweep = sorted({int(x) for x in args.sweep.split(",") if x.strip()})
     if not sweep or max(sweep) > args.frames:
@@ -494,8 +499,11 @@ def main(argv=None) -> int:
     info["dataset_s"] = time.perf_counter() - t0
     runs_dir = work / "runs"
     results_raw = results / "raw"
+    results.mkdir(parents=True, exist_ok=True)
     shutil.rmtree(results_raw, ignore_errors=True)
     budget = int(args.budget_mb * 2 ** 20)
+
+    import pandas as pd
 
     def run_one(name, frames, methods, inputs=args.inputs, workers=1, budget=budget, keep_for_compare=False):
         out = runs_dir / name
@@ -505,11 +513,14 @@ def main(argv=None) -> int:
         res = measured(spec)
         res["disk_mb"] = sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) / 2 ** 20
         res["methods_ms"] = method_costs(out)
+        sm = pd.read_csv(out / "summary.csv")
+        res["largest_curve_pixels"] = int(sm.n_pixels.max())
         keep = results_raw / name
         keep.mkdir(parents=True, exist_ok=True)
         for fn in ("summary.csv",) + (("per_frame.csv",) if frames * inputs <= 100 else ()):
             shutil.copyfile(out / fn, keep / fn)
         info["runs"][name] = res
+        (results / "stress.partial.json").write_text(json.dumps(info, indent=1, default=str))
         return out
 
     print(f"\n[1] memory sweep: F in {sweep} x {args.inputs} inputs x {len(sweep_methods)} methods "
@@ -551,6 +562,7 @@ def main(argv=None) -> int:
             shutil.rmtree(runs_dir / name, ignore_errors=True)
     results.mkdir(parents=True, exist_ok=True)
     (results / "stress.json").write_text(json.dumps(info, indent=1, default=str))
+    (results / "stress.partial.json").unlink(missing_ok=True)
     write_tables(info, results, args.frames)
     print(f"\nwrote {results}/README.md, stress.json, sweep.csv, runs.csv ({info['total_s'] / 60:.1f} min)")
     return 0
@@ -597,8 +609,8 @@ def extrapolate(info: dict, F: int) -> dict:
     n_in = len(info["inputs"])
     full = info["runs"]["all-non-cnn-serial"]
     cnn = info["runs"]["cnn"]
-    per_task_full = full["tasks_s"] / full["n_tasks"]
-    per_task_cnn = cnn["tasks_s"] / cnn["n_tasks"]
+    per_task_full = full.get("median_task_interval_s", full["tasks_s"] / full["n_tasks"])
+    per_task_cnn = cnn.get("median_task_interval_s", cnn["tasks_s"] / cnn["n_tasks"])
     sweep_max = info["runs"][f"sweep-F{max(int(k.split('F')[1]) for k in info['runs'] if k.startswith('sweep-F') and k[7:].isdigit())}"]
     n_tasks = F * n_in
     # summarize: one pooled curve per (input, method); scale the sweep's measured summarize time
@@ -625,7 +637,9 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
                      "vmrss_peak_tasks_mb": pk.get("tasks"), "vmrss_peak_summarize_mb": pk.get("summarize"),
                      "rss_slope_mb_per_100_tasks": r.get("rss_slope_mb_per_100_tasks"),
                      "default_budget_summarize_peak_rss_mb": d["ru_maxrss_mb"],
-                     "default_budget_summarize_s": d["summarize_s"], "disk_mb": r["disk_mb"]})
+                     "default_budget_summarize_s": d["summarize_s"], "disk_mb": r["disk_mb"],
+                     "largest_curve_pixels": r["largest_curve_pixels"],
+                     "largest_curve_mb": r["largest_curve_pixels"] * 8 / 2 ** 20})
     import pandas as pd
 
     pd.DataFrame(rows).to_csv(results / "sweep.csv", index=False, float_format="%.3f")
@@ -691,21 +705,24 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
          "## [1] Peak memory vs number of frames", ""]
     L += _table(["F", "tasks", "wall s", "tasks/s", "task loop s", "summarize s", "peak RSS MiB (ru_maxrss)",
                  "VmRSS peak, tasks", "VmRSS peak, summarize", "RSS slope, MiB/100 tasks",
-                 "summarize-only peak, 256 MiB budget", "run folder MiB"],
+                 "summarize-only peak, 256 MiB budget", "largest curve's pixels MiB (8 B/px)", "run folder MiB"],
                 [[r["F"], r["tasks"], f"{r['wall_s']:.1f}", f"{r['tasks_per_s']:.2f}", f"{r['task_loop_s']:.1f}",
                   f"{r['summarize_s']:.1f}", f"{r['peak_rss_mb']:.0f}", f"{r['vmrss_peak_tasks_mb']:.0f}",
                   f"{r['vmrss_peak_summarize_mb']:.0f}",
                   "" if r["rss_slope_mb_per_100_tasks"] is None else f"{r['rss_slope_mb_per_100_tasks']:+.1f}",
-                  f"{r['default_budget_summarize_peak_rss_mb']:.0f}", f"{r['disk_mb']:.0f}"] for r in rows])
+                  f"{r['default_budget_summarize_peak_rss_mb']:.0f}", f"{r['largest_curve_mb']:.0f}",
+                  f"{r['disk_mb']:.0f}"] for r in rows])
     verdict = "flat" if fl["spread_mb"] <= max(50.0, 0.10 * min(r["peak_rss_mb"] for r in rows)) else "NOT flat"
     L += ["", f"Peak RSS over F = {', '.join(map(str, sweep))} (budget {info['budget_mb']:g} MiB): spread "
           f"{fl['spread_mb']:.0f} MiB ({fl['rel']:.1%} of the F={sweep[0]} peak), least-squares slope "
           f"{fl['slope_mb_per_100_frames']:+.1f} MiB per 100 frames. Tolerance stated before the run: "
           f"flat = spread <= max(50 MiB, 10 % of the smallest peak). Verdict: **{verdict}**.",
           f"With the default 256 MiB budget (summarize only): spread {fl_def['spread_mb']:.0f} MiB, slope "
-          f"{fl_def['slope_mb_per_100_frames']:+.1f} MiB per 100 frames; this is by design: summarize keeps up to "
-          "256 MiB of one curve's pooled pixels (err + confidence, 8 bytes per evaluated pixel) in memory and "
-          "spills the rest, so the peak grows with F until one curve's pixels exceed the budget, then stays.", ""]
+          f"{fl_def['slope_mb_per_100_frames']:+.1f} MiB per 100 frames, to compare with the growth of the largest "
+          f"curve's pooled pixels ({rows[0]['largest_curve_mb']:.0f} -> {rows[-1]['largest_curve_mb']:.0f} MiB): "
+          "summarize builds one pooled curve at a time and keeps up to the budget of that curve's pixels "
+          "(err + confidence, 8 bytes per evaluated pixel) in memory, spilling the rest to .npy files, so with "
+          "256 MiB the peak may grow with F until one curve's pixels exceed 256 MiB and is bounded after that.", ""]
     L += ["## [2]-[4] Runs with every method", ""]
     L += _table(["run", "frames x inputs", "methods", "workers", "tasks", "wall s", "task loop s", "s per task",
                  "tasks/s", "summarize s", "peak RSS MiB (driver)", "peak RSS MiB (largest worker)"],
@@ -734,7 +751,8 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
                 [[k, f"{v['median_ms']:.1f}" if v["median_ms"] is not None else "-", v["n_ok"]] for k, v in mc.items()])
     L += ["", f"## Extrapolated: every method (CNN baselines included), {F_max} frames x {n_in} inputs, serial", "",
           f"wall = tasks x (s per task of [2]) + tasks x (s per task of [4]) + summarize, with summarize scaled "
-          f"from the F={sweep[-1]} sweep run by (curves x frames). Per task: {ext['per_task_non_cnn_s']:.2f} s "
+          f"from the F={sweep[-1]} sweep run by (curves x frames); s per task = the median interval between "
+          "consecutive finished tasks (the first task, which includes the warm-up calls, does not count). Per task: {ext['per_task_non_cnn_s']:.2f} s "
           f"(non-CNN methods, incl. loading and metrics) + {ext['per_task_cnn_s']:.2f} s (ccnn+lgc+otb). "
           f"{ext['tasks']} tasks: {ext['non_cnn_tasks_s'] / 60:.0f} min + {ext['cnn_tasks_s'] / 60:.0f} min + "
           f"{ext['summarize_s'] / 60:.1f} min summarize = **{ext['total_s'] / 3600:.1f} h** serially on this "

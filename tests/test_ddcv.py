@@ -38,7 +38,8 @@ def smooth_maps(H, W, seed, nan_frac=0.05):
 # --------------------------------------------------------------------------------------------
 PAPER_OPTS = [dict(), dict(vc="as-printed"), dict(count_centre=True), dict(weights="gaussian", spatial_sigma=3.0),
               dict(radius=3, dilation=2), dict(gamma_radius=1), dict(prior_orientation="farther"),
-              dict(gamma=0.5, sigma=3.0, jump_px=0.5)]
+              dict(gamma=0.5, sigma=3.0, jump_px=0.5),
+              dict(radius=8)]
 REF_OPTS = [dict(), dict(weights="uniform"), dict(radius=3, dilation=1), dict(gamma=0.3, gamma_radius=2)]
 
 
@@ -316,7 +317,7 @@ def test_errors():
         ddcv_ref_confidence(D[None], R[None])
     with pytest.raises(InputError, match="right disparity"):
         ddcv_ref_confidence(D, R, D[:5])
-    for kw in (dict(vc="typo"), dict(radius=0), dict(backend="cuda"), dict(sigma=-1),
+    for kw in (dict(vc="typo"), dict(radius=0), dict(radius=128), dict(backend="cuda"), dict(sigma=-1),
                dict(prior_orientation="near"), dict(weights="box")):
         with pytest.raises(ConfigError):
             ddcv_confidence(D, R, **kw)

@@ -1,4 +1,4 @@
-"""Deep validation of a discovered dataset: load every GT, mask and image header.
+"""Deep validation of a discovered dataset: load every GT, mask and image.
 
 :func:`deep_check` appends to a :class:`~confbench.datasets.base.CheckReport`:
 

@@ -36,6 +36,8 @@ def _parse_npy(path, buf: bytes) -> np.ndarray:
         raise FormatError(path, f"not a valid .npy file ({str(exc)[:200]})") from None
     if dtype.hasobject or dtype.kind not in "biuf" or dtype.fields is not None or dtype.subdtype is not None:
         raise FormatError(path, f"array dtype {dtype} is not a real number type")
+    if any(int(s) < 0 for s in shape):
+        raise FormatError(path, f".npy header has a negative dimension in shape {shape}")
     n = 1
     for s in shape:
         n *= int(s)

@@ -44,9 +44,9 @@
     (and finite R: a NaN prior, which the authors' code never gets, makes the tap invalid and
     is left out of the R mean). Invalid centre → 0 (the authors' code computes a meaningless
     score there); no valid tap → 0. Against-votes are symmetric in (p, q), so each unordered
-    pair is evaluated once; the against-weights are summed as exact integers (w·2**52
-    rounded, a relative weight change below 1e-16) and ``Σ w`` over valid taps is a separable
-    float64 sum.
+    pair is evaluated once; the against-weights are summed as exact integers (each weight
+    rounded to a multiple of 2**-23 for 13×13 taps; see ``ref_weights_int``) and ``Σ w`` over
+    valid taps is a separable float64 sum of the unrounded weights.
     Left-right step (``lr_check=True`` and a right disparity given): the right disparity is
     warped to the left view the authors' way (bilinear, zero outside, sample position
     ``x − D_L·(W−1)/W``), and the pixels whose ``|D_L − warp(D_R)|`` exceeds the
@@ -295,15 +295,21 @@ def ref_weights_1d(radius: int, weights: str, spatial_sigma: float) -> np.ndarra
     return np.exp(-(a * a) / float(spatial_sigma) ** 2)
 
 
-_REF_SHIFT = 52  # integer weights: w · 2**52, exact sums up to 2**11 taps
-
-
 def ref_weights_int(radius, dilation, weights, spatial_sigma):
-    """Forward offsets (di, dj) and their integer weights round(w1[a]·w1[b]·2**52), int64."""
+    """Forward offsets (di, dj), integer weights round(w1[a]·w1[b]·2**shift) (int32) and shift.
+
+    ``shift = 30 − ceil(log2(taps))`` so that any sum over a window fits in int32 (exact);
+    for 13×13 taps shift = 22, i.e. each weight is rounded to 2**-23 (relative to the centre
+    weight 1), far below the float32 resolution of the output.
+    """
+    taps = (2 * radius + 1) ** 2
+    shift = 30 - int(math.ceil(math.log2(taps)))
+    if shift < 8:
+        raise ConfigError(f"ddcv-ref: radius {radius} is too large for the integer weight sums")
     w1 = ref_weights_1d(radius, weights, spatial_sigma)
     odi, odj = window_offsets(radius, dilation, forward=True)
     w = w1[odi // dilation + radius] * w1[odj // dilation + radius]
-    return odi, odj, np.round(w * 2.0 ** _REF_SHIFT).astype(np.int64)
+    return odi, odj, np.round(w * 2.0 ** shift).astype(np.int32), shift
 
 
 def _np_ref_den(D, R, w1, radius, dilation):
@@ -398,6 +404,8 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
     _check_choice("prior_orientation", prior_orientation, _ORIENT)
     _check_choice("weights", weights, _WEIGHTS)
     radius = _check_int("radius", radius, 1)
+    if radius > 127:
+        raise ConfigError(f"ddcv: radius {radius} is too large (at most 127: 16-bit vote counts)")
     dilation = _check_int("dilation", dilation, 1)
     sigma = _check_pos("sigma", sigma)
     stable_scale = _check_pos("stable_scale", stable_scale, allow_zero=True)
@@ -512,10 +520,10 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
 
     f32 = np.float32
     w1 = ref_weights_1d(radius, weights, spatial_sigma)
-    odi, odj, wq = ref_weights_int(radius, dilation, weights, spatial_sigma)
+    odi, odj, wq, shift = ref_weights_int(radius, dilation, weights, spatial_sigma)
     th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
           f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
-    scale = 2.0 ** -_REF_SHIFT
+    scale = 2.0 ** -shift
     if backend == "numba":
         from . import ddcv_kernel as K
 

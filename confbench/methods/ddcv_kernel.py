@@ -227,11 +227,14 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
 
     Votes: ``odi``/``odj`` is the *forward* half of the window (each unordered pair once,
     di >= 0); each pair's vote (an integer) is added to both ends. Rows are split into
-    ``nblocks`` blocks, each with a private int32 buffer extending ``max(di)`` rows below the
+    ``nblocks`` blocks, each with a private buffer extending ``max(di)`` rows below the
     block (no write races); the buffers are merged in the second pass, which also finishes the
     separable neighbour count ``m`` from ``col`` (see ``gamma_rows_pairs``) and writes
     ``C = votes / m`` (float32 division of exact integers; ``(votes + 1) / (m + 1)`` with
     ``count_centre``), 0 for an invalid centre or m == 0.
+
+    The buffers are uint16 (a pixel has < 65536 neighbours: radius <= 127; the caller checks),
+    which halves the read-modify-write traffic compared with int32.
     """
     H, W = D.shape
     K = odi.shape[0]
@@ -241,11 +244,11 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
     rows_per = (H + nblocks - 1) // nblocks
     nb = (H + rows_per - 1) // rows_per
     BR = rows_per + maxdi
-    buf = np.zeros((nb, BR, W), np.int32)
+    buf = np.zeros((nb, BR, W), np.uint16)
     for b in prange(nb):
         r0 = b * rows_per
         r1 = min(H, r0 + rows_per)
-        tmp = np.empty(W, np.int32)
+        tmp = np.empty(W, np.uint16)
         for i in range(r0, r1):
             li = i - r0
             for k in range(K):
@@ -267,16 +270,16 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
                 aq = buf[b, li + di, j0 + dj:j1 + dj]
                 if di == 0:  # p and q in the same buffer row: keep the loops alias-free
                     for t in range(n):
-                        tmp[t] = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
-                                                      g_lo, g_hi, mild, jump, printed))
+                        tmp[t] = np.uint16(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                                       g_lo, g_hi, mild, jump, printed))
                     for t in range(n):
                         ap[t] += tmp[t]
                     for t in range(n):
                         aq[t] += tmp[t]
                 else:  # different rows: one fused loop (runtime alias check passes)
                     for t in range(n):
-                        v = np.int32(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
-                                                 g_lo, g_hi, mild, jump, printed))
+                        v = np.uint16(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                                  g_lo, g_hi, mild, jump, printed))
                         ap[t] += v
                         aq[t] += v
     out = np.empty((H, W), np.float32)
@@ -284,7 +287,7 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
     zero = np.float32(0.0)
     for i in prange(H):
         b = i // rows_per
-        votes = buf[b, i - b * rows_per].copy()
+        votes = buf[b, i - b * rows_per].astype(np.int32)
         bb = b - 1
         while bb >= 0 and i - bb * rows_per < BR:
             prev = buf[bb, i - bb * rows_per]
@@ -432,10 +435,11 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
     """Reference-variant confidence ``1 − num / den``, float32 (H, W).
 
     ``num(p) = Σ_q wq·against(p, q)`` over the forward offsets (odi, odj) with integer weights
-    ``wq`` (int64, weight · 2**52 rounded); against-votes are symmetric, so each unordered
-    pair is evaluated once and added to both ends (row blocks with private int64 buffers, as
+    ``wq`` (int32, weight · 2**shift rounded, see ``ddcv.ref_weights_int``); against-votes are
+    symmetric, so each unordered pair is evaluated once and added to both ends (row blocks
+    with private int32 buffers, as
     in ``paper_conf_sym``). Integer sums make the result independent of summation order.
-    ``num`` is converted with ``scale`` (2**-52). Invalid centre → 0.
+    ``num`` is converted with ``scale`` (2**-shift). Invalid centre → 0.
     """
     H, W = D.shape
     K = odi.shape[0]
@@ -445,11 +449,11 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
     rows_per = (H + nblocks - 1) // nblocks
     nb = (H + rows_per - 1) // rows_per
     BR = rows_per + maxdi
-    buf = np.zeros((nb, BR, W), np.int64)
+    buf = np.zeros((nb, BR, W), np.int32)
     for b in prange(nb):
         r0 = b * rows_per
         r1 = min(H, r0 + rows_per)
-        tmp = np.empty(W, np.int64)
+        tmp = np.empty(W, np.int32)
         for i in range(r0, r1):
             li = i - r0
             for k in range(K):

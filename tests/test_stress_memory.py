@@ -1,0 +1,114 @@
+"""Quick checks of the stress benchmark's pieces (benchmarks/stress.py) and of the runner's
+bounded-memory summarize: a small pooled-pixel budget spills to disk and gives the same files."""
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from confbench import runner
+from confbench.config import DatasetSpec, MethodSpec, RunConfig
+from confbench.metrics import pooling
+
+from synth import make_folder_dataset
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import stress  # noqa: E402
+
+
+def test_right_view_disparity_matches_a_loop():
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0.5, 9.5, (7, 23)).astype(np.float32)
+    d[2, 5] = np.nan
+    got = stress.right_view_disparity(d)
+    want = np.full(d.shape, -np.inf)
+    for y in range(d.shape[0]):
+        for x in range(d.shape[1]):
+            if np.isfinite(d[y, x]):
+                xr = int(np.rint(x - d[y, x]))
+                if 0 <= xr < d.shape[1]:
+                    want[y, xr] = max(want[y, xr], d[y, x])
+    want[~np.isfinite(want)] = np.nan
+    np.testing.assert_array_equal(got, want.astype(np.float32))
+
+
+def test_sparse_gt_and_degrade_are_deterministic_and_shaped():
+    gt = np.full((40, 60), 12.0, np.float32)
+    s1, s2 = stress.sparse_gt(gt, 5), stress.sparse_gt(gt, 5)
+    np.testing.assert_array_equal(s1, s2)
+    assert not np.isfinite(s1[:12]).any()                       # top 30 % of rows: no GT
+    frac = np.isfinite(s1[12:]).mean()
+    assert 0.3 < frac < 0.5                                     # ~40 % kept below
+    assert not np.array_equal(np.isfinite(s1), np.isfinite(stress.sparse_gt(gt, 6)))
+    net = stress.NETWORKS[3]
+    a = stress.degrade(gt, net, np.random.default_rng(1))
+    b = stress.degrade(gt, net, np.random.default_rng(1))
+    np.testing.assert_array_equal(a, b)
+    assert a.dtype == np.float32 and 0.02 < np.isnan(a).mean() < 0.4
+    st = stress.stack_from(a)
+    assert st.shape == (4,) + a.shape and st.dtype == np.float32
+    np.testing.assert_array_equal(st[0], a)
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    root = make_folder_dataset(tmp_path_factory.mktemp("stress-synth"), n=3)
+    cfg = RunConfig(datasets=[DatasetSpec(name="folder", root=str(root), label="synth")],
+                    inputs=[{"name": "bm"}], methods=[MethodSpec("da"), MethodSpec("db")],
+                    reldepth="none", warmup=0, repeats=1, save_maps=0)
+    return runner.run(cfg, tmp_path_factory.mktemp("stress-run") / "run", progress=False, log=None)
+
+
+def _files(out):
+    return {n: (out / n).read_bytes() for n in ("per_frame.csv", "summary.csv")}
+
+
+def test_small_summarize_budget_spills_and_gives_identical_files(run_folder, monkeypatch):
+    before = _files(run_folder)
+    with np.load(run_folder / "curves.npz") as z:
+        curves = {k: z[k].copy() for k in z.files}
+    spills = []
+    orig = pooling.CurveAccumulator._spill
+
+    def counting(self, c, vals):
+        spills.append(vals.shape)
+        return orig(self, c, vals)
+
+    monkeypatch.setattr(pooling.CurveAccumulator, "_spill", counting)
+    runner.summarize(run_folder, memory_budget=1024)            # 1 KiB: every frame's pixels spill
+    assert len(spills) == 3 * 3                                 # (da, db, optimal) x 3 frames
+    assert _files(run_folder) == before
+    with np.load(run_folder / "curves.npz") as z:
+        assert sorted(z.files) == sorted(curves)
+        for k in z.files:
+            np.testing.assert_array_equal(z[k], curves[k])
+
+
+def test_compare_folders_ignores_timing_only(run_folder, tmp_path):
+    b = tmp_path / "b"
+    shutil.copytree(run_folder, b)
+    assert stress.compare_folders(run_folder, b)["identical"]
+    pf = pd.read_csv(b / "per_frame.csv", keep_default_na=False, na_values=[""])
+    pf.loc[0, "time_ms"] = 12345.0
+    pf.loc[0, "host"] = "elsewhere"
+    pf.to_csv(b / "per_frame.csv", index=False)
+    assert stress.compare_folders(run_folder, b)["identical"]
+    ok = pf.index[pf.status == "ok"][0]
+    pf.loc[ok, "auc"] = pf.loc[ok, "auc"] + 1e-6
+    pf.to_csv(b / "per_frame.csv", index=False)
+    r = stress.compare_folders(run_folder, b)
+    assert not r["identical"] and r["per_frame.csv"]["differing_cells"] == 1
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
+def test_rss_sampler_sees_an_allocation():
+    with stress.RSSSampler(interval=0.01) as s:
+        s.set_phase("big")
+        base = stress.vmrss_mb()
+        a = np.ones(64 * 2 ** 20 // 8)                          # 64 MiB, touched
+        s.sample()
+        del a
+    assert s.peaks["big"] >= base + 50
+    assert stress.maxrss_mb() >= s.peaks["big"] - 1
