@@ -1261,7 +1261,8 @@ def main(argv=None) -> int:
         print(f"  {Counter(c['outcome'] for c in dz)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         print(f"kill -9 test ({kills} kills) ...", file=sys.stderr)
         t0 = time.perf_counter()
-        kt = kill_test(tmp / "kill", kills, frames=8, rng=rng, shape=(144, 208), max_delay=1.0,
+        kt = kill_test(tmp / "kill", kills, frames=8 if a.quick else 12, rng=rng,
+                       shape=(144, 208) if a.quick else (192, 288), max_delay=1.0,
                        log=lambda s: print(s, file=sys.stderr))
         print(f"  done in {time.perf_counter() - t0:.1f} s: {kt['compare']}", file=sys.stderr)
         print("bad-input scenarios ...", file=sys.stderr)

@@ -16,7 +16,8 @@ def quantised_maps(H, W, seed, nan_frac=0.0, step=1 / 8):
     rng = np.random.default_rng(seed)
     R = np.round(np.cumsum(rng.normal(size=(H, W)), axis=1) / step) * step
     D = np.round((2 * R + 30 + rng.normal(scale=1.5, size=(H, W))) / step) * step
-    D[rng.random((H, W)) < 0.1] = rng.integers(1, 60, size=int((rng.random((H, W)) < 0.1).sum()) or 1)[0]
+    out = rng.random((H, W)) < 0.1  # outliers
+    D[out] = rng.integers(1, 60, size=int(out.sum()))
     if nan_frac:
         D[rng.random((H, W)) < nan_frac] = np.nan
     return D.astype(np.float32), R.astype(np.float32)
@@ -228,7 +229,6 @@ def test_affine_invariance_in_prior(fn):
 @pytest.mark.parametrize("fn", [ddcv_confidence, ddcv_ref_confidence])
 def test_linear_disparity_gets_full_confidence_and_flip_lowers_it(fn):
     H, W = 60, 80
-    rng = np.random.default_rng(8)
     y, x = np.mgrid[0:H, 0:W]
     R = np.round((np.sin(x / 9.0) * 3 + y / 7.0 + (x > 40) * 4) * 16) / 16
     D = (2 * R + 10).astype(np.float32)  # D = k R + c > 0, k > 0, exact in float32
@@ -242,7 +242,6 @@ def test_linear_disparity_gets_full_confidence_and_flip_lowers_it(fn):
     Cf = fn(Df, R)
     assert Cf[patch].mean() < C[patch].mean() - 0.2
     assert Cf[25:35, 25:35].mean() < 0.9
-    del rng
 
 
 def test_as_printed_vs_prose_direction():

@@ -45,7 +45,7 @@
     is left out of the R mean). Invalid centre → 0 (the authors' code computes a meaningless
     score there); no valid tap → 0. Against-votes are symmetric in (p, q), so each unordered
     pair is evaluated once; the against-weights are summed as exact integers (each weight
-    rounded to a multiple of 2**-23 for 13×13 taps; see ``ref_weights_int``) and ``Σ w`` over
+    rounded to a multiple of 2**-22 for 13×13 taps; see ``ref_weights_int``) and ``Σ w`` over
     valid taps is a separable float64 sum of the unrounded weights.
     Left-right step (``lr_check=True`` and a right disparity given): the right disparity is
     warped to the left view the authors' way (bilinear, zero outside, sample position
@@ -299,8 +299,9 @@ def ref_weights_int(radius, dilation, weights, spatial_sigma):
     """Forward offsets (di, dj), integer weights round(w1[a]·w1[b]·2**shift) (int32) and shift.
 
     ``shift = 30 − ceil(log2(taps))`` so that any sum over a window fits in int32 (exact);
-    for 13×13 taps shift = 22, i.e. each weight is rounded to 2**-23 (relative to the centre
-    weight 1), far below the float32 resolution of the output.
+    for 13×13 taps shift = 22, i.e. each weight is rounded to a multiple of 2**-22 (error at most
+    2**-23, the centre weight being 1). The confidence then moves by less than
+    168·2**-23 / Σw ≈ 2e-7 (measured: ≤ 6e-8, one float32 ulp at 1, against 2**-52 weights).
     """
     taps = (2 * radius + 1) ** 2
     shift = 30 - int(math.ceil(math.log2(taps)))

@@ -3,12 +3,12 @@
 Every kernel here computes *exactly* what its NumPy counterpart computes:
 
 * the same float32 differences ``R(p) - R(q)``, ``D(p) - D(q)`` and float32 comparisons;
-* integer vote / neighbour counts (paper variant, uniform weights), so that
-  ``count / m`` is bitwise identical;
-* weighted sums accumulated in float64 in the same tap order per pixel (gather kernel), so
-  that the float32 result is bitwise identical;
-* gamma sums accumulated per pixel in float64 in the same offset order, reduced per row
-  sequentially; the caller reduces the per-row sums with one shared NumPy call.
+* integer vote counts (paper variant, uniform weights) and integer against-weights (reference
+  variant), whose sums do not depend on the summation order, so that symmetric pair
+  evaluation with scattered adds gives the same numbers as the NumPy loop over offsets;
+* float sums (gamma partial sums, Gaussian weight sums, weighted paper votes) accumulated per
+  pixel in the same offset order as the NumPy reference; per-row totals are summed
+  sequentially and the caller reduces them with one shared NumPy call.
 
 No ``fastmath`` anywhere: reassociating float sums would break the equality above.
 Invalid pixels are coded as NaN in both float32 maps by the ``prep_*`` kernels, so a pair is
@@ -21,11 +21,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-_F32 = np.float32
-
 
 # --------------------------------------------------------------------------------------------
-# input preparation: any dtype / layout -> C-contiguous float32 with NaN for invalid
+# input preparation: C-contiguous float32 in (the caller converts), NaN-coded float32 out
 # --------------------------------------------------------------------------------------------
 @njit(parallel=True, cache=True)
 def prep_paper(D, R, negate):
