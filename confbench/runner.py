@@ -415,6 +415,30 @@ def dataset_adapter(d: DatasetSpec):
     return get_dataset(d.name)
 
 
+def _preflight_files(cfg: RunConfig, frames: Dict[str, List[Frame]]) -> List[str]:
+    """Every (dataset, frame) whose ``files`` input has no prediction file, as messages."""
+    from .inputs.base import make_input
+
+    out = []
+    for spec in cfg.inputs:
+        if spec.get("type") != "files":
+            continue
+        src = make_input({k: v for k, v in spec.items() if k != "datasets"})
+        layout = getattr(src, "layout", None)
+        if layout is None:
+            continue
+        for d in cfg.datasets:
+            if (spec.get("datasets") is not None and d.key not in spec["datasets"]) or \
+                    (d.inputs is not None and spec["name"] not in d.inputs):
+                continue
+            for fr in frames[d.key]:
+                try:
+                    layout.find(fr)
+                except ConfbenchError:
+                    out.append(f"input '{spec['name']}' has no file for {d.key}/{fr.frame_id} under {layout.root}")
+    return out
+
+
 def _relabel(frame: Frame, label: str) -> Frame:
     from dataclasses import replace
 
@@ -451,6 +475,11 @@ def plan(cfg: RunConfig, protocol, out: Path) -> Tuple[List[Task], Dict[str, Any
     if len(set(input_names)) != len(input_names):
         raise ConfigError(f"input names must be unique: {input_names}")
     cache = cfg.cache_dir or str(out / "cache")
+    missing = _preflight_files(cfg, frames)
+    if missing and not cfg.skip_missing and not any(d.skip_missing for d in cfg.datasets):
+        shown = "; ".join(missing[:4]) + (f"; ... ({len(missing)} in all)" if len(missing) > 4 else "")
+        raise InputError(f"{len(missing)} prediction file(s) missing: {shown} "
+                         f"(use --skip-missing to evaluate the frames that have them)")
     tasks = []
     pooled = protocol.pooling == "pooled"
     for d in cfg.datasets:
@@ -468,7 +497,7 @@ def plan(cfg: RunConfig, protocol, out: Path) -> Tuple[List[Task], Dict[str, Any
                                   warmup=cfg.warmup, repeats=cfg.repeats, save_pixels=pooled,
                                   save_maps=i < cfg.save_maps))
     info = {"methods": methods, "reldepth": reldepth, "frames": {k: [f.frame_id for f in v] for k, v in frames.items()},
-            "dataset_problems": problems}
+            "dataset_problems": problems, "missing_inputs": missing}
     return tasks, info
 
 
@@ -544,6 +573,7 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
         "format": RESULTS_FORMAT, "tool": "confbench", "fingerprint": cfg.fingerprint(),
         "config": cfg_dict, "protocol": protocol.to_dict(), "protocol_text": protocol.describe(),
         "reldepth": info["reldepth"], "frames": info["frames"], "dataset_problems": info["dataset_problems"],
+        "missing_inputs": info["missing_inputs"],
         "inputs": cfg.inputs, "executor": executor.describe(), "git": git_revision(),
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

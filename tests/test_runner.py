@@ -191,3 +191,31 @@ def test_tables_and_plots_from_saved_folder(dataset, tmp_path):
     assert {p.suffix for p in res["roc"]} == {".png", ".pdf"}
     assert res["curves_per_panel"] == {("synth", "sgbm"): 4}  # 3 methods + optimal
     assert len(res["confmaps"]) == 1
+
+
+def test_missing_prediction_is_an_error_unless_skip_missing(dataset, tmp_path):
+    from confbench.errors import InputError
+    from confbench.io.pfm import write_pfm
+    from confbench.io.pfm import read_pfm
+
+    preds = tmp_path / "preds"
+    preds.mkdir()
+    for fid in ("f000", "f001"):  # f002 missing
+        write_pfm(preds / f"{fid}.pfm", read_pfm(dataset / "gt" / f"{fid}.pfm") + 0.5)
+    cfg = make_cfg(dataset, methods=("da",), inputs=())
+    cfg.inputs = [{"name": "mine", "type": "files", "root": str(preds)}]
+    with pytest.raises(InputError, match=r"1 prediction file\(s\) missing: input 'mine' has no file for synth/f002"):
+        runner.run(cfg, tmp_path / "strict", progress=False, log=None)
+    assert not (tmp_path / "strict" / "tasks").exists()  # refused before any work
+    cfg.skip_missing = True
+    out = runner.run(cfg, tmp_path / "lenient", progress=False, log=None)
+    meta, pf, sm, _ = runner.read_results(out)
+    assert len(meta["missing_inputs"]) == 1
+    f2 = pf[pf.frame == "f002"]
+    assert set(f2.status) == {"skipped"} and f2.reason.str.contains("f002").all()
+    assert sm.set_index("method").loc["da", "n_frames"] == 2
+    # a +0.5 px offset everywhere: EPE 0.5 and a constant error, so every ranking is optimal:
+    # curve 0 at density 0, then 0.5 -> trapezoid AUC = 0.5 * (1 - 1/40) = 0.4875, x100
+    s = sm.set_index("method")
+    assert np.isclose(s.loc["da", "input_epe"], 0.5, atol=1e-5)
+    assert np.isclose(s.loc["da", "auc"], 48.75, atol=1e-3) and np.isclose(s.loc["optimal", "auc"], 48.75, atol=1e-3)
