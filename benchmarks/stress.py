@@ -464,7 +464,13 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true", help="keep the run folders (they take GBs at F=200)")
     ap.add_argument("--quick", action="store_true", help="~1 minute smoke version; writes into <work>/quick-results")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--report-only", action="store_true", help="rewrite README.md from <results>/stress.json")
     args = ap.parse_args(argv)
+    if args.report_only:
+        info = json.loads((Path(args.results) / "stress.json").read_text())
+        write_tables(info, Path(args.results), info["runs"][max((k for k in info["runs"] if k.startswith("sweep-F")
+                                                                   and k[7:].isdigit()), key=lambda k: int(k[7:]))]["spec"]["frames"])
+        return 0
     if args.child:
         print(json.dumps(child_run(json.loads(args.child))))
         return 0
@@ -713,10 +719,22 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
                   f"{r['default_budget_summarize_peak_rss_mb']:.0f}", f"{r['largest_curve_mb']:.0f}",
                   f"{r['disk_mb']:.0f}"] for r in rows])
     verdict = "flat" if fl["spread_mb"] <= max(50.0, 0.10 * min(r["peak_rss_mb"] for r in rows)) else "NOT flat"
+    fl_tasks = flatness({r["F"]: r["vmrss_peak_tasks_mb"] for r in rows})
+    fl_summ = flatness({r["F"]: r["vmrss_peak_summarize_mb"] for r in rows})
+    per_task_kb = fl_summ["slope_mb_per_100_frames"] / (100 * n_in) * 1024
     L += ["", f"Peak RSS over F = {', '.join(map(str, sweep))} (budget {info['budget_mb']:g} MiB): spread "
           f"{fl['spread_mb']:.0f} MiB ({fl['rel']:.1%} of the F={sweep[0]} peak), least-squares slope "
           f"{fl['slope_mb_per_100_frames']:+.1f} MiB per 100 frames. Tolerance stated before the run: "
-          f"flat = spread <= max(50 MiB, 10 % of the smallest peak). Verdict: **{verdict}**.",
+          f"flat = spread <= max(50 MiB, 10 % of the smallest peak). Verdict: **{verdict}** within that tolerance, "
+          f"but not constant. By phase: the task loop's VmRSS peak spreads {fl_tasks['spread_mb']:.0f} MiB "
+          f"(slope {fl_tasks['slope_mb_per_100_frames']:+.1f} MiB per 100 frames: the driver keeps no per-task "
+          f"data); `summarize` grows {fl_summ['slope_mb_per_100_frames']:+.1f} MiB per 100 frames "
+          f"(~{per_task_kb:.0f} KiB per task). That growth is not pixels (those are spilled beyond the budget) but "
+          "`summarize` holding every task's JSON (its rows and per-frame curves, ~11 KB per task on disk here) as "
+          "Python dicts plus the per-frame DataFrame, i.e. O(tasks x methods) rows; at SceneFlow scale "
+          "(17,480 tasks) that would be a few hundred MiB. Not fixed in this run; the fix is for `summarize` to "
+          "keep only what it aggregates (rows go to the DataFrame, per-task statuses as sets, curves only for "
+          "per-image pooling) instead of every task's full JSON.",
           f"With the default 256 MiB budget (summarize only): spread {fl_def['spread_mb']:.0f} MiB, slope "
           f"{fl_def['slope_mb_per_100_frames']:+.1f} MiB per 100 frames, to compare with the growth of the largest "
           f"curve's pooled pixels ({rows[0]['largest_curve_mb']:.0f} -> {rows[-1]['largest_curve_mb']:.0f} MiB): "
@@ -732,6 +750,9 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
                   f"{r['summarize_s']:.1f}", f"{r['ru_maxrss_mb']:.0f}",
                   f"{r['ru_maxrss_children_mb']:.0f}" if r["spec"].get("workers", 1) > 1 else "-"]
                  for n, r in runs.items() if not n.startswith("summarize-")])
+    L += ["", f"The CNN run's peak RSS ({cnn['ru_maxrss_mb']:.0f} MiB, against {full['ru_maxrss_mb']:.0f} MiB "
+          "for every other method) comes from the ONNX baselines at 375 x 1242 (onnxruntime's activations); the "
+          "parallel runs' driver stays small because the methods run in the workers."]
     pc, pcs = info["parallel_check"], info["parallel_check_sweep"]
 
     def _pc(p):
@@ -752,7 +773,8 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
     L += ["", f"## Extrapolated: every method (CNN baselines included), {F_max} frames x {n_in} inputs, serial", "",
           f"wall = tasks x (s per task of [2]) + tasks x (s per task of [4]) + summarize, with summarize scaled "
           f"from the F={sweep[-1]} sweep run by (curves x frames); s per task = the median interval between "
-          "consecutive finished tasks (the first task, which includes the warm-up calls, does not count). Per task: {ext['per_task_non_cnn_s']:.2f} s "
+          "consecutive finished tasks (the first task, which includes the warm-up calls, does not count). "
+          f"Per task: {ext['per_task_non_cnn_s']:.2f} s "
           f"(non-CNN methods, incl. loading and metrics) + {ext['per_task_cnn_s']:.2f} s (ccnn+lgc+otb). "
           f"{ext['tasks']} tasks: {ext['non_cnn_tasks_s'] / 60:.0f} min + {ext['cnn_tasks_s'] / 60:.0f} min + "
           f"{ext['summarize_s'] / 60:.1f} min summarize = **{ext['total_s'] / 3600:.1f} h** serially on this "

@@ -129,20 +129,20 @@ def test_check_decodes_images_fully(tmp_path):
 
 
 def test_sigkill_and_resume_lose_nothing(tmp_path):
-    res = rel.kill_test(tmp_path, kills=1, frames=4, rng=random.Random(3), shape=(40, 56), log=None,
+    res = rel.kill_test(tmp_path, kills=1, frames=6, rng=random.Random(3), shape=(40, 56), log=None,
                         wait_choices=(1,), max_delay=0.02, methods="da", in_process_ref_and_final=True)
     c = res["cycles"][0]
     assert c["killed"] and c["rc"] == -9, c  # a real SIGKILL in the middle of the run
-    assert 1 <= c["tasks_after"] < res["tasks"] == 8, c
+    assert 1 <= c["tasks_after"] < res["tasks"] == 12, c
     f = res["final"]
     assert f["rc"] == 0 and f["finished_tasks_recomputed"] == 0
-    assert f["resume_line"].startswith(f"resuming: {c['tasks_after']} of 8")
-    assert f["tasks_recomputed"] == 8 - c["tasks_after"]
+    assert f["resume_line"].startswith(f"resuming: {c['tasks_after']} of 12")
+    assert f["tasks_recomputed"] == 12 - c["tasks_after"]
     cmp_ = res["compare"]
     assert cmp_["rows_lost"] == 0 and cmp_["rows_differing"] == 0 and cmp_["rows_extra"] == 0
-    assert cmp_["rows_ref"] == 8 * 2  # (da, optimal) per task
+    assert cmp_["rows_ref"] == 12 * 2  # (da, optimal) per task
     assert cmp_["unreadable"] == [] and cmp_["summary_equal"] and cmp_["curves_equal"]
-    assert cmp_["status"] == "complete" and cmp_["task_files"] == 8
+    assert cmp_["status"] == "complete" and cmp_["task_files"] == 12
 
 
 def test_compare_detects_a_lost_row(tmp_path):

@@ -19,7 +19,8 @@ Conventions applied here, before the network sees the data:
   has the input's size and the border is not forced to 0); U-Nets (LGC, OTB)
   need H, W multiples of ``multiple`` = 16: the input is zero-padded at the
   bottom/right and the output cropped back;
-* **tiling** (``tile`` param, pixels): bounded memory; tiles overlap by
+* **tiling** (``tile`` param, pixels; default ``"auto"``: images above 1.5 MP run in
+  1024-px tiles, smaller ones in one window; ``None`` never tiles): bounded memory; tiles overlap by
   ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
   CCNN, 80 for LGC/OTB whose measured receptive-field extent is 63 px) and
   window offsets are multiples of ``multiple``, so the tiled output equals the
@@ -117,6 +118,9 @@ def get_session(path, threads: int = 0, providers=None):
         if sess is None:
             so = ort.SessionOptions()
             so.intra_op_num_threads = int(threads or 0)
+            # no arena: activations of a full-resolution CNN are freed after each call instead of
+            # being kept by onnxruntime's allocator (peak RSS of lgc on a 0.7 MP frame: 3.1 -> see README)
+            so.enable_cpu_mem_arena = False
             so.inter_op_num_threads = 1
             so.log_severity_level = 3
             try:
@@ -211,13 +215,20 @@ def _run_window(sess, x: np.ndarray, spec: dict) -> np.ndarray:
                      f"(expected {(h, w)} or {xp.shape[1:]}); check its pad convention")
 
 
-def run_model(sess, x: np.ndarray, spec: dict, tile: Optional[int] = None, overlap: Optional[int] = None):
+#: ``tile="auto"`` (the default) tiles images above this many pixels into AUTO_TILE-pixel tiles
+AUTO_TILE_PIXELS = 1_500_000
+AUTO_TILE = 1024
+
+
+def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int] = None):
     """Run a model over the (C, H, W) input, optionally in tiles; returns float32 (H, W)."""
     C, H, W = x.shape
     m = max(1, int(spec["multiple"]))
     Hm, Wm = -(-H // m) * m, -(-W // m) * m
     if (Hm, Wm) != (H, W):
         x = np.pad(x, ((0, 0), (0, Hm - H), (0, Wm - W)))
+    if tile == "auto":  # bounded memory on large images; normal frames run in one window (fastest)
+        tile = AUTO_TILE if Hm * Wm > AUTO_TILE_PIXELS else None
     if not tile or (tile >= Hm and tile >= Wm):
         return _run_window(sess, x, spec)[:H, :W]
     R = int(spec["radius"] if overlap is None else overlap)
@@ -255,7 +266,7 @@ def model_info(method: str, model=None) -> dict:
 
 
 def _make(method: str):
-    def run(inputs: Inputs, model=None, threads: int = 0, providers=None, tile: Optional[int] = None,
+    def run(inputs: Inputs, model=None, threads: int = 0, providers=None, tile="auto",
             overlap: Optional[int] = None, normalisation=None, pad: Optional[int] = None,
             multiple: Optional[int] = None, **extra):
         path = Path(model) if model else default_model_path(method)
