@@ -594,6 +594,8 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(runjson, {**meta, "status": "running"})
 
+    for tmp in (out / "tasks").rglob(".*.tmp") if (out / "tasks").is_dir() else []:
+        tmp.unlink()  # left by a kill in the middle of an atomic write; never read
     todo = [t for t in tasks if not _task_done(out, t)]
     done_before = len(tasks) - len(todo)
     if done_before and log:
@@ -661,14 +663,21 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
     out = Path(out)
     meta = json.loads((out / "run.json").read_text())
     protocol = Protocol.from_dict(meta["protocol"])
-    results = load_task_results(out)
-    rows = [r for d in results for r in d["rows"]]
-    pf = pd.DataFrame(rows)
     cols = PER_FRAME_COLUMNS + (["d1_auc", "d1_opt_auc"] if protocol.d1_auc else [])
-    for c in cols:
-        if c not in pf.columns:
-            pf[c] = np.nan
-    pf = pf[cols].sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
+    # stream the task files, keeping per task only what the aggregation needs (rows as tuples,
+    # per-frame curves only for per-image pooling), so memory grows slowly with the task count
+    results, row_tuples = [], []
+    keep_curves = protocol.pooling != "pooled"
+    for f in sorted((out / "tasks").rglob("*.json")):
+        d = json.loads(f.read_text())
+        row_tuples.extend(tuple(r.get(c, np.nan) for c in cols) for r in d["rows"])
+        results.append({"key": d["key"], "_path": str(f), "pixels_file": d.get("pixels_file"),
+                        "status": {r["method"]: r.get("status") for r in d["rows"]},
+                        "curves": d.get("curves", {}) if keep_curves else {}})
+        del d
+    pf = pd.DataFrame(row_tuples, columns=cols)
+    del row_tuples
+    pf = pf.sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
     atomic_write_text(out / "per_frame.csv", pf.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
 
     summary, curves = [], {}
@@ -709,8 +718,7 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
                 for d in items:
                     if not d.get("pixels_file"):
                         continue
-                    frows = {r["method"]: r for r in d["rows"]}
-                    if frows.get(meth, {}).get("status") != "ok":
+                    if d["status"].get(meth) != "ok":
                         continue
                     with np.load(Path(d["_path"]).parent / d["pixels_file"]) as z:
                         g = z["gt"] if "gt" in z.files else None
