@@ -27,11 +27,11 @@ def _mpl():
     return plt
 
 
-def _save(fig, path: Path, formats=("png", "pdf")) -> List[Path]:
+def _save(fig, path: Path, formats=("png", "pdf"), dpi: int = 130) -> List[Path]:
     paths = []
     for ext in formats:
         buf = io.BytesIO()
-        fig.savefig(buf, format=ext, dpi=130, bbox_inches="tight")
+        fig.savefig(buf, format=ext, dpi=dpi, bbox_inches="tight")
         p = path.with_suffix("." + ext)
         atomic_write_bytes(p, buf.getvalue())
         paths.append(p)
@@ -115,7 +115,7 @@ def confmap_figures(out: Path, meta: dict, dest: Path) -> List[Path]:
         rel = f.relative_to(out / "maps").with_suffix("")
         fig.suptitle(str(rel), fontsize=9)
         fig.tight_layout()
-        written += _save(fig, dest / ("confmaps_" + "__".join(rel.parts)), formats=("png",))
+        written += _save(fig, dest / ("confmaps_" + "__".join(rel.parts)), formats=("png",), dpi=72)
         plt.close(fig)
     return written
 
