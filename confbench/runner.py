@@ -30,10 +30,9 @@ import platform
 import re
 import subprocess
 import time
-import traceback
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -367,8 +366,6 @@ def resolve_reldepth(cfg: RunConfig):
 
 def discover(cfg: RunConfig) -> Tuple[Dict[str, List[Frame]], Dict[str, List[str]]]:
     """Frames per dataset label (sorted) and the problems seen (reported, never silent)."""
-    from .datasets import get_dataset
-
     frames, problems = {}, {}
     labels = [d.key for d in cfg.datasets]
     if len(set(labels)) != len(labels):

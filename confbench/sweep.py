@@ -12,7 +12,6 @@ import copy
 from pathlib import Path
 from typing import List, Optional
 
-import numpy as np
 
 from .atomic import atomic_write_bytes, atomic_write_text
 from .config import MethodSpec, RunConfig

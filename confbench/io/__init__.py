@@ -12,27 +12,15 @@ conventions).
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    """Write ``data`` to ``path`` atomically (see :mod:`confbench.atomic`); returns the path."""
+    from ..atomic import atomic_write_bytes as _write
+
+    _write(path, data)
+    return Path(path)
 
 
 def read_bytes(path, limit: int = 1 << 31) -> bytes:

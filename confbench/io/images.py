@@ -9,7 +9,6 @@ import struct
 from pathlib import Path
 from typing import Tuple
 
-import cv2
 import numpy as np
 
 from ..errors import FormatError

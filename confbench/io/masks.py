@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError, FormatError
+from ..errors import ConfigError
 
 MASK_FORMATS = ("png", "kitti-valid", "npy")
 

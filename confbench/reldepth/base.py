@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Optional
 
@@ -53,20 +51,10 @@ def _safe_relpath(part: str) -> str:
 
 
 def atomic_save_npy(path: Path, arr: np.ndarray) -> None:
-    """Write ``arr`` to ``path`` (.npy) through a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.save(fh, arr, allow_pickle=False)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """Write ``arr`` to ``path`` (.npy) atomically (see :mod:`confbench.atomic`)."""
+    from ..atomic import atomic_write_with
+
+    atomic_write_with(path, lambda fh: np.save(fh, arr, allow_pickle=False))
 
 
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
