@@ -70,3 +70,36 @@ def test_unreachable_scheduler_is_a_clear_error(dataset, tmp_path):
     with pytest.raises(ConfbenchError, match="cannot reach the Dask scheduler"):
         runner.run(cfg_for(dataset), tmp_path / "x", executor=DaskExecutor(scheduler="tcp://127.0.0.1:9", connect_timeout="2s"),
                    progress=False, log=None)
+
+
+def test_ctrl_c_stops_the_cluster_cleanly(tmp_path):
+    """SIGINT to `confbench run --executor dask`: exit 130 within seconds, workers gone, finished tasks kept."""
+    import glob
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    ds = make_folder_dataset(tmp_path / "ds", n=3, shape=(300, 480))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "confbench.cli", "run", "--dataset", "folder", "--root", str(ds),
+           "--inputs", "sgbm,bm", "--methods", "da,lgc", "--reldepth", "simulated", "--repeats", "2",
+           "--executor", "dask", "--workers", "2", "--out", str(out), "--quiet", "--no-plots"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not glob.glob(str(out / "tasks" / "*" / "*" / "*.json")) and p.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    if p.poll() is not None:
+        pytest.skip("the run finished before it could be interrupted")
+    t0 = time.time()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 130, err[-2000:]
+    assert time.time() - t0 < 60
+    assert "interrupted; finished work is saved" in err
+    saved = glob.glob(str(out / "tasks" / "*" / "*" / "*.json"))
+    assert 1 <= len(saved) < 6
+    # the same command resumes and completes
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert len(glob.glob(str(out / "tasks" / "*" / "*" / "*.json"))) == 6
