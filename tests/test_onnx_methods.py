@@ -148,7 +148,14 @@ def test_session_cache_and_errors(tmp_path):
         _m("ccnn", model=bad)(_inputs(20, 20))
     with pytest.raises(ConfigError):
         _m("ccnn", normalisation="bogus")(_inputs(20, 20))
-    assert om.resolve_providers("cuda")[-1] == "CPUExecutionProvider"
+    import onnxruntime as ort
+
+    if "CUDAExecutionProvider" in ort.get_available_providers():
+        assert om.resolve_providers("cuda") == ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    else:  # asking for a provider that is not there is an error, not a silent CPU fallback
+        with pytest.raises(ConfigError, match="CUDAExecutionProvider.*not available"):
+            om.resolve_providers("cuda")
+    assert om.resolve_providers(None) == ["CPUExecutionProvider"]
 
 
 def test_user_model_and_generic_onnx(tmp_path):

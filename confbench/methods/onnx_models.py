@@ -41,7 +41,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from ..errors import ConfigError, FormatError, InputError, MissingInputError
+from ..errors import ConfbenchError, ConfigError, FormatError, InputError, MissingInputError
 from ..frame import Inputs
 from .base import register_method
 
@@ -86,7 +86,8 @@ def resolve_providers(providers) -> list:
     """Requested execution providers that this onnxruntime offers (CPU always last).
 
     ``providers``: None / "cpu" -> CPU; "cuda" -> CUDA if available; or a list of
-    onnxruntime provider names. Unavailable ones are dropped silently.
+    onnxruntime provider names. A requested provider this onnxruntime does not offer is an
+    error (no silent fallback to the CPU), naming what is available.
     """
     import onnxruntime as ort
 
@@ -99,7 +100,11 @@ def resolve_providers(providers) -> list:
         req = [p.strip() for p in providers.split(",") if p.strip()]
     else:
         req = list(providers)
-    out = [p for p in req if p in avail and p != "CPUExecutionProvider"]
+    missing = [p for p in req if p not in avail]
+    if missing:
+        raise ConfigError(f"onnxruntime execution provider(s) {missing} requested but not available "
+                          f"(this onnxruntime offers {sorted(avail)}; for CUDA install onnxruntime-gpu)")
+    out = [p for p in req if p != "CPUExecutionProvider"]
     return out + ["CPUExecutionProvider"]
 
 
@@ -282,7 +287,13 @@ def _make(method: str):
         return run_model(sess, x, spec, tile=tile, overlap=overlap)
 
     def info(**params):
-        return model_info(method, params.get("model"))
+        d = model_info(method, params.get("model"))
+        try:
+            d["execution_providers"] = resolve_providers(params.get("providers"))
+        except ConfbenchError as exc:
+            d["execution_providers_error"] = str(exc)
+        d["threads"] = int(params.get("threads") or 0) or "onnxruntime default (all cores)"
+        return d
 
     run.__name__ = f"{method}_onnx"
     return run, info
