@@ -306,6 +306,19 @@ def cmd_methods(args) -> int:
                 print(f"  {'':<14} {r['description']}")
             if r.get("provenance"):
                 print(f"  {'':<14} provenance: {r['provenance']}")
+            prov = r.get("model_provenance")
+            prov = prov if isinstance(prov, dict) else {}
+            if r.get("model_path") and not r.get("model_missing"):
+                trained = ""
+                if not prov and r.get("model_iterations"):
+                    prov = {"trained_on": r.get("model_training_frames"), "iterations": r["model_iterations"]}
+                if prov:
+                    n = len(prov.get("trained_on") or [])
+                    trained = (f"; trained here on {n} frames not used for evaluation, "
+                               f"{prov.get('iterations', '?')} iterations"
+                               + (f", {prov['training_minutes']} min" if prov.get("training_minutes") else ""))
+                sha = (r.get("model_sha256") or "")[:12]
+                print(f"  {'':<14} weights: {Path(r['model_path']).name} (sha256 {sha}…){trained}")
     if METHODS.plugin_errors:
         for k, v in METHODS.plugin_errors.items():
             print(f"plugin '{k}' failed to load: {v}", file=sys.stderr)
