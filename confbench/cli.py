@@ -193,14 +193,21 @@ def cmd_run(args) -> int:
     from .runner import resolve_methods
 
     resolve_methods(cfg)  # unknown method names fail here, before any work or notes
+    notes = []
     if cfg.reldepth == "auto":
         from .reldepth import best_offline_provider
 
         cfg.reldepth = best_offline_provider()
         if isinstance(cfg.reldepth, dict) and cfg.reldepth.get("type") == "simulated" or cfg.reldepth == "simulated":
-            print(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or use "
-                  f"--reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}", file=sys.stderr)
-    run(cfg, out, executor=_executor_from_args(args), progress=not args.quiet, force=args.force, log=log)
+            notes.append(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or "
+                         f"use --reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}")
+
+    def planned(tasks, info):
+        for n in notes:
+            print(n, file=sys.stderr)
+
+    run(cfg, out, executor=_executor_from_args(args), progress=not args.quiet, force=args.force, log=log,
+        on_planned=planned)
     from .report.tables import write_tables
 
     write_tables(out, compare_paper=args.compare_paper)

@@ -168,6 +168,10 @@ def load_config(path) -> RunConfig:
             raise ConfigError(f"{where}: datasets[{i}] has no 'name'")
         fields = {"name", "root", "label", "split", "frames", "limit", "inputs", "skip_missing"}
         opts = {k: v for k, v in d.items() if k not in fields}
+        bad = sorted(set(opts) - {"layout"})
+        if bad or ("layout" in opts and d["name"] != "folder"):
+            raise ConfigError(f"{where}: datasets[{i}] ('{d.get('label') or d['name']}') has unknown key(s) "
+                              f"{bad or ['layout']}; known: {sorted(fields)} (+ 'layout' for name = \"folder\")")
         datasets.append(DatasetSpec(**{k: v for k, v in d.items() if k in fields}, options=opts))
     inputs = raw.get("inputs", [{"name": "sgbm"}])
     for i, s in enumerate(inputs):

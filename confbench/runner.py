@@ -543,7 +543,7 @@ def _task_done(out: Path, task: Task) -> bool:
 
 
 def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
-        log=print, memory_budget: Optional[int] = None) -> Path:
+        on_planned=None, log=print, memory_budget: Optional[int] = None) -> Path:
     """Run (or resume) the benchmark described by ``cfg`` into folder ``out``.
 
     ``memory_budget``: bytes of pooled pixels :func:`summarize` keeps in memory per
@@ -565,6 +565,8 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
                               f"(fingerprint {prev.get('fingerprint')} vs {cfg.fingerprint()}); "
                               f"use a new --out, or --force to start over there")
     tasks, info = plan(cfg, protocol, out)
+    if on_planned is not None:
+        on_planned(tasks, info)  # e.g. the CLI's notes, printed only once the configuration is valid
     executor = executor or SerialExecutor()
     meta = {
         "format": RESULTS_FORMAT, "tool": "confbench", "fingerprint": cfg.fingerprint(),
