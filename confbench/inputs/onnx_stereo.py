@@ -47,7 +47,6 @@ mean/std, permuted for BGR), ``"signed"`` (x / 127.5 - 1).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -108,12 +107,7 @@ def _describe_inputs(tensors: Sequence[_Tensor]) -> str:
     return ", ".join(f"{t.name} {'x'.join(str(s) for s in t.shape)} {t.type}" for t in tensors)
 
 
-def sha256_file(path, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+from ..checksum import sha256_file  # noqa: E402
 
 
 def _session(model_path, providers=None, threads=None):

@@ -33,7 +33,6 @@ by the protocol.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import threading
 from pathlib import Path
@@ -57,7 +56,6 @@ DEFAULT_SPECS = {
 
 _SESSIONS: Dict[Tuple, object] = {}
 _LOCK = threading.Lock()
-_SHA: Dict[Tuple[str, float], str] = {}
 
 
 def default_model_path(name: str) -> Path:
@@ -65,10 +63,9 @@ def default_model_path(name: str) -> Path:
 
 
 def _sha256(path: Path) -> str:
-    key = (str(path), path.stat().st_mtime)
-    if key not in _SHA:
-        _SHA[key] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return _SHA[key]
+    from ..checksum import sha256_file
+
+    return sha256_file(path)
 
 
 def read_sidecar(model_path: Path) -> dict:

@@ -56,7 +56,6 @@ with output ``log_sigma`` (1, 4, H, W), dynamic H and W.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import threading
 from pathlib import Path
@@ -181,12 +180,7 @@ def run_head(features: np.ndarray, model=DEFAULT_MODEL, threads: int = 1) -> np.
     return out[0].astype(np.float32, copy=False)
 
 
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+from ..checksum import sha256_file  # noqa: E402
 
 
 def head_info(model=DEFAULT_MODEL) -> dict:

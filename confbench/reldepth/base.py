@@ -57,13 +57,7 @@ def atomic_save_npy(path: Path, arr: np.ndarray) -> None:
     atomic_write_with(path, lambda fh: np.save(fh, arr, allow_pickle=False))
 
 
-def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+from ..checksum import sha256_file  # noqa: E402,F401  (re-exported: providers record model checksums)
 
 
 class RelDepthProvider:
