@@ -69,6 +69,19 @@ def prep_ref(D, R, negate):
 # --------------------------------------------------------------------------------------------
 # gamma sums
 # --------------------------------------------------------------------------------------------
+@njit(inline="always")
+def _gamma_px(D, R, accR, accD, i, iq, odj, k, g, j):
+    z = np.float32(0.0)
+    W = D.shape[1]
+    for kk in range(k, k + g):
+        jq = j + odj[kk]
+        if jq >= 0 and jq < W:
+            x = abs(R[i, j] - R[iq, jq])
+            y = abs(D[i, j] - D[iq, jq])
+            accR[j] += x if x > z else z
+            accD[j] += y if y > z else z
+
+
 @njit(parallel=True, cache=True)
 def gamma_rows_pairs(D, R, odi, odj, radius, dilation, do_gamma):
     """Per-row gamma sums and the column counts of valid pixels, in one parallel pass.
@@ -80,6 +93,11 @@ def gamma_rows_pairs(D, R, odi, odj, radius, dilation, do_gamma):
     summed sequentially in float64 in column order. Also returns ``col[i, j]`` = number of
     valid pixels (i + a·dilation, j), |a| <= radius, inside the image (int32), the first half
     of the separable neighbour count. Returns (rowsR, rowsD, col).
+
+    Register blocking: offsets of the same row (consecutive in ``odi``) are taken up to 4 at a
+    time in one vectorised column loop that adds them to the accumulators in offset order
+    (each pixel's float32 summation order is unchanged); the border columns where only some
+    offsets of a group are inside are done per pixel, in offset order too.
     """
     H, W = D.shape
     K = odi.shape[0]
@@ -100,28 +118,127 @@ def gamma_rows_pairs(D, R, odi, odj, radius, dilation, do_gamma):
             continue
         accR = np.zeros(W, np.float32)
         accD = np.zeros(W, np.float32)
-        for k in range(K):
+        k = 0
+        while k < K:
             di = odi[k]
-            dj = odj[k]
             iq = i + di
+            g = 1
+            while g < 4 and k + g < K and odi[k + g] == di:
+                g += 1
             if iq < 0 or iq >= H:
+                k += g
                 continue
-            j0 = max(0, -dj)
-            j1 = min(W, W - dj)
-            n = j1 - j0
-            if n <= 0:
-                continue
-            rp = R[i, j0:j1]
-            dp = D[i, j0:j1]
-            rq = R[iq, j0 + dj:j1 + dj]
-            dq = D[iq, j0 + dj:j1 + dj]
-            aR = accR[j0:j1]
-            aD = accD[j0:j1]
-            for t in range(n):
-                adr = abs(rp[t] - rq[t])
-                add = abs(dp[t] - dq[t])
-                aR[t] += adr if adr > z else z
-                aD[t] += add if add > z else z
+            a0 = 0
+            a1 = W
+            for kk in range(k, k + g):
+                a0 = max(a0, -odj[kk])
+                a1 = min(a1, W - odj[kk])
+            if a1 < a0:
+                a1 = a0
+            for j in range(0, min(a0, W)):
+                _gamma_px(D, R, accR, accD, i, iq, odj, k, g, j)
+            for j in range(max(a1, 0), W):
+                _gamma_px(D, R, accR, accD, i, iq, odj, k, g, j)
+            n = a1 - a0
+            if n > 0:
+                rp = R[i, a0:a1]
+                dp = D[i, a0:a1]
+                aR = accR[a0:a1]
+                aD = accD[a0:a1]
+                d1 = odj[k]
+                rq1 = R[iq, a0 + d1:a1 + d1]
+                dq1 = D[iq, a0 + d1:a1 + d1]
+                if g == 4:
+                    d2 = odj[k + 1]
+                    rq2 = R[iq, a0 + d2:a1 + d2]
+                    dq2 = D[iq, a0 + d2:a1 + d2]
+                    d3 = odj[k + 2]
+                    rq3 = R[iq, a0 + d3:a1 + d3]
+                    dq3 = D[iq, a0 + d3:a1 + d3]
+                    d4 = odj[k + 3]
+                    rq4 = R[iq, a0 + d4:a1 + d4]
+                    dq4 = D[iq, a0 + d4:a1 + d4]
+                    for t in range(n):
+                        rr = rp[t]
+                        dd0 = dp[t]
+                        sr = aR[t]
+                        sd = aD[t]
+                        x = abs(rr - rq1[t])
+                        y = abs(dd0 - dq1[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq2[t])
+                        y = abs(dd0 - dq2[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq3[t])
+                        y = abs(dd0 - dq3[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq4[t])
+                        y = abs(dd0 - dq4[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        aR[t] = sr
+                        aD[t] = sd
+                elif g == 3:
+                    d2 = odj[k + 1]
+                    rq2 = R[iq, a0 + d2:a1 + d2]
+                    dq2 = D[iq, a0 + d2:a1 + d2]
+                    d3 = odj[k + 2]
+                    rq3 = R[iq, a0 + d3:a1 + d3]
+                    dq3 = D[iq, a0 + d3:a1 + d3]
+                    for t in range(n):
+                        rr = rp[t]
+                        dd0 = dp[t]
+                        sr = aR[t]
+                        sd = aD[t]
+                        x = abs(rr - rq1[t])
+                        y = abs(dd0 - dq1[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq2[t])
+                        y = abs(dd0 - dq2[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq3[t])
+                        y = abs(dd0 - dq3[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        aR[t] = sr
+                        aD[t] = sd
+                elif g == 2:
+                    d2 = odj[k + 1]
+                    rq2 = R[iq, a0 + d2:a1 + d2]
+                    dq2 = D[iq, a0 + d2:a1 + d2]
+                    for t in range(n):
+                        rr = rp[t]
+                        dd0 = dp[t]
+                        sr = aR[t]
+                        sd = aD[t]
+                        x = abs(rr - rq1[t])
+                        y = abs(dd0 - dq1[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        x = abs(rr - rq2[t])
+                        y = abs(dd0 - dq2[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        aR[t] = sr
+                        aD[t] = sd
+                elif g == 1:
+                    for t in range(n):
+                        rr = rp[t]
+                        dd0 = dp[t]
+                        sr = aR[t]
+                        sd = aD[t]
+                        x = abs(rr - rq1[t])
+                        y = abs(dd0 - dq1[t])
+                        sr = sr + (x if x > z else z)
+                        sd = sd + (y if y > z else z)
+                        aR[t] = sr
+                        aD[t] = sd
+            k += g
         sR = 0.0
         sD = 0.0
         for j in range(W):
@@ -233,12 +350,15 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
 
     The buffers are uint16 (a pixel has < 65536 neighbours: radius <= 127; the caller checks),
     which halves the read-modify-write traffic compared with int32.
+
+    ``odi``/``odj`` must be ``window_offsets(radius, dilation, forward=True)``: the di == 0
+    offsets are taken from them, the di > 0 offsets are enumerated as (a·dilation, b·dilation),
+    a = 1..radius, with up to 3 rows a at a time per column loop (the p-side buffer is then
+    read-modified-written once per 3 pairs instead of once per pair).
     """
     H, W = D.shape
     K = odi.shape[0]
-    maxdi = 0
-    for k in range(K):
-        maxdi = max(maxdi, odi[k])
+    maxdi = radius * dilation
     rows_per = (H + nblocks - 1) // nblocks
     nb = (H + rows_per - 1) // rows_per
     BR = rows_per + maxdi
@@ -252,8 +372,7 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
             for k in range(K):
                 di = odi[k]
                 dj = odj[k]
-                iq = i + di
-                if iq >= H:
+                if di != 0:
                     continue
                 j0 = max(0, -dj)
                 j1 = min(W, W - dj)
@@ -262,24 +381,84 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
                     continue
                 rp = R[i, j0:j1]
                 dp = D[i, j0:j1]
-                rq = R[iq, j0 + dj:j1 + dj]
-                dq = D[iq, j0 + dj:j1 + dj]
+                rq = R[i, j0 + dj:j1 + dj]
+                dq = D[i, j0 + dj:j1 + dj]
                 ap = buf[b, li, j0:j1]
-                aq = buf[b, li + di, j0 + dj:j1 + dj]
-                if di == 0:  # p and q in the same buffer row: keep the loops alias-free
-                    for t in range(n):
-                        tmp[t] = np.uint16(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
-                                                       g_lo, g_hi, mild, jump, printed))
-                    for t in range(n):
-                        ap[t] += tmp[t]
-                    for t in range(n):
-                        aq[t] += tmp[t]
-                else:  # different rows: one fused loop (runtime alias check passes)
-                    for t in range(n):
-                        v = np.uint16(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
-                                                  g_lo, g_hi, mild, jump, printed))
-                        ap[t] += v
-                        aq[t] += v
+                aq = buf[b, li, j0 + dj:j1 + dj]
+                for t in range(n):
+                    tmp[t] = np.uint16(_paper_vote(rp[t] - rq[t], dp[t] - dq[t],
+                                                   g_lo, g_hi, mild, jump, printed))
+                for t in range(n):
+                    ap[t] += tmp[t]
+                for t in range(n):
+                    aq[t] += tmp[t]
+            for a0 in range(1, radius + 1, 3):
+                g = 0
+                while g < 3 and a0 + g <= radius and i + (a0 + g) * dilation < H:
+                    g += 1
+                if g == 0:
+                    continue
+                for bo in range(-radius, radius + 1):
+                    dj = bo * dilation
+                    j0 = max(0, -dj)
+                    j1 = min(W, W - dj)
+                    n = j1 - j0
+                    if n <= 0:
+                        continue
+                    rp = R[i, j0:j1]
+                    dp = D[i, j0:j1]
+                    ap = buf[b, li, j0:j1]
+                    if g == 3:
+                        e1 = (a0 + 0) * dilation
+                        rq1 = R[i + e1, j0 + dj:j1 + dj]
+                        dq1 = D[i + e1, j0 + dj:j1 + dj]
+                        aq1 = buf[b, li + e1, j0 + dj:j1 + dj]
+                        e2 = (a0 + 1) * dilation
+                        rq2 = R[i + e2, j0 + dj:j1 + dj]
+                        dq2 = D[i + e2, j0 + dj:j1 + dj]
+                        aq2 = buf[b, li + e2, j0 + dj:j1 + dj]
+                        e3 = (a0 + 2) * dilation
+                        rq3 = R[i + e3, j0 + dj:j1 + dj]
+                        dq3 = D[i + e3, j0 + dj:j1 + dj]
+                        aq3 = buf[b, li + e3, j0 + dj:j1 + dj]
+                        for t in range(n):
+                            rr = rp[t]
+                            dd0 = dp[t]
+                            v1 = np.uint16(_paper_vote(rr - rq1[t], dd0 - dq1[t], g_lo, g_hi, mild, jump, printed))
+                            v2 = np.uint16(_paper_vote(rr - rq2[t], dd0 - dq2[t], g_lo, g_hi, mild, jump, printed))
+                            v3 = np.uint16(_paper_vote(rr - rq3[t], dd0 - dq3[t], g_lo, g_hi, mild, jump, printed))
+                            ap[t] += v1 + v2 + v3
+                            aq1[t] += v1
+                            aq2[t] += v2
+                            aq3[t] += v3
+                    elif g == 2:
+                        e1 = (a0 + 0) * dilation
+                        rq1 = R[i + e1, j0 + dj:j1 + dj]
+                        dq1 = D[i + e1, j0 + dj:j1 + dj]
+                        aq1 = buf[b, li + e1, j0 + dj:j1 + dj]
+                        e2 = (a0 + 1) * dilation
+                        rq2 = R[i + e2, j0 + dj:j1 + dj]
+                        dq2 = D[i + e2, j0 + dj:j1 + dj]
+                        aq2 = buf[b, li + e2, j0 + dj:j1 + dj]
+                        for t in range(n):
+                            rr = rp[t]
+                            dd0 = dp[t]
+                            v1 = np.uint16(_paper_vote(rr - rq1[t], dd0 - dq1[t], g_lo, g_hi, mild, jump, printed))
+                            v2 = np.uint16(_paper_vote(rr - rq2[t], dd0 - dq2[t], g_lo, g_hi, mild, jump, printed))
+                            ap[t] += v1 + v2
+                            aq1[t] += v1
+                            aq2[t] += v2
+                    elif g == 1:
+                        e1 = (a0 + 0) * dilation
+                        rq1 = R[i + e1, j0 + dj:j1 + dj]
+                        dq1 = D[i + e1, j0 + dj:j1 + dj]
+                        aq1 = buf[b, li + e1, j0 + dj:j1 + dj]
+                        for t in range(n):
+                            rr = rp[t]
+                            dd0 = dp[t]
+                            v1 = np.uint16(_paper_vote(rr - rq1[t], dd0 - dq1[t], g_lo, g_hi, mild, jump, printed))
+                            ap[t] += v1
+                            aq1[t] += v1
     out = np.empty((H, W), np.float32)
     one = np.float32(1.0)
     zero = np.float32(0.0)
@@ -309,7 +488,7 @@ def paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, mild, jump
         orow = out[i]
         for j in range(W):
             d = drow[j]
-            mm = m[j] - 1  # the centre itself is valid whenever it matters
+            mm = m[j] - 1
             if d != d or mm <= 0:
                 orow[j] = zero
             elif count_centre:
