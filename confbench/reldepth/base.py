@@ -189,6 +189,17 @@ class ModelFileMixin:
                 info["sha256_matches_registry"] = self.entry["sha256"].lower() == self.model_sha256
         return info
 
+    def compute(self, frame, left_image, gt):
+        """The network's output (``run_network``) resized back to the image, made larger = closer."""
+        raw = self.run_network(left_image)
+        r = resize_map(raw, left_image.shape[:2], "bilinear")
+        return -r if self.orientation == "farther" else r
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d.update(self.model_info())
+        return d
+
 
 def _expected_shape(left_image, gt):
     if left_image is not None:

@@ -103,13 +103,3 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
         if self.output >= len(outs):
             raise ConfigError(f"{self.model_path}: output index {self.output} requested, the model has {len(outs)}")
         return squeeze_map(it.get_tensor(outs[self.output]["index"]), str(self.model_path)).astype(np.float32)
-
-    def compute(self, frame, left_image, gt):
-        raw = self.run_network(left_image)
-        r = resize_map(raw, left_image.shape[:2], "bilinear")
-        return -r if self.orientation == "farther" else r
-
-    def describe(self) -> dict:
-        d = super().describe()
-        d.update(self.model_info())
-        return d
