@@ -235,11 +235,12 @@ def _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed):
     return rc & vc
 
 
-def _np_paper_counts(D, R, odi, odj, g_lo, g_hi, mild, jump, printed):
+def _np_paper_pairs(D, R, odi, odj, g_lo, g_hi, mild, jump, printed, weights=None):
+    """For each in-image offset: slices (p, q) of the pairs, their validity and their vote
+    (``ok & F_RC & F_VC``), and the offset's weight (None without ``weights``)."""
     H, W = D.shape
-    votes = np.zeros((H, W), np.int32)
-    m = np.zeros((H, W), np.int32)
-    for di, dj in zip(odi.tolist(), odj.tolist()):
+    ws = weights.tolist() if weights is not None else [None] * len(odi)
+    for di, dj, w in zip(odi.tolist(), odj.tolist(), ws):
         s = _pair_slices(H, W, di, dj)
         if s is None:
             continue
@@ -247,7 +248,14 @@ def _np_paper_counts(D, R, odi, odj, g_lo, g_hi, mild, jump, printed):
         dr = R[p] - R[q]
         dd = D[p] - D[q]
         ok = (dr == dr) & (dd == dd)
-        v = ok & _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
+        yield p, q, ok, ok & _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed), w
+
+
+def _np_paper_counts(D, R, odi, odj, g_lo, g_hi, mild, jump, printed):
+    H, W = D.shape
+    votes = np.zeros((H, W), np.int32)
+    m = np.zeros((H, W), np.int32)
+    for p, q, ok, v, _ in _np_paper_pairs(D, R, odi, odj, g_lo, g_hi, mild, jump, printed):
         votes[p] += v
         votes[q] += v
         m[p] += ok
@@ -270,15 +278,7 @@ def _np_gather(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, printed):
     H, W = D.shape
     den = np.full((H, W), wc, np.float64)
     num = np.full((H, W), wc, np.float64)
-    for di, dj, w in zip(tdi.tolist(), tdj.tolist(), tw.tolist()):
-        s = _pair_slices(H, W, di, dj)
-        if s is None:
-            continue
-        p, q = s
-        dr = R[p] - R[q]
-        dd = D[p] - D[q]
-        ok = (dr == dr) & (dd == dd)
-        good = ok & _np_paper_vote(dr, dd, g_lo, g_hi, mild, jump, printed)
+    for p, _, ok, good, w in _np_paper_pairs(D, R, tdi, tdj, g_lo, g_hi, mild, jump, printed, tw):
         num[p] += np.where(good, w, 0.0)
         den[p] += np.where(ok, w, 0.0)
     bad = (D != D) | (den == 0.0)
