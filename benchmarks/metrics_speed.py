@@ -17,8 +17,6 @@ The first call of every function (numba JIT / cache load) is not timed.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
@@ -40,13 +38,10 @@ def naive_curve(err, conf, steps=20):
 
 
 def timeit(fn, repeats):
-    fn()  # warm-up (JIT, caches)
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts) * 1e3
+    """Median ms of ``repeats`` calls after one warm-up (JIT, caches), via confbench's timing harness."""
+    from confbench.timing import time_call
+
+    return time_call(fn, warmup=1, repeats=repeats)[1]["median_s"] * 1e3
 
 
 def make(rng, quantised):

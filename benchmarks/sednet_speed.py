@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
 
 import numpy as np
+
+from confbench.timing import time_call
 
 
 def make_stack(H, W, seed=0):
@@ -35,13 +35,9 @@ def make_stack(H, W, seed=0):
 
 
 def timeit(fn, repeats):
-    walls, cpus = [], []
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn()
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    return statistics.median(walls), min(walls), statistics.median(cpus)
+    """(wall median, ...) of ``repeats`` timed calls, via confbench's timing harness (no warm-up here)."""
+    _, st = time_call(fn, warmup=0, repeats=repeats)
+    return st["median_s"], st["min_s"], st["cpu_median_s"]
 
 
 def main(argv=None):

@@ -17,7 +17,8 @@ from typing import Any, Callable, Dict, Tuple
 def time_call(fn: Callable[[], Any], warmup: int = 1, repeats: int = 3) -> Tuple[Any, Dict[str, float]]:
     """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times timed.
 
-    Returns ``(last_result, stats)`` with ``stats`` = ``median_s``, ``min_s``,
+    Returns ``(last_result, stats)`` with ``stats`` = ``median_s``, ``min_s`` (wall),
+    ``cpu_median_s`` (``time.process_time``: CPU of all threads of this process),
     ``repeats``, ``warmup``. ``repeats`` must be >= 1.
     """
     if repeats < 1:
@@ -25,13 +26,14 @@ def time_call(fn: Callable[[], Any], warmup: int = 1, repeats: int = 3) -> Tuple
     result = None
     for _ in range(max(0, warmup)):
         result = fn()
-    times = []
+    times, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         result = fn()
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     return result, {"median_s": statistics.median(times), "min_s": min(times),
-                    "repeats": repeats, "warmup": warmup}
+                    "cpu_median_s": statistics.median(cpus), "repeats": repeats, "warmup": warmup}
 
 
 def ms_per_megapixel(seconds: float, shape) -> float:
