@@ -23,6 +23,21 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     return Path(path)
 
 
+def positive_scale(scale) -> float:
+    """``scale`` as a finite positive float (raw units per unit of the decoded value), else ConfigError."""
+    import math
+
+    from ..errors import ConfigError
+
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise ConfigError(f"scale must be a number, got {scale!r}") from None
+    if not math.isfinite(scale) or scale <= 0:
+        raise ConfigError(f"scale must be a positive number, got {scale}")
+    return scale
+
+
 def read_bytes(path, limit: int = 1 << 31) -> bytes:
     """Read a whole file; missing/unreadable/oversized files raise FormatError."""
     from ..errors import FormatError

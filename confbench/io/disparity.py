@@ -24,11 +24,11 @@ negative raises FormatError suggesting ``negate=True`` (``--negate``).
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
+from . import positive_scale
 from ..errors import ConfigError, FormatError
 
 FORMATS = ("auto", "pfm", "kitti", "png", "npy", "npz", "tiff")
@@ -61,12 +61,7 @@ def decode_raw(path, fmt: str, scale: float = 1.0, invalid=None, zero_invalid: b
     from .pfm import read_pfm
     from .png import read_kitti_png, read_scaled_png
 
-    try:
-        scale = float(scale)
-    except (TypeError, ValueError):
-        raise ConfigError(f"scale must be a number, got {scale!r}") from None
-    if not math.isfinite(scale) or scale <= 0:
-        raise ConfigError(f"scale must be a positive number, got {scale}")
+    scale = positive_scale(scale)
     fmt = resolve_format(path, fmt, scale, invalid)
     if fmt == "kitti":
         if scale != 1.0 or invalid is not None:

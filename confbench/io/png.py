@@ -11,12 +11,12 @@ truth is); it is read as its single channel.
 """
 from __future__ import annotations
 
-import math
 
 import cv2
 import numpy as np
 
-from ..errors import ConfigError, FormatError
+from . import positive_scale
+from ..errors import FormatError
 from . import atomic_write_bytes, read_bytes
 
 COLOURMAP_MSG = "looks like a colour-mapped visualisation ({c}-channel {b}-bit), not raw disparity"
@@ -96,12 +96,7 @@ def read_scaled_png(path, scale: float, invalid=None, zero_invalid: bool = True)
     Middlebury v2 from info.txt). Raw ``invalid`` -> NaN; raw 0 -> NaN unless
     ``zero_invalid`` is False (e.g. confidence maps, where 0 is a value).
     """
-    try:
-        scale = float(scale)
-    except (TypeError, ValueError):
-        raise ConfigError(f"scale must be a number, got {scale!r}") from None
-    if not math.isfinite(scale) or scale <= 0:
-        raise ConfigError(f"scale must be a positive number, got {scale}")
+    scale = positive_scale(scale)
     img = single_channel(path, imdecode_unchanged(path))
     if img.dtype not in (np.uint8, np.uint16):
         raise FormatError(path, f"is a {img.dtype} image, expected 8- or 16-bit integers "

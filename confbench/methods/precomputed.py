@@ -63,12 +63,9 @@ def read_confidence(path, fmt: str = "auto", scale: Optional[float] = None, inva
         raise ConfigError(f"unknown confidence format '{fmt}'; known: {', '.join(CONF_FORMATS)}")
     path = Path(path)
     if scale is not None:
-        try:
-            scale = float(scale)
-        except (TypeError, ValueError):
-            raise ConfigError(f"scale must be a number, got {scale!r}") from None
-        if not np.isfinite(scale) or scale <= 0:
-            raise ConfigError(f"scale must be a positive number, got {scale}")
+        from ..io import positive_scale
+
+        scale = positive_scale(scale)
     suf = path.suffix.lower()
     is_image = fmt == "png" or (fmt in ("auto", "tiff") and suf in _INT_SUFFIXES)
     img = None
