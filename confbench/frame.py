@@ -135,6 +135,16 @@ class Inputs:
     ``stack`` is the multi-scale disparity stack of shape (4, H, W): full,
     1/2, 1/4 and 1/8 resolution predictions, each upsampled and rescaled to
     full-resolution pixels (SEDNet's uncertainty head reads these).
+
+    ``cost_volume`` is the input network's matching cost volume, float32 of shape
+    (D, H, W): ``cost_volume[d, y, x]`` is the cost of matching left pixel (y, x) with
+    right pixel (y, x - d) for integer disparity d = 0 .. D-1, **lower = better match**;
+    +inf where x - d < 0 or the cost is undefined. ``right_cost_volume`` is the same
+    for the right view: ``[d, y, x]`` matches right (y, x) with left (y, x + d).
+
+    ``aux`` holds named auxiliary (H, W) float32 maps an input network provides
+    beside its disparity (e.g. PSMNet's softmax peak probability); a method asks
+    for one by listing ``"aux:<name>"`` in its needs.
     """
 
     disparity: np.ndarray
@@ -147,13 +157,23 @@ class Inputs:
     dataset: str = ""
     input_name: str = ""
     ndisp: Optional[int] = None
+    cost_volume: Optional[np.ndarray] = None
+    right_cost_volume: Optional[np.ndarray] = None
+    aux: Dict[str, np.ndarray] = field(default_factory=dict)
     extra: Dict[str, object] = field(default_factory=dict)
 
-    #: names a method can list in its ``needs``
-    KNOWN_NEEDS = ("disparity", "right_disparity", "stack", "reldepth", "left_image", "right_image")
+    #: names a method can list in its ``needs`` (besides ``"aux:<name>"``)
+    KNOWN_NEEDS = ("disparity", "right_disparity", "stack", "reldepth", "left_image", "right_image",
+                   "cost_volume", "right_cost_volume")
+    AUX_PREFIX = "aux:"
+
+    @classmethod
+    def is_known_need(cls, need: str) -> bool:
+        return need in cls.KNOWN_NEEDS or (need.startswith(cls.AUX_PREFIX) and len(need) > len(cls.AUX_PREFIX))
 
     def available(self) -> set:
-        return {n for n in self.KNOWN_NEEDS if getattr(self, n) is not None}
+        have = {n for n in self.KNOWN_NEEDS if getattr(self, n) is not None}
+        return have | {self.AUX_PREFIX + k for k, v in self.aux.items() if v is not None}
 
     @property
     def shape(self) -> Tuple[int, int]:

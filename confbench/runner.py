@@ -240,7 +240,8 @@ def run_task(task: Task) -> Dict[str, Any]:
         methods.append((label, m))
         needs |= set(m.needs)
     inputs = Inputs(disparity=disp, right_disparity=maps.right_disparity, stack=maps.stack,
-                    frame_id=frame.frame_id, dataset=task.dataset, input_name=task.input_name,
+                    cost_volume=maps.cost_volume, right_cost_volume=maps.right_cost_volume,
+                    aux=dict(maps.aux), frame_id=frame.frame_id, dataset=task.dataset, input_name=task.input_name,
                     ndisp=frame.ndisp)
     problems: Dict[str, str] = {}
     if needs & {"left_image", "reldepth"}:

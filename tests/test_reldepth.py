@@ -227,7 +227,7 @@ def test_onnx_output_shape_errors_and_pickle(tmp_path):
     assert q._session is None and q.provide(_frame(), np.zeros((10, 12, 3), np.uint8)).shape == (10, 12)
     bad = tmp_path / "bad.onnx"
     bad.write_bytes(b"not a model")
-    with pytest.raises(InputError, match="bad.onnx"):
+    with pytest.raises(FormatError, match="bad.onnx.*cannot be loaded"):
         make_reldepth({"type": "onnx", "model": str(bad)}).provide(_frame(), np.zeros((10, 12, 3), np.uint8))
 
 

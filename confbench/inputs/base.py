@@ -49,12 +49,18 @@ class InputMaps:
     ``right_disparity``: same for the right view (or None).
     ``stack``: float32 (4, H, W): full, 1/2, 1/4, 1/8 resolution predictions
     upsampled to full size, in full-resolution pixels (or None).
+    ``cost_volume`` / ``right_cost_volume``: float32 (D, H, W) matching costs, lower =
+    better (conventions in :class:`confbench.frame.Inputs`), or None.
+    ``aux``: named float32 (H, W) auxiliary maps (methods ask for ``"aux:<name>"``).
     ``files``: what was read or written, for provenance (name -> path string).
     """
 
     disparity: np.ndarray
     right_disparity: Optional[np.ndarray] = None
     stack: Optional[np.ndarray] = None
+    cost_volume: Optional[np.ndarray] = None
+    right_cost_volume: Optional[np.ndarray] = None
+    aux: Dict[str, np.ndarray] = field(default_factory=dict)
     files: Dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -65,6 +71,19 @@ class InputMaps:
             self.right_disparity = np.asarray(self.right_disparity, dtype=np.float32)
         if self.stack is not None:
             self.stack = np.asarray(self.stack, dtype=np.float32)
+        h, w = self.disparity.shape
+        for name in ("cost_volume", "right_cost_volume"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=np.float32)
+                if v.ndim != 3 or v.shape[1:] != (h, w):
+                    raise ValueError(f"{name} must be (D, {h}, {w}), got shape {v.shape}")
+                setattr(self, name, v)
+        for k, v in list(self.aux.items()):
+            v = np.asarray(v, dtype=np.float32)
+            if v.shape != (h, w):
+                raise ValueError(f"auxiliary map '{k}' must be ({h}, {w}), got shape {v.shape}")
+            self.aux[k] = v
 
 
 class InputSource:

@@ -111,20 +111,11 @@ from ..checksum import sha256_file  # noqa: E402
 
 
 def _session(model_path, providers=None, threads=None):
-    import onnxruntime as ort
+    from ..onnxrt import get_session
 
-    p = Path(model_path)
-    if not p.is_file():
-        raise ConfigError(f"ONNX model {p} not found")
-    so = ort.SessionOptions()
-    if threads:
-        so.intra_op_num_threads = int(threads)
-        so.inter_op_num_threads = 1
-    try:
-        return ort.InferenceSession(str(p), sess_options=so, providers=list(providers or ["CPUExecutionProvider"]))
-    except Exception as exc:  # onnxruntime raises its own exception types for bad files
-        from ..errors import FormatError
-        raise FormatError(p, f"cannot load as an ONNX model ({type(exc).__name__}: {str(exc)[:300]})") from None
+    if not Path(model_path).is_file():
+        raise ConfigError(f"ONNX model {model_path} not found")
+    return get_session(model_path, threads or 0, providers, what="ONNX stereo model")
 
 
 def _tensors(nodes) -> List[_Tensor]:

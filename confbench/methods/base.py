@@ -93,9 +93,10 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
     function's docstring's first line.
     """
     needs = frozenset(needs)
-    bad = needs - set(Inputs.KNOWN_NEEDS)
+    bad = {n for n in needs if not Inputs.is_known_need(n)}
     if bad:
-        raise ConfbenchError(f"method '{name}': unknown needs {sorted(bad)}; known {Inputs.KNOWN_NEEDS}")
+        raise ConfbenchError(f"method '{name}': unknown needs {sorted(bad)}; known {Inputs.KNOWN_NEEDS} "
+                             f"and '{Inputs.AUX_PREFIX}<name>'")
     if family not in FAMILIES:
         raise ConfbenchError(f"method '{name}': unknown family '{family}'; known {FAMILIES}")
 

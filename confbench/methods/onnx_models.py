@@ -34,14 +34,14 @@ by the protocol.
 from __future__ import annotations
 
 import json
-import threading
 from pathlib import Path
-from typing import Dict, Optional, Tuple
+from typing import Optional
 
 import numpy as np
 
 from ..errors import ConfbenchError, ConfigError, FormatError, InputError, MissingInputError
 from ..frame import Inputs
+from ..onnxrt import get_session, resolve_providers  # noqa: F401  (re-exported)
 from .base import register_method
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
@@ -53,10 +53,6 @@ DEFAULT_SPECS = {
     "otb": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=16, radius=80),
     "onnx": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=1, radius=0),
 }
-
-_SESSIONS: Dict[Tuple, object] = {}
-_LOCK = threading.Lock()
-
 
 def default_model_path(name: str) -> Path:
     return MODELS_DIR / f"{name}.onnx"
@@ -77,59 +73,6 @@ def read_sidecar(model_path: Path) -> dict:
         return json.loads(side.read_text())
     except (OSError, ValueError) as exc:
         raise FormatError(side, f"cannot be read as the model's JSON sidecar ({exc})") from None
-
-
-def resolve_providers(providers) -> list:
-    """Requested execution providers that this onnxruntime offers (CPU always last).
-
-    ``providers``: None / "cpu" -> CPU; "cuda" -> CUDA if available; or a list of
-    onnxruntime provider names. A requested provider this onnxruntime does not offer is an
-    error (no silent fallback to the CPU), naming what is available.
-    """
-    import onnxruntime as ort
-
-    avail = set(ort.get_available_providers())
-    if providers is None or providers == "cpu":
-        req = []
-    elif providers == "cuda":
-        req = ["CUDAExecutionProvider"]
-    elif isinstance(providers, str):
-        req = [p.strip() for p in providers.split(",") if p.strip()]
-    else:
-        req = list(providers)
-    missing = [p for p in req if p not in avail]
-    if missing:
-        raise ConfigError(f"onnxruntime execution provider(s) {missing} requested but not available "
-                          f"(this onnxruntime offers {sorted(avail)}; for CUDA install onnxruntime-gpu)")
-    out = [p for p in req if p != "CPUExecutionProvider"]
-    return out + ["CPUExecutionProvider"]
-
-
-def get_session(path, threads: int = 0, providers=None):
-    """A cached onnxruntime InferenceSession per (path, mtime, threads, providers)."""
-    import onnxruntime as ort
-
-    path = Path(path)
-    if not path.is_file():
-        raise FormatError(path, "ONNX model file not found")
-    provs = tuple(resolve_providers(providers))
-    key = (str(path.resolve()), path.stat().st_mtime, int(threads or 0), provs)
-    with _LOCK:
-        sess = _SESSIONS.get(key)
-        if sess is None:
-            so = ort.SessionOptions()
-            so.intra_op_num_threads = int(threads or 0)
-            # no arena: activations of a full-resolution CNN are freed after each call instead of
-            # being kept by onnxruntime's allocator (peak RSS of lgc on a 0.7 MP frame: 3.1 -> see README)
-            so.enable_cpu_mem_arena = False
-            so.inter_op_num_threads = 1
-            so.log_severity_level = 3
-            try:
-                sess = ort.InferenceSession(str(path), sess_options=so, providers=list(provs))
-            except Exception as exc:  # onnxruntime raises its own exception types
-                raise FormatError(path, f"cannot be loaded as an ONNX model by onnxruntime: {exc}") from None
-            _SESSIONS[key] = sess
-    return sess
 
 
 def _spec(method: str, model_path: Path, **over) -> dict:

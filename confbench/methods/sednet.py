@@ -57,9 +57,8 @@ with output ``log_sigma`` (1, 4, H, W), dynamic H and W.
 from __future__ import annotations
 
 import json
-import threading
 from pathlib import Path
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -136,37 +135,19 @@ def sednet_features(stack: np.ndarray, maxdisp: float = DEFAULT_MAXDISP,
 
 # --------------------------------------------------------------------------- ONNX session
 
-_SESSIONS: Dict[tuple, object] = {}
-_LOCK = threading.Lock()
-
-
 def _session(model: Path, threads: int):
-    """A cached onnxruntime session for ``model`` (keyed by path, mtime and threads)."""
-    model = Path(model)
-    if not model.is_file():
-        raise FormatError(model, "SEDNet head ONNX model not found (expected the file shipped in "
-                                 "confbench/models/ or one exported by `python -m baselines.sednet_head export`)")
-    key = (str(model.resolve()), model.stat().st_mtime_ns, int(threads))
-    with _LOCK:
-        sess = _SESSIONS.get(key)
-        if sess is None:
-            import onnxruntime as ort
+    """The cached onnxruntime session for ``model`` (:func:`confbench.onnxrt.get_session`), checked
+    for the head's input/output names."""
+    from ..onnxrt import get_session
 
-            opts = ort.SessionOptions()
-            if threads > 0:
-                opts.intra_op_num_threads = int(threads)
-                opts.inter_op_num_threads = 1
-            try:
-                sess = ort.InferenceSession(str(model), sess_options=opts,
-                                            providers=["CPUExecutionProvider"])
-            except Exception as exc:  # onnxruntime raises its own types
-                raise FormatError(model, f"not a loadable ONNX model: {exc}") from None
-            names_in = [i.name for i in sess.get_inputs()]
-            names_out = [o.name for o in sess.get_outputs()]
-            if names_in != [ONNX_INPUT] or ONNX_OUTPUT not in names_out:
-                raise FormatError(model, f"inputs {names_in} / outputs {names_out}; expected input "
-                                         f"'{ONNX_INPUT}' (1,6,H,W) and output '{ONNX_OUTPUT}' (1,4,H,W)")
-            _SESSIONS[key] = sess
+    model = Path(model)
+    sess = get_session(model, threads, what="SEDNet head ONNX model (expected the file shipped in "
+                                            "confbench/models/ or one exported by `python -m baselines.sednet_head export`)")
+    names_in = [i.name for i in sess.get_inputs()]
+    names_out = [o.name for o in sess.get_outputs()]
+    if names_in != [ONNX_INPUT] or ONNX_OUTPUT not in names_out:
+        raise FormatError(model, f"inputs {names_in} / outputs {names_out}; expected input "
+                                 f"'{ONNX_INPUT}' (1,6,H,W) and output '{ONNX_OUTPUT}' (1,4,H,W)")
     return sess
 
 

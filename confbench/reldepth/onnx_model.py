@@ -102,17 +102,10 @@ class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
     @property
     def session(self):
         if self._session is None:
-            import onnxruntime as ort
+            from ..onnxrt import get_session
 
-            so = ort.SessionOptions()
-            if self.threads:
-                so.intra_op_num_threads = int(self.threads)
-                so.inter_op_num_threads = 1
-            try:
-                self._session = ort.InferenceSession(str(self.model_path), sess_options=so, providers=self.providers)
-            except Exception as exc:
-                raise InputError(f"{self.model_path}: onnxruntime cannot load the model ({type(exc).__name__}: "
-                                 f"{str(exc)[:300]})") from None
+            self._session = get_session(self.model_path, self.threads or 0, self.providers,
+                                        what="ONNX relative-depth model")
             shape = self._session.get_inputs()[0].shape
             if len(shape) != 4:
                 raise InputError(f"{self.model_path}: input has shape {shape}, expected 4 axes (1x3xHxW or 1xHxWx3)")

@@ -1,0 +1,80 @@
+"""The one onnxruntime session factory every ONNX model in confbench goes through.
+
+Settings, the same for CNN baselines, SEDNet's head, stereo networks and monocular priors:
+
+* ``threads``: intra-op threads (0 = onnxruntime's default, all cores); inter-op threads 1;
+* no CPU memory arena: activations of a full-resolution CNN are returned after each call
+  instead of being kept by onnxruntime's allocator (bounded peak RSS across frames of
+  different sizes);
+* graph optimisation level: onnxruntime's default (``ORT_ENABLE_ALL``);
+* execution providers: :func:`resolve_providers` (a requested provider that is not available
+  is an error, never a silent CPU fallback).
+
+Sessions are cached per (resolved path, mtime, size, threads, providers), so a changed model
+file is reloaded and a repeated call is free. Errors name the file.
+"""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Dict, Tuple
+
+from .errors import ConfigError, FormatError
+
+_SESSIONS: Dict[Tuple, object] = {}
+_LOCK = threading.Lock()
+
+
+def resolve_providers(providers) -> list:
+    """Requested execution providers that this onnxruntime offers (CPU always last).
+
+    ``providers``: None / "cpu" -> CPU; "cuda" -> CUDA; a comma-separated string or a list of
+    onnxruntime provider names. A requested provider this onnxruntime does not offer is an
+    error (no silent fallback to the CPU), naming what is available.
+    """
+    import onnxruntime as ort
+
+    avail = set(ort.get_available_providers())
+    if providers is None or providers == "cpu":
+        req = []
+    elif providers == "cuda":
+        req = ["CUDAExecutionProvider"]
+    elif isinstance(providers, str):
+        req = [p.strip() for p in providers.split(",") if p.strip()]
+    else:
+        req = list(providers)
+    missing = [p for p in req if p not in avail]
+    if missing:
+        raise ConfigError(f"onnxruntime execution provider(s) {missing} requested but not available "
+                          f"(this onnxruntime offers {sorted(avail)}; for CUDA install onnxruntime-gpu)")
+    out = [p for p in req if p != "CPUExecutionProvider"]
+    return out + ["CPUExecutionProvider"]
+
+
+def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"):
+    """A cached ``onnxruntime.InferenceSession`` for the model file ``path``.
+
+    ``what`` names the model in errors (e.g. "SEDNet head ONNX model")."""
+    import onnxruntime as ort
+
+    path = Path(path)
+    if not path.is_file():
+        raise FormatError(path, f"{what} file not found")
+    provs = tuple(resolve_providers(providers))
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, int(threads or 0), provs)
+    with _LOCK:
+        sess = _SESSIONS.get(key)
+        if sess is None:
+            so = ort.SessionOptions()
+            so.intra_op_num_threads = int(threads or 0)
+            so.inter_op_num_threads = 1
+            so.enable_cpu_mem_arena = False
+            so.log_severity_level = 3
+            try:
+                sess = ort.InferenceSession(str(path), sess_options=so, providers=list(provs))
+            except Exception as exc:  # onnxruntime raises its own exception types
+                raise FormatError(path, f"cannot be loaded as an {what} by onnxruntime "
+                                        f"({type(exc).__name__}: {str(exc)[:300]})") from None
+            _SESSIONS[key] = sess
+    return sess
