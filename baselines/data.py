@@ -3,8 +3,9 @@
 Training frames (never used for evaluation; KITTI 2012/2015 and MiddEval3 are
 kept for evaluation):
 
-* Middlebury 2001/2003 ``middlebury/v2/{tsukuba,venus,teddy,cones}`` (GT =
-  ``groundtruth.png`` / scale from ``info.txt``, 0 = unknown);
+* Middlebury 2001/2003 ``middlebury/v2/{tsukuba,venus,cones}`` (GT =
+  ``groundtruth.png`` / scale from ``info.txt``, 0 = unknown; ``teddy`` is excluded: it is
+  the scene of MiddEval3 Teddy, which is evaluated, see :data:`EXCLUDED`);
 * Middlebury 2005/2006 half size ``middlebury/2005-2006-half/{Cloth3,Reindeer,Wood2}``
   (``disp1.png`` / 2, 0 = unknown);
 * SceneFlow ``sceneflow/`` (one FlyingThings frame) and ``flyingthings3d/`` (three frames),
@@ -39,7 +40,7 @@ SGBM_PARAMS = dict(minDisparity=0, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25, d
 
 #: frames of ../shared/data used for training (dataset folder, frame id)
 TRAIN_FRAMES = [
-    ("middlebury/v2", "tsukuba"), ("middlebury/v2", "venus"), ("middlebury/v2", "teddy"),
+    ("middlebury/v2", "tsukuba"), ("middlebury/v2", "venus"),
     ("middlebury/v2", "cones"),
     ("middlebury/2005-2006-half", "Cloth3"), ("middlebury/2005-2006-half", "Reindeer"),
     ("middlebury/2005-2006-half", "Wood2"),
@@ -49,6 +50,12 @@ TRAIN_FRAMES = [
 ]
 #: kept out of training, for evaluation only
 EVAL_ONLY = ("kitti2012*", "kitti2015*", "middlebury/MiddEval3", "ccnn-official (KITTI 2012 20-23)")
+#: frames left out of training although they are not themselves evaluated, with the reason
+#: (the shipped lgc/otb and the 11k-iteration ccnn were trained before this exclusion, with
+#: middlebury/v2/teddy; their sidecars' ``trained_on`` says so)
+EXCLUDED = {
+    "middlebury/v2/teddy": "same scene as MiddEval3 Teddy (trainingH/Teddy), which is evaluated",
+}
 
 
 # ----------------------------------------------------------------------------- readers

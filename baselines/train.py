@@ -8,7 +8,15 @@ Usage::
         --ccnn baselines/checkpoints/ccnn.pt
 
 ``--minutes`` is the *total* budget: a restarted command loads ``--out`` and
-continues until the accumulated training time reaches it. A checkpoint is
+continues until the accumulated training time reaches it. ``--iterations N``
+stops at N accumulated iterations instead (or as well, whichever comes first);
+``--schedule official`` (CCNN) means the official checkpoint's 595,140
+iterations of batch 64 with the learning rate divided by 10 after 10 of the
+paper's 14 epochs (iteration 425,100), resumable::
+
+    nohup nice -n 19 python -m baselines.train ccnn --schedule official \
+        --out baselines/checkpoints/ccnn_official_schedule.pt > ccnn_train.log 2>&1 &
+ A checkpoint is
 written every ``--save-every`` seconds, at the end and on SIGTERM/SIGINT.
 One torch thread per training (the machine is shared).
 
@@ -37,6 +45,10 @@ from . import data as D
 from .models import CCNN, LGC, OTB
 
 CROP = 128
+#: the official CCNN checkpoint's iteration count (batch 64) and the paper's /10 step
+#: (after epoch 10 of 14: 595140 * 10 / 14)
+OFFICIAL_CCNN_ITERATIONS = 595140
+OFFICIAL_CCNN_LR_DROP = 425100
 
 
 class Stop:
@@ -131,13 +143,27 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m baselines.train")
     ap.add_argument("model", choices=["ccnn", "lgc", "otb"])
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--minutes", type=float, required=True)
+    ap.add_argument("--minutes", type=float, default=None, help="total wall-clock budget")
+    ap.add_argument("--iterations", type=int, default=None, help="total iterations to reach")
+    ap.add_argument("--lr-drop-at", type=int, default=None,
+                    help="divide the learning rate by 10 from this iteration on")
+    ap.add_argument("--schedule", choices=["official"], default=None,
+                    help="ccnn: --iterations 595140 --lr-drop-at 425100 (the paper's 14 epochs, "
+                         "/10 after epoch 10)")
+    ap.add_argument("--log-every", type=int, default=50)
     ap.add_argument("--ccnn", type=Path, help="trained CCNN checkpoint (LGC's local net)")
     ap.add_argument("--shared", type=Path, default=None)
     ap.add_argument("--save-every", type=float, default=120.0, help="seconds")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
+    if a.schedule == "official":
+        if a.model != "ccnn":
+            ap.error("--schedule official is defined for ccnn only")
+        a.iterations = a.iterations or OFFICIAL_CCNN_ITERATIONS
+        a.lr_drop_at = a.lr_drop_at or OFFICIAL_CCNN_LR_DROP
+    if a.minutes is None and a.iterations is None:
+        ap.error("give --minutes, --iterations or --schedule")
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     signal.signal(signal.SIGTERM, _on_signal)
@@ -154,10 +180,19 @@ def main(argv=None):
         print(f"resumed {a.out}: iteration {state['iteration']}, {state['elapsed_s'] / 60:.1f} min", flush=True)
     elif a.model == "lgc" and not a.ccnn:
         ap.error("lgc needs --ccnn (the trained local network)")
-    budget = a.minutes * 60.0
-    if state["elapsed_s"] >= budget:
+    budget = float("inf") if a.minutes is None else a.minutes * 60.0
+    target = a.iterations if a.iterations is not None else float("inf")
+    if state["elapsed_s"] >= budget or state["iteration"] >= target:
         print("budget already reached; nothing to do")
         return 0
+
+    def set_lr():
+        if a.lr_drop_at is not None and state["iteration"] >= a.lr_drop_at and not state.get("lr_dropped"):
+            for o in opts.values():
+                for g in o.param_groups:
+                    g["lr"] *= 0.1
+            state["lr_dropped"] = state["iteration"]
+            print(f"learning rate /10 at iteration {state['iteration']}", flush=True)
 
     rng = np.random.default_rng(a.seed + state["iteration"])
     frames = D.load_training_frames(a.shared)
@@ -169,7 +204,8 @@ def main(argv=None):
         src = Crops(frames, [D.otb_proxy_targets(f.left, f.right, f.disp) for f in frames], rng)
 
     meta = {"model": a.model, "frames": [f.name for f in frames], "sgbm": D.SGBM_PARAMS,
-            "ndisp": {f.name: f.ndisp for f in frames}}
+            "ndisp": {f.name: f.ndisp for f in frames}, "excluded": D.EXCLUDED,
+            "target_iterations": a.iterations, "lr_drop_at": a.lr_drop_at}
 
     def save():
         tmp = a.out.with_suffix(".tmp")
@@ -184,8 +220,9 @@ def main(argv=None):
     model.train()
     while not Stop.flag:
         el = time.time() - t0
-        if el >= budget:
+        if el >= budget or state["iteration"] >= target:
             break
+        set_lr()
         if a.model == "ccnn":
             x, y = src.batch(64)
             loss = F.binary_cross_entropy_with_logits(model(x, logits=True), y)
@@ -215,10 +252,11 @@ def main(argv=None):
         lv = loss.item()
         ema = lv if ema is None else 0.98 * ema + 0.02 * lv
         state["elapsed_s"] = time.time() - t0
-        if state["iteration"] % 50 == 0:
+        if state["iteration"] % a.log_every == 0:
             state["losses"].append((state["iteration"], stage, ema))
-            print(f"it {state['iteration']} {stage} loss(ema) {ema:.4f} "
-                  f"{state['elapsed_s'] / 60:.1f}/{a.minutes} min", flush=True)
+            goal = f"{state['iteration']}/{a.iterations}" if a.iterations else f"{state['iteration']}"
+            print(f"it {goal} {stage} loss(ema) {ema:.4f} "
+                  f"{state['elapsed_s'] / 60:.1f}/{a.minutes or '-'} min", flush=True)
         if time.time() - t_last_save > a.save_every:
             save()
             t_last_save = time.time()
