@@ -11,11 +11,25 @@ Typical use, one accumulator per (dataset, input, method)::
     summary = acc.result()
 
 ``err`` is always the per-pixel ABSOLUTE disparity error in px (1-D, the
-evaluated pixels); the protocol turns it into the averaged value (px for
-"epe", the indicator ``err > tau`` for "bad"). ``conf`` is float32, higher =
-more confident, NaN already mapped to -inf (:func:`prepare_confidence`), or
-None for the optimal curve only. ``gt`` (px at the same pixels) is only needed
-for the D1 figures of protocols with ``d1_auc``.
+evaluated pixels; float32, or float64 kept as float64: sums are float64
+either way); each criterion of the protocol turns it into the averaged value
+(px for "epe", the indicator ``err > tau`` for "bad", the D1 indicator for
+"d1"). ``conf`` is higher = more confident; it goes through
+:func:`~confbench.metrics.protocol.prepare_confidence` (float32, every
+non-finite value -> -inf, the lowest), or is None for the optimal curve only.
+``gt`` (px at the same pixels) is needed for D1 criteria and the D1 figures
+of protocols with ``d1_auc``.
+
+Result keys (every scalar becomes a per_frame.csv / summary.csv column, every
+``*curve`` key a curve): ``n``, ``mean``, ``auc``, ``opt_auc``, ``ratio``,
+``curve``, ``opt_curve`` for the primary criterion; ``auc_<c>``,
+``opt_auc_<c>``, ``ratio_<c>``, ``mean_<c>``, ``<c>_curve``,
+``<c>_opt_curve`` per extra criterion ``<c>`` (e.g. ``auc_bad3``); with
+``baselines``: ``opt_auc_sorted``, ``opt_auc_closed`` (bad-τ / D1),
+``random_auc`` (suffixed likewise); ``ties_at_cuts`` (prefix thresholds:
+how many density cuts fall inside a block of tied confidences, i.e. where a
+sort-order protocol's number depends on the tie order); the D1 keys of
+``d1_auc``; the uncertainty statistics of ``uncertainty_stats``.
 
 Pooled aggregation is exact and memory-bounded: pixels are kept as float32
 chunks up to ``memory_budget`` bytes and the rest is spilled to temporary
@@ -40,26 +54,39 @@ from numba import njit
 
 from ..errors import InputError
 from .disparity import d1_indicator
-from .protocol import Protocol, get_protocol, prepare_confidence
-from .roc import (_TieSums, _curve_from_sums, _finish, _takes, auc, auc_ratio, density_grid,
-                  optimal_bad_auc_closed_form, optimal_curve, percentile_auc, percentile_curve,
-                  prefix_lengths, roc_curve)
+from .protocol import Criterion, Protocol, criteria, get_protocol, prepare_confidence
+from .roc import (_TieSums, _curve_from_sums, _finish, _takes, auc_ratio, curve_area, density_grid,
+                  neg_percentile_curve, optimal_bad_auc_closed_form, optimal_curve, percentile_curve,
+                  prefix_lengths, roc_curve, ties_at_cuts)
 
-__all__ = ["frame_result", "CurveAccumulator", "metric_values", "DEFAULT_MEMORY_BUDGET"]
+__all__ = ["frame_result", "CurveAccumulator", "metric_values", "criterion_values",
+           "DEFAULT_MEMORY_BUDGET"]
 
 DEFAULT_MEMORY_BUDGET = 256 * 2 ** 20  # bytes of pixel chunks kept in memory
 
 
-def metric_values(err, protocol: Protocol) -> np.ndarray:
-    """float32 values averaged along the curves: ``err`` (px) or the bad-τ indicator."""
-    e = np.asarray(err, dtype=np.float32).ravel()
-    if protocol.metric == "epe":
+def criterion_values(err, crit: Criterion, gt=None) -> np.ndarray:
+    """Values averaged along a curve: ``err`` (px, its own float dtype) for "epe", the float32
+    indicator ``err > tau`` for "bad", the float32 D1 indicator (needs ``gt``) for "d1"."""
+    e = np.asarray(err).ravel()
+    if crit.kind == "epe":
         return e
-    return (e > protocol.tau).astype(np.float32)
+    if crit.kind == "bad":
+        return (e > crit.tau).astype(np.float32)
+    if gt is None:
+        raise InputError(f"criterion '{crit.name}' needs the GT values at the evaluated pixels (gt=...)")
+    return d1_indicator(e, np.asarray(gt).ravel()).astype(np.float32)
+
+
+def metric_values(err, protocol: Protocol, gt=None) -> np.ndarray:
+    """Values of the protocol's PRIMARY criterion (see :func:`criterion_values`)."""
+    return criterion_values(err, criteria(get_protocol(protocol))[0], gt)
 
 
 def _check_inputs(err, conf, gt) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]:
-    e = np.asarray(err, dtype=np.float32).ravel()
+    e = np.asarray(err).ravel()
+    if e.dtype != np.float64:
+        e = e.astype(np.float32, copy=False)     # float64 errors keep their precision
     if not np.isfinite(e).all() or (e < 0).any():
         raise InputError("err must hold finite absolute errors (px, >= 0)")
     c = None
@@ -67,7 +94,7 @@ def _check_inputs(err, conf, gt) -> Tuple[np.ndarray, Optional[np.ndarray], Opti
         c = np.asarray(conf).ravel()
         if c.size != e.size:
             raise InputError(f"err has {e.size} pixels but conf has {c.size}")
-        c = prepare_confidence(c, None) + np.float32(0)   # NaN -> -inf; -0.0 -> +0.0
+        c = prepare_confidence(c)
     g = None
     if gt is not None:
         g = np.asarray(gt, dtype=np.float32).ravel()
@@ -81,39 +108,115 @@ def _empty_frame() -> Dict[str, object]:
             "opt_auc": None, "ratio": None, "mean": None}
 
 
-def frame_result(err, conf, protocol, gt=None) -> Dict[str, object]:
-    """Curves and AUCs of one frame.
+def _needs_gt(p: Protocol) -> bool:
+    return any(k.kind == "d1" for k in criteria(p))
 
-    Returns ``n`` (pixels), ``mean`` (EPE px or bad rate over all of them),
-    ``curve`` / ``opt_curve`` (float64, ``density_steps + 1`` points, metric
-    units), ``auc`` / ``opt_auc`` (× ``protocol.scale``) and ``ratio``
-    (auc / opt_auc); with ``conf=None`` the curve is the optimal one. With
-    ``protocol.d1_auc`` and ``gt`` given, also ``d1_curve``, ``d1_auc`` and
-    ``d1_opt_auc`` (closed form). No pixel: ``{"n": 0, "skipped": True, ...None}``.
+
+def _closed_optimum(p: Protocol, crit: Criterion, eps: float) -> Optional[float]:
+    return None if crit.kind == "epe" else optimal_bad_auc_closed_form(min(max(eps, 0.0), 1.0)) * p.scale
+
+
+def _random_auc(p: Protocol, mean: float) -> float:
+    """Expected AUC of a uniformly random order: every prefix has the mean value (all pixels tied)."""
+    cur = np.full(p.density_steps + 1, float(mean))
+    cur[0] = 0.0
+    return curve_area(cur, p.density_steps, p.thresholds, p.density_zero) * p.scale
+
+
+def _criterion_columns(p: Protocol, crit: Criterion, cur, opt, mean: float) -> Dict[str, object]:
+    """auc / opt_auc / ratio / mean / curves (+ baselines) of one criterion, under its key names."""
+    area = lambda y: curve_area(y, p.density_steps, p.thresholds, p.density_zero) * p.scale  # noqa: E731
+    a = area(cur)
+    o_sorted = area(opt)
+    o_closed = _closed_optimum(p, crit, mean)
+    o = o_closed if p.optimum == "closed-form" else o_sorted
+    out = {crit.suffix("auc"): a, crit.suffix("opt_auc"): o, crit.suffix("ratio"): auc_ratio(a, o),
+           crit.suffix("mean"): float(mean), crit.curve_key("curve"): np.asarray(cur, dtype=np.float64),
+           crit.curve_key("opt_curve"): np.asarray(opt, dtype=np.float64)}
+    if p.baselines:
+        out[crit.suffix("opt_auc_sorted")] = o_sorted
+        if o_closed is not None:
+            out[crit.suffix("opt_auc_closed")] = o_closed
+        out[crit.suffix("random_auc")] = _random_auc(p, mean)
+    return out
+
+
+def _uncertainty_stats(e: np.ndarray, c: Optional[np.ndarray], k: float,
+                       sums: Optional[Dict[str, float]] = None) -> Dict[str, float]:
+    """SEDNet's statistics (``generate_statistic.py``) with S = -conf, in float64."""
+    x = np.asarray(e, dtype=np.float64)
+    mu, sd = float(x.mean()), float(x.std())
+    out = {"inlier_share_soft": float(np.mean(np.abs(x - mu) < k * sd)),
+           "inlier_share_hard": float(np.mean(x < k))}
+    if c is not None:
+        fin = np.isfinite(c)
+        S = -np.asarray(c[fin], dtype=np.float64)
+        xf = x[fin]
+        if S.size:
+            ds, dx = S - S.mean(), xf - xf.mean()
+            den = np.sqrt(np.sum(ds * ds) * np.sum(dx * dx))
+            out["pearson"] = float(np.sum(ds * dx) / den) if den > 0 else float("nan")
+            m = np.abs(xf - S)
+            out["abs_epe_minus_s_mean"] = float(m.mean())
+            out["abs_epe_minus_s_std"] = float(m.std())
+        out["n_nonfinite_conf"] = int((~fin).sum())
+    return out
+
+
+def _frame_curves(p: Protocol, crits: List[Criterion], V: np.ndarray, e: np.ndarray,
+                  c: Optional[np.ndarray]):
+    """(method curves (C, S+1) or None, optimal curves (C, S+1)) of one frame."""
+    steps = p.density_steps
+    dens = density_grid(steps)
+    opt, cur = [], []
+    for i, k in enumerate(crits):
+        if p.thresholds == "prefix":
+            opt.append(optimal_curve(V[i], dens, p.prefix))
+        else:
+            fn = percentile_curve if p.thresholds == "percentile" else neg_percentile_curve
+            okey = -V[i] if k.kind == "d1" else -e          # AUC.py / LAF: -|d - gt| as the confidence
+            opt.append(fn(V[i], okey, steps))
+            if c is not None:
+                cur.append(fn(V[i], c, steps))
+    if c is None:
+        return None, np.stack(opt)
+    if p.thresholds == "prefix":
+        return np.atleast_2d(roc_curve(V, c, dens, p.ties, p.prefix)), np.stack(opt)
+    return np.stack(cur), np.stack(opt)
+
+
+def frame_result(err, conf, protocol, gt=None) -> Dict[str, object]:
+    """Curves and AUCs of one frame (keys: see the module docstring).
+
+    ``n`` (pixels), ``mean`` (EPE px or bad rate over all of them), ``curve`` / ``opt_curve``
+    (float64, ``density_steps + 1`` points, metric units), ``auc`` / ``opt_auc`` (× ``scale``),
+    ``ratio`` (auc / opt_auc); with ``conf=None`` the curve is the optimal one. With
+    ``protocol.d1_auc`` and ``gt`` given, also ``d1_curve``, ``d1_auc`` and ``d1_opt_auc``
+    (closed form). No pixel: ``{"n": 0, "skipped": True, ...None}``.
     """
     p = get_protocol(protocol)
     e, c, g = _check_inputs(err, conf, gt)
     if e.size == 0:
         return _empty_frame()
-    v = metric_values(e, p)
+    crits = criteria(p)
+    V = np.stack([criterion_values(e, k, g) for k in crits])
+    cur, opt = _frame_curves(p, crits, V, e, c)
+    out: Dict[str, object] = {"n": int(e.size), "skipped": False}
+    for i, k in enumerate(crits):
+        m = float(V[i].sum(dtype=np.float64) / V.shape[1])
+        out.update(_criterion_columns(p, k, opt[i] if cur is None else cur[i], opt[i], m))
     dens = density_grid(p.density_steps)
-    if p.thresholds == "percentile":
-        opt = percentile_curve(v, -e, p.density_steps)      # AUC.py: -|d - gt| as confidence
-        cur = opt if c is None else percentile_curve(v, c, p.density_steps)
-        a, o = percentile_auc(cur) * p.scale, percentile_auc(opt) * p.scale
-    else:
-        opt = optimal_curve(v, dens, p.prefix)
-        cur = opt if c is None else roc_curve(v, c, dens, p.ties, p.prefix)
-        a, o = auc(cur, dens) * p.scale, auc(opt, dens) * p.scale
-    out = {"n": int(e.size), "skipped": False, "mean": float(v.sum(dtype=np.float64) / v.size),
-           "curve": cur, "auc": a, "opt_curve": opt, "opt_auc": o, "ratio": auc_ratio(a, o)}
+    if p.thresholds == "prefix" and c is not None:
+        out["ties_at_cuts"] = ties_at_cuts(c, np.floor(prefix_lengths(e.size, dens, p.prefix)))
     if p.d1_auc and g is not None:
         d1v = d1_indicator(e, g).astype(np.float32)
         d1c = (optimal_curve(d1v, dens, p.prefix) if c is None
                else roc_curve(d1v, c, dens, p.ties, p.prefix))
         eps = float(d1v.sum(dtype=np.float64) / d1v.size)
-        out.update(d1=eps, d1_curve=d1c, d1_auc=auc(d1c, dens) * p.scale,
+        out.update(d1=eps, d1_curve=d1c, d1_auc=curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale,
                    d1_opt_auc=optimal_bad_auc_closed_form(eps) * p.scale)
+    if p.uncertainty_stats:
+        out.update(_uncertainty_stats(e, c, p.inliers))
     return out
 
 
@@ -163,8 +266,15 @@ def _rank_in_hist(hist: np.ndarray, ranks: np.ndarray) -> Tuple[np.ndarray, np.n
 
 
 def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarray]]],
-                        n: int, ks: np.ndarray, ties: str) -> np.ndarray:
-    """``prefix_sums`` over the concatenation of ``chunks()`` (each (conf f32 (m,), vals (C, m)))."""
+                        n: int, ks: np.ndarray, ties: str, info: Optional[dict] = None) -> np.ndarray:
+    """``prefix_sums`` over the concatenation of ``chunks()`` (each (conf f32 (m,), vals (C, m))).
+
+    ``info`` (a dict) receives ``pos_k``, ``c_gt``, ``c_eq``: the positive prefix lengths, and for
+    each the numbers of pixels above / tied with its threshold."""
+    if ties == "numpy-argsort":
+        cs, vs = zip(*chunks())
+        from .roc import prefix_sums
+        return prefix_sums(np.concatenate(vs, axis=1), np.concatenate(cs), ks, ties)
     ks = np.asarray(ks, dtype=np.int64)
     nch = None
     pos_k = np.unique(ks[ks > 0])
@@ -195,6 +305,8 @@ def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarr
         keys[sel] = (np.uint32(bin_) << np.uint32(16)) | lo.astype(np.uint32)
         c_gt[sel] = above_hi[sel] + above_lo
         c_eq[sel] = hist_lo[s][lo]
+    if info is not None:
+        info.update(pos_k=pos_k, c_gt=c_gt, c_eq=c_eq)
     thr = _keys_to_f32(keys).astype(np.float64)
     u = np.unique(thr)
     ti = np.searchsorted(u, thr)
@@ -212,31 +324,32 @@ class CurveAccumulator:
 
     ``add(err, conf, gt=None)`` once per frame (``conf=None`` for the optimal
     curve only; do not mix), frames in sorted frame-id order; ``result()``
-    any time. Per-image pooling: mean of the per-frame AUCs and curves.
-    Pooled: the exact curve over all pixels (see the module docstring); in
-    "sort" tie mode the order is frame order, then pixel order in a frame.
-    ``memory_budget``: bytes of pixel data kept in memory before spilling to
-    ``.npy`` files in a private temporary folder under ``tmpdir`` (removed by
-    :meth:`close`, at exit, or when the accumulator is collected).
+    any time. Per-image pooling: mean of the per-frame scalars and curves
+    (``ratio``: mean AUC / mean optimal AUC). Pooled: the exact curve over all
+    pixels (see the module docstring); in "sort" tie mode the order is frame
+    order, then pixel order in a frame; "numpy-argsort" concatenates every
+    pixel in memory for numpy's sort. ``memory_budget``: bytes of pixel data
+    kept in memory before spilling to ``.npy`` files in a private temporary
+    folder under ``tmpdir`` (removed by :meth:`close`, at exit, or when the
+    accumulator is collected).
     """
 
     def __init__(self, protocol, memory_budget: int = DEFAULT_MEMORY_BUDGET, tmpdir=None):
         self.protocol = get_protocol(protocol)
+        self.criteria = criteria(self.protocol)
         self.memory_budget = int(memory_budget)
         self._tmpdir_parent = tmpdir
         self._spill_dir: Optional[str] = None
         self._finalizer = None
-        self._chunks: List[tuple] = []   # ("mem", conf, vals) or ("npy", conf_path, vals_path)
+        self._chunks: List[tuple] = []   # ("mem", conf, err, gt) or ("npy", conf_path, err_path, gt_path)
         self._mem_bytes = 0
         self._frames: List[Dict[str, object]] = []
         self._with_conf: Optional[bool] = None
-        self._with_d1: Optional[bool] = None
+        self._with_gt: Optional[bool] = None
         self.n_pixels = 0
         self.n_frames = 0
         self.n_skipped = 0
         self.n_spilled = 0
-        self._d1_bad = 0.0
-        self._sum_v = 0.0
 
     # -- feeding ---------------------------------------------------------
     def add(self, err, conf=None, gt=None) -> None:
@@ -248,12 +361,12 @@ class CurveAccumulator:
         elif self._with_conf != with_conf:
             raise InputError("CurveAccumulator: every frame must come with a confidence, or none "
                              "(conf=None accumulates the optimal curve only)")
-        want_d1 = self.protocol.d1_auc and g is not None
-        if self.protocol.d1_auc:
-            if self._with_d1 is None:
-                self._with_d1 = want_d1
-            elif self._with_d1 != want_d1:
-                raise InputError("CurveAccumulator: pass gt for every frame or for none (D1 figures)")
+        if self._with_gt is None:
+            self._with_gt = g is not None
+        elif self._with_gt != (g is not None):
+            raise InputError("CurveAccumulator: pass gt for every frame or for none (D1 figures)")
+        if g is None and _needs_gt(self.protocol):
+            raise InputError("CurveAccumulator: the protocol has a D1 criterion; pass gt for every frame")
         if e.size == 0:
             self.n_skipped += 1
             return
@@ -261,50 +374,56 @@ class CurveAccumulator:
         self.n_pixels += e.size
         if self.protocol.pooling == "per-image":
             r = frame_result(e, c, self.protocol, gt=g)
-            self._frames.append({k: r[k] for k in r if k in
-                                 ("curve", "auc", "opt_curve", "opt_auc", "d1_curve", "d1_auc",
-                                  "d1_opt_auc", "mean", "n")})
+            self._frames.append({k: v for k, v in r.items() if k != "skipped"})
             return
-        v = metric_values(e, self.protocol)
-        self._sum_v += float(v.sum(dtype=np.float64))
-        rows = [v]
-        if want_d1:
-            d1v = d1_indicator(e, g).astype(np.float32)
-            self._d1_bad += float(d1v.sum(dtype=np.float64))
-            rows.append(d1v)
-        vals = np.stack(rows)
-        nbytes = vals.nbytes + (c.nbytes if c is not None else 0)
+        nbytes = e.nbytes + (c.nbytes if c is not None else 0) + (g.nbytes if g is not None else 0)
         if self._mem_bytes + nbytes <= self.memory_budget:
-            self._chunks.append(("mem", c, vals))
+            self._chunks.append(("mem", c, e, g))
             self._mem_bytes += nbytes
         else:
-            self._chunks.append(self._spill(c, vals))
+            self._chunks.append(self._spill(c, e, g))
 
-    def _spill(self, c, vals) -> tuple:
+    def _spill(self, c, e, g) -> tuple:
         if self._spill_dir is None:
             self._spill_dir = tempfile.mkdtemp(prefix="confbench-acc-", dir=self._tmpdir_parent)
             self._finalizer = weakref.finalize(self, shutil.rmtree, self._spill_dir, True)
         i = len(self._chunks)
-        vp = os.path.join(self._spill_dir, f"{i:06d}_vals.npy")
-        np.save(vp, vals)
-        cp = None
-        if c is not None:
-            cp = os.path.join(self._spill_dir, f"{i:06d}_conf.npy")
-            np.save(cp, c)
+        paths = []
+        for tag, arr in (("conf", c), ("err", e), ("gt", g)):
+            if arr is None:
+                paths.append(None)
+                continue
+            path = os.path.join(self._spill_dir, f"{i:06d}_{tag}.npy")
+            np.save(path, arr)
+            paths.append(path)
         self.n_spilled += 1
-        return ("npy", cp, vp)
+        return ("npy", *paths)
 
-    def _iter(self, which: str) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
-        for kind, c, v in self._chunks:
+    def _raw(self) -> Iterator[Tuple[Optional[np.ndarray], np.ndarray, Optional[np.ndarray]]]:
+        for kind, c, e, g in self._chunks:
             if kind == "npy":
-                v = np.load(v)
                 c = np.load(c) if c is not None else None
+                e = np.load(e)
+                g = np.load(g) if g is not None else None
+            yield c, e, g
+
+    def _values(self, e, g, with_d1: bool) -> np.ndarray:
+        rows = [criterion_values(e, k, g) for k in self.criteria]
+        if with_d1:
+            rows.append(d1_indicator(e, g).astype(np.float32))
+        return np.stack(rows)
+
+    def _iter(self, which, with_d1: bool = False) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
+        """Chunks (order key, values (C, m)) for the method ("method") or the optimum of
+        criterion ``i`` (``("optimal", i)``; ``i = -1``: the legacy D1 row)."""
+        for c, e, g in self._raw():
             if which == "method":
-                yield c, v
-            elif which == "optimal":
-                yield -v[0], v[:1]          # ascending true error (negation is exact)
-            else:  # "d1-optimal"
-                yield -v[1], v[1:2]
+                yield c, self._values(e, g, with_d1)
+            else:
+                i = which[1]
+                v = (d1_indicator(e, g).astype(np.float32) if i == -1
+                     else criterion_values(e, self.criteria[i], g))
+                yield -v, v[None, :]            # ascending true error (negation is exact)
 
     def close(self) -> None:
         """Drop the pixel data and remove spilled files."""
@@ -322,10 +441,79 @@ class CurveAccumulator:
         self.close()
 
     # -- results -----------------------------------------------------------
+    def _per_image_result(self, base: Dict[str, object]) -> Dict[str, object]:
+        fr = self._frames
+        keys = [k for k in fr[0] if all(k in f for f in fr)]
+        for k in keys:
+            v0 = fr[0][k]
+            if k.endswith("curve"):
+                base[k] = np.mean([f[k] for f in fr], axis=0)
+            elif isinstance(v0, (bool, np.bool_)):
+                continue
+            elif isinstance(v0, (int, float, np.integer, np.floating)) and k != "n":
+                base[k] = float(np.mean([f[k] for f in fr]))
+        for k in self.criteria:
+            a, o = base[k.suffix("auc")], base[k.suffix("opt_auc")]
+            base[k.suffix("ratio")] = auc_ratio(a, o)
+        if "ties_at_cuts" in keys:
+            base["ties_at_cuts"] = int(sum(f["ties_at_cuts"] for f in fr))
+        base["mean_pooled"] = float(sum(f["mean"] * f["n"] for f in fr) / self.n_pixels)
+        return base
+
+    def _pooled_stats(self) -> Dict[str, float]:
+        k = self.protocol.inliers
+        n, sx = 0, 0.0
+        for c, e, g in self._raw():
+            n += e.size
+            sx += float(e.sum(dtype=np.float64))
+        mu = sx / n
+        sq = 0.0
+        for c, e, g in self._raw():
+            sq += float(np.sum((e.astype(np.float64) - mu) ** 2))
+        sd = float(np.sqrt(sq / n))
+        soft = hard = 0
+        for c, e, g in self._raw():
+            x = e.astype(np.float64)
+            soft += int(np.sum(np.abs(x - mu) < k * sd))
+            hard += int(np.sum(x < k))
+        out = {"inlier_share_soft": soft / n, "inlier_share_hard": hard / n}
+        if not self._with_conf:
+            return out
+        m, sS, sX, nonfin = 0, 0.0, 0.0, 0
+        for c, e, g in self._raw():
+            fin = np.isfinite(c)
+            nonfin += int((~fin).sum())
+            m += int(fin.sum())
+            sS += float(-c[fin].sum(dtype=np.float64))
+            sX += float(e[fin].sum(dtype=np.float64))
+        out["n_nonfinite_conf"] = nonfin
+        if m == 0:
+            return out
+        mS, mX = sS / m, sX / m
+        sss = sxx = ssx = sm = 0.0
+        for c, e, g in self._raw():
+            fin = np.isfinite(c)
+            S = -c[fin].astype(np.float64)
+            X = e[fin].astype(np.float64)
+            sss += float(np.sum((S - mS) ** 2))
+            sxx += float(np.sum((X - mX) ** 2))
+            ssx += float(np.sum((S - mS) * (X - mX)))
+            sm += float(np.sum(np.abs(X - S)))
+        mm = sm / m
+        smm = 0.0
+        for c, e, g in self._raw():
+            fin = np.isfinite(c)
+            smm += float(np.sum((np.abs(e[fin].astype(np.float64) + c[fin].astype(np.float64)) - mm) ** 2))
+        den = np.sqrt(sss * sxx)
+        out.update(pearson=float(ssx / den) if den > 0 else float("nan"),
+                   abs_epe_minus_s_mean=mm, abs_epe_minus_s_std=float(np.sqrt(smm / m)))
+        return out
+
     def result(self) -> Dict[str, object]:
-        """``curve``/``opt_curve`` (float64, steps+1 points, metric units), ``auc``/``opt_auc``
-        (× scale), ``ratio``, ``mean``, ``n_pixels``, ``n_frames``, ``n_skipped``, ``pooling``;
-        D1 keys when the protocol asks and gt was given. No frame: curves and AUCs are None."""
+        """Keys as :func:`frame_result` (``curve``/``opt_curve`` float64, steps+1 points, metric
+        units; ``auc``/``opt_auc`` × scale; ``ratio``; ``mean``; extra criteria, baselines,
+        statistics as the protocol asks) plus ``n_pixels``, ``n_frames``, ``n_skipped``,
+        ``pooling``. No frame: curves and AUCs are None."""
         p = self.protocol
         dens = density_grid(p.density_steps)
         base = {"pooling": p.pooling, "protocol": p.name, "densities": dens,
@@ -335,38 +523,51 @@ class CurveAccumulator:
             base.update(curve=None, auc=None, opt_curve=None, opt_auc=None, ratio=None, mean=None)
             return base
         if p.pooling == "per-image":
-            fr = self._frames
-            a = float(np.mean([f["auc"] for f in fr]))
-            o = float(np.mean([f["opt_auc"] for f in fr]))
-            base.update(curve=np.mean([f["curve"] for f in fr], axis=0), auc=a,
-                        opt_curve=np.mean([f["opt_curve"] for f in fr], axis=0), opt_auc=o,
-                        ratio=auc_ratio(a, o), mean=float(np.mean([f["mean"] for f in fr])),
-                        mean_pooled=float(sum(f["mean"] * f["n"] for f in fr) / self.n_pixels))
-            if "d1_auc" in fr[0]:
-                base.update(d1_curve=np.mean([f["d1_curve"] for f in fr], axis=0),
-                            d1_auc=float(np.mean([f["d1_auc"] for f in fr])),
-                            d1_opt_auc=float(np.mean([f["d1_opt_auc"] for f in fr])))
-            return base
+            return self._per_image_result(base)
         n = self.n_pixels
         lengths = prefix_lengths(n, dens, p.prefix)
-        opt = _curve_from_sums(lambda ks: _stream_prefix_sums(lambda: self._iter("optimal"), n, ks, "exact"),
-                               lengths, dens)[0]
+        with_d1 = bool(p.d1_auc and self._with_gt)
+        C = len(self.criteria)
+        opts = []
+        for i in range(C):
+            opts.append(_curve_from_sums(
+                lambda ks, i=i: _stream_prefix_sums(lambda: self._iter(("optimal", i)), n, ks, "exact"),
+                lengths, dens)[0])
+        cur_all = None
+        info: Dict[str, np.ndarray] = {}
         if self._with_conf:
-            cur_all = _curve_from_sums(lambda ks: _stream_prefix_sums(lambda: self._iter("method"), n, ks, p.ties),
-                                       lengths, dens)
-        else:
-            cur_all = None
-        cur = opt if cur_all is None else cur_all[0]
-        a, o = auc(cur, dens) * p.scale, auc(opt, dens) * p.scale
-        base.update(curve=cur, auc=a, opt_curve=opt, opt_auc=o, ratio=auc_ratio(a, o),
-                    mean=self._sum_v / n)
-        if self._with_d1:
+            cur_all = _curve_from_sums(
+                lambda ks: _stream_prefix_sums(lambda: self._iter("method", with_d1), n, ks, p.ties, info),
+                lengths, dens)
+        sums = np.zeros(C)
+        d1_bad = 0.0
+        for c, e, g in self._raw():
+            v = self._values(e, g, with_d1)
+            sums += v[:C].sum(axis=1, dtype=np.float64)
+            if with_d1:
+                d1_bad += float(v[C].sum(dtype=np.float64))
+        for i, k in enumerate(self.criteria):
+            cur = opts[i] if cur_all is None else cur_all[i]
+            base.update(_criterion_columns(p, k, cur, opts[i], sums[i] / n))
+        if cur_all is not None:
+            if info:
+                want = np.unique(np.floor(lengths[lengths >= 1]).astype(np.int64))
+                sel = np.isin(info["pos_k"], want)
+                base["ties_at_cuts"] = int(np.sum((info["pos_k"] - info["c_gt"] < info["c_eq"])[sel]))
+            else:   # numpy-argsort: count on the concatenated confidences
+                conf_all = np.concatenate([c for c, _, _ in self._raw()])
+                base["ties_at_cuts"] = ties_at_cuts(conf_all, np.floor(lengths))
+        if with_d1:
             if cur_all is not None:
-                d1c = cur_all[1]
+                d1c = cur_all[C]
             else:
-                d1c = _curve_from_sums(lambda ks: _stream_prefix_sums(lambda: self._iter("d1-optimal"), n, ks,
-                                                                      "exact"), lengths, dens)[0]
-            eps = self._d1_bad / n
-            base.update(d1=eps, d1_curve=d1c, d1_auc=auc(d1c, dens) * p.scale,
+                d1c = _curve_from_sums(
+                    lambda ks: _stream_prefix_sums(lambda: self._iter(("optimal", -1)), n, ks, "exact"),
+                    lengths, dens)[0]
+            eps = d1_bad / n
+            base.update(d1=eps, d1_curve=d1c,
+                        d1_auc=curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale,
                         d1_opt_auc=optimal_bad_auc_closed_form(eps) * p.scale)
+        if p.uncertainty_stats:
+            base.update(self._pooled_stats())
         return base

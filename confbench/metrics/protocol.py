@@ -8,19 +8,40 @@ footers. Named presets (:data:`PRESETS`):
   pooled over all pixels of a dataset, 20 steps, expected curve under random
   tie breaking, all GT pixels, holes intersected (coverage reported);
 * ``"sednet"``: lly00412/SEDNet ``generate_statistic.py``: pooled,
-  0 < GT < 192, sorted prefixes (its unstable argsort, made deterministic
-  as a stable sort), its ``linspace`` prefix truncation, × 100, plus the D1
-  curve and the closed-form optimal D1-AUC;
+  0 < GT < 192, sorted prefixes with its ``linspace`` prefix truncation,
+  × 100, plus the D1 curve and the closed-form optimal D1-AUC. The script
+  sorts with numpy's default (unstable) argsort, so on tied confidences its
+  number depends on the numpy version; the preset uses exact ties (the
+  expected value over tie orders, what an order-free script would give);
+  ``ties="numpy-argsort"`` reproduces the script's own order bit for bit for
+  the installed numpy;
 * ``"poggi"``: mattpoggi/self-adapting-confidence ``AUC.py``: per image,
   bad-3, percentile thresholds (``conf >= percentile``), mean of per-image
-  AUCs as a fraction.
+  AUCs as a fraction;
+* ``"laf"``: LAF-Net's ``evaluate.py`` (Kim et al., CVPR 2019; copied into
+  SEDNet's and DPS-Confidence's repositories): per image, bad-3 (``>``),
+  GT > 0, no max-disparity cut, input holes read as 0 px, thresholds
+  ``np.percentile(-conf, q)`` for q = 5, ..., 100 keeping ``-conf <= t``;
+  20 points at densities 0.05 ... 1 (no density-0 point), trapezoid with
+  dx = 0.05 over [0.05, 1], × 100; per-image closed-form optimum
+  ε + (1 − ε) ln(1 − ε). (AUC_laf = AUC_poggi − 0.025 · curve(5 %) on the
+  same pixels and scale.)
+
+Error criteria (:func:`criteria`): the primary one (``metric``/``tau``) gives
+the columns ``auc``, ``opt_auc``, ``ratio`` and the curves ``curve`` /
+``opt_curve``; each entry of ``extra_metrics`` (``"epe"``, ``"bad<τ>"`` such
+as ``"bad3"`` / ``"bad0.5"``, ``"d1"``) adds ``auc_<name>``,
+``opt_auc_<name>``, ``ratio_<name>`` and the curves ``<name>_curve`` /
+``<name>_opt_curve`` (``--metric epe,bad3,d1`` = primary "epe" + extras
+"bad3", "d1"; see :func:`parse_metrics`).
 
 :func:`valid_pixels` / :func:`select_pixels` apply the pixel rules.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Dict, Mapping, NamedTuple, Optional, Union
+from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
@@ -29,17 +50,22 @@ from .disparity import fill_holes_kitti
 from .roc import PREFIXES, TIES
 
 __all__ = ["Protocol", "PRESETS", "get_protocol", "valid_pixels", "select_pixels",
-           "Selection", "prepare_confidence"]
+           "Selection", "prepare_confidence", "Criterion", "criteria", "parse_criterion",
+           "parse_metrics"]
 
 _CHOICES = {
-    "metric": ("epe", "bad"),
+    "metric": ("epe", "bad", "d1"),
     "pooling": ("pooled", "per-image"),
     "ties": TIES,
-    "thresholds": ("prefix", "percentile"),
+    "thresholds": ("prefix", "percentile", "neg-percentile"),
     "prefix": PREFIXES,
-    "holes": ("intersect", "fill"),
-    "nan_confidence": ("lowest",),
+    "holes": ("intersect", "fill", "zero"),
+    "density_zero": ("keep", "omit"),
+    "optimum": ("sorted", "closed-form"),
 }
+
+#: run.json fields of older confbench versions that carried one legal value only (dropped on read)
+_LEGACY_FIELDS = {"nan_confidence": "lowest"}
 
 
 @dataclass(frozen=True)
@@ -52,27 +78,66 @@ class Protocol:
 
     Fields:
       name: label recorded with results.
-      metric: "epe" (mean absolute error, px) or "bad" (rate of error > tau).
+      metric: the primary error criterion: "epe" (mean absolute error, px),
+        "bad" (rate of error > tau) or "d1" (KITTI D1: error > 3 px and > 5 %
+        of GT; needs the GT values).
       tau: bad-τ threshold in px (used when metric == "bad").
+      extra_metrics: further criteria computed on the same order, as names
+        "epe", "bad<τ>" (e.g. "bad3", "bad0.5") or "d1"; each adds the
+        columns auc_<name>, opt_auc_<name>, ratio_<name> and the curves
+        <name>_curve, <name>_opt_curve.
       pooling: "pooled" (one curve over all pixels of all frames; frames in
         the order added, i.e. sorted frame id) or "per-image" (mean of the
         per-frame AUCs and curves).
       density_steps: densities 0, 1/steps, ..., 1.
-      ties: "exact" (expected curve under random tie breaking) or "sort"
-        (stable descending sort: ties in pixel order, frames in order).
-      thresholds: "prefix" (top-k pixels at each density) or "percentile"
-        (AUC.py: subsets conf >= percentile; per-image only).
+      ties: "exact" (expected curve under random tie breaking), "sort"
+        (stable descending sort: ties in pixel order, frames in order) or
+        "numpy-argsort" (SEDNet's ``np.argsort(-conf)`` on the float32
+        confidences in pixel-concatenation order, numpy's default kind: the
+        script's own order, bit for bit for the installed numpy; pooled runs
+        then hold every pixel's confidence in memory at once).
+      thresholds: "prefix" (top-k pixels at each density), "percentile"
+        (AUC.py: subsets conf >= np.percentile(conf, q), q = 100/steps ...
+        100 - 100/steps, plus the full set) or "neg-percentile" (LAF's
+        evaluate.py: subsets -conf <= np.percentile(-conf, q), q = 100/steps
+        ... 100); percentile rules are per-image only. Non-finite
+        confidences (already -inf) rank lowest without NaN thresholds: they
+        take a value just below the smallest finite one before percentiles
+        are taken.
+      density_zero: "keep" (the curve's value 0 at density 0 is part of the
+        area) or "omit" (LAF: the area covers [1/steps, 1] only; curves still
+        store 0 at density 0).
+      optimum: "sorted" (the same curve with pixels in ascending true error)
+        or "closed-form" (bad-τ / D1 only: ε + (1 − ε) ln(1 − ε) of the bad
+        rate ε, per image or pooled as the pooling says).
       prefix: prefix length rule, "trunc" floor(δN), "sednet" int(linspace),
         or "exact" fractional δN (see :mod:`confbench.metrics.roc`).
       min_disp: GT must be > min_disp.  max_disp: GT must be < max_disp (None: no bound).
       mask: "all" (every valid GT pixel) or a mask name such as "noc".
       scale: multiplier of AUCs (100.0 or 1.0).
       holes: "intersect" (pixels where GT and input are both valid; coverage
-        reported) or "fill" (input holes filled with fill_holes_kitti, every
-        GT pixel evaluated; rows with no valid input still excluded).
-      nan_confidence: "lowest": NaN confidence counts as -inf (retained last).
+        reported), "fill" (input holes filled with fill_holes_kitti, every
+        GT pixel evaluated; rows with no valid input still excluded) or
+        "zero" (AUC.py / LAF: a hole reads as disparity 0 px, so it counts as
+        an error of |GT|; every GT pixel evaluated).
       d1_auc: also compute the density-D1 curve, its AUC and the closed-form
-        optimal D1-AUC (SEDNet's extra figure).
+        optimal D1-AUC (SEDNet's extra figure; keys d1_auc, d1_opt_auc, d1_curve).
+      uncertainty_stats: SEDNet's uncertainty statistics, with S = -confidence
+        (meaningful for methods whose confidence is a negated uncertainty in
+        px, e.g. sednet's sigma): Pearson r of S and the error
+        (``pearson``), mean / std of |EPE - S| (``abs_epe_minus_s_mean`` /
+        ``_std``), and the share of inlier pixels under SEDNet's soft rule
+        |EPE - mean| < inliers * std (``inlier_share_soft``) and hard rule
+        EPE < inliers (``inlier_share_hard``); pixels with non-finite
+        confidence are left out of these.
+      inliers: SEDNet's ``--inliers`` (3): std multiples (soft) or px (hard).
+      baselines: also report ``opt_auc_sorted``, ``opt_auc_closed`` (bad-τ /
+        D1 criteria) and ``random_auc`` (expected AUC of a random order: the
+        curve of the all-tied confidence), for every criterion (suffix
+        ``_<name>`` for the extra ones).
+
+    Confidence rule (one for every path, :func:`prepare_confidence`): NaN,
+    +inf and -inf all count as the LOWEST confidence (-inf).
     """
 
     name: str = "default"
@@ -88,8 +153,13 @@ class Protocol:
     mask: str = "all"
     scale: float = 100.0
     holes: str = "intersect"
-    nan_confidence: str = "lowest"
     d1_auc: bool = False
+    extra_metrics: Tuple[str, ...] = ()
+    density_zero: str = "keep"
+    optimum: str = "sorted"
+    uncertainty_stats: bool = False
+    inliers: float = 3.0
+    baselines: bool = False
 
     def __post_init__(self):
         for f, allowed in _CHOICES.items():
@@ -109,26 +179,53 @@ class Protocol:
             raise ConfigError(f"protocol '{self.name}': scale must be a positive number")
         if not isinstance(self.mask, str) or not self.mask:
             raise ConfigError(f"protocol '{self.name}': mask must be a mask name such as 'all' or 'noc'")
-        if self.thresholds == "percentile" and self.pooling != "per-image":
-            raise ConfigError(f"protocol '{self.name}': percentile thresholds are defined per image "
-                              "(AUC.py); use pooling='per-image' or thresholds='prefix'")
-        if self.thresholds == "percentile" and self.prefix == "exact":
+        if self.thresholds != "prefix" and self.pooling != "per-image":
+            raise ConfigError(f"protocol '{self.name}': {self.thresholds} thresholds are defined per image "
+                              "(AUC.py / LAF); use pooling='per-image' or thresholds='prefix'")
+        if self.thresholds != "prefix" and self.prefix == "exact":
             raise ConfigError(f"protocol '{self.name}': prefix='exact' applies to prefix thresholds only")
+        if self.thresholds != "prefix" and self.ties != "exact":
+            raise ConfigError(f"protocol '{self.name}': ties='{self.ties}' applies to prefix thresholds only "
+                              "(percentile subsets take tied pixels together); use ties='exact'")
+        if isinstance(self.extra_metrics, (str, bytes)) or not all(isinstance(m, str) for m in self.extra_metrics):
+            raise ConfigError(f"protocol '{self.name}': extra_metrics must be a list of names such as "
+                              "['bad3', 'd1']")
+        if not isinstance(self.extra_metrics, tuple):
+            object.__setattr__(self, "extra_metrics", tuple(self.extra_metrics))
+        names = [c.name for c in criteria(self)]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"protocol '{self.name}': criterion {dup[0]!r} is listed twice "
+                              "(primary metric and extra_metrics must differ)")
+        if self.optimum == "closed-form":
+            no_cf = [c.name for c in criteria(self) if c.kind == "epe"]
+            if no_cf:
+                raise ConfigError(f"protocol '{self.name}': optimum='closed-form' exists for bad-tau / D1 "
+                                  f"criteria only, not for {no_cf[0]!r}; use optimum='sorted'")
+        if not (np.isfinite(self.inliers) and self.inliers > 0):
+            raise ConfigError(f"protocol '{self.name}': inliers must be a positive number (SEDNet uses 3)")
 
     # -- serialisation ---------------------------------------------------
     def to_dict(self) -> Dict[str, object]:
-        """Plain JSON-able dict of every field."""
-        return asdict(self)
+        """Plain JSON-able dict of every field (``extra_metrics`` as a list)."""
+        d = asdict(self)
+        d["extra_metrics"] = list(self.extra_metrics)
+        return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, object]) -> "Protocol":
-        """Inverse of :meth:`to_dict`; unknown keys raise :class:`ConfigError`."""
+        """Inverse of :meth:`to_dict`; unknown keys raise :class:`ConfigError`.
+
+        ``nan_confidence = "lowest"`` (a field of older run.json files with a single legal
+        value) is accepted and dropped."""
         known = {f.name for f in fields(cls)}
-        extra = sorted(set(d) - known)
+        kw = {k: v for k, v in d.items() if not (k in _LEGACY_FIELDS and v == _LEGACY_FIELDS[k])}
+        extra = sorted(set(kw) - known)
         if extra:
             raise ConfigError(f"unknown protocol field(s) {', '.join(extra)} "
                               f"(known: {', '.join(sorted(known))})")
-        kw = dict(d)
+        if isinstance(kw.get("extra_metrics"), list):
+            kw["extra_metrics"] = tuple(kw["extra_metrics"])
         if "density_steps" in kw and isinstance(kw["density_steps"], float) and kw["density_steps"].is_integer():
             kw["density_steps"] = int(kw["density_steps"])
         return cls(**kw)
@@ -136,51 +233,163 @@ class Protocol:
     # -- text --------------------------------------------------------------
     def describe(self) -> str:
         """One paragraph stating every convention (for run.json and table footers)."""
-        if self.metric == "epe":
-            what = "density-EPE curves (mean absolute disparity error of the retained pixels, px)"
-        else:
-            what = f"density-bad-{self.tau:g} curves (share of retained pixels with error > {self.tau:g} px)"
+        crit = criteria(self)
+        what = f"density-{crit[0].label} curves ({crit[0].meaning})"
         rng = f"GT > {self.min_disp:g} px" + ("" if self.max_disp is None else f" and GT < {self.max_disp:g} px")
         mask = "every valid GT pixel" if self.mask == "all" else f"pixels of the '{self.mask}' mask"
         if self.holes == "intersect":
             holes = ("only where the input disparity is valid too (coverage = share of those GT pixels "
                      "the input covers is reported)")
+        elif self.holes == "zero":
+            holes = ("with input holes read as disparity 0 px (AUC.py / LAF style: a hole counts as an "
+                     "error of |GT|; coverage of the raw input reported)")
         else:
             holes = ("with input holes filled first along rows from the background side (KITTI devkit "
                      "style; rows without any valid input pixel stay excluded)")
+        st = self.density_steps
         if self.thresholds == "percentile":
             order = (f"subsets keep the pixels with confidence >= its q-th percentile, q = "
-                     f"{100 / self.density_steps:g}, ..., {100 - 100 / self.density_steps:g} (tied pixels "
+                     f"{100 / st:g}, ..., {100 - 100 / st:g} (tied pixels "
                      "enter together), plus the full set and 0 at density 0; area by the trapezoid rule "
-                     f"with dx = 1/{self.density_steps} in AUC.py's point order")
+                     f"with dx = 1/{st} in AUC.py's point order")
+        elif self.thresholds == "neg-percentile":
+            order = (f"subsets keep the pixels with -confidence <= the q-th percentile of -confidence, "
+                     f"q = {100 / st:g}, ..., 100 (tied pixels enter together; LAF evaluate.py)")
         else:
             plen = {"trunc": "floor(density x N) pixels",
                     "sednet": "int(linspace(0, N, steps + 1)) pixels (SEDNet's arithmetic)",
                     "exact": "the fractional length density x N (linear inside the next pixel)"}[self.prefix]
-            tie = ("ties broken as the expected value under uniformly random tie breaking (exact)"
-                   if self.ties == "exact" else
-                   "ties kept in pixel order (stable sort; frames in sorted frame-id order)")
+            tie = {"exact": "ties broken as the expected value under uniformly random tie breaking (exact)",
+                   "sort": "ties kept in pixel order (stable sort; frames in sorted frame-id order)",
+                   "numpy-argsort": ("order of numpy's default np.argsort(-conf) on the float32 confidences "
+                                     "concatenated in sorted frame order (SEDNet's script; ties then "
+                                     "depend on the numpy version)")}[self.ties]
             order = (f"pixels retained in descending confidence, prefix of {plen} at densities 0, "
-                     f"1/{self.density_steps}, ..., 1, value 0 at density 0; {tie}; area by the "
-                     "trapezoid rule")
+                     f"1/{st}, ..., 1, value 0 at density 0; {tie}")
+        if self.density_zero == "omit":
+            area = f"; area by the trapezoid rule with dx = 1/{st} over densities 1/{st} ... 1 only (no density-0 point)"
+        elif self.thresholds == "percentile":
+            area = ""
+        else:
+            area = "; area by the trapezoid rule over densities 0 ... 1"
         pool = ("pooled over all pixels of all frames of a dataset" if self.pooling == "pooled"
                 else "computed per image and averaged over images")
-        opt = ("optimal curve: the same with pixels in ascending true error" if self.thresholds == "prefix"
-               else "optimal: the same with -|error| as the confidence")
+        if self.optimum == "closed-form":
+            opt = ("optimal AUC from the closed form eps + (1 - eps) ln(1 - eps) of the bad rate eps"
+                   + (" of each image" if self.pooling == "per-image" else " of all pixels"))
+        elif self.thresholds == "prefix":
+            opt = "optimal curve: the same with pixels in ascending true error"
+        else:
+            opt = "optimal: the same with -|error| as the confidence"
         extra = (" The density-D1 curve (error > 3 px and > 5 % of GT) is also computed, with the "
                  "optimal D1-AUC from the closed form eps + (1 - eps) ln(1 - eps)." if self.d1_auc else "")
+        if len(crit) > 1:
+            extra += (" Further criteria on the same order: "
+                      + ", ".join(f"{c.name} ({c.meaning}; columns auc_{c.name}, opt_auc_{c.name})"
+                                  for c in crit[1:]) + ".")
+        if self.uncertainty_stats:
+            extra += (f" SEDNet's uncertainty statistics with S = -confidence: Pearson r(S, error), "
+                      f"mean/std of |EPE - S|, inlier shares (soft |EPE - mean| < {self.inliers:g} std, "
+                      f"hard EPE < {self.inliers:g} px).")
+        if self.baselines:
+            extra += (" Baselines: the random-order AUC (all pixels tied) and both optima (sorted errors; "
+                      "closed form for bad-tau / D1).")
         scale = "x 100" if self.scale == 100 else ("as a fraction" if self.scale == 1 else f"x {self.scale:g}")
         return (f"Protocol '{self.name}': {what}, {pool}; evaluated pixels: {mask} with {rng}, {holes}. "
-                f"Order: {order}; {opt}. AUC reported {scale} (curves unscaled); NaN confidences count "
-                f"as the lowest; frames with no evaluated pixel are skipped and counted.{extra}")
+                f"Order: {order}{area}; {opt}. AUC reported {scale} (curves unscaled); NaN and infinite "
+                f"confidences count as the lowest; frames with no evaluated pixel are skipped and "
+                f"counted.{extra}")
+
+
+# ---------------------------------------------------------------------------
+# error criteria
+# ---------------------------------------------------------------------------
+
+class Criterion(NamedTuple):
+    """One error criterion. ``name``: "epe", "bad<τ>" or "d1"; ``key``: "" for the primary one
+    (columns auc, opt_auc, curve), else ``name`` (columns auc_<name>, curves <name>_curve)."""
+
+    name: str
+    kind: str          # "epe" | "bad" | "d1"
+    tau: float
+    key: str
+
+    @property
+    def label(self) -> str:
+        return {"epe": "EPE", "bad": f"bad-{self.tau:g}", "d1": "D1"}[self.kind]
+
+    @property
+    def meaning(self) -> str:
+        if self.kind == "epe":
+            return "mean absolute disparity error of the retained pixels, px"
+        if self.kind == "bad":
+            return f"share of retained pixels with error > {self.tau:g} px"
+        return "share of retained pixels with error > 3 px and > 5 % of GT"
+
+    def suffix(self, base: str) -> str:
+        """Column name of ``base`` ("auc", "opt_auc", ...) for this criterion."""
+        return base if not self.key else f"{base}_{self.key}"
+
+    def curve_key(self, base: str = "curve") -> str:
+        """Curve key: ``curve`` / ``opt_curve`` for the primary, ``<name>_curve`` / ``<name>_opt_curve``."""
+        return base if not self.key else f"{self.key}_{base}"
+
+
+_BAD_RE = re.compile(r"^bad(\d+(?:\.\d+)?)?$")
+
+
+def parse_criterion(name: str, default_tau: float = 3.0) -> Tuple[str, float]:
+    """``"epe"`` -> ("epe", tau), ``"bad3"`` / ``"bad0.5"`` -> ("bad", τ), ``"bad"`` -> ("bad", default_tau),
+    ``"d1"`` -> ("d1", 3). Anything else raises :class:`ConfigError`."""
+    n = str(name).strip().lower()
+    if n in ("epe", "d1"):
+        return n, float(default_tau)
+    m = _BAD_RE.match(n)
+    if m:
+        return "bad", float(m.group(1)) if m.group(1) else float(default_tau)
+    raise ConfigError(f"unknown error criterion {name!r}: use epe, bad<tau> (e.g. bad3, bad0.5) or d1")
+
+
+def _crit_name(kind: str, tau: float) -> str:
+    return "bad" + f"{tau:g}" if kind == "bad" else kind
+
+
+def criteria(p: "Protocol") -> List[Criterion]:
+    """The primary criterion (key "") followed by the extra ones, in order."""
+    out = [Criterion(_crit_name(p.metric, p.tau), p.metric, float(p.tau), "")]
+    for e in p.extra_metrics:
+        kind, tau = parse_criterion(e, p.tau)
+        out.append(Criterion(_crit_name(kind, tau), kind, tau, _crit_name(kind, tau)))
+    return out
+
+
+def parse_metrics(text: str) -> Dict[str, object]:
+    """``--metric epe,bad3,d1`` -> protocol overrides ``{"metric": "epe", "extra_metrics": ("bad3", "d1")}``
+    (with ``tau`` when the primary is a bad-τ criterion)."""
+    names = [x.strip() for x in str(text).split(",") if x.strip()]
+    if not names:
+        raise ConfigError("--metric needs at least one criterion (epe, bad<tau>, d1)")
+    kind, tau = parse_criterion(names[0])
+    over: Dict[str, object] = {"metric": kind}
+    if kind == "bad":
+        over["tau"] = tau
+    extras = []
+    for n in names[1:]:
+        k, t = parse_criterion(n, tau)
+        extras.append(_crit_name(k, t))
+    over["extra_metrics"] = tuple(extras)
+    return over
 
 
 PRESETS: Dict[str, Protocol] = {
     "default": Protocol(name="default"),
-    "sednet": Protocol(name="sednet", metric="epe", pooling="pooled", ties="sort", prefix="sednet",
+    "sednet": Protocol(name="sednet", metric="epe", pooling="pooled", ties="exact", prefix="sednet",
                        min_disp=0.0, max_disp=192.0, scale=100.0, d1_auc=True),
     "poggi": Protocol(name="poggi", metric="bad", tau=3.0, pooling="per-image", thresholds="percentile",
                       scale=1.0),
+    "laf": Protocol(name="laf", metric="bad", tau=3.0, pooling="per-image", thresholds="neg-percentile",
+                    min_disp=0.0, max_disp=None, holes="zero", scale=100.0, density_zero="omit",
+                    optimum="closed-form"),
 }
 
 
@@ -236,6 +445,15 @@ def _gt_rule(gt: np.ndarray, masks: Optional[Mapping[str, np.ndarray]], protocol
     return m
 
 
+def _eval_disparity(disp: np.ndarray, protocol: Protocol) -> np.ndarray:
+    """The disparity the errors are taken from: raw, hole-filled ("fill") or holes as 0 px ("zero")."""
+    if protocol.holes == "fill":
+        return fill_holes_kitti(disp)
+    if protocol.holes == "zero":
+        return np.where(np.isfinite(disp), disp, np.float32(0)).astype(np.float32, copy=False)
+    return disp
+
+
 def valid_pixels(gt, masks, disp, protocol: Protocol) -> np.ndarray:
     """Bool (H, W) mask of the evaluated pixels.
 
@@ -245,8 +463,9 @@ def valid_pixels(gt, masks, disp, protocol: Protocol) -> np.ndarray:
     disparity is finite too; "fill" → the disparity after
     :func:`fill_holes_kitti` is finite (pass the raw disparity; filling is
     idempotent, so an already filled one gives the same mask; use
-    :func:`select_pixels` to get the filled errors). ``disp=None`` applies
-    the GT rules only (the pixels counted for coverage).
+    :func:`select_pixels` to get the filled errors); "zero" → every GT pixel
+    (holes read as 0 px). ``disp=None`` applies the GT rules only (the pixels
+    counted for coverage).
     """
     gt = np.asarray(gt)
     m = _gt_rule(gt, masks, protocol)
@@ -255,23 +474,31 @@ def valid_pixels(gt, masks, disp, protocol: Protocol) -> np.ndarray:
     disp = np.asarray(disp)
     if disp.shape != gt.shape:
         raise InputError(f"disparity shape {disp.shape} differs from GT shape {gt.shape}")
-    d = fill_holes_kitti(disp) if protocol.holes == "fill" else disp
-    return m & np.isfinite(d)
+    return m & np.isfinite(_eval_disparity(disp, protocol))
 
 
-def prepare_confidence(conf, protocol: Protocol) -> np.ndarray:
-    """float32 confidence with the protocol's NaN rule applied (NaN → -inf for "lowest")."""
+def prepare_confidence(conf) -> np.ndarray:
+    """The ONE confidence rule of every evaluation path: a float32 copy, larger = more confident,
+    in which every non-finite value (NaN, +inf and -inf alike) becomes -inf, the LOWEST confidence,
+    and -0.0 becomes +0.0.
+
+    Why +inf is lowest too: a method emitting inf has not produced a usable score for that pixel
+    (overflow, division by zero in a ratio measure); ranking it most confident would let a numerical
+    accident decide the first densities. Float64 maps are rounded to float32 (methods produce
+    float32; values closer than float32 resolution become ties, which the ties rule then handles).
+    """
     c = np.array(conf, dtype=np.float32, copy=True)
-    c[np.isnan(c)] = -np.inf
+    c[~np.isfinite(c)] = -np.inf
+    c += np.float32(0)          # -0.0 -> +0.0 (one order key per value)
     return c
 
 
 class Selection(NamedTuple):
     """The evaluated pixels of one frame, as 1-D arrays in row-major pixel order.
 
-    ``err``: |disp − GT| in px (float32, disparity filled when holes == "fill");
-    ``conf``: float32 (NaN → −inf) or None; ``gt``: GT in px at those pixels;
-    ``valid``: the (H, W) mask; ``n_gt``: pixels passing the GT rules;
+    ``err``: |disp − GT| in px (float32; disparity filled when holes == "fill", holes = 0 px
+    when "zero"); ``conf``: float32 (:func:`prepare_confidence`) or None; ``gt``: GT in px at
+    those pixels; ``valid``: the (H, W) mask; ``n_gt``: pixels passing the GT rules;
     ``coverage``: share of those the raw input disparity covers (1.0 if n_gt == 0).
     """
 
@@ -286,7 +513,8 @@ class Selection(NamedTuple):
 def select_pixels(gt, masks, disp, conf, protocol: Protocol) -> Selection:
     """Apply the protocol's pixel rules to one frame (what the runner calls per frame).
 
-    ``conf`` may be None (optimal only). All maps are (H, W) at the frame's resolution.
+    ``conf`` may be None (optimal only); it is oriented larger = more confident. All maps are
+    (H, W) at the frame's resolution.
     """
     gt = np.asarray(gt, dtype=np.float32)
     disp = np.asarray(disp, dtype=np.float32)
@@ -297,8 +525,8 @@ def select_pixels(gt, masks, disp, conf, protocol: Protocol) -> Selection:
     g = _gt_rule(gt, masks, protocol)
     n_gt = int(g.sum())
     coverage = float((g & np.isfinite(disp)).sum() / n_gt) if n_gt else 1.0
-    d = fill_holes_kitti(disp) if protocol.holes == "fill" else disp
+    d = _eval_disparity(disp, protocol)
     valid = g & np.isfinite(d)
     err = np.abs(d[valid] - gt[valid]).astype(np.float32, copy=False)
-    c = None if conf is None else prepare_confidence(np.asarray(conf)[valid], protocol)
+    c = None if conf is None else prepare_confidence(np.asarray(conf)[valid])
     return Selection(err, c, gt[valid], valid, n_gt, coverage)

@@ -32,7 +32,11 @@ Ties (pixels of equal confidence):
 * ``"exact"``: the expected curve under uniformly random tie breaking: with
   threshold ``t`` the confidence of the k-th pixel, the expected prefix sum is
   ``sum(err[conf > t]) + (k - #(conf > t)) * mean(err[conf == t])``, linear
-  inside each tie block.
+  inside each tie block;
+* ``"numpy-argsort"``: the order of ``np.argsort(-conf)`` with numpy's
+  default kind, on ``conf`` as given (pass float32, as SEDNet's tensors are):
+  SEDNet's ``generate_statistic.py`` order bit for bit for the installed
+  numpy (its unstable sort orders ties differently across numpy versions).
 
 Cost: one ``np.sort`` of the confidence to find the thresholds, then one
 compiled pass (numba) bucketing the pixels by at most ``2·len(densities)``
@@ -50,10 +54,11 @@ from ..errors import InputError
 __all__ = [
     "density_grid", "prefix_lengths", "prefix_sums", "roc_curve", "optimal_curve",
     "auc", "optimal_bad_auc_closed_form", "auc_ratio", "percentile_thresholds",
-    "percentile_curve", "percentile_auc", "TIES", "PREFIXES",
+    "percentile_curve", "percentile_auc", "neg_percentile_curve", "curve_area", "ties_at_cuts",
+    "finite_ranks_floor", "TIES", "PREFIXES",
 ]
 
-TIES = ("exact", "sort")
+TIES = ("exact", "sort", "numpy-argsort")
 PREFIXES = ("trunc", "exact", "sednet")
 
 
@@ -104,7 +109,8 @@ def _check_pair(err, conf) -> Tuple[np.ndarray, np.ndarray]:
     if c.size == 0:
         raise InputError("no pixels: a curve over an empty set is undefined")
     if np.isnan(c).any():
-        raise InputError("confidence contains NaN; map it to -inf first (protocol nan_confidence='lowest')")
+        raise InputError("confidence contains NaN; map it to -inf first "
+                         "(confbench.metrics.protocol.prepare_confidence)")
     if not np.isfinite(e).all():
         raise InputError("errors must be finite")
     if c.dtype.kind != "f":
@@ -226,6 +232,11 @@ def prefix_sums(err, conf, ks, ties: str = "exact") -> np.ndarray:
     pos_k = np.unique(ks[ks > 0])
     if pos_k.size == 0:
         return out
+    if ties == "numpy-argsort":
+        order = np.argsort(-c)                  # SEDNet: conf_est = -conf_est; conf_est.argsort()
+        csum = np.cumsum(e[:, order], axis=1, dtype=np.float64)
+        out[:, ks > 0] = csum[:, ks[ks > 0] - 1]
+        return out
     s = np.sort(c)
     thr_k = s[n - pos_k]                       # the k-th largest confidence
     u = np.unique(thr_k).astype(np.float64)
@@ -319,11 +330,59 @@ def auc_ratio(auc_value: float, opt_auc: float) -> float:
 # Percentile-threshold curve (mattpoggi/self-adapting-confidence, AUC.py)
 # ---------------------------------------------------------------------------
 
-def percentile_thresholds(conf, steps: int = 20) -> np.ndarray:
-    """``np.percentile(conf, q)`` for ``q = 100/steps · t``, t = 1..steps-1 (ascending q)."""
+def finite_ranks_floor(conf) -> np.ndarray:
+    """``conf`` with -inf replaced by the float just below its smallest finite value (0 when none
+    is finite) and +inf by the float just above the largest, same dtype.
+
+    Percentile thresholds interpolate between neighbouring values, and ``inf - inf`` is NaN: with
+    this substitution infinite confidences keep their rank (lowest / highest), every threshold is
+    finite, and a threshold landing between the substitute and the smallest finite value keeps
+    exactly the finite pixels, as "infinitely low" would.
+    """
     c = np.asarray(conf)
+    fin = np.isfinite(c)
+    if fin.all():
+        return c
+    out = np.array(c, copy=True)
+    if fin.any():
+        lo, hi = c[fin].min(), c[fin].max()
+        out[c == -np.inf] = np.nextafter(lo, c.dtype.type(-np.inf))
+        out[c == np.inf] = np.nextafter(hi, c.dtype.type(np.inf))
+    else:
+        out[c == -np.inf] = c.dtype.type(0)
+        out[c == np.inf] = c.dtype.type(1) if (c == -np.inf).any() else c.dtype.type(0)
+    return out
+
+
+def percentile_thresholds(conf, steps: int = 20) -> np.ndarray:
+    """``np.percentile(conf, q)`` for ``q = 100/steps · t``, t = 1..steps-1 (ascending q).
+
+    Infinite values are ranked through :func:`finite_ranks_floor` first (no NaN threshold)."""
+    c = finite_ranks_floor(np.asarray(conf))
     qs = [100.0 / steps * t for t in range(1, steps)]
     return np.asarray([np.percentile(c, q) for q in qs])
+
+
+def _subset_means(e: np.ndarray, c: np.ndarray, thr: np.ndarray, keep_ge: bool):
+    """(sums, counts) of ``e`` over ``c >= t`` (keep_ge) or ``c <= t`` for each threshold ``t``."""
+    cc = c if thr.dtype == c.dtype else c.astype(np.result_type(c, thr))
+    u = np.unique(thr)
+    if keep_ge:
+        # bucket b holds u[b-1] <= conf < u[b]
+        b = np.searchsorted(u, cc, side="right")
+        cnt = np.bincount(b, minlength=u.size + 1)
+        sm = np.bincount(b, weights=e, minlength=u.size + 1)
+        cnt_sel = np.cumsum(cnt[::-1])[::-1][1:]              # pixels with conf >= u[i]
+        sum_sel = np.cumsum(sm[::-1])[::-1][1:]
+    else:
+        # bucket b holds u[b-1] < conf <= u[b]
+        b = np.searchsorted(u, cc, side="left")
+        cnt = np.bincount(b, minlength=u.size + 1)
+        sm = np.bincount(b, weights=e, minlength=u.size + 1)
+        cnt_sel = np.cumsum(cnt)[:u.size]                    # pixels with conf <= u[i]
+        sum_sel = np.cumsum(sm)[:u.size]
+    idx = np.searchsorted(u, thr)
+    return sum_sel[idx], cnt_sel[idx]
 
 
 def percentile_curve(err, conf, steps: int = 20) -> np.ndarray:
@@ -339,20 +398,63 @@ def percentile_curve(err, conf, steps: int = 20) -> np.ndarray:
     if e.shape[0] != 1:
         raise InputError("percentile_curve takes one error channel")
     e = e[0].astype(np.float64)
+    c = finite_ranks_floor(c)
     thr = percentile_thresholds(c, steps)                 # ascending in q
-    cc = c if thr.dtype == c.dtype else c.astype(np.result_type(c, thr))
-    u = np.unique(thr)
-    # number of distinct thresholds <= conf, i.e. bucket b holds u[b-1] <= conf < u[b]
-    b = np.searchsorted(u, cc, side="right")
-    cnt = np.bincount(b, minlength=u.size + 1)
-    sm = np.bincount(b, weights=e, minlength=u.size + 1)
-    cnt_ge = np.cumsum(cnt[::-1])[::-1][1:]              # pixels with conf >= u[i]
-    sum_ge = np.cumsum(sm[::-1])[::-1][1:]
-    idx = np.searchsorted(u, thr)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        pts = sum_ge[idx] / cnt_ge[idx]                 # cnt >= 1: the maximum is >= any percentile
+    sm, cnt = _subset_means(e, c, thr, keep_ge=True)
+    pts = sm / cnt                                        # cnt >= 1: the maximum is >= any percentile
     ref = np.concatenate([[e.sum() / e.size], pts, [0.0]])  # AUC.py order: density 1 -> 0
     return ref[::-1].copy()
+
+
+def neg_percentile_curve(err, conf, steps: int = 20) -> np.ndarray:
+    """LAF-Net ``evaluate.py``'s curve, in ascending nominal density ``0, 1/steps, ..., 1``.
+
+    With ``n = -conf``, point ``t`` (t = 1..steps) is the mean ``err`` over ``n <= np.percentile(n,
+    100·t/steps)`` (ties enter together; t = steps is every pixel). The script has no density-0
+    point; the value stored there is 0 and is not part of its area (``density_zero = "omit"``,
+    :func:`curve_area`). Infinite values are ranked through :func:`finite_ranks_floor`.
+    """
+    e, c = _check_pair(err, conf)
+    if e.shape[0] != 1:
+        raise InputError("neg_percentile_curve takes one error channel")
+    e = e[0].astype(np.float64)
+    n = finite_ranks_floor(-c)
+    qs = [100.0 / steps * t for t in range(1, steps + 1)]
+    thr = np.asarray([np.percentile(n, q) for q in qs])
+    sm, cnt = _subset_means(e, n, thr, keep_ge=False)
+    return np.concatenate([[0.0], sm / cnt])             # cnt >= 1: the minimum is <= any percentile
+
+
+def curve_area(curve, steps: int, thresholds: str = "prefix", density_zero: str = "keep") -> float:
+    """Area of a ``steps + 1``-point curve on the uniform grid, unscaled.
+
+    ``density_zero = "keep"``: trapezoid over densities 0 ... 1 (AUC.py's own point order for
+    ``thresholds = "percentile"``); ``"omit"``: trapezoid with dx = 1/steps over the points at
+    1/steps ... 1 only (LAF-Net's ``np.trapz(ROC, dx=1/intervals)`` on its 20 points).
+    """
+    y = np.asarray(curve, dtype=np.float64)
+    if y.size != int(steps) + 1:
+        raise InputError(f"curve has {y.size} points, expected {int(steps) + 1}")
+    if density_zero == "omit":
+        return float(np.trapezoid(y[1:], dx=1.0 / steps))
+    if thresholds == "percentile":
+        return percentile_auc(y, steps)
+    return auc(y, density_grid(steps))
+
+
+def ties_at_cuts(conf, ks) -> int:
+    """How many prefix lengths ``k`` in ``ks`` cut through a block of tied confidences (so that a
+    sort-order protocol's number depends on how the ties are ordered). 0 for ``k = 0``."""
+    c = np.asarray(conf).ravel()
+    ks = np.asarray(ks, dtype=np.int64).ravel()
+    ks = ks[(ks > 0) & (ks <= c.size)]
+    if ks.size == 0:
+        return 0
+    s = np.sort(c)
+    thr = s[c.size - ks]
+    above = c.size - np.searchsorted(s, thr, side="right")
+    eq = np.searchsorted(s, thr, side="right") - np.searchsorted(s, thr, side="left")
+    return int(np.sum((ks - above) < eq))
 
 
 def percentile_auc(curve, steps: int = None) -> float:
