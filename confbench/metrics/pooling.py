@@ -328,7 +328,8 @@ class CurveAccumulator:
     (``ratio``: mean AUC / mean optimal AUC). Pooled: the exact curve over all
     pixels (see the module docstring); in "sort" tie mode the order is frame
     order, then pixel order in a frame; "numpy-argsort" concatenates every
-    pixel in memory for numpy's sort. ``memory_budget``: bytes of pixel data
+    pixel in memory for numpy's sort, and so does the optimal curve of float64
+    errors (float64 order keys). ``memory_budget``: bytes of pixel data
     kept in memory before spilling to ``.npy`` files in a private temporary
     folder under ``tmpdir`` (removed by :meth:`close`, at exit, or when the
     accumulator is collected).
@@ -350,6 +351,7 @@ class CurveAccumulator:
         self.n_frames = 0
         self.n_skipped = 0
         self.n_spilled = 0
+        self._f64 = False
 
     # -- feeding ---------------------------------------------------------
     def add(self, err, conf=None, gt=None) -> None:
@@ -376,6 +378,7 @@ class CurveAccumulator:
             r = frame_result(e, c, self.protocol, gt=g)
             self._frames.append({k: v for k, v in r.items() if k != "skipped"})
             return
+        self._f64 |= e.dtype == np.float64
         nbytes = e.nbytes + (c.nbytes if c is not None else 0) + (g.nbytes if g is not None else 0)
         if self._mem_bytes + nbytes <= self.memory_budget:
             self._chunks.append(("mem", c, e, g))
@@ -529,7 +532,12 @@ class CurveAccumulator:
         with_d1 = bool(p.d1_auc and self._with_gt)
         C = len(self.criteria)
         opts = []
+        f64 = self._f64
         for i in range(C):
+            if f64:     # float64 errors: order keys are float64 too, sorted in memory (no float32 radix)
+                v = np.concatenate([criterion_values(e, self.criteria[i], g) for _, e, g in self._raw()])
+                opts.append(optimal_curve(v, dens, p.prefix))
+                continue
             opts.append(_curve_from_sums(
                 lambda ks, i=i: _stream_prefix_sums(lambda: self._iter(("optimal", i)), n, ks, "exact"),
                 lengths, dens)[0])
