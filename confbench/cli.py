@@ -36,29 +36,42 @@ def _parse_value(v: str):
 
 def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g = p.add_argument_group("what to evaluate")
-    g.add_argument("--config", help="TOML run configuration (see docs); flags below override its protocol/out")
-    g.add_argument("--dataset", default=None, help="dataset name(s), comma-separated (default: sample)")
+    g.add_argument("--config", help="TOML run configuration; --frames/--limit/--split/--reldepth/--param/--protocol "
+                                    "flags override it (and say so), --dataset/--root/--inputs/--pred are refused")
+    g.add_argument("--dataset", default=None, help="dataset name(s), comma-separated (default: sample); "
+                                                   "'kitti' / 'middlebury' detect the year from the layout")
     g.add_argument("--root", default=None, help="dataset root folder (one dataset)")
     g.add_argument("--split", default=None, help="dataset split (e.g. training, Q, H)")
     g.add_argument("--frames", default=None, help="comma-separated frame ids to evaluate")
     g.add_argument("--limit", type=int, default=None, help="evaluate only the first N frames")
-    g.add_argument("--inputs", default=None, help="built-in input disparity sources, comma-separated (default: sgbm,bm)")
-    g.add_argument("--pred", action="append", default=[], metavar="NAME=DIR",
-                   help="a folder of predicted disparities to evaluate as input NAME (repeatable)")
-    g.add_argument("--pred-format", default="auto", help="format of --pred files: auto, pfm, kitti, png, npy")
-    g.add_argument("--pred-scale", type=float, default=1.0, help="value per pixel of disparity for --pred-format png")
+    g.add_argument("--inputs", default=None, help="built-in input disparity sources, comma-separated, or 'none' "
+                                                  "(default: sgbm,bm; none when --pred is given)")
+    g.add_argument("--pred", action="append", default=[], metavar="NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate]",
+                   help="a folder of predicted disparities to evaluate as input NAME (repeatable); options after "
+                        "the folder apply to this input only")
+    g.add_argument("--pred-right", action="append", default=[], metavar="NAME=DIR",
+                   help="right-view disparities of input NAME (so left-right measures such as lrc run on it)")
+    g.add_argument("--pred-format", default=None, help="format of every --pred: auto, pfm, kitti, png, npy")
+    g.add_argument("--pred-scale", type=float, default=None, help="value per pixel of disparity for --pred-format png")
     g.add_argument("--pred-invalid", type=float, default=None, help="raw value marking invalid pixels in --pred files")
     g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
     if not sweep:
         g.add_argument("--methods", default=None, help="confidence methods, comma-separated (default: every method whose inputs are available)")
         g.add_argument("--param", action="append", default=[], metavar="METHOD.KEY=VALUE",
-                       help="set a method parameter, e.g. ddcv.sigma=3 (repeatable)")
-        g.add_argument("--reldepth", default="auto",
-                       help="relative-depth prior: auto | simulated | none | files:DIR | onnx:MODEL | tflite:MODEL | a models-registry name")
+                       help="set a method parameter, e.g. ddcv.sigma=3 (repeatable; checked before any work)")
+        g.add_argument("--bind", action="append", default=[], metavar="METHOD=INPUT",
+                       help="the input network a precomputed confidence (sednet, precomputed) belongs to; "
+                            "METHOD=* scores it against every input")
+        g.add_argument("--reldepth", default=None,
+                       help="relative-depth prior: auto (default) | simulated | none | files:DIR | onnx:MODEL | tflite:MODEL | a models-registry name")
     g.add_argument("--reldepth-orientation", default=None, choices=["closer", "farther"],
                    help="for files:/onnx:/tflite: priors: larger = closer (inverse depth) or larger = farther "
                         "(depth); default: the model's registered convention (PyDNet++: farther), files: closer")
     g.add_argument("--skip-missing", action="store_true", help="evaluate complete frames only, counting and reporting the rest")
+    g.add_argument("--no-sanity-check", action="store_true",
+                   help="accept input disparities whose scale disagrees with the GT (recorded in run.json and tables)")
+    g.add_argument("--keep-going", action="store_true",
+                   help="exit 0 although some method failed on some frame (failures listed in the table footer)")
     pr = p.add_argument_group("protocol")
     pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi")
     pr.add_argument("--pooling", choices=["pooled", "per-image"], default=None)
@@ -70,7 +83,7 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     pr.add_argument("--density-steps", type=int, default=None)
     ex = p.add_argument_group("execution")
     ex.add_argument("--out", default=None, help="results folder (default: confbench-runs/<datasets>-<config hash>)")
-    ex.add_argument("--force", action="store_true", help="start over in an existing folder holding a different run")
+    ex.add_argument("--force", action="store_true", help="recompute every result even where a stored one is current")
     ex.add_argument("--executor", choices=["serial", "processes", "dask"], default="serial")
     ex.add_argument("--workers", type=int, default=None, help="workers for --executor processes/dask (setting it alone implies processes)")
     ex.add_argument("--threads-per-worker", type=int, default=1)
@@ -114,46 +127,163 @@ def _protocol_from_args(args, base):
     return name or "default"
 
 
+_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str}
+
+
+def parse_pred(text: str, args=None) -> dict:
+    """``NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate][:pattern=P]`` -> a ``files`` input spec.
+    Options not given per prediction come from --pred-format / --pred-scale / --pred-invalid / --negate."""
+    if "=" not in text:
+        raise ConfigError(f"--pred expects NAME=DIR[:fmt=...][:scale=...][:negate], got '{text}'")
+    name, rest = text.split("=", 1)
+    parts = rest.split(":")
+    # a folder may contain ':' only where it is not followed by a known option
+    folder, opts = parts[0], {}
+    for i, part in enumerate(parts[1:], 1):
+        key, _, val = part.partition("=")
+        if key not in _PRED_OPTS or (key != "negate" and not _):
+            if not opts:
+                folder += ":" + part
+                continue
+            raise ConfigError(f"--pred {name}: unknown option '{part}' (known: {', '.join(_PRED_OPTS)})")
+        if key == "negate":
+            opts["negate"] = val.lower() not in ("0", "false", "no") if val else True
+        else:
+            try:
+                opts[key] = _PRED_OPTS[key](val)
+            except ValueError:
+                raise ConfigError(f"--pred {name}: {key}={val!r} is not a {_PRED_OPTS[key].__name__}") from None
+    spec = {"name": name, "type": "files", "root": str(Path(folder).expanduser().resolve())}
+    if args is not None:
+        for key, attr in (("fmt", "pred_format"), ("scale", "pred_scale"), ("invalid", "pred_invalid")):
+            if getattr(args, attr, None) is not None:
+                spec[key] = getattr(args, attr)
+        if getattr(args, "negate", False):
+            spec["negate"] = True
+    spec.update(opts)
+    return spec
+
+
+def _method_params(args) -> dict:
+    params = {}
+    for item in getattr(args, "param", []):
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ConfigError(f"--param expects METHOD.KEY=VALUE, got '{item}'")
+        k, v = item.split("=", 1)
+        m, key = k.split(".", 1)
+        params.setdefault(m, {})[key] = _parse_value(v)
+    return params
+
+
+def _bindings(args) -> dict:
+    out = {}
+    for item in getattr(args, "bind", []):
+        if "=" not in item:
+            raise ConfigError(f"--bind expects METHOD=INPUT (or METHOD=*), got '{item}'")
+        m, inp = item.split("=", 1)
+        out[m.strip()] = inp.strip()
+    return out
+
+
+def _apply_bindings(methods, binds: dict) -> None:
+    known = {m.key for m in methods} | {m.name for m in methods}
+    unknown = sorted(set(binds) - known)
+    if unknown:
+        raise ConfigError(f"--bind names methods not in this run: {unknown}")
+    for m in methods:
+        b = binds.get(m.key, binds.get(m.name))
+        if b == "*":
+            m.all_inputs = True
+        elif b is not None:
+            m.input = b
+
+
 def config_from_args(args):
+    """A :class:`RunConfig` from the flags (and ``--config``); every flag is applied or refused."""
     from .config import DatasetSpec, MethodSpec, RunConfig, load_config
 
+    notes = []
+    params = _method_params(args)
     if args.config:
         cfg = load_config(args.config)
-        if any(getattr(args, a, None) for a in ("dataset", "root", "inputs", "methods")) or args.pred:
-            raise ConfigError("--config cannot be combined with --dataset/--root/--inputs/--methods/--pred; "
-                              "edit the config file instead")
+        refused = [f for f, v in (("--dataset", args.dataset), ("--root", args.root), ("--inputs", args.inputs),
+                                  ("--pred", args.pred), ("--pred-right", args.pred_right),
+                                  ("--pred-format", args.pred_format), ("--pred-scale", args.pred_scale),
+                                  ("--pred-invalid", args.pred_invalid), ("--negate", args.negate),
+                                  ("--methods", getattr(args, "methods", None))) if v]
+        if refused:
+            raise ConfigError(f"{', '.join(refused)} cannot be combined with --config (the config file says "
+                              f"which datasets, inputs and methods to run): edit {args.config} instead")
+        for flag, attr in (("--split", "split"), ("--frames", "frames"), ("--limit", "limit")):
+            v = getattr(args, attr)
+            if v is not None:
+                for d in cfg.datasets:
+                    setattr(d, attr, _csv(v) if attr == "frames" else v)
+                notes.append(f"{flag} {v} overrides the config for every dataset")
+        if args.skip_missing:
+            for d in cfg.datasets:
+                d.skip_missing = True
+        if getattr(args, "reldepth", None) is not None:
+            cfg.reldepth = _reldepth_spec(args.reldepth, args.reldepth_orientation)
+            notes.append(f"--reldepth {args.reldepth} overrides the config's prior")
+        elif args.reldepth_orientation:
+            if isinstance(cfg.reldepth, dict):
+                cfg.reldepth = {**cfg.reldepth, "orientation": args.reldepth_orientation}
+                notes.append(f"--reldepth-orientation {args.reldepth_orientation} overrides the config")
+            else:
+                raise ConfigError("--reldepth-orientation applies to a files:/onnx:/tflite: prior; the config's "
+                                  f"prior is {cfg.reldepth!r}")
+        if params:
+            if cfg.methods_auto:
+                raise ConfigError("--param needs the config to list its methods (it has methods = \"auto\")")
+            by = {}
+            for m in cfg.methods:
+                by.setdefault(m.key, m)
+                by.setdefault(m.name, m)
+            unknown = sorted(set(params) - set(by))
+            if unknown:
+                raise ConfigError(f"--param names methods not in {args.config}: {unknown}")
+            for k, p in params.items():
+                by[k].params.update(p)
+                notes.append(f"--param {k}.{', '.join(p)} overrides the config")
+        _apply_bindings(cfg.methods, _bindings(args))
     else:
         names = _csv(args.dataset) or ["sample"]
         if args.root and len(names) > 1:
             raise ConfigError("--root applies to one --dataset; use a --config file for several")
         ds = [DatasetSpec(name=n, root=args.root, split=args.split, frames=_csv(args.frames) or None,
                           limit=args.limit, skip_missing=args.skip_missing) for n in names]
-        inputs = [{"name": n} for n in (_csv(args.inputs) if args.inputs is not None else (["sgbm", "bm"] if not args.pred else []))]
+        if args.inputs is not None and args.inputs.strip().lower() == "none":
+            builtin = []
+        else:
+            builtin = _csv(args.inputs) if args.inputs is not None else (["sgbm", "bm"] if not args.pred else [])
+        inputs = [{"name": n} for n in builtin]
         for p in args.pred:
-            if "=" not in p:
-                raise ConfigError(f"--pred expects NAME=DIR, got '{p}'")
-            name, d = p.split("=", 1)
-            inputs.append({"name": name, "type": "files", "root": str(Path(d).expanduser().resolve()),
-                           "fmt": args.pred_format, "scale": args.pred_scale, "invalid": args.pred_invalid,
-                           "negate": args.negate})
+            inputs.append(parse_pred(p, args))
+        if not args.pred and any(v is not None for v in (args.pred_format, args.pred_scale, args.pred_invalid)) or \
+                (not args.pred and args.negate):
+            raise ConfigError("--pred-format / --pred-scale / --pred-invalid / --negate apply to --pred inputs, "
+                              "and none is given")
+        by_name = {i["name"]: i for i in inputs}
+        for item in args.pred_right:
+            if "=" not in item:
+                raise ConfigError(f"--pred-right expects NAME=DIR, got '{item}'")
+            name, folder = item.split("=", 1)
+            if by_name.get(name, {}).get("type") != "files":
+                raise ConfigError(f"--pred-right {name}: no --pred {name}=DIR to pair it with")
+            by_name[name]["right_root"] = str(Path(folder).expanduser().resolve())
         if not inputs:
             raise ConfigError("no input disparity: give --inputs and/or --pred")
-        params = {}
-        for item in getattr(args, "param", []):
-            if "=" not in item or "." not in item.split("=", 1)[0]:
-                raise ConfigError(f"--param expects METHOD.KEY=VALUE, got '{item}'")
-            k, v = item.split("=", 1)
-            m, key = k.split(".", 1)
-            params.setdefault(m, {})[key] = _parse_value(v)
         mnames = _csv(getattr(args, "methods", None))
         unknown_p = set(params) - set(mnames) if mnames else set()
         if unknown_p:
             raise ConfigError(f"--param names methods not in --methods: {sorted(unknown_p)}")
-        methods = [MethodSpec(name=n, params=params.get(n, {})) for n in mnames]
-        cfg = RunConfig(datasets=ds, inputs=inputs, methods=methods, methods_auto=not mnames,
-                        reldepth=_reldepth_spec(getattr(args, "reldepth", "auto"), args.reldepth_orientation))
         if params and not mnames:
             raise ConfigError("--param needs --methods")
+        methods = [MethodSpec(name=n, params=params.get(n, {})) for n in mnames]
+        _apply_bindings(methods, _bindings(args))
+        cfg = RunConfig(datasets=ds, inputs=inputs, methods=methods, methods_auto=not mnames,
+                        reldepth=_reldepth_spec(getattr(args, "reldepth", None) or "auto", args.reldepth_orientation))
     cfg.protocol = _protocol_from_args(args, cfg.protocol)
     if args.repeats is not None:
         cfg.repeats = args.repeats
@@ -163,6 +293,11 @@ def config_from_args(args):
         cfg.cache_dir = args.cache_dir
     if args.skip_missing:
         cfg.skip_missing = True
+    if getattr(args, "no_sanity_check", False):
+        cfg.sanity_check = False
+    if getattr(args, "keep_going", False):
+        cfg.keep_going = True
+    cfg.cli_notes = notes
     return cfg
 
 
@@ -170,6 +305,10 @@ def _executor_from_args(args):
     from .executors import make_executor
 
     name = args.executor
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    if args.threads_per_worker is not None and args.threads_per_worker < 1:
+        raise ConfigError(f"--threads-per-worker must be >= 1, got {args.threads_per_worker}")
     if args.workers and name == "serial":
         name = "processes"
     return make_executor(name, workers=args.workers or (2 if name != "serial" else 1),
@@ -177,62 +316,62 @@ def _executor_from_args(args):
 
 
 def default_out(cfg) -> Path:
-    labels = "+".join(d.key for d in cfg.datasets)
-    from .runner import slug
+    from .run import slug
 
+    labels = "+".join(d.key for d in cfg.datasets)
     return Path("confbench-runs") / f"{slug(labels)}-{cfg.fingerprint()[:8]}"
 
 
 def cmd_run(args) -> int:
-    from .report.tables import render_table2, render_table3, SIM_NOTE
-    from .runner import read_results, run
+    from .report.tables import SIM_NOTE, render_table2, render_table3, write_tables
+    from .run import read_results, run
 
     cfg = config_from_args(args)
     out = Path(args.out or cfg.out or default_out(cfg))
-    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
-    from .runner import resolve_methods
+    err = lambda *a: print(*a, file=sys.stderr)  # noqa: E731
+    log = (lambda *a: None) if args.quiet else err
+    executor = _executor_from_args(args)
 
-    resolve_methods(cfg)  # unknown method names fail here, before any work or notes
-    notes = []
-    if cfg.reldepth == "auto":
-        from .reldepth import best_offline_provider
+    def planned(plan):
+        for n in getattr(cfg, "cli_notes", []) + plan.notes:
+            err(f"confbench: note: {n}")
+        for o in plan.overrides:
+            err(f"confbench: WARNING: {o}")
+        if isinstance(plan.reldepth, dict) and plan.reldepth.get("type") == "simulated" or plan.reldepth == "simulated":
+            if any("reldepth" in m.needs for m in plan.methods):
+                err(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or "
+                    f"use --reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}")
 
-        cfg.reldepth = best_offline_provider()
-        if isinstance(cfg.reldepth, dict) and cfg.reldepth.get("type") == "simulated" or cfg.reldepth == "simulated":
-            notes.append(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or "
-                         f"use --reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}")
-
-    def planned(tasks, info):
-        for n in notes:
-            print(n, file=sys.stderr)
-
-    run(cfg, out, executor=_executor_from_args(args), progress=not args.quiet, force=args.force, log=log,
-        on_planned=planned)
-    from .report.tables import write_tables
-
+    run(cfg, out, executor=executor, progress=not args.quiet, force=args.force, log=log, on_planned=planned)
+    meta, pf, sm, _ = read_results(out)
+    # a (frame, input) that could not be evaluated at all is an error unless --skip-missing accepted it
+    lost = pf[(pf.method == "optimal") & (pf.status == "skipped")]
+    accepted = cfg.skip_missing or any(d.skip_missing for d in cfg.datasets)
+    failures = meta.get("failures", [])
     write_tables(out, compare_paper=args.compare_paper)
     if not args.no_plots:
         from .report.plots import write_plots
 
         write_plots(out)
-    meta, pf, sm, _ = read_results(out)
+    if len(lost) and not accepted:
+        err(f"confbench: error: {len(lost)} (dataset, input, frame) task(s) could not be evaluated: "
+            f"{lost.reason.iloc[0]}; pass --skip-missing to accept a partial evaluation (other results: {out})")
+        return 1
+    if failures and not cfg.keep_going:
+        err(f"confbench: error: {len(failures)} method result(s) failed, e.g. {failures[0]}; fix the cause and rerun "
+            f"(finished results are kept), or pass --keep-going to accept the run without them (results: {out})")
+        return 1
     print(render_table2(meta, sm, args.compare_paper)["md"])
     print(render_table3(meta, sm, pf, args.compare_paper)["md"])
     _print_skips(pf)
     for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
         for prob in probs:  # only non-empty with --skip-missing: discovery refuses incomplete frames otherwise
-            print(f"skipped incomplete frame: {ds}: {prob}", file=sys.stderr)
-    print(f"results: {out}")
-    # a (frame, input) that could not be evaluated at all is an error unless --skip-missing accepted it
-    lost = pf[(pf.method == "optimal") & (pf.status == "skipped")]
+            err(f"skipped incomplete frame: {ds}: {prob}")
     for w in meta.get("warnings", []):
-        print(f"confbench: WARNING: {w}", file=sys.stderr)
-    accepted = cfg.skip_missing or any(d.skip_missing for d in cfg.datasets)
-    if len(lost) and not accepted:
-        print(f"confbench: error: {len(lost)} (dataset, input, frame) task(s) could not be evaluated: "
-              f"{lost.reason.iloc[0]}; the other results are in {out}; pass --skip-missing to accept "
-              f"a partial evaluation", file=sys.stderr)
-        return 1
+        err(f"confbench: WARNING: {w}")
+    for f in failures:
+        err(f"confbench: WARNING: failed (accepted with --keep-going): {f}")
+    print(f"results: {out}")
     return 0
 
 
@@ -253,7 +392,7 @@ def _print_skips(pf) -> None:
 
 def cmd_table(args) -> int:
     from .report.tables import render_table2, render_table3, write_tables
-    from .runner import read_results
+    from .run import read_results
 
     paths = write_tables(args.run, compare_paper=args.compare_paper)
     meta, pf, sm, _ = read_results(args.run)
@@ -275,7 +414,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_summarize(args) -> int:
-    from .runner import summarize
+    from .run import summarize
 
     summarize(args.run)
     return 0

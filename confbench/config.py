@@ -76,9 +76,14 @@ class DatasetSpec:
 
 @dataclass
 class MethodSpec:
+    """A method of a run: registered ``name``, table ``label``, parameter overrides, and for
+    precomputed confidences the ``input`` network they belong to (``all_inputs``: every input)."""
+
     name: str
     label: Optional[str] = None
     params: Dict[str, Any] = field(default_factory=dict)
+    input: Optional[str] = None
+    all_inputs: bool = False
 
     @property
     def key(self) -> str:
@@ -99,6 +104,8 @@ class RunConfig:
     save_maps: int = 1
     skip_missing: bool = False
     methods_auto: bool = False
+    sanity_check: bool = True
+    keep_going: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -106,7 +113,7 @@ class RunConfig:
     def fingerprint(self) -> str:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
-        for k in ("out", "cache_dir", "warmup", "repeats", "save_maps"):
+        for k in ("out", "cache_dir", "warmup", "repeats", "save_maps", "keep_going"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -115,10 +122,14 @@ def _method_spec(m, where) -> MethodSpec:
     if isinstance(m, str):
         return MethodSpec(name=m)
     if isinstance(m, dict) and "name" in m:
-        extra = set(m) - {"name", "label", "params"}
+        extra = set(m) - {"name", "label", "params", "input", "all_inputs"}
         if extra:
-            raise ConfigError(f"{where}: method entry has unknown keys {sorted(extra)} (use params = {{...}})")
-        return MethodSpec(name=m["name"], label=m.get("label"), params=dict(m.get("params", {})))
+            raise ConfigError(f"{where}: method entry '{m['name']}' has unknown keys {sorted(extra)} "
+                              f"(known: name, label, params, input, all_inputs; parameters go in params = {{...}})")
+        if not isinstance(m.get("params", {}), dict):
+            raise ConfigError(f"{where}: method '{m['name']}': params must be a table, got {m['params']!r}")
+        return MethodSpec(name=m["name"], label=m.get("label"), params=dict(m.get("params", {})),
+                          input=m.get("input"), all_inputs=bool(m.get("all_inputs", False)))
     raise ConfigError(f"{where}: a method must be a name or a table with 'name', got {m!r}")
 
 
@@ -155,7 +166,7 @@ def load_config(path) -> RunConfig:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
-             "skip_missing", "save_maps", "description"}
+             "skip_missing", "save_maps", "description", "sanity_check", "keep_going"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -190,4 +201,12 @@ def load_config(path) -> RunConfig:
                      reldepth=raw.get("reldepth", "auto"), protocol=raw.get("protocol", "default"),
                      out=raw.get("out"), cache_dir=raw.get("cache_dir"),
                      warmup=int(timing.get("warmup", 1)), repeats=int(timing.get("repeats", 1)),
-                     save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)))
+                     save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
+                     sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
+                     keep_going=_bool(raw.get("keep_going", False), "keep_going", where))
+
+
+def _bool(v, key: str, where: str) -> bool:
+    if not isinstance(v, bool):
+        raise ConfigError(f"{where}: {key} must be true or false, got {v!r}")
+    return v

@@ -5,7 +5,7 @@ cluster; ``--executor dask --workers N`` starts a local cluster of N worker
 processes on the loopback interface (closed again at the end of the run).
 
 * Unit of work: one (dataset, frame, input network) with all its methods
-  (:func:`confbench.runner.run_task`); results come back to the driver, which
+  (:func:`confbench.run.run_task`); results come back to the driver, which
   alone writes the results folder — the same files as a serial run.
 * Data access: workers read dataset/prediction files by path, so paths must be
   on a filesystem every worker sees. Before submitting, every worker is asked

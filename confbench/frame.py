@@ -157,6 +157,7 @@ class Inputs:
     dataset: str = ""
     input_name: str = ""
     ndisp: Optional[int] = None
+    frame: Optional[Frame] = None
     cost_volume: Optional[np.ndarray] = None
     right_cost_volume: Optional[np.ndarray] = None
     aux: Dict[str, np.ndarray] = field(default_factory=dict)
@@ -178,3 +179,11 @@ class Inputs:
     @property
     def shape(self) -> Tuple[int, int]:
         return tuple(self.disparity.shape)
+
+    def as_frame(self) -> Frame:
+        """The :class:`Frame` these inputs belong to (a file-less record with the ids when the
+        inputs were built by hand), for methods that find per-frame files with a FileLayout."""
+        if self.frame is not None:
+            return self.frame
+        return Frame(dataset=self.dataset, frame_id=self.frame_id, left_path=None, right_path=None,
+                     meta=dict(self.extra.get("frame_meta", {}) or {}))

@@ -61,7 +61,13 @@ class Registry:
         try:
             return self._items[name]
         except KeyError:
-            raise UnknownNameError(self.kind, name, self._items) from None
+            err = UnknownNameError(self.kind, name, self._items)
+            if self.plugin_errors:
+                # a plugin that failed to import may be the one that would have registered `name`
+                broken = "; ".join(f"'{k}': {v}" for k, v in sorted(self.plugin_errors.items()))
+                err.args = (f"{err.args[0]}; plugin(s) of entry-point group '{self.entry_point_group}' "
+                            f"failed to import: {broken}",)
+            raise err from None
 
     def meta(self, name: str) -> dict:
         self.get(name)

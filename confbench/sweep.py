@@ -23,7 +23,7 @@ def prior_sweep(cfg: RunConfig, strengths: List[float], out, methods: Optional[L
     import pandas as pd
 
     from .methods import method_names
-    from .runner import read_results, run
+    from .run import read_results, run
 
     out = Path(out)
     methods = list(methods or ["ddcv", "ddcv-ref"])

@@ -88,7 +88,10 @@ def test_explicit_format_filters_candidates_and_options(tmp_path):
     L = FileLayout(tmp_path, fmt="png", scale=1, invalid=65535)
     assert all(c.suffix in (".png", ".tif", ".tiff") for c in L.candidates(fr("000000_10")))
     np.testing.assert_array_equal(L.load(fr("000000_10")), [[5, np.nan, np.nan, 7]])
-    assert FileLayout(tmp_path).find(fr("000000_10")).suffix == ".png"  # order: pfm, png, npy
+    # without a format the two candidates are ambiguous: refused with both listed, never picked
+    with pytest.raises(InputError, match=r"2 disparity files match frame 000000_10.*000000_10\.png.*000000_10\.npy.*fmt="):
+        FileLayout(tmp_path).find(fr("000000_10"))
+    assert FileLayout(tmp_path, fmt="npy").find(fr("000000_10")).suffix == ".npy"
 
 
 def test_negate_and_all_invalid(tmp_path):

@@ -57,15 +57,25 @@ class DatasetAdapter:
     def discover(self, root: Optional[Path], split: Optional[str] = None):
         raise NotImplementedError
 
+    def resolve(self, root=None) -> "DatasetAdapter":
+        """The adapter that reads the layout at ``root``: ``self``, or for a family name
+        (``kitti``, ``middlebury``) the member whose layout is found there."""
+        return self
+
+    def scan(self, root=None, split: Optional[str] = None):
+        """``(frames sorted by id, problems)`` at ``root`` (checked to exist); never raises for
+        incomplete frames: they are listed in ``problems`` for the caller to refuse or report."""
+        frames, problems = self.discover(self._root(root), split)
+        return sorted(frames, key=lambda f: f.frame_id), list(problems)
+
     def frames(self, root=None, split: Optional[str] = None, skip_missing: bool = False) -> List[Frame]:
-        root = self._root(root)
-        frames, problems = self.discover(root, split)
+        frames, problems = self.scan(root, split)
         if problems and not skip_missing:
             shown = "; ".join(problems[:5]) + (f"; ... ({len(problems)} problems)" if len(problems) > 5 else "")
             raise DatasetError(f"{self.name} at {root}: {shown} (use --skip-missing to evaluate the complete frames only)")
         if not frames:
             raise DatasetError(f"{self.name} at {root}: no frames found; expected layout: {self.layout}")
-        return sorted(frames, key=lambda f: f.frame_id)
+        return frames
 
     def check(self, root=None, split: Optional[str] = None, deep: bool = True) -> CheckReport:
         """Validate the layout; with ``deep`` also load every GT / mask / image header."""

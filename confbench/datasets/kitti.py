@@ -127,3 +127,33 @@ class Kitti2015(_KittiBase):
     gt_dir = "disp_occ_0"
     noc_dir = "disp_noc_0"
     extra_dirs = {"obj_map": "obj_map"}
+
+
+@register_dataset
+class KittiAuto(DatasetAdapter):
+    """``kitti``: KITTI 2012 or 2015, told apart by the layout at the root."""
+
+    name = "kitti"
+    description = "KITTI 2012 or 2015, detected from the layout (colored_0/disp_occ vs image_2/disp_occ_0)"
+    layout = "a KITTI 2012 or KITTI 2015 root (see kitti2012 / kitti2015)"
+
+    def resolve(self, root=None) -> DatasetAdapter:
+        from .base import get_dataset
+
+        root = self._root(root)
+        bases = [root] + [root / s for s in ("training", "testing") if (root / s).is_dir()]
+        found = []
+        for name in ("kitti2015", "kitti2012"):
+            ad = get_dataset(name)
+            if any(ad._first_dir(b, ad.left_dirs) or (b / ad.gt_dir).is_dir() for b in bases):
+                found.append(ad)
+        if not found:
+            raise DatasetError(f"kitti at {root}: neither a KITTI 2015 (image_2, disp_occ_0) nor a KITTI 2012 "
+                               f"(colored_0 or image_0, disp_occ) layout found there")
+        if len(found) > 1:
+            raise DatasetError(f"kitti at {root}: the folder holds both KITTI 2015 and KITTI 2012 layouts; "
+                               f"pass --dataset kitti2015 or --dataset kitti2012")
+        return found[0]
+
+    def discover(self, root: Path, split: Optional[str] = None):
+        return self.resolve(root).discover(root, split)

@@ -107,6 +107,17 @@ class MiddEval3(DatasetAdapter):
                 return found
         return []
 
+    def resolve(self, root=None) -> DatasetAdapter:
+        """MiddEval3 itself, or ``middlebury-legacy`` when ``root`` holds 2001–2006 scenes instead."""
+        from .base import get_dataset
+
+        root = self._root(root)
+        if not self._res_dirs(root, None):
+            legacy = get_dataset("middlebury-legacy")
+            if legacy._scene_dirs(root):
+                return legacy
+        return self
+
     def discover(self, root: Path, split: Optional[str] = None):
         dirs = self._res_dirs(root, split)
         if not dirs:

@@ -15,6 +15,11 @@ Spec keys (``make_input({...})``)::
     right_root, right_pattern   right-view predictions, same naming and decoding
     stack_root  folder of ``<frame_id>_stack.npy`` or ``<frame_id>_s0..s3.*``
                 (default: look in ``root``; absent there = no stack)
+    cost_root   folder of ``<frame_id>.npy`` matching-cost volumes, float (D, H, W) with
+                ``[d, y, x]`` = cost of left (y, x) vs right (y, x - d); read only when a
+                method needs ``cost_volume``
+    cost_orientation  ``"cost"`` (lower = better match, the default) or ``"similarity"``
+                (higher = better: negated on reading)
 
 Checks per frame, each an :class:`~confbench.errors.InputError` naming the
 file (the runner turns them into counted skips; ``--skip-missing``): no file
@@ -58,14 +63,15 @@ class FileSource(InputSource):
     def __init__(self, name: Optional[str] = None, root=None, *, fmt: str = "auto", scale: float = 1.0,
                  invalid=None, negate: bool = False, pattern: Optional[str] = None,
                  result_name: Optional[str] = None, right_root=None, right_pattern: Optional[str] = None,
-                 stack_root=None):
+                 stack_root=None, cost_root=None, cost_orientation: str = "cost"):
         from .predictions import FileLayout
 
         self.name = name or "files"
         if root is None:
             raise ConfigError(f"input '{self.name}' (type files) needs a 'root' folder of predictions")
         self.root = Path(root)
-        for label, r in (("root", self.root), ("right_root", right_root), ("stack_root", stack_root)):
+        for label, r in (("root", self.root), ("right_root", right_root), ("stack_root", stack_root),
+                         ("cost_root", cost_root)):
             if r is not None and not Path(r).is_dir():
                 raise ConfigError(f"input '{self.name}': {label} {r} does not exist or is not a folder")
         opts = dict(fmt=fmt, scale=scale, invalid=invalid, negate=negate)
@@ -78,6 +84,26 @@ class FileSource(InputSource):
                                            kind="right disparity", **opts)
         self.stack_root = Path(stack_root) if stack_root is not None else None
         self.stack_layout = FileLayout(self.stack_root or self.root, kind="disparity", **opts)
+        if cost_orientation not in ("cost", "similarity"):
+            raise ConfigError(f"input '{self.name}': cost_orientation must be 'cost' or 'similarity', "
+                              f"got {cost_orientation!r}")
+        self.cost_root = Path(cost_root) if cost_root is not None else None
+        self.cost_orientation = cost_orientation
+        self.cost_layout = (FileLayout(self.cost_root, fmt="npy", kind="cost volume")
+                            if self.cost_root is not None else None)
+
+    def data_files(self, frame: Frame) -> dict:
+        """The files :meth:`provide` reads for ``frame`` (name -> path), for result keys."""
+        from .predictions import stack_files
+
+        out = {"disparity": self.layout.find(frame)}
+        if self.right_layout is not None:
+            out["right"] = self.right_layout.find(frame)
+        for i, p in enumerate(stack_files(frame, self.stack_layout)):
+            out[f"stack{i}"] = p
+        if self.cost_layout is not None:
+            out["cost_volume"] = self.cost_layout.find(frame)
+        return out
 
     def _read(self, layout, frame: Frame, shape) -> Tuple[np.ndarray, Path]:
         path = layout.find(frame)
@@ -91,8 +117,9 @@ class FileSource(InputSource):
                              f"invalid={layout.invalid})")
         return d, path
 
-    def provide(self, frame: Frame, cache_dir: Optional[Path] = None) -> InputMaps:
-        """Read the frame's maps (``cache_dir`` is ignored: files need no cache)."""
+    def provide(self, frame: Frame, cache_dir: Optional[Path] = None, needs=None) -> InputMaps:
+        """Read the frame's maps (``cache_dir`` is ignored: files need no cache); the cost volume
+        only when ``needs`` (the methods' needs) asks for it."""
         from .predictions import find_stack
 
         shape = frame_shape(frame)
@@ -113,12 +140,31 @@ class FileSource(InputSource):
                 raise InputError(f"stack for frame {frame.frame_id} under {self.stack_layout.root} has shape "
                                  f"{stack.shape}, expected (4, {shape[0]}, {shape[1]})")
             files["stack"] = str(self.stack_layout.root)
-        return InputMaps(disparity=disp, right_disparity=right, stack=stack, files=files)
+        cost = None
+        if self.cost_layout is not None and needs is not None and "cost_volume" in needs:
+            cost, cpath = self._read_cost(frame, shape)
+            files["cost_volume"] = str(cpath)
+        return InputMaps(disparity=disp, right_disparity=right, stack=stack, cost_volume=cost, files=files)
+
+    def _read_cost(self, frame: Frame, shape) -> Tuple[np.ndarray, Path]:
+        from ..io.arrays import read_npy
+
+        path = self.cost_layout.find(frame)
+        vol = np.asarray(read_npy(path), dtype=np.float32)
+        if vol.ndim != 3 or tuple(vol.shape[1:]) != tuple(shape):
+            raise InputError(f"{path}: cost volume has shape {vol.shape}, expected (D, {shape[0]}, {shape[1]}) "
+                             f"for frame {frame.frame_id} ([d, y, x] = cost of left (y, x) vs right (y, x - d))")
+        if self.cost_orientation == "similarity":
+            np.negative(vol, out=vol)
+        vol[np.isnan(vol)] = np.inf
+        return vol, path
 
     def describe(self) -> dict:
         return {"name": self.name, "type": self.kind, "root": str(self.root), "params": dict(self.options),
                 "right_root": str(self.right_root) if self.right_root else None,
-                "stack_root": str(self.stack_root) if self.stack_root else None}
+                "stack_root": str(self.stack_root) if self.stack_root else None,
+                "cost_root": str(self.cost_root) if self.cost_root else None,
+                "cost_orientation": self.cost_orientation}
 
 
 def _make_files(name=None, **params) -> FileSource:

@@ -15,7 +15,8 @@ order (``frame_id`` may contain ``/``; ``scene`` = its last component):
 7. Un-ViTAStereo: ``<root>/<scene>/saved/<name>/disp0.npy`` and
    ``<root>/saved/<name>/disp/<frame_id>.npy`` (exactly one ``<name>``).
 
-An explicit ``fmt`` keeps only the candidates with that format's suffixes.
+An explicit ``fmt`` keeps only the candidates with that format's suffixes. When several
+candidates exist, :meth:`FileLayout.find` refuses and lists them (it never picks one).
 Disparity kinds (``"disparity"``, ``"right disparity"``) are decoded with
 :func:`~confbench.io.disparity.read_disparity` (positive pixels, NaN invalid);
 other kinds (``"relative depth"``, ``"confidence"``) keep every finite value
@@ -114,14 +115,14 @@ class FileLayout:
         if not hits:
             tried = ", ".join(str(p) for p in cands)
             raise InputError(f"no {self.kind} file for frame {frame.frame_id} under {self.root} (tried: {tried})")
+        if len(hits) > 1:
+            # never pick one silently (a folder with <id>.npy and a colour-mapped <id>.png, two
+            # MiddEval3 results, two Un-ViTAStereo runs): the user says which
+            fix = ("pass pattern=... (or name=... for MiddEval3 disp0<NAME>.pfm)" if self.fmt != "auto" else
+                   "pass a format (fmt=npy / pfm / png / kitti, or :fmt=... on --pred) or pattern=...")
+            raise InputError(f"{len(hits)} {self.kind} files match frame {frame.frame_id} under {self.root}: "
+                             f"{', '.join(str(p) for p in hits)}; {fix} to pick one")
         first = hits[0]
-        # a MiddEval3 / Un-ViTAStereo folder holding several results is ambiguous
-        same = [p for p in hits if p.parent == first.parent and p.name.startswith("disp0") and p.suffix == ".pfm"]
-        saved = [p for p in hits if p.name == first.name and "saved" in p.parts and p.parent.parent == first.parent.parent]
-        for group in (same, saved):
-            if first in group and len(group) > 1:
-                raise InputError(f"{len(group)} {self.kind} files match frame {frame.frame_id} under {self.root}: "
-                                 f"{', '.join(str(p) for p in group)}; pass name=... or pattern=... to pick one")
         return first
 
     # -- loading ------------------------------------------------------------------------
@@ -152,6 +153,15 @@ def load_prediction(frame: Frame, layout: FileLayout, expect_shape) -> np.ndarra
         raise InputError(f"{layout.find(frame)}: {layout.kind} for frame {frame.frame_id} has no valid pixel "
                          f"(all NaN, non-finite or <= 0 after decoding with fmt={layout.fmt}, scale={layout.scale})")
     return d
+
+
+def stack_files(frame: Frame, layout: FileLayout) -> List[Path]:
+    """The files :func:`find_stack` would read for ``frame`` (``[]`` when there is no stack)."""
+    fid, r = frame.frame_id, layout.root
+    if (r / f"{fid}_stack.npy").is_file():
+        return [r / f"{fid}_stack.npy"]
+    return [r / f"{fid}_s{k}{s}" for k in range(4) for s in SUFFIXES
+            if (r / f"{fid}_s{k}{s}").is_file() and layout._ok(r / f"{fid}_s{k}{s}")]
 
 
 def find_stack(frame: Frame, layout: FileLayout) -> Optional[np.ndarray]:

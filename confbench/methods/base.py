@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, FrozenSet, Iterable, Optional
+from typing import Any, Callable, Dict, FrozenSet, Iterable, Mapping, Optional
 
 import numpy as np
 
@@ -34,20 +34,101 @@ METHODS = Registry("confidence method", entry_point_group="confbench.methods",
                    builtin_loader=lambda: _ensure_builtin_methods())
 
 
-@dataclass
-class ConfidenceMethod:
-    """A configured confidence method (a registered factory plus parameters)."""
+@dataclass(frozen=True)
+class MethodRecord:
+    """The frozen description of a registered method: what the registry stores and run.json records.
+
+    ``defaults``: every keyword parameter of ``func`` with its default (``None`` where the
+    signature has none), overlaid with the parameters bound at registration (variants as data).
+    ``optional_needs``: inputs the method uses when present (e.g. ``ddcv-ref``'s left-right step
+    on ``right_disparity``); whether they were present is recorded per frame.
+    ``validate(**params)`` (optional) raises :class:`~confbench.errors.ConfigError` for bad values
+    before any work; ``files(frame, **params)`` (optional) names the files the method reads for a
+    frame (``{name: path}``), so results are keyed on their content.
+    ``module`` / ``distribution``: where the code lives and the installed package version.
+    """
 
     name: str
     func: Callable[..., np.ndarray]
     family: str = "other"
     needs: FrozenSet[str] = frozenset({"disparity"})
+    optional_needs: FrozenSet[str] = frozenset()
     higher_is_better: bool = True
     description: str = ""
     provenance: str = ""
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    info: Optional[Callable[..., dict]] = None
+    validate: Optional[Callable[..., None]] = None
+    files: Optional[Callable[..., Dict[str, Any]]] = None
+    module: str = ""
+    distribution: str = ""
+    accepts_any_param: bool = False
+    annotations: Mapping[str, str] = field(default_factory=dict)
+
+    def resolve(self, overrides: Mapping[str, Any]) -> Dict[str, Any]:
+        """All parameters (defaults + ``overrides``) after checking names and types against the
+        signature; unknown names and wrong types are a :class:`ConfigError` naming the method."""
+        from ..errors import ConfigError
+
+        unknown = sorted(set(overrides) - set(self.defaults)) if not self.accepts_any_param else []
+        if unknown:
+            import difflib
+
+            hints = [f"'{u}' (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(u, self.defaults, 1))
+                     else f"'{u}'" for u in unknown]
+            raise ConfigError(f"method '{self.name}' has no parameter {', '.join(hints)}; "
+                              f"it accepts {sorted(self.defaults) or 'none'}")
+        for k, v in overrides.items():
+            d = self.defaults.get(k)
+            ann = self.annotations.get(k, "")
+            if ann not in ("int", "float", "str", "bool"):
+                continue  # undeclared, a union or another type: the method validates it
+            if ann == "float" and d is not None and not isinstance(d, bool):
+                d = float(d)
+            bad = None
+            if isinstance(d, bool):
+                bad = not isinstance(v, (bool, np.bool_))
+            elif isinstance(d, int):
+                bad = isinstance(v, bool) or not isinstance(v, (int, np.integer))
+            elif isinstance(d, float):
+                bad = isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+            elif isinstance(d, str):
+                bad = not isinstance(v, str)
+            if bad:
+                raise ConfigError(f"method '{self.name}': parameter {k} expects {type(d).__name__} "
+                                  f"(default {d!r}), got {v!r} ({type(v).__name__})")
+        p = dict(self.defaults)
+        p.update(overrides)
+        if self.validate is not None:
+            sig = inspect.signature(self.validate).parameters
+            kw = p if any(x.kind == x.VAR_KEYWORD for x in sig.values()) else {k: v for k, v in p.items() if k in sig}
+            self.validate(**kw)
+        return p
+
+    def summary(self) -> dict:
+        """JSON-able record (no callables) for run.json and ``confbench methods``."""
+        return {"name": self.name, "family": self.family, "needs": sorted(self.needs),
+                "optional_needs": sorted(self.optional_needs), "higher_is_better": self.higher_is_better,
+                "defaults": dict(self.defaults), "description": self.description,
+                "provenance": self.provenance, "module": self.module, "distribution": self.distribution}
+
+
+@dataclass
+class ConfidenceMethod:
+    """A configured confidence method: a :class:`MethodRecord` plus its resolved parameters."""
+
+    record: MethodRecord
     params: Dict[str, Any] = field(default_factory=dict)
-    #: optional hook returning extra provenance (e.g. weights path/sha) for run.json
-    info: Optional[Callable[[], dict]] = None
+    overrides: Dict[str, Any] = field(default_factory=dict)
+
+    name = property(lambda self: self.record.name)
+    func = property(lambda self: self.record.func)
+    family = property(lambda self: self.record.family)
+    needs = property(lambda self: self.record.needs)
+    optional_needs = property(lambda self: self.record.optional_needs)
+    higher_is_better = property(lambda self: self.record.higher_is_better)
+    description = property(lambda self: self.record.description)
+    provenance = property(lambda self: self.record.provenance)
 
     def check_inputs(self, inputs: Inputs) -> None:
         missing = sorted(set(self.needs) - inputs.available())
@@ -65,35 +146,63 @@ class ConfidenceMethod:
                              f"expected {inputs.shape}")
         return conf.astype(np.float32, copy=False)
 
+    def files(self, frame) -> Dict[str, Any]:
+        """The files this method reads for ``frame`` (``{}`` for methods that read none)."""
+        if self.record.files is None:
+            return {}
+        return dict(self.record.files(frame, **self.params) or {})
+
     def describe(self) -> dict:
-        d = {"name": self.name, "family": self.family, "needs": sorted(self.needs),
-             "higher_is_better": self.higher_is_better, "params": dict(self.params),
-             "description": self.description, "provenance": self.provenance}
-        if self.info is not None:
+        """The full record: every resolved parameter (defaults included), which were overridden,
+        provenance, module and distribution version, plus the info hook's extras (weights sha256)."""
+        d = self.record.summary()
+        d.pop("defaults")
+        d["params"] = dict(self.params)
+        d["overrides"] = dict(self.overrides)
+        if self.record.info is not None:
             try:
                 # an info hook receives the method's params it names (or all of them with **kwargs),
                 # e.g. a user's own model path
-                sig = inspect.signature(self.info).parameters
+                sig = inspect.signature(self.record.info).parameters
                 if any(x.kind == x.VAR_KEYWORD for x in sig.values()):
-                    d.update(self.info(**self.params))
+                    d.update(self.record.info(**self.params))
                 else:
-                    d.update(self.info(**{k: v for k, v in self.params.items() if k in sig}))
+                    d.update(self.record.info(**{k: v for k, v in self.params.items() if k in sig}))
             except ConfbenchError as exc:
                 d["info_error"] = str(exc)
         return d
 
 
+def _distribution_of(module: str) -> str:
+    top = module.split(".")[0]
+    if top == "confbench":
+        from .. import __version__
+
+        return f"confbench {__version__}"
+    try:
+        from importlib.metadata import packages_distributions, version
+
+        dists = packages_distributions().get(top) or [top]
+        return f"{dists[0]} {version(dists[0])}"
+    except Exception:  # not an installed distribution (a script, a test module)
+        return ""
+
+
 def register_method(name: str, *, family: str = "other", needs: Iterable[str] = ("disparity",),
-                    higher_is_better: bool = True, description: str = "", provenance: str = "",
-                    defaults: Optional[Dict[str, Any]] = None, info: Optional[Callable[[], dict]] = None):
+                    optional_needs: Iterable[str] = (), higher_is_better: bool = True,
+                    description: str = "", provenance: str = "",
+                    defaults: Optional[Dict[str, Any]] = None, info: Optional[Callable[[], dict]] = None,
+                    validate: Optional[Callable[..., None]] = None,
+                    files: Optional[Callable[..., Dict[str, Any]]] = None):
     """Decorator registering ``func(inputs, **params) -> conf`` as method ``name``.
 
     ``defaults`` are parameters bound at registration (so one function can be
     registered twice as two named variants). ``description`` defaults to the
-    function's docstring's first line.
+    function's docstring's first line. ``validate`` / ``files``: see :class:`MethodRecord`.
     """
     needs = frozenset(needs)
-    bad = {n for n in needs if not Inputs.is_known_need(n)}
+    optional_needs = frozenset(optional_needs)
+    bad = {n for n in needs | optional_needs if not Inputs.is_known_need(n)}
     if bad:
         raise ConfbenchError(f"method '{name}': unknown needs {sorted(bad)}; known {Inputs.KNOWN_NEEDS} "
                              f"and '{Inputs.AUX_PREFIX}<name>'")
@@ -102,30 +211,36 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
 
     def deco(func):
         doc = description or (inspect.getdoc(func) or "").split("\n")[0]
-        spec = dict(func=func, family=family, needs=needs, higher_is_better=higher_is_better,
-                    description=doc, provenance=provenance, defaults=dict(defaults or {}), info=info)
-        METHODS.register(name, spec, family=family)
+        sig = list(inspect.signature(func).parameters.values())[1:]
+        accepts_kw = any(x.kind == x.VAR_KEYWORD for x in sig)
+        params = {x.name: (None if x.default is inspect.Parameter.empty else x.default)
+                  for x in sig if x.kind in (x.POSITIONAL_OR_KEYWORD, x.KEYWORD_ONLY)}
+        bound = dict(defaults or {})
+        unknown = sorted(set(bound) - set(params)) if not accepts_kw else []
+        if unknown:
+            raise ConfbenchError(f"method '{name}': registered defaults {unknown} are not parameters of "
+                                 f"{func.__qualname__}")
+        params.update(bound)
+        ann = {x.name: (x.annotation if isinstance(x.annotation, str) else getattr(x.annotation, "__name__", str(x.annotation)))
+               for x in sig if x.annotation is not inspect.Parameter.empty}
+        module = getattr(func, "__module__", "") or ""
+        rec = MethodRecord(name=name, func=func, family=family, needs=needs, optional_needs=optional_needs,
+                           higher_is_better=higher_is_better, description=doc, provenance=provenance,
+                           defaults=params, info=info, validate=validate, files=files, module=module,
+                           distribution=_distribution_of(module), accepts_any_param=accepts_kw,
+                           annotations=ann)
+        METHODS.register(name, rec, family=family)
         return func
 
     return deco
 
 
 def get_method(name: str, **params) -> ConfidenceMethod:
-    """Build the method ``name`` with ``params`` overriding its registered defaults."""
+    """Build the method ``name`` with ``params`` overriding its registered defaults (names, types
+    and values checked: :class:`~confbench.errors.ConfigError` on a typo or a bad value)."""
     _ensure_builtin_methods()
-    spec = METHODS.get(name)
-    p = dict(spec["defaults"])
-    p.update(params)
-    sig = inspect.signature(spec["func"])
-    accepts_kw = any(x.kind == x.VAR_KEYWORD for x in sig.parameters.values())
-    if not accepts_kw:
-        unknown = sorted(set(p) - set(list(sig.parameters)[1:]))
-        if unknown:
-            raise ConfbenchError(f"method '{name}' has no parameter(s) {unknown}; "
-                                 f"it accepts {list(sig.parameters)[1:]}")
-    return ConfidenceMethod(name=name, func=spec["func"], family=spec["family"], needs=spec["needs"],
-                            higher_is_better=spec["higher_is_better"], description=spec["description"],
-                            provenance=spec["provenance"], params=p, info=spec["info"])
+    rec = METHODS.get(name)
+    return ConfidenceMethod(record=rec, params=rec.resolve(params), overrides=dict(params))
 
 
 def method_names() -> list:
@@ -144,7 +259,7 @@ def _ensure_builtin_methods() -> None:
     _BUILTINS_LOADED = True
     import importlib
 
-    for mod in ("ddcv", "handcrafted", "onnx_models", "precomputed", "sednet"):
+    for mod in ("ddcv", "handcrafted", "onnx_models", "precomputed", "psmnet_conf", "sednet"):
         try:
             importlib.import_module(f"confbench.methods.{mod}")
         except ModuleNotFoundError as exc:

@@ -212,16 +212,13 @@ def model_info(method: str, model=None) -> dict:
 def _make(method: str):
     def run(inputs: Inputs, model=None, threads: int = 0, providers=None, tile="auto",
             overlap: Optional[int] = None, normalisation=None, pad: Optional[int] = None,
-            multiple: Optional[int] = None, **extra):
+            multiple: Optional[int] = None, input_names=None):
         path = Path(model) if model else default_model_path(method)
         if not path.is_file():
             raise FormatError(path, f"ONNX model for '{method}' not found (train/export with baselines/, "
                                     "or pass model=<your .onnx>)")
-        ins = extra.pop("input_names", None)
-        if extra:
-            raise ConfigError(f"method '{method}' has no parameter(s) {sorted(extra)}")
         spec = _spec(method, path, normalisation=normalisation, pad=pad, multiple=multiple,
-                     inputs=list(ins) if ins else None)
+                     inputs=list(input_names) if input_names else None)
         sess = get_session(path, threads, providers)
         x = _prepare(inputs, spec, method)
         return run_model(sess, x, spec, tile=tile, overlap=overlap)
@@ -252,3 +249,11 @@ for _name in ("ccnn", "lgc", "otb", "onnx"):
     _f, _i = _make(_name)
     register_method(_name, family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True,
                     description=_DOCS[_name], provenance="baselines/README.md", info=_i)(_f)
+
+# int8 variants written by baselines/quantize.py (static QDQ); same conventions as the fp32 model
+for _name in ("ccnn", "lgc", "otb"):
+    DEFAULT_SPECS[_name + "-int8"] = DEFAULT_SPECS[_name]
+    _f, _i = _make(_name + "-int8")
+    register_method(_name + "-int8", family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True,
+                    description=_DOCS[_name] + ", int8-quantised (baselines/quantize.py)",
+                    provenance="baselines/README.md (quantised variants)", info=_i)(_f)

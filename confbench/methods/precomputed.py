@@ -103,20 +103,24 @@ def _check(root, orientation, fmt) -> None:
         raise ConfigError(f"unknown confidence format '{fmt}'; known: {', '.join(CONF_FORMATS)}")
 
 
-def locate(inputs: Inputs, root, fmt: str = "auto", pattern: Optional[str] = None) -> Path:
-    """The map file of the frame ``inputs`` describes (InputError listing the paths tried)."""
+def locate(inputs, root, fmt: str = "auto", pattern: Optional[str] = None) -> Path:
+    """The map file of the frame (a :class:`Frame`, or the frame ``inputs`` describe), InputError
+    listing the paths tried."""
     from ..inputs.predictions import FileLayout
 
     layout_fmt = {"png": "png", "tiff": "tiff", "pfm": "pfm", "npy": "npy", "npz": "npz"}.get(fmt, "auto")
     layout = FileLayout(root, fmt=layout_fmt, pattern=pattern, kind="confidence")
-    frame = Frame(dataset=inputs.dataset, frame_id=inputs.frame_id, left_path=None, right_path=None,
-                  meta=dict(inputs.extra.get("frame_meta", {}) or {}))
-    return layout.find(frame)
+    return layout.find(inputs if isinstance(inputs, Frame) else inputs.as_frame())
+
+
+def _files(frame: Frame, root=None, fmt: str = "auto", pattern: Optional[str] = None, **_) -> dict:
+    return {"confidence": locate(frame, root, fmt, pattern)}
 
 
 @register_method("precomputed", family="precomputed", needs={"disparity"},
                  description="confidence maps read from files (declared orientation)",
-                 provenance="user-supplied files")
+                 provenance="user-supplied files", validate=lambda root=None, orientation="confidence",
+                 fmt="auto": _check(root, orientation, fmt), files=_files)
 def precomputed(inputs: Inputs, root=None, fmt: str = "auto", scale: Optional[float] = None,
                 pattern: Optional[str] = None, orientation: str = "confidence", log: bool = False,
                 invalid=None) -> np.ndarray:
@@ -152,16 +156,17 @@ def make_precomputed_method(name: str, root, *, fmt: str = "auto", scale: Option
     if register:
         _ensure_builtin_methods()  # a built-in name must not be taken before its module registers it
         if name in METHODS:
-            spec = METHODS.get(name)
-            if spec.get("func") is not precomputed or spec.get("defaults") != params:
+            rec = METHODS.get(name)
+            if rec.func is not precomputed or dict(rec.defaults) != params:
                 raise ConfigError(f"method name '{name}' is already registered "
-                                  f"{'with other parameters' if spec.get('func') is precomputed else 'by another method'}")
+                                  f"{'with other parameters' if rec.func is precomputed else 'by another method'}")
         else:
             register_method(name, family="precomputed", needs={"disparity"}, description=desc,
-                            provenance=provenance or "user-supplied files", defaults=params)(precomputed)
+                            provenance=provenance or "user-supplied files", defaults=params,
+                            validate=METHODS.get("precomputed").validate, files=_files)(precomputed)
         return get_method(name)
+    from dataclasses import replace
+
     m = get_method("precomputed", **params)
-    m.name, m.description = name, desc
-    if provenance:
-        m.provenance = provenance
+    m.record = replace(m.record, name=name, description=desc, provenance=provenance or m.record.provenance)
     return m

@@ -166,7 +166,7 @@ from ..checksum import sha256_file  # noqa: E402
 
 def head_info(model=DEFAULT_MODEL) -> dict:
     """Provenance of the SEDNet head model: path, sha256 and its JSON sidecar's summary."""
-    model = Path(model)
+    model = Path(DEFAULT_MODEL if model is None else model)
     if not model.is_file():
         raise FormatError(model, "SEDNet head ONNX model not found")
     info = {"model_path": str(model), "model_sha256": sha256_file(model)}
@@ -229,16 +229,31 @@ def _read_raw_map(layout, path: Path) -> np.ndarray:
     return layout.read(path)
 
 
-def _frame_for(inputs: Inputs):
-    from ..frame import Frame
+def _check_sednet(root=None, kind=None, fmt: str = "auto") -> None:
+    if root is None:
+        raise ConfigError("method 'sednet' needs parameter root= (folder of per-frame SEDNet uncertainty files)")
+    if not Path(root).is_dir():
+        raise ConfigError(f"method 'sednet': root {root} does not exist or is not a folder")
+    if kind not in KINDS:
+        raise ConfigError(f"method 'sednet' needs kind= one of {KINDS} (got {kind!r}); SEDNet's "
+                          f"main.py --save_test stores log sigma (kind=log_sigma)")
 
-    return Frame(dataset=inputs.dataset, frame_id=inputs.frame_id, left_path=None, right_path=None)
+
+def _sednet_layout(root, fmt: str = "auto", pattern: Optional[str] = None):
+    from ..inputs.predictions import FileLayout
+
+    return FileLayout(root, kind="uncertainty", fmt=fmt, pattern=pattern)
+
+
+def _sednet_files(frame, root=None, fmt: str = "auto", pattern: Optional[str] = None, **_):
+    return {"uncertainty": _sednet_layout(root, fmt, pattern).find(frame)}
 
 
 @register_method(
     "sednet", family="precomputed", needs={"disparity"}, higher_is_better=True,
     description="precomputed SEDNet uncertainty (sigma or log sigma files), confidence = -uncertainty",
-    provenance="Chen et al., CVPR 2023, lly00412/SEDNet (uncertainty maps written by the user)")
+    provenance="Chen et al., CVPR 2023, lly00412/SEDNet (uncertainty maps written by the user)",
+    validate=_check_sednet, files=_sednet_files)
 def sednet_precomputed(inputs: Inputs, root: Optional[str] = None, kind: Optional[str] = None,
                        fmt: str = "auto", pattern: Optional[str] = None) -> np.ndarray:
     """Precomputed SEDNet uncertainty; float32 (H, W) confidence = −σ (kind "sigma") or −log σ ("log_sigma").
@@ -247,15 +262,9 @@ def sednet_precomputed(inputs: Inputs, root: Optional[str] = None, kind: Optiona
     declared (SEDNet's ``--save_test`` stores log σ), ``fmt`` / ``pattern``
     are passed to :class:`confbench.inputs.predictions.FileLayout`.
     """
-    if root is None:
-        raise ConfigError("method 'sednet' needs parameter root= (folder of per-frame SEDNet uncertainty files)")
-    if kind not in KINDS:
-        raise ConfigError(f"method 'sednet' needs kind= one of {KINDS} (got {kind!r}); SEDNet's "
-                          f"main.py --save_test stores log sigma (kind=log_sigma)")
-    from ..inputs.predictions import FileLayout
-
-    layout = FileLayout(root, kind="uncertainty", fmt=fmt, pattern=pattern)
-    path = Path(layout.find(_frame_for(inputs)))
+    _check_sednet(root, kind, fmt)
+    layout = _sednet_layout(root, fmt, pattern)
+    path = Path(layout.find(inputs.as_frame()))
     unc = np.asarray(_read_raw_map(layout, path), dtype=np.float32)
     return confidence_from_uncertainty(unc, kind, inputs.shape, path)
 

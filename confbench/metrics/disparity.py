@@ -91,6 +91,12 @@ def disparity_errors(disp, gt, valid) -> Dict[str, float]:
     """
     err = abs_error(disp, gt, valid)
     g = np.asarray(gt)[np.broadcast_to(np.asarray(valid, dtype=bool), np.shape(gt))]
+    return error_figures(err, g)
+
+
+def error_figures(err, gt) -> Dict[str, float]:
+    """:func:`disparity_errors` from 1-D absolute errors ``err`` (px) and the GT (px) at those pixels."""
+    err, g = np.asarray(err), np.asarray(gt)
     return {
         "epe": _mean(err),
         "bad1": _mean(err > 1.0),

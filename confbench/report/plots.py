@@ -121,7 +121,7 @@ def confmap_figures(out: Path, meta: dict, dest: Path) -> List[Path]:
 
 
 def write_plots(out, dest=None, maps: bool = True) -> Dict[str, object]:
-    from ..runner import read_results
+    from ..run import read_results
 
     out = Path(out)
     meta, _, _, curves = read_results(out)

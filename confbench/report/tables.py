@@ -218,7 +218,7 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False) -
 
 def write_tables(out, compare_paper: bool = False, dest=None) -> Dict[str, Path]:
     """Write tables/table2.{md,tex,csv} and tables/table3.{md,tex,csv}; return the paths."""
-    from ..runner import read_results
+    from ..run import read_results
 
     out = Path(out)
     meta, pf, sm, _ = read_results(out)

@@ -1,0 +1,120 @@
+"""Sanity checks of input disparities against the GT, before and during a run.
+
+A prediction read with the wrong scale (a x32 PNG read as x256, whole pixels read as x256, a x256
+PNG read with scale 1) gives plausible-looking but meaningless numbers. Each input's values are
+compared with the GT on the pixels where both are valid: when the median ratio prediction / GT
+is outside [1/1.5, 1.5] the run refuses, with one line naming the file, the ratio and the scale
+that would fit. ``--no-sanity-check`` (config ``sanity_check = false``, also per input) accepts
+the input as it is; every accepted override is recorded in run.json and in the table footers.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from ..errors import ConfbenchError, InputError
+
+#: the median ratio prediction / GT must lie in [1 / TOLERANCE, TOLERANCE]
+TOLERANCE = 1.5
+#: fewer jointly valid pixels than this: no verdict
+MIN_PIXELS = 100
+#: frames per (dataset, files input) checked before the run starts (every frame is checked again
+#: when it is evaluated)
+PREFLIGHT_FRAMES = 3
+_COMMON_SCALES = (1, 2, 4, 8, 16, 32, 64, 100, 128, 256, 512, 1000, 1024)
+
+
+def median_ratio(pred: np.ndarray, gt: np.ndarray) -> Optional[tuple]:
+    """(median of pred / GT, number of pixels) over pixels where both are finite and > 0, or None."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.isfinite(pred) & np.isfinite(gt) & (pred > 0) & (gt > 0)
+    n = int(ok.sum())
+    if n < MIN_PIXELS:
+        return None
+    return float(np.median(pred[ok].astype(np.float64) / gt[ok].astype(np.float64))), n
+
+
+def scale_problem(pred: np.ndarray, gt: np.ndarray, *, what: str, fmt: str = "auto", scale: float = 1.0,
+                  path: Optional[Path] = None) -> Optional[str]:
+    """None when ``pred`` agrees with ``gt`` in scale, else one line saying what looks wrong and
+    what would fit. ``fmt`` / ``scale``: how the file was decoded (a KITTI PNG is value / 256)."""
+    r = median_ratio(pred, gt)
+    if r is None:
+        return None
+    ratio, n = r
+    if 1 / TOLERANCE <= ratio <= TOLERANCE:
+        return None
+    looks = (f"values look {ratio:.3g}x too large" if ratio > 1 else f"values look {1 / ratio:.3g}x too small")
+    where = f"{path}" if path is not None else what
+    png = fmt in ("png", "kitti") or (fmt == "auto" and path is not None and Path(path).suffix.lower() == ".png")
+    if png:
+        current = 256.0 if fmt in ("kitti", "auto") else float(scale)
+        fit = current * ratio
+        snap = min(_COMMON_SCALES, key=lambda s: abs(np.log(fit / s)))
+        if abs(np.log(fit / snap)) < np.log(1.15):
+            hint = f"is this a x{snap:g} PNG? use scale={snap:g} (with fmt=png; on --pred NAME=DIR:fmt=png:scale={snap:g})"
+        else:
+            hint = f"a scale of about {fit:.4g} would fit (fmt=png, scale=...)"
+    else:
+        hint = ("is the map at another resolution, in another unit, or not a disparity (depth?)"
+                if ratio > 1 else "is the map at a lower resolution (rescale it to the frame's pixels)?")
+    med_p = f"{ratio:.3g} x GT"
+    return (f"{where}: {looks} compared with the GT ({med_p}, median over {n} pixels); {hint}; "
+            f"--no-sanity-check (or sanity_check = false) accepts it as it is")
+
+
+@dataclass
+class Checks:
+    missing: List[str] = field(default_factory=list)
+    enabled: Dict[str, bool] = field(default_factory=dict)
+    notes: List[str] = field(default_factory=list)
+    overrides: List[str] = field(default_factory=list)
+
+
+def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Checks:
+    """Before any work: every ``files`` input's file for every frame (missing ones listed,
+    ambiguous ones refused at once) and the scale of the first :data:`PREFLIGHT_FRAMES` frames
+    of each (dataset, files input)."""
+    from .plan import get_source
+
+    out = Checks()
+    for spec in cfg.inputs:
+        on = bool(cfg.sanity_check) and bool(spec.get("sanity_check", True))
+        out.enabled[spec["name"]] = on
+        if not on:
+            how = "--no-sanity-check" if not cfg.sanity_check else "sanity_check = false on the input"
+            out.overrides.append(f"input '{spec['name']}': scale sanity check against the GT disabled ({how})")
+    for d in cfg.datasets:
+        for spec in inputs_of(cfg, d):
+            if spec.get("type") != "files":
+                continue
+            src = get_source(spec)
+            checked = 0
+            for fr in frames[d.key]:
+                try:
+                    path = src.layout.find(fr)
+                except InputError as exc:
+                    if " files match frame " in str(exc):
+                        raise  # ambiguous: never pick one
+                    out.missing.append(f"input '{spec['name']}' has no file for {d.key}/{fr.frame_id} under "
+                                       f"{src.layout.root}")
+                    continue
+                if checked >= PREFLIGHT_FRAMES or fr.gt is None:
+                    continue
+                checked += 1
+                try:
+                    pred, gt = src.layout.read(path), fr.load_gt()
+                except ConfbenchError:
+                    continue  # reported with its file when the frame is evaluated
+                msg = scale_problem(pred, gt, what=f"input '{spec['name']}'", fmt=src.layout.fmt,
+                                    scale=src.layout.scale, path=path)
+                if msg is None:
+                    continue
+                if out.enabled[spec["name"]]:
+                    raise InputError(f"input '{spec['name']}': {msg}")
+                out.overrides.append(f"input '{spec['name']}' accepted although {msg.split(': ', 1)[1].split(';')[0]} "
+                                     f"({d.key}/{fr.frame_id})")
+    return out
