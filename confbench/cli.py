@@ -5,7 +5,7 @@
     confbench plot RUN
     confbench methods
     confbench datasets [check --dataset X --root R]
-    confbench models [list | fetch NAME]
+    confbench models [list | fetch NAME | convert NAME --checkpoint DIR | --tflite FILE]
     confbench predict --onnx MODEL --dataset X --root R --out DIR
     confbench prior-sweep [--dataset sample] [--strengths 0,0.25,...]
 """
@@ -73,13 +73,15 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g.add_argument("--keep-going", action="store_true",
                    help="exit 0 although some method failed on some frame (failures listed in the table footer)")
     pr = p.add_argument_group("protocol")
-    pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi")
+    pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi, laf")
     pr.add_argument("--pooling", choices=["pooled", "per-image"], default=None)
-    pr.add_argument("--ties", choices=["exact", "sort"], default=None)
+    pr.add_argument("--ties", choices=["exact", "sort", "numpy-argsort"], default=None)
     pr.add_argument("--mask", choices=["all", "noc"], default=None)
     pr.add_argument("--max-disp", type=float, default=None)
-    pr.add_argument("--holes", choices=["intersect", "fill"], default=None)
-    pr.add_argument("--metric", choices=["epe", "bad"], default=None)
+    pr.add_argument("--holes", choices=["intersect", "fill", "zero"], default=None)
+    pr.add_argument("--metric", default=None,
+                    help="error criteria, comma-separated: epe, bad<tau> (bad3, bad0.5), d1; the first is the "
+                         "primary one (auc column), the others add auc_<name> columns, e.g. epe,bad3,d1")
     pr.add_argument("--density-steps", type=int, default=None)
     ex = p.add_argument_group("execution")
     ex.add_argument("--out", default=None, help="results folder (default: confbench-runs/<datasets>-<config hash>)")
@@ -115,10 +117,14 @@ def _reldepth_spec(text: str, orientation: str):
 def _protocol_from_args(args, base):
     over = {}
     for a, k in (("pooling", "pooling"), ("ties", "ties"), ("mask", "mask"), ("max_disp", "max_disp"),
-                 ("holes", "holes"), ("metric", "metric"), ("density_steps", "density_steps")):
+                 ("holes", "holes"), ("density_steps", "density_steps")):
         v = getattr(args, a, None)
         if v is not None:
             over[k] = v
+    if getattr(args, "metric", None):
+        from .metrics.protocol import parse_metrics
+
+        over.update(parse_metrics(args.metric))
     name = args.protocol or (base if isinstance(base, str) else None)
     if isinstance(base, dict) and not args.protocol:
         return {**base, **over}
@@ -502,6 +508,10 @@ def cmd_datasets(args) -> int:
 def cmd_models(args) -> int:
     from .reldepth import models
 
+    if args.action == "convert":
+        from .model_convert import cmd_convert
+
+        return cmd_convert(args)
     if args.action == "fetch":
         if not args.name:
             raise ConfigError("models fetch needs a model name")
@@ -568,10 +578,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--root")
     d.add_argument("--split")
     d.set_defaults(func=cmd_datasets)
-    mo = sub.add_parser("models", help="list or fetch relative-depth models")
-    mo.add_argument("action", nargs="?", choices=["list", "fetch"], default="list")
+    mo = sub.add_parser("models", help="list, fetch or convert models")
+    mo.add_argument("action", nargs="?", choices=["list", "fetch", "convert"], default="list")
     mo.add_argument("name", nargs="?")
     mo.add_argument("--sha256", default=None, help="expected checksum (for entries without a known one)")
+    mo.add_argument("--checkpoint", default=None, help="convert ccnn-official: the official TF checkpoint (folder or prefix)")
+    mo.add_argument("--tflite", default=None, help="convert pydnet++: the optimized_pydnet++.tflite file")
+    mo.add_argument("--tf2onnx-python", default=None, help="convert pydnet++: a python with tf2onnx + tensorflow-cpu")
+    mo.add_argument("--out-dir", default=None, help="convert: write here instead of the model cache")
     mo.set_defaults(func=cmd_models)
     pr = sub.add_parser("predict", help="run a user's ONNX stereo network over a dataset and write disparity maps")
     try:
