@@ -117,6 +117,7 @@ def _ensure_builtin_inputs() -> None:
         return
     _BUILTINS_LOADED = True
     from . import files, matchers  # noqa: F401  (importing registers "sgbm", "bm", "files")
+    from . import adcensus  # noqa: F401  (registers "adcensus", "adcensus-sgm")
 
 
 def input_kinds() -> list:

@@ -28,7 +28,7 @@ from ..frame import Inputs
 from ..registry import Registry
 
 #: families, used to group ``confbench methods``
-FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "precomputed", "other")
+FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "cost-volume", "precomputed", "other")
 
 METHODS = Registry("confidence method", entry_point_group="confbench.methods",
                    builtin_loader=lambda: _ensure_builtin_methods())
@@ -259,7 +259,8 @@ def _ensure_builtin_methods() -> None:
     _BUILTINS_LOADED = True
     import importlib
 
-    for mod in ("ddcv", "handcrafted", "onnx_models", "precomputed", "psmnet_conf", "sednet"):
+    for mod in ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "precomputed",
+                "psmnet_conf", "sednet"):
         try:
             importlib.import_module(f"confbench.methods.{mod}")
         except ModuleNotFoundError as exc:

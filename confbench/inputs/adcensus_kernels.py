@@ -1,0 +1,253 @@
+"""Numba kernels of the AD-Census matcher (:mod:`confbench.inputs.adcensus`).
+
+Layout everywhere: cost volumes are float32 ``(D, H, W)`` with
+``vol[d, y, x]`` = cost of left (y, x) vs right (y, x - d) (left view) or of
+right (y, x) vs left (y, x + d) (right view); +inf where the partner pixel
+leaves the image. Lower = better.
+
+The kernels are serial and release the GIL (``nogil=True``): the caller
+splits work into row bands / disparity slices / SGM paths and runs them on a
+thread pool, so no OpenMP threading layer is ever started (a process that has
+used numba's OpenMP layer cannot safely ``fork()``, and the runner forks
+worker processes). Private helpers: call :func:`confbench.inputs.adcensus.compute_adcensus`.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+INF = np.float32(np.inf)
+
+
+@nb.njit(cache=True, nogil=True)
+def popcount64(v):
+    """Number of set bits of a uint64 (SWAR bit count)."""
+    v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    v = (v & np.uint64(0x3333333333333333)) + ((v >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((v * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@nb.njit(cache=True, nogil=True)
+def census(gray, half_w, half_h):
+    """Census transform: bit k set where neighbour k is darker than the centre.
+
+    Window (2*half_w+1) wide x (2*half_h+1) high, centre excluded, visited row
+    by row (at most 63 bits). Neighbours outside the image take the nearest
+    border pixel (replicate border).
+    """
+    H, W = gray.shape
+    out = np.zeros((H, W), np.uint64)
+    for y in range(H):
+        for x in range(W):
+            c = gray[y, x]
+            code = np.uint64(0)
+            for dy in range(-half_h, half_h + 1):
+                yy = min(max(y + dy, 0), H - 1)
+                for dx in range(-half_w, half_w + 1):
+                    if dy == 0 and dx == 0:
+                        continue
+                    xx = min(max(x + dx, 0), W - 1)
+                    code = code << np.uint64(1)
+                    if gray[yy, xx] < c:
+                        code = code | np.uint64(1)
+            out[y, x] = code
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def raw_costs(left, right, cl, cr, lut_ham, lut_ad, out, y0, y1, right_view):
+    """Per-pixel AD-Census costs for rows ``y0:y1`` into ``out`` (D, H, W).
+
+    ``left``/``right``: uint8 (H, W, 3); ``cl``/``cr``: census codes.
+    cost = lut_ham[hamming] + lut_ad[sum over channels of |L - R|].
+    ``right_view``: fill the right-view volume (right x vs left x + d).
+    """
+    D, H, W = out.shape
+    for y in range(y0, y1):
+        for d in range(D):
+            if right_view:
+                lo, hi, sl, sr = 0, W - d, d, 0      # right x matches left x + d
+            else:
+                lo, hi, sl, sr = d, W, 0, -d         # left x matches right x - d
+            for x in range(0, lo):
+                out[d, y, x] = INF
+            for x in range(hi, W):
+                out[d, y, x] = INF
+            for x in range(lo, hi):
+                xl = x + sl
+                xr = x + sr
+                a0 = np.int32(left[y, xl, 0]) - np.int32(right[y, xr, 0])
+                a1 = np.int32(left[y, xl, 1]) - np.int32(right[y, xr, 1])
+                a2 = np.int32(left[y, xl, 2]) - np.int32(right[y, xr, 2])
+                s = abs(a0) + abs(a1) + abs(a2)
+                h = popcount64(cl[y, xl] ^ cr[y, xr])
+                out[d, y, x] = lut_ham[h] + lut_ad[s]
+
+
+#: fast-math flags that keep +inf semantics (no "ninf"): costs are finite or +inf, never NaN
+_FM = {"nnan", "nsz", "reassoc", "contract"}
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FM)
+def _sgm_step(prev, cur, cost, P1, P2):
+    """One SGM recurrence on padded buffers (index 0 and D+1 hold +inf guards).
+
+    cur[d] = cost[d] + min(prev[d], prev[d-1] + P1, prev[d+1] + P1, m + P2) - m,
+    m = min over d of prev[d].
+    """
+    D = cost.shape[0]
+    m = INF
+    for d in range(1, D + 1):
+        m = min(m, prev[d])
+    mp2 = m + P2
+    for d in range(1, D + 1):
+        b = min(prev[d], min(prev[d - 1], prev[d + 1]) + P1)
+        cur[d] = cost[d - 1] + min(b, mp2) - m
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FM)
+def sgm_horizontal(C, S, P1, P2, scale, y0, y1):
+    """Rows y0:y1: S = scale * (L_left->right + L_right->left).
+
+    Per row the (D, W) slab is transposed to (W, D) so the recurrence along x
+    runs over contiguous disparities.
+    """
+    D, H, W = C.shape
+    inf = INF
+    ct = np.empty((W, D), np.float32)
+    acc = np.empty((W, D), np.float32)
+    prev = np.full(D + 2, inf, np.float32)
+    cur = np.full(D + 2, inf, np.float32)
+    for y in range(y0, y1):
+        for d in range(D):
+            for x in range(W):
+                ct[x, d] = C[d, y, x]
+        for d in range(D):
+            prev[d + 1] = ct[0, d]
+            acc[0, d] = ct[0, d]
+        for x in range(1, W):
+            _sgm_step(prev, cur, ct[x], P1, P2)
+            for d in range(D):
+                acc[x, d] = cur[d + 1]
+                prev[d + 1] = cur[d + 1]
+        for d in range(D):
+            prev[d + 1] = ct[W - 1, d]
+            acc[W - 1, d] += ct[W - 1, d]
+        for x in range(W - 2, -1, -1):
+            _sgm_step(prev, cur, ct[x], P1, P2)
+            for d in range(D):
+                acc[x, d] += cur[d + 1]
+                prev[d + 1] = cur[d + 1]
+        for d in range(D):
+            for x in range(W):
+                S[d, y, x] = acc[x, d] * scale
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FM)
+def sgm_vertical(C, S, P1, P2, dy, diagonals, scale):
+    """S += scale * (sum of the paths arriving from row y - dy).
+
+    Paths: from (y - dy, x - dx) for dx = 0 and, with ``diagonals``, dx = +1
+    and -1; dy = +1 sweeps the rows top to bottom, -1 bottom to top. A pixel
+    whose previous pixel is outside the image starts the path (L = C). Works
+    in the (D, W) row layout: every inner loop runs over contiguous x.
+    """
+    D, H, W = C.shape
+    inf = INF
+    npath = 3 if diagonals else 1
+    prev = np.empty((npath, D, W), np.float32)
+    cur = np.empty((npath, D, W), np.float32)
+    m = np.empty(W, np.float32)
+    y = 0 if dy > 0 else H - 1
+    for k in range(npath):
+        for d in range(D):
+            for x in range(W):
+                prev[k, d, x] = C[d, y, x]
+    for d in range(D):
+        for x in range(W):
+            S[d, y, x] += C[d, y, x] * (scale * npath)
+    y += dy
+    while 0 <= y < H:
+        for k in range(npath):
+            dx = 0 if k == 0 else (1 if k == 1 else -1)
+            xa = max(0, dx)
+            xb = W + min(0, dx)
+            for x in range(W):
+                m[x] = inf
+            for d in range(D):
+                for x in range(W):
+                    m[x] = min(m[x], prev[k, d, x])
+            for d in range(D):
+                for x in range(0, xa):
+                    cur[k, d, x] = C[d, y, x]
+                for x in range(xb, W):
+                    cur[k, d, x] = C[d, y, x]
+                dm = d - 1 if d > 0 else d
+                dp = d + 1 if d + 1 < D else d
+                for x in range(xa, xb):
+                    xp = x - dx
+                    mp = m[xp]
+                    b = min(prev[k, d, xp], min(prev[k, dm, xp], prev[k, dp, xp]) + P1)
+                    cur[k, d, x] = C[d, y, x] + min(b, mp + P2) - mp
+        for d in range(D):
+            for x in range(W):
+                t = cur[0, d, x]
+                for k in range(1, npath):
+                    t += cur[k, d, x]
+                S[d, y, x] += t * scale
+        prev, cur = cur, prev
+        y += dy
+
+
+@nb.njit(cache=True, nogil=True)
+def left_to_right_volume(src, dst, d0, d1):
+    """dst[d, y, x] = src[d, y, x + d] (left-view volume -> right-view volume); +inf where x + d >= W."""
+    D, H, W = src.shape
+    for d in range(d0, d1):
+        for y in range(H):
+            for x in range(W):
+                if x + d < W:
+                    dst[d, y, x] = src[d, y, x + d]
+                else:
+                    dst[d, y, x] = INF
+
+
+@nb.njit(cache=True, nogil=True)
+def wta_subpixel(vol, y0, y1, subpixel, out):
+    """Winner-take-all disparity of rows y0:y1 with optional parabola refinement.
+
+    d1 = the smallest d of minimal finite cost. Refinement: with both
+    neighbours finite and curvature c(d1-1) - 2 c(d1) + c(d1+1) > 0, the
+    vertex offset (c(d1-1) - c(d1+1)) / (2 * curvature), clipped to
+    [-0.5, 0.5]. A pixel with no finite cost or a result <= 0 gets NaN.
+    """
+    D, H, W = vol.shape
+    best = np.empty(W, np.float32)
+    arg = np.empty(W, np.int64)
+    for y in range(y0, y1):
+        for x in range(W):
+            best[x] = INF
+            arg[x] = -1
+        for d in range(D):
+            for x in range(W):
+                v = vol[d, y, x]
+                if v < best[x]:
+                    best[x] = v
+                    arg[x] = d
+        for x in range(W):
+            d1 = arg[x]
+            if d1 < 0:
+                out[y, x] = np.nan
+                continue
+            r = np.float32(d1)
+            if subpixel and d1 > 0 and d1 + 1 < D:
+                cm = vol[d1 - 1, y, x]
+                cp = vol[d1 + 1, y, x]
+                if np.isfinite(cm) and np.isfinite(cp):
+                    den = cm - 2.0 * best[x] + cp
+                    if den > 0:
+                        off = (cm - cp) / (2.0 * den)
+                        off = min(0.5, max(-0.5, off))
+                        r = np.float32(d1 + off)
+            out[y, x] = r if r > 0 else np.nan
