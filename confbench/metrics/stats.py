@@ -1,0 +1,203 @@
+"""Uncertainty of the reported AUCs: bootstrap over frames, paired comparisons, Wilcoxon.
+
+Frames are the sampling unit (pixels of one frame are not independent). A bootstrap replicate
+draws ``n`` frames with replacement (:func:`frame_counts`: how often each frame is drawn; seeded
+with :class:`numpy.random.default_rng`, so results are deterministic for a given seed):
+
+* per-image protocols: the statistic is the mean of the per-frame AUCs of the drawn frames;
+* pooled protocols: the pooled curve is recomputed over the drawn frames' pixels (a frame drawn
+  twice contributes its pixels twice), its AUC is the replicate. With ``ties = "exact"`` and
+  prefix thresholds this uses one sort of all pixels and weighted prefix sums per replicate
+  (:func:`pooled_auc_weighted`, equal to rebuilding the curve); other tie rules rebuild it with
+  :class:`~confbench.metrics.pooling.CurveAccumulator` (drawn frames in frame order, copies of a
+  frame adjacent).
+
+Intervals are percentile intervals of the replicates (``level`` = 0.95 -> 2.5 % and 97.5 %
+quantiles); ``se`` is their standard deviation. Paired comparisons use the SAME draws for both
+methods; the two-sided bootstrap p value is ``min(1, 2 min(P(d <= 0), P(d >= 0)))`` over the
+replicates ``d`` of the difference. :func:`wilcoxon_p` is SciPy's signed-rank test on per-frame
+AUC differences (``nan`` with fewer than 1 non-zero difference).
+"""
+from __future__ import annotations
+
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..errors import InputError
+from .protocol import Protocol, criteria, get_protocol
+
+__all__ = ["frame_counts", "bootstrap_mean", "pooled_auc_weighted", "bootstrap_pooled", "paired_bootstrap",
+           "wilcoxon_p", "interval", "DEFAULT_BOOT", "DEFAULT_SEED"]
+
+DEFAULT_BOOT = 1000
+DEFAULT_SEED = 0
+
+
+def frame_counts(n_frames: int, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED) -> np.ndarray:
+    """(n_boot, n_frames) int array: how often each frame is drawn in each replicate."""
+    if n_frames < 1:
+        raise InputError("bootstrap needs at least one frame")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n_frames, size=(int(n_boot), n_frames))
+    out = np.zeros((int(n_boot), n_frames), dtype=np.int64)
+    np.add.at(out, (np.repeat(np.arange(int(n_boot)), n_frames), idx.ravel()), 1)
+    return out
+
+
+def interval(est: float, reps: np.ndarray, level: float = 0.95) -> Dict[str, float]:
+    """``{"est", "se", "lo", "hi", "n_boot"}`` from replicates (percentile interval)."""
+    reps = np.asarray(reps, dtype=np.float64)
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(reps, [a, 1.0 - a]) if reps.size else (np.nan, np.nan)
+    se = float(np.std(reps, ddof=1)) if reps.size > 1 else float("nan")
+    return {"est": float(est), "se": se, "lo": float(lo), "hi": float(hi), "n_boot": int(reps.size)}
+
+
+def bootstrap_mean(values: Sequence[float], n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
+                   level: float = 0.95, counts: Optional[np.ndarray] = None) -> Dict[str, float]:
+    """Bootstrap interval of the mean of per-frame values (per-image protocols)."""
+    x = np.asarray(values, dtype=np.float64)
+    w = frame_counts(x.size, n_boot, seed) if counts is None else counts
+    reps = (w @ x) / x.size
+    return interval(float(x.mean()), reps, level)
+
+
+# ---------------------------------------------------------------------------
+# pooled
+# ---------------------------------------------------------------------------
+
+class _Sorted:
+    """All pixels of (dataset, input, method) sorted once by descending confidence."""
+
+    def __init__(self, frames: List[Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]],
+                 protocol: Protocol):
+        from .pooling import _check_inputs, criterion_values
+
+        p = protocol
+        vs, cs, fs = [], [], []
+        for i, (err, conf, gt) in enumerate(frames):
+            e, c, g = _check_inputs(err, conf, gt)
+            v = criterion_values(e, criteria(p)[0], g).astype(np.float64)
+            vs.append(v)
+            cs.append(-v if c is None else c.astype(np.float64))   # optimal: ascending error
+            fs.append(np.full(v.size, i, dtype=np.int64))
+        v, c, f = np.concatenate(vs), np.concatenate(cs), np.concatenate(fs)
+        order = np.argsort(-c, kind="stable")
+        self.v, self.f = v[order], f[order]
+        cs_sorted = c[order]
+        new_block = np.ones(cs_sorted.size, dtype=bool)
+        new_block[1:] = cs_sorted[1:] != cs_sorted[:-1]
+        self.block_end = np.append(np.flatnonzero(new_block)[1:] - 1, cs_sorted.size - 1)
+        self.n_frames = len(frames)
+        self.protocol = p
+
+    def auc(self, w: np.ndarray) -> float:
+        from .roc import curve_area, density_grid, prefix_lengths
+
+        p = self.protocol
+        pw = np.asarray(w, dtype=np.float64)[self.f]
+        cn = np.cumsum(pw)[self.block_end]
+        cs = np.cumsum(pw * self.v)[self.block_end]
+        n = cn[-1]
+        if n == 0:
+            return float("nan")
+        cn0 = np.concatenate([[0.0], cn[:-1]])
+        cs0 = np.concatenate([[0.0], cs[:-1]])
+        dens = density_grid(p.density_steps)
+        L = prefix_lengths(int(n), dens, p.prefix)
+
+        def s_at(k):
+            b = np.searchsorted(cn, k, side="left")
+            b = np.minimum(b, cn.size - 1)
+            width = cn[b] - cn0[b]
+            return cs0[b] + (k - cn0[b]) * np.where(width > 0, (cs[b] - cs0[b]) / np.where(width > 0, width, 1), 0)
+
+        curve = np.zeros(L.size)
+        pos = L >= 1
+        curve[pos] = s_at(L[pos]) / L[pos]
+        small = (L > 0) & (L < 1)
+        if small.any():
+            curve[small] = s_at(np.ones(1))[0]
+        curve[dens == 0] = 0.0
+        return curve_area(curve, p.density_steps, p.thresholds, p.density_zero) * p.scale
+
+
+def _fast_ok(p: Protocol) -> bool:
+    return p.pooling == "pooled" and p.thresholds == "prefix" and p.ties == "exact" and p.optimum == "sorted"
+
+
+def pooled_auc_weighted(frames, protocol, weights) -> float:
+    """Pooled AUC (primary criterion) with frame ``weights`` (copies per frame), exact ties only."""
+    p = get_protocol(protocol)
+    if not _fast_ok(p):
+        raise InputError("pooled_auc_weighted needs a pooled prefix protocol with ties='exact'")
+    return _Sorted(frames, p).auc(np.asarray(weights))
+
+
+def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
+    from .pooling import CurveAccumulator
+
+    acc = CurveAccumulator(p)
+    for i, k in enumerate(w):
+        for _ in range(int(k)):
+            err, conf, gt = frames[i]
+            acc.add(err, conf, gt=gt)
+    r = acc.result()
+    acc.close()
+    return float(r["auc"]) if r["auc"] is not None else float("nan")
+
+
+def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.ndarray]:
+    ones = np.ones(len(frames), dtype=np.int64)
+    if _fast_ok(p):
+        s = _Sorted(frames, p)
+        return s.auc(ones), np.array([s.auc(w) for w in counts])
+    return _slow_auc(frames, p, ones), np.array([_slow_auc(frames, p, w) for w in counts])
+
+
+def bootstrap_pooled(frames, protocol, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
+                     level: float = 0.95, counts: Optional[np.ndarray] = None) -> Dict[str, float]:
+    """Bootstrap interval of a pooled AUC: ``frames`` = [(err, conf or None, gt or None), ...] in
+    frame order; each replicate recomputes the pooled curve over the drawn frames."""
+    p = get_protocol(protocol)
+    if not frames:
+        raise InputError("bootstrap needs at least one frame")
+    w = frame_counts(len(frames), n_boot, seed) if counts is None else counts
+    est, reps = _pooled_reps(frames, p, w)
+    return interval(est, reps, level)
+
+
+def paired_bootstrap(a, b, protocol=None, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
+                     level: float = 0.95) -> Dict[str, float]:
+    """Interval and two-sided p of ``stat(A) - stat(B)`` on the same frames with the same draws.
+
+    ``a``/``b``: per-frame AUC sequences (per-image: the statistic is their mean) or, with a
+    pooled ``protocol``, lists of per-frame (err, conf, gt) on the same frames."""
+    p = get_protocol(protocol) if protocol is not None else None
+    n = len(a)
+    if n != len(b) or n == 0:
+        raise InputError(f"paired comparison needs the same frames for both (got {len(a)} and {len(b)})")
+    w = frame_counts(n, n_boot, seed)
+    if p is None or p.pooling == "per-image":
+        xa, xb = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        d = xa - xb
+        est, reps = float(d.mean()), (w @ d) / n
+    else:
+        ea, ra = _pooled_reps(a, p, w)
+        eb, rb = _pooled_reps(b, p, w)
+        est, reps = ea - eb, ra - rb
+    out = interval(est, reps, level)
+    out["p"] = float(min(1.0, 2 * min(np.mean(reps <= 0), np.mean(reps >= 0))))
+    return out
+
+
+def wilcoxon_p(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided Wilcoxon signed-rank p value of per-frame differences (SciPy; exact for small n)."""
+    from scipy.stats import wilcoxon
+
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    d = d[np.isfinite(d)]
+    if d.size == 0 or np.all(d == 0):
+        return float("nan")
+    return float(wilcoxon(d).pvalue)
