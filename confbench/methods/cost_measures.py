@@ -1,0 +1,538 @@
+"""Cost-curve confidence measures (family ``cost-volume``).
+
+The classic measures reviewed by Hu & Mordohai, "A quantitative evaluation
+of confidence measures for stereo vision", PAMI 2012 (H&M) and Poggi, Tosi &
+Mattoccia, ICCV 2017 (with its C++ toolkit, fabiotosi92/Unsupervised-Confidence-Measures),
+computed from the input's matching cost volume. The formulas, papers, sign
+conventions and epsilons are tabulated in ``docs/cost_measures.md``.
+
+Conventions
+-----------
+* Volume: float32 (D, H, W), ``cv[d, y, x]`` = cost of left (y, x) vs right
+  (y, x - d), **lower = better**, +inf = undefined (partner outside the image);
+  the right volume ``rcv[d, y, x]`` = right (y, x) vs left (y, x + d).
+  Costs are assumed **non-negative** where a measure divides by them
+  (PKR, PKRN, WMN, WMNN, DSM: documented per measure). NaN costs are
+  treated like +inf (undefined).
+* Curve statistics (:mod:`confbench.methods.cost_measures_kernels`): c1/d1 the
+  minimum and its (smallest) index; c2/d2 the **second minimum** (smallest
+  cost at d != d1); c2m/d2m the **second local minimum** (smallest strict
+  local minimum at d != d1, undefined neighbours = +inf; if there is none,
+  c2m = the curve's largest finite cost).
+* Every output is float32 (H, W), **higher = more confident** (measures of
+  ambiguity are negated), registered with ``higher_is_better=True``. A pixel
+  whose curve has no finite cost gets NaN (ranked least confident).
+* Measures are computed from the cost volume's own WTA (d1), not from the
+  input's (possibly sub-pixel) disparity, except ZSAD (which matches image
+  windows at the input disparity rounded to an integer).
+* Parameters in cost units (sigma, s, eps, temperature) have defaults chosen
+  for the ``adcensus`` costs (about [0, 2]); another input's volume may need
+  other values (pass them as method params).
+"""
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from typing import Dict, Optional
+
+import cv2
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from . import cost_measures_kernels as _k
+from .base import register_method
+
+FAMILY = "cost-volume"
+_HM = "Hu & Mordohai, PAMI 2012"
+_UCM = "Poggi, Tosi & Mattoccia, ICCV 2017 (fabiotosi92/Unsupervised-Confidence-Measures)"
+
+__all__ = ["curve_statistics", "COST_MEASURES"]
+
+#: names of the measures registered here
+COST_MEASURES = ("msm", "cur", "lc", "pkr", "pkrn", "apkr", "apkrn", "mm", "mmn", "wmn", "wmnn",
+                 "mlm", "aml", "nem", "noi", "per", "dam", "lrd", "uc", "acc", "zsad",
+                 "dts", "dsm", "samm")
+
+
+# --------------------------------------------------------------------------- helpers
+
+def _volume(cv, what: str = "cost volume") -> np.ndarray:
+    a = np.asarray(cv)
+    if a.ndim != 3 or a.shape[0] < 2 or a.size == 0:
+        raise InputError(f"{what}: expected a float32 (D, H, W) volume with D >= 2, got shape {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _pos(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} must be a number > 0, got {value!r}") from None
+    if not v > 0:
+        raise ConfigError(f"{what} must be > 0, got {value!r}")
+    return v
+
+
+def _nonneg(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} must be a number >= 0, got {value!r}") from None
+    if not v >= 0:
+        raise ConfigError(f"{what} must be >= 0, got {value!r}")
+    return v
+
+
+def curve_statistics(cv, local: bool = False) -> Dict[str, np.ndarray]:
+    """Per-pixel statistics of the cost curves (conventions in the module docstring).
+
+    Returns float32 maps ``c1, c2, csum, cmax`` (+ ``c2m`` with ``local``),
+    int32 maps ``d1, d2, nfinite`` (+ ``d2m, nlocal``). d = -1 where undefined.
+    """
+    cv = _volume(cv)
+    D, H, W = cv.shape
+    f = lambda: np.empty((H, W), np.float32)  # noqa: E731
+    i = lambda: np.empty((H, W), np.int32)  # noqa: E731
+    st = dict(c1=f(), d1=i(), c2=f(), d2=i(), c2m=f(), d2m=i(), csum=f(), cmax=f(),
+              nfinite=i(), nlocal=i())
+    _k.curve_stats(cv, 0, H, bool(local), st["c1"], st["d1"], st["c2"], st["d2"], st["c2m"], st["d2m"],
+                   st["csum"], st["cmax"], st["nfinite"], st["nlocal"])
+    if not local:
+        for k in ("c2m", "d2m", "nlocal"):
+            del st[k]
+    return st
+
+
+def _undefined(st, *maps):
+    """NaN where the curve has no finite cost (d1 < 0)."""
+    bad = st["d1"] < 0
+    for m in maps:
+        m[bad] = np.nan
+    return maps[0] if len(maps) == 1 else maps
+
+
+def _one_cost(st):
+    """NaN where the curve has fewer than 2 finite costs (no second minimum)."""
+    return st["nfinite"] < 2
+
+
+# --------------------------------------------------------------------------- array-level measures
+
+def msm(cv):
+    """Matching score: -c1."""
+    st = curve_statistics(cv)
+    return _undefined(st, (-st["c1"]).astype(np.float32))
+
+
+def _neighbour_costs(cv, st):
+    cv = _volume(cv)
+    H, W = cv.shape[1:]
+    lo, hi = np.empty((H, W), np.float32), np.empty((H, W), np.float32)
+    _k.neighbours(cv, st["d1"], 0, H, lo, hi)
+    return lo, hi
+
+
+def curvature(cv):
+    """CUR: c(d1-1) + c(d1+1) - 2 c1 (a missing neighbour takes the other's value)."""
+    cv = _volume(cv)
+    st = curve_statistics(cv)
+    lo, hi = _neighbour_costs(cv, st)
+    return (lo + hi - 2.0 * st["c1"]).astype(np.float32)
+
+
+def local_curve(cv, gamma: float = 1.0):
+    """LC: (max(c(d1-1), c(d1+1)) - c1) / gamma."""
+    gamma = _pos(gamma, "lc: gamma")
+    cv = _volume(cv)
+    st = curve_statistics(cv)
+    lo, hi = _neighbour_costs(cv, st)
+    return ((np.maximum(lo, hi) - st["c1"]) / np.float32(gamma)).astype(np.float32)
+
+
+def peak_ratio(cv, eps: float = 1e-3, naive: bool = False):
+    """PKR: (c2m + eps) / (c1 + eps); PKRN (``naive``): (c2 + eps) / (c1 + eps)."""
+    eps = _nonneg(eps, "pkr: eps")
+    st = curve_statistics(cv, local=not naive)
+    top = st["c2"] if naive else st["c2m"]
+    out = ((top + np.float32(eps)) / (st["c1"] + np.float32(eps))).astype(np.float32)
+    out[_one_cost(st)] = np.nan
+    return out
+
+
+def window_mean(m, radius: int):
+    """Mean of the finite values of ``m`` in a (2r+1)^2 window clipped to the image (NaN if none)."""
+    if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
+        raise ConfigError(f"window radius must be an integer >= 0, got {radius!r}")
+    ok = np.isfinite(m)
+    k = 2 * int(radius) + 1
+    s = cv2.boxFilter(np.where(ok, m, 0).astype(np.float64), -1, (k, k), normalize=False,
+                      borderType=cv2.BORDER_CONSTANT)
+    n = cv2.boxFilter(ok.astype(np.float64), -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    out = np.full(m.shape, np.nan, np.float32)
+    good = n > 0.5
+    out[good] = (s[good] / n[good]).astype(np.float32)
+    return out
+
+
+def margin(cv, naive: bool = False):
+    """MM: c2m - c1; MMN (``naive``): c2 - c1."""
+    st = curve_statistics(cv, local=not naive)
+    out = ((st["c2"] if naive else st["c2m"]) - st["c1"]).astype(np.float32)
+    out[_one_cost(st)] = np.nan
+    return out
+
+
+def winner_margin(cv, naive: bool = False):
+    """WMN: (c2m - c1) / sum_d c(d); WMNN (``naive``): (c2 - c1) / sum_d c(d); 0 where the sum is 0."""
+    st = curve_statistics(cv, local=not naive)
+    num = (st["c2"] if naive else st["c2m"]) - st["c1"]
+    s = st["csum"]
+    out = np.where(s > 0, num / np.where(s > 0, s, 1), 0).astype(np.float32)
+    out[_one_cost(st)] = np.nan
+    return out
+
+
+def _exp_measure(cv, mode: int, scale: float):
+    cv = _volume(cv)
+    st = curve_statistics(cv)
+    H, W = cv.shape[1:]
+    out = np.empty((H, W), np.float64)
+    _k.exp_sums(cv, st["c1"], st["d1"], mode, float(scale), 0, H, out)
+    return out, st
+
+
+def maximum_likelihood(cv, sigma: float = 0.3):
+    """MLM: exp(-c1 / 2s^2) / sum_d exp(-c(d) / 2s^2) (computed as 1 / sum_d exp(-(c(d) - c1) / 2s^2))."""
+    sigma = _pos(sigma, "mlm: sigma")
+    s, _ = _exp_measure(cv, 0, 1.0 / (2.0 * sigma * sigma))
+    return (1.0 / s).astype(np.float32)
+
+
+def attainable_likelihood(cv, sigma: float = 0.2):
+    """AML: 1 / sum_d exp(-(c(d) - c1)^2 / 2s^2)."""
+    sigma = _pos(sigma, "aml: sigma")
+    s, _ = _exp_measure(cv, 1, 1.0 / (2.0 * sigma * sigma))
+    return (1.0 / s).astype(np.float32)
+
+
+def perturbation(cv, s: float = 0.1):
+    """PER: -sum_{d != d1} exp(-(c1 - c(d))^2 / s^2)."""
+    s = _pos(s, "per: s")
+    v, _ = _exp_measure(cv, 2, 1.0 / (s * s))
+    return (-v).astype(np.float32)
+
+
+def negative_entropy(cv, temperature: float = 1.0):
+    """NEM: sum_d p(d) log p(d) with p = softmax(-c / T) (minus the entropy, nats)."""
+    t = _pos(temperature, "nem: temperature")
+    v, _ = _exp_measure(cv, 3, 1.0 / t)
+    return v.astype(np.float32)
+
+
+def number_of_minima(cv):
+    """NOI: minus the number of strict local minima of the curve."""
+    st = curve_statistics(cv, local=True)
+    return _undefined(st, (-st["nlocal"]).astype(np.float32))
+
+
+def disparity_ambiguity(cv):
+    """DAM: -|d1 - d2| (d2 the index of the second minimum)."""
+    st = curve_statistics(cv)
+    out = (-np.abs(st["d1"] - st["d2"])).astype(np.float32)
+    out[_one_cost(st)] = np.nan
+    return out
+
+
+def left_right_difference(cv, rcv, eps: float = 1e-3):
+    """LRD: (c2 - c1 + eps) / (|c1 - min_d rcv(x - d1, d)| + eps)."""
+    eps = _nonneg(eps, "lrd: eps")
+    cv, rcv = _volume(cv), _volume(rcv, "right cost volume")
+    if rcv.shape[1:] != cv.shape[1:]:
+        raise InputError(f"right cost volume shape {rcv.shape} does not match the left volume {cv.shape}")
+    st = curve_statistics(cv)
+    H, W = cv.shape[1:]
+    c1r = np.empty((H, W), np.float32)
+    _k.right_min_at_match(rcv, st["d1"], c1r)
+    out = ((st["c2"] - st["c1"] + np.float32(eps)) / (np.abs(st["c1"] - c1r) + np.float32(eps))).astype(np.float32)
+    out[_one_cost(st)] = np.nan
+    return out
+
+
+def uniqueness_constraint(cv, asymmetric: bool = False):
+    """UC (binary): 1 for the lowest-cost left pixel among those matching the same right
+    pixel; ACC (``asymmetric``): 1 for the largest-disparity one only if it also has the lowest cost."""
+    st = curve_statistics(cv)
+    out = np.empty(st["d1"].shape, np.float32)
+    _k.uniqueness(st["d1"], st["c1"], 1 if asymmetric else 0, out)
+    return out
+
+
+def _grey(img, what):
+    a = np.asarray(img)
+    if a.ndim == 3:
+        a = cv2.cvtColor(np.ascontiguousarray(a, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+    if a.ndim != 2:
+        raise InputError(f"{what}: expected an (H, W, 3) RGB or (H, W) grey image, got shape {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def zero_mean_sad(left, right, disparity, radius: int = 2):
+    """ZSAD: minus the mean zero-mean absolute difference of the windows at d = round(disparity)."""
+    if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
+        raise ConfigError(f"zsad: radius must be an integer >= 0, got {radius!r}")
+    gl, gr = _grey(left, "left image"), _grey(right, "right image")
+    disp = np.asarray(disparity, dtype=np.float64)
+    if gl.shape != disp.shape or gr.shape != disp.shape:
+        raise InputError(f"zsad: images {gl.shape}/{gr.shape} and disparity {disp.shape} differ in size")
+    out = np.empty(disp.shape, np.float64)
+    _k.zsad(gl, gr, disp, int(radius), out)
+    return (-out).astype(np.float32)
+
+
+# self-matching (distinctiveness) ---------------------------------------------------------------
+
+_SELF_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
+_SELF_CACHE_SIZE = 4
+
+
+def _self_params(params: Optional[dict]) -> dict:
+    p = dict(params or {})
+    p.pop("threads", None)
+    return p
+
+
+def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None) -> np.ndarray:
+    """DTS: min over offsets 1..T (both directions) of the image's AD-Census self-matching cost.
+
+    Memoised on the image *content* (blake2b of its bytes), T and the cost
+    parameters, so DSM's two maps and DTS on the same frame are computed once.
+    """
+    from ..inputs.adcensus import self_matching_volumes
+
+    a = np.ascontiguousarray(np.asarray(img))
+    key = (hashlib.blake2b(a.tobytes(), digest_size=16).hexdigest(), a.shape, str(a.dtype), int(max_offset),
+           tuple(sorted(_self_params(params).items())))
+    if key in _SELF_CACHE:
+        _SELF_CACHE.move_to_end(key)
+        return _SELF_CACHE[key]
+    pos, neg = self_matching_volumes(a, max_offset, _self_params(params))
+    dts = np.minimum(pos[1:].min(axis=0), neg[1:].min(axis=0)).astype(np.float32)
+    dts[~np.isfinite(dts)] = np.nan
+    _SELF_CACHE[key] = dts
+    while len(_SELF_CACHE) > _SELF_CACHE_SIZE:
+        _SELF_CACHE.popitem(last=False)
+    return dts
+
+
+def _offset(cv, max_offset):
+    D = int(np.asarray(cv).shape[0])
+    if max_offset is None:
+        return max(1, D // 2)
+    if isinstance(max_offset, bool) or not isinstance(max_offset, (int, np.integer)) or max_offset < 1:
+        raise ConfigError(f"max_offset must be an integer >= 1 (or None = D // 2), got {max_offset!r}")
+    return int(max_offset)
+
+
+def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, cost_params=None):
+    """DSM: (DTS_L(x) * DTS_R(x - d1) + eps) / (c1^2 + eps)."""
+    eps = _nonneg(eps, "dsm: eps")
+    cv = _volume(cv)
+    T = _offset(cv, max_offset)
+    st = curve_statistics(cv)
+    dl = distinctiveness_map(left, T, cost_params)
+    dr = distinctiveness_map(right, T, cost_params)
+    H, W = dl.shape
+    if (H, W) != cv.shape[1:]:
+        raise InputError(f"dsm: images {dl.shape} and cost volume {cv.shape} differ in size")
+    xs = np.arange(W)[None, :] - st["d1"]
+    ok = (st["d1"] >= 0) & (xs >= 0)
+    drx = np.full((H, W), np.nan, np.float32)
+    yy = np.broadcast_to(np.arange(H)[:, None], (H, W))
+    drx[ok] = dr[yy[ok], xs[ok]]
+    out = ((dl * drx + np.float32(eps)) / (st["c1"] ** 2 + np.float32(eps))).astype(np.float32)
+    out[~ok] = np.nan
+    return out
+
+
+def self_aware_matching(cv, left, max_offset=None, cost_params=None):
+    """SAMM: correlation of the left-right curve with the left-left curve aligned at d1."""
+    from ..inputs.adcensus import self_matching_volumes
+
+    cv = _volume(cv)
+    T = _offset(cv, max_offset)
+    pos, neg = self_matching_volumes(left, T, _self_params(cost_params))
+    if pos.shape[1:] != cv.shape[1:]:
+        raise InputError(f"samm: image {pos.shape[1:]} and cost volume {cv.shape} differ in size")
+    st = curve_statistics(cv)
+    out = np.empty(cv.shape[1:], np.float64)
+    _k.samm(cv, pos, neg, st["d1"], out)
+    return out.astype(np.float32)
+
+
+# --------------------------------------------------------------------------- registration
+
+def _ctx(inputs) -> str:
+    where = "/".join(s for s in (inputs.dataset, inputs.frame_id) if s) or "frame"
+    return where + (f" (input '{inputs.input_name}')" if inputs.input_name else "")
+
+
+def _call(inputs, fn, *args, **kw):
+    try:
+        return fn(*args, **kw)
+    except InputError as exc:
+        raise InputError(f"{_ctx(inputs)}: {exc}") from exc
+
+
+_CV = ("cost_volume",)
+
+
+def _reg(name, needs, provenance):
+    return register_method(name, family=FAMILY, needs=needs, higher_is_better=True, provenance=provenance)
+
+
+@_reg("msm", _CV, _HM)
+def _m_msm(inputs):
+    """MSM matching score: -c1, minus the minimum cost (higher = more confident)."""
+    return _call(inputs, msm, inputs.cost_volume)
+
+
+@_reg("cur", _CV, _HM)
+def _m_cur(inputs):
+    """CUR curvature: c(d1-1) + c(d1+1) - 2 c1 at the cost minimum (higher = more confident)."""
+    return _call(inputs, curvature, inputs.cost_volume)
+
+
+@_reg("lc", _CV, "Wedel et al. 2009; " + _UCM)
+def _m_lc(inputs, gamma: float = 1.0):
+    """LC local curve: (max(c(d1-1), c(d1+1)) - c1) / gamma (higher = more confident)."""
+    return _call(inputs, local_curve, inputs.cost_volume, gamma)
+
+
+@_reg("pkr", _CV, _HM)
+def _m_pkr(inputs, eps: float = 1e-3):
+    """PKR peak ratio: (c2m + eps) / (c1 + eps), c2m the second local minimum (higher = more confident)."""
+    return _call(inputs, peak_ratio, inputs.cost_volume, eps, False)
+
+
+@_reg("pkrn", _CV, _HM)
+def _m_pkrn(inputs, eps: float = 1e-3):
+    """PKRN naive peak ratio: (c2 + eps) / (c1 + eps), c2 the second minimum (higher = more confident)."""
+    return _call(inputs, peak_ratio, inputs.cost_volume, eps, True)
+
+
+@_reg("apkr", _CV, "Kim et al., TIP 2017; " + _UCM)
+def _m_apkr(inputs, radius: int = 12, eps: float = 1e-3):
+    """APKR: mean of PKR over a (2r+1)^2 window (r = 12) (higher = more confident)."""
+    return _call(inputs, lambda: window_mean(peak_ratio(inputs.cost_volume, eps, False), radius))
+
+
+@_reg("apkrn", _CV, "Kim et al., TIP 2017; " + _UCM)
+def _m_apkrn(inputs, radius: int = 12, eps: float = 1e-3):
+    """APKRN: mean of PKRN over a (2r+1)^2 window (r = 12) (higher = more confident)."""
+    return _call(inputs, lambda: window_mean(peak_ratio(inputs.cost_volume, eps, True), radius))
+
+
+@_reg("mm", _CV, _HM)
+def _m_mm(inputs):
+    """MM maximum margin: c2m - c1, second local minimum (higher = more confident)."""
+    return _call(inputs, margin, inputs.cost_volume, False)
+
+
+@_reg("mmn", _CV, _HM)
+def _m_mmn(inputs):
+    """MMN naive maximum margin: c2 - c1, second minimum (higher = more confident)."""
+    return _call(inputs, margin, inputs.cost_volume, True)
+
+
+@_reg("wmn", _CV, _HM)
+def _m_wmn(inputs):
+    """WMN winner margin: (c2m - c1) / sum of costs (higher = more confident)."""
+    return _call(inputs, winner_margin, inputs.cost_volume, False)
+
+
+@_reg("wmnn", _CV, _HM)
+def _m_wmnn(inputs):
+    """WMNN naive winner margin: (c2 - c1) / sum of costs (higher = more confident)."""
+    return _call(inputs, winner_margin, inputs.cost_volume, True)
+
+
+@_reg("mlm", _CV, _HM)
+def _m_mlm(inputs, sigma: float = 0.3):
+    """MLM maximum likelihood: softmax weight of c1 with exp(-c / 2 sigma^2) (higher = more confident)."""
+    return _call(inputs, maximum_likelihood, inputs.cost_volume, sigma)
+
+
+@_reg("aml", _CV, _HM)
+def _m_aml(inputs, sigma: float = 0.2):
+    """AML attainable max. likelihood: 1 / sum exp(-(c - c1)^2 / 2 sigma^2) (higher = more confident)."""
+    return _call(inputs, attainable_likelihood, inputs.cost_volume, sigma)
+
+
+@_reg("nem", _CV, _HM)
+def _m_nem(inputs, temperature: float = 1.0):
+    """NEM negative entropy of softmax(-c / T) over the curve, nats (higher = more confident)."""
+    return _call(inputs, negative_entropy, inputs.cost_volume, temperature)
+
+
+@_reg("noi", _CV, _HM)
+def _m_noi(inputs):
+    """NOI: minus the number of local minima of the cost curve (higher = more confident)."""
+    return _call(inputs, number_of_minima, inputs.cost_volume)
+
+
+@_reg("per", _CV, _HM)
+def _m_per(inputs, s: float = 0.1):
+    """PER perturbation: -sum over d != d1 of exp(-(c1 - c)^2 / s^2) (higher = more confident)."""
+    return _call(inputs, perturbation, inputs.cost_volume, s)
+
+
+@_reg("dam", _CV, _UCM)
+def _m_dam(inputs):
+    """DAM disparity ambiguity: -|d1 - d2|, d2 the second minimum's index (higher = more confident)."""
+    return _call(inputs, disparity_ambiguity, inputs.cost_volume)
+
+
+@_reg("lrd", ("cost_volume", "right_cost_volume"), _HM)
+def _m_lrd(inputs, eps: float = 1e-3):
+    """LRD left-right difference: (c2 - c1 + eps) / (|c1 - c1 of the right match| + eps) (higher = more confident)."""
+    return _call(inputs, left_right_difference, inputs.cost_volume, inputs.right_cost_volume, eps)
+
+
+@_reg("uc", _CV, "Di Stefano et al. 2004; " + _HM)
+def _m_uc(inputs):
+    """UC uniqueness constraint (binary): 1 if lowest cost among the pixels sharing its right match."""
+    return _call(inputs, uniqueness_constraint, inputs.cost_volume, False)
+
+
+@_reg("acc", _CV, _HM + " (asymmetric consistency check)")
+def _m_acc(inputs):
+    """ACC asymmetric consistency (binary): 1 if largest disparity and lowest cost among pixels sharing its right match."""
+    return _call(inputs, uniqueness_constraint, inputs.cost_volume, True)
+
+
+@_reg("zsad", ("disparity", "left_image", "right_image"), "Haeusler et al., CVPR 2013; " + _UCM)
+def _m_zsad(inputs, radius: int = 2):
+    """ZSAD: minus the mean zero-mean absolute difference of 5x5 grey windows at the input disparity."""
+    return _call(inputs, zero_mean_sad, inputs.left_image, inputs.right_image, inputs.disparity, radius)
+
+
+@_reg("dts", ("cost_volume", "left_image"), "Manduchi & Tomasi 1999; " + _HM)
+def _m_dts(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
+    """DTS distinctiveness: minimum AD-Census self-matching cost over offsets 1..D/2 (higher = more confident)."""
+    def run():
+        T = _offset(inputs.cost_volume, max_offset)
+        return distinctiveness_map(inputs.left_image, T, cost_params)
+    return _call(inputs, run)
+
+
+@_reg("dsm", ("cost_volume", "left_image", "right_image"), "Yoon & Kweon 2007; " + _HM)
+def _m_dsm(inputs, max_offset: Optional[int] = None, eps: float = 1e-3, cost_params: Optional[dict] = None):
+    """DSM distinctive similarity: (DTS_L * DTS_R(match) + eps) / (c1^2 + eps) (higher = more confident)."""
+    return _call(inputs, distinctive_similarity, inputs.cost_volume, inputs.left_image, inputs.right_image,
+                 max_offset, eps, cost_params)
+
+
+@_reg("samm", ("cost_volume", "left_image"), "Mordohai 2009; " + _HM)
+def _m_samm(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
+    """SAMM self-aware matching: correlation of the cost curve with the self-matching curve (higher = more confident)."""
+    return _call(inputs, self_aware_matching, inputs.cost_volume, inputs.left_image, max_offset, cost_params)
