@@ -72,7 +72,7 @@ import numpy as np
 from ..errors import ConfigError, InputError
 from .base import register_method
 
-_BACKENDS = ("numba", "numpy")
+_BACKENDS = ("numba", "numba-auto", "numpy")
 _VC = ("prose", "as-printed")
 _ORIENT = ("closer", "farther")
 _WEIGHTS = ("uniform", "gaussian")
@@ -426,17 +426,21 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
         out = np.zeros((H, W), np.float32)
         return (out, float("nan")) if return_gamma else out
     f = _impl(backend)
-    if backend == "numba":
+    if backend != "numpy":
         D, R = _kernel_ready(D), _kernel_ready(R)
-    D, R = f["prep_paper"](D, R, prior_orientation == "farther")
-
     gr, gd = (radius, dilation) if gamma_radius is None else (gamma_radius, 1)
     godi, godj = window_offsets(gr, gd, forward=True)
     odi, odj = window_offsets(radius, dilation, forward=True)
     f32 = np.float32
     printed = vc == "as-printed"
     uniform = weights == "uniform"
-    if backend == "numba":
+    if backend == "numba" and uniform and _simd_ok(radius * dilation, gr * gd):
+        out, gamma = _paper_simd(D, R, prior_orientation == "farther", radius, dilation, godi,
+                                 godj, odi, odj, gamma, stable_scale, jump_scale, mild_px, jump_px,
+                                 printed, bool(count_centre))
+        return (out, gamma) if return_gamma else out
+    D, R = f["prep_paper"](D, R, prior_orientation == "farther")
+    if backend != "numpy":
         from . import ddcv_kernel as K
 
         # 4 parallel passes: prep, gamma sums + column counts, votes, merge + m + C
@@ -446,7 +450,7 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
     if gamma is None:
         gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
     g_lo, g_hi = f32(gamma * stable_scale), f32(gamma * jump_scale)
-    if uniform and backend == "numba":
+    if uniform and backend != "numpy":
         out = K.paper_conf_sym(D, R, col, odi, odj, radius, dilation, g_lo, g_hi, f32(mild_px),
                                f32(jump_px), printed, bool(count_centre), _nblocks(H))
     elif uniform:
@@ -458,6 +462,40 @@ def ddcv_confidence(disp, rel, *, radius: int = 5, dilation: int = 1, sigma: flo
         wc = 1.0 if count_centre else 0.0
         out = f["gather"](D, R, tdi, tdj, tw, wc, g_lo, g_hi, f32(mild_px), f32(jump_px), printed)
     return (out, gamma) if return_gamma else out
+
+
+def _simd_ok(reach: int, gamma_reach: int) -> bool:
+    """The explicit-SIMD kernels handle vote windows reaching at most SIMD_VOTE_REACH pixels
+    and gamma windows reaching at most SIMD_PAD pixels (larger windows: ``numba-auto``)."""
+    from .ddcv_kernel import SIMD_PAD, SIMD_VOTE_REACH
+
+    return reach <= SIMD_VOTE_REACH and gamma_reach <= SIMD_PAD
+
+
+def _paper_simd(D, R, negate, radius, dilation, godi, godj, odi, odj, gamma, stable_scale,
+                jump_scale, mild_px, jump_px, printed, count_centre):
+    """Paper variant, uniform weights, on the explicit-SIMD kernels (``ddcv_kernel.ir_*``):
+    NaN-padded prep, gamma sums, row sums + column counts, votes, merge + m + C. Same numbers
+    as the NumPy reference (see the kernels' notes). Returns (conf, gamma)."""
+    import numba
+
+    from . import ddcv_kernel as K
+
+    H, W = D.shape
+    nt, Wp = K.simd_layout(H, W)
+    reach = max(radius * dilation, int(godi.max(initial=0)))
+    Dp, Rp = K.prep_paper_padded(D, R, bool(negate), reach, K.SIMD_PAD, Wp)
+    threads = numba.get_num_threads()
+    nblocks = _nblocks(H)
+    if gamma is None:
+        rowsR, rowsD = K.simd_gamma(Dp, Rp, H, tuple(zip(godi.tolist(), godj.tolist())), threads, nblocks)
+        gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    f32 = np.float32
+    th = (f32(gamma * stable_scale), f32(gamma * jump_scale), f32(mild_px), f32(jump_px))
+    buf, rows_per = K.simd_votes(Dp, Rp, H, tuple(zip(odi.tolist(), odj.tolist())), th, printed,
+                                 threads, nblocks)
+    out = K.merge_votes_conf(buf, rows_per, K.SIMD_PAD, Dp, H, W, radius, dilation, count_centre)
+    return out, gamma
 
 
 def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int = 4,

@@ -686,3 +686,442 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
             else:
                 orow[j] = np.float32(1.0 - (np.float64(num[j]) * scale) / dn[j])
     return out
+
+
+# ============================================================================================
+# Explicit-SIMD kernels (paper variant, uniform weights): LLVM IR with 16-lane vectors
+# ============================================================================================
+# numba/LLVM auto-vectorises the kernels above with 256-bit vectors on AVX-512 CPUs (LLVM's
+# "prefer-256-bit" tuning) and cannot keep per-pixel accumulators in registers across all 60
+# window offsets (its runtime alias checks explode). The kernels below are written directly as
+# LLVM IR over <16 x float> vectors (one vector = 16 consecutive pixels of a row), compiled with
+# llvmlite (numba's own LLVM binding) for the host CPU with ``"min-legal-vector-width"="512"``:
+# zmm registers where the CPU has AVX-512, two ymm / four xmm halves elsewhere (same results).
+# Only IEEE-exact operations are used (fsub, fmul, fabs, ordered compares, fadd in a fixed
+# order, integer adds; no fast-math flags, no FMA contraction), so they compute bitwise what
+# the NumPy reference computes. Inputs are NaN-padded copies (``prep_paper_padded``): a window
+# offset that falls outside the image meets a NaN, which adds +0 to a gamma sum (identical to
+# skipping it, as every term is >= +0) and never votes, so no border code is needed.
+#
+# Threads: the compiled functions are called through ctypes (which releases the GIL) from a
+# thread pool of ``numba.get_num_threads()`` workers over row blocks.
+
+SIMD_LANES = 16
+SIMD_PAD = 16  # left/right padding in pixels (>= radius * dilation); rows: radius*dilation below
+
+
+@njit(parallel=True, cache=True)
+def prep_paper_padded(D, R, negate, pad_rows, pad_left, Wp):
+    """NaN-padded float32 copies (H + pad_rows, Wp) of D and R, the image at columns
+    [pad_left, pad_left + W); NaN wherever D or R is not finite (as ``prep_paper``), R negated
+    if ``negate``."""
+    H, W = D.shape
+    Dp = np.empty((H + pad_rows, Wp), np.float32)
+    Rp = np.empty((H + pad_rows, Wp), np.float32)
+    nan = np.float32(np.nan)
+    for i in prange(H + pad_rows):
+        dr = Dp[i]
+        rr = Rp[i]
+        if i >= H:
+            for j in range(Wp):
+                dr[j] = nan
+                rr[j] = nan
+            continue
+        for j in range(pad_left):
+            dr[j] = nan
+            rr[j] = nan
+        for j in range(pad_left + W, Wp):
+            dr[j] = nan
+            rr[j] = nan
+        drow = D[i]
+        rrow = R[i]
+        do = dr[pad_left:pad_left + W]
+        ro = rr[pad_left:pad_left + W]
+        for j in range(W):
+            d = np.float32(drow[j])
+            r = np.float32(rrow[j])
+            if negate:
+                r = -r
+            ok = np.isfinite(d) & np.isfinite(r)
+            do[j] = d if ok else nan
+            ro[j] = r if ok else nan
+    return Dp, Rp
+
+
+@njit(parallel=True, cache=True)
+def merge_votes_conf(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_centre):
+    """Sum the row blocks' uint16 vote buffers (see ``ir_votes``), count the valid neighbours
+    ``m`` (separable: valid pixels (i + a·dil, j) summed over a, then over b) and write
+    ``C = votes / m`` exactly as ``paper_conf_sym`` does. ``Dp``: the NaN-padded disparity."""
+    nb, BR, Wb = buf.shape
+    out = np.empty((H, W), np.float32)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    L = pad_left
+    reach = radius * dilation
+    for i in prange(H):
+        b = i // rows_per
+        votes = buf[b, i - b * rows_per, L:L + W].astype(np.int32)
+        bb = b - 1
+        while bb >= 0 and i - bb * rows_per < BR:
+            prev = buf[bb, i - bb * rows_per, L:L + W]
+            for j in range(W):
+                votes[j] += prev[j]
+            bb -= 1
+        c = np.zeros(W + 2 * reach, np.int32)
+        for a in range(-radius, radius + 1):
+            iv = i + a * dilation
+            if iv < 0 or iv >= H:
+                continue
+            row = Dp[iv, L - reach:L + W + reach]
+            for j in range(W + 2 * reach):
+                c[j] += np.int32(row[j] == row[j])
+        m = np.zeros(W, np.int32)
+        for bo in range(-radius, radius + 1):
+            cq = c[reach + bo * dilation:reach + bo * dilation + W]
+            for j in range(W):
+                m[j] += cq[j]
+        drow = Dp[i, L:L + W]
+        orow = out[i]
+        for j in range(W):
+            d = drow[j]
+            mm = m[j] - 1
+            if d != d or mm <= 0:
+                orow[j] = zero
+            elif count_centre:
+                orow[j] = (np.float32(votes[j]) + one) / (np.float32(mm) + one)
+            else:
+                orow[j] = np.float32(votes[j]) / np.float32(mm)
+    return out
+
+
+_VF = "<16 x float>"
+_VH = "<16 x i16>"
+_ATTRS = ('attributes #0 = { nounwind "min-legal-vector-width"="512" "prefer-vector-width"="512" }\n'
+          "declare <16 x float> @llvm.fabs.v16f32(<16 x float>)\n")
+
+
+class _IR:
+    """Tiny helper for writing SSA text: ``e(expr)`` returns a fresh register holding it."""
+
+    def __init__(self):
+        self.lines = []
+        self.n = 0
+
+    def e(self, expr):
+        self.n += 1
+        r = f"%v{self.n}"
+        self.lines.append(f"  {r} = {expr}")
+        return r
+
+    def raw(self, line):
+        self.lines.append(line)
+
+
+def _splat(ir, scalar):
+    v = ir.e(f"insertelement {_VF} poison, float {scalar}, i32 0")
+    return ir.e(f"shufflevector {_VF} {v}, {_VF} poison, <16 x i32> zeroinitializer")
+
+
+def _row_loops_head(ir, args):
+    """Common prologue: loops i in [r0, r1) (block 'row') and t in [0, ntiles) (block 'tile')."""
+    ir.raw(f"define void @kernel({args}) #0 {{")
+    ir.raw("entry:")
+
+
+def ir_gamma(offsets):
+    """LLVM IR of ``kernel(R, D, Wp, r0, r1, nt, rowsR, rowsD)``: for each row i in [r0, r1)
+    and each pixel p of its ``nt`` 16-pixel tiles, the float32 sum over ``offsets`` (forward
+    (di, dj) list, in this order) of ``x if x > 0 else 0``, x = |R(p) - R(p + o)| (the same for
+    D), then the float64 sum of these per-pixel sums in column order, written to
+    ``rowsR[i]`` / ``rowsD[i]``. ``R``/``D``: NaN-padded (``prep_paper_padded``); the padding
+    pixels of the last tile add +0. The row sum is a sequential scalar chain that runs in the
+    shadow of the vector work (out-of-order execution)."""
+    L = SIMD_PAD
+    rows = sorted({a for a, _ in offsets} | {0})
+    ir = _IR()
+    _row_loops_head(ir, "ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
+                        "ptr noalias %rowsR, ptr noalias %rowsD")
+    ir.raw("  br label %row")
+    ir.raw("row:")
+    ir.raw("  %i = phi i64 [%r0, %entry], [%inext, %rowend]")
+    ir.raw("  %ic = icmp slt i64 %i, %r1")
+    ir.raw("  br i1 %ic, label %rowbody, label %exit")
+    ir.raw("rowbody:")
+    base = {}
+    for a in rows:
+        ia = ir.e(f"add i64 %i, {a}")
+        m = ir.e(f"mul i64 {ia}, %Wp")
+        k = ir.e(f"add i64 {m}, {L}")
+        base[a] = (ir.e(f"getelementptr float, ptr %R, i64 {k}"), ir.e(f"getelementptr float, ptr %D, i64 {k}"))
+    ir.raw("  br label %tile")
+    ir.raw("tile:")
+    ir.raw("  %t = phi i64 [0, %rowbody], [%tnext, %tilebody]")
+    ir.raw("  %sumR = phi double [0.0, %rowbody], [%sumR2, %tilebody]")
+    ir.raw("  %sumD = phi double [0.0, %rowbody], [%sumD2, %tilebody]")
+    ir.raw("  %tc = icmp slt i64 %t, %nt")
+    ir.raw("  br i1 %tc, label %tilebody, label %rowend")
+    ir.raw("tilebody:")
+    j = ir.e("shl i64 %t, 4")
+    pr = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[0][0]}, i64 {j}')}, align 4")
+    pd = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[0][1]}, i64 {j}')}, align 4")
+    sR = "zeroinitializer"
+    sD = "zeroinitializer"
+    for a, b in offsets:
+        jb = ir.e(f"add i64 {j}, {b}")
+        qr = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[a][0]}, i64 {jb}')}, align 4")
+        qd = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[a][1]}, i64 {jb}')}, align 4")
+        for p, q, which in ((pr, qr, "R"), (pd, qd, "D")):
+            x = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {ir.e(f'fsub {_VF} {p}, {q}')})")
+            c = ir.e(f"fcmp ogt {_VF} {x}, zeroinitializer")
+            y = ir.e(f"select <16 x i1> {c}, {_VF} {x}, {_VF} zeroinitializer")
+            if which == "R":
+                sR = ir.e(f"fadd {_VF} {sR}, {y}")
+            else:
+                sD = ir.e(f"fadd {_VF} {sD}, {y}")
+    tot = {}
+    for name, vec in (("R", sR), ("D", sD)):
+        acc = f"%sum{name}"
+        for lane in range(SIMD_LANES):
+            x = ir.e(f"fpext float {ir.e(f'extractelement {_VF} {vec}, i32 {lane}')} to double")
+            acc = ir.e(f"fadd double {acc}, {x}")
+        tot[name] = acc
+    ir.raw("  %tnext = add i64 %t, 1")
+    ir.raw("  br label %tile")
+    ir.raw("rowend:")
+    ir.raw(f"  %pRi = getelementptr double, ptr %rowsR, i64 %i")
+    ir.raw(f"  %pDi = getelementptr double, ptr %rowsD, i64 %i")
+    ir.raw("  store double %sumR, ptr %pRi, align 8")
+    ir.raw("  store double %sumD, ptr %pDi, align 8")
+    ir.raw("  %inext = add i64 %i, 1")
+    ir.raw("  br label %row")
+    ir.raw("exit:")
+    ir.raw("  ret void")
+    ir.raw("}")
+    text = "\n".join(ir.lines).replace("%sumR2", tot["R"]).replace("%sumD2", tot["D"])
+    return text + "\n" + _ATTRS
+
+
+def _ir_vote(ir, pr, pd, qr, qd, th, printed):
+    """<16 x i1> vote of the pairs (p, q): ``_paper_vote`` on 16 lanes, written as
+    ``rc & ~(bad1 | bad2)`` (for non-NaN values ``a > t | b <= u`` is ``~(a <= t & b > u)``;
+    a NaN difference makes ``rc`` false in both forms), which maps to masked compares."""
+    glo, ghi, mild, jump = th
+    dr = ir.e(f"fsub {_VF} {pr}, {qr}")
+    dd = ir.e(f"fsub {_VF} {pd}, {qd}")
+    rc = ir.e(f"fcmp oge {_VF} {ir.e(f'fmul {_VF} {dr}, {dd}')}, zeroinitializer")
+    adr = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dr})")
+    add = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dd})")
+    if printed:  # rc & (|dR| < g_hi | |dD| <= jump) & (|dR| > g_lo | |dD| >= mild)
+        c = (("oge", ghi, "ogt", jump), ("ole", glo, "olt", mild))
+    else:  # rc & (|dR| > g_lo | |dD| <= mild) & (|dR| < g_hi | |dD| >= jump)
+        c = (("ole", glo, "ogt", mild), ("oge", ghi, "olt", jump))
+    bad = []
+    for ca, ta, cb, tb in c:
+        x = ir.e(f"fcmp {ca} {_VF} {adr}, {ta}")
+        y = ir.e(f"fcmp {cb} {_VF} {add}, {tb}")
+        bad.append(ir.e(f"and <16 x i1> {x}, {y}"))
+    nb = ir.e(f"xor <16 x i1> {ir.e(f'or <16 x i1> {bad[0]}, {bad[1]}')}, "
+              "<i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, "
+              "i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true>")
+    return ir.e(f"and <16 x i1> {rc}, {nb}")
+
+
+def _ir_count(ir, acc, v):
+    """``acc + v`` for a <16 x i1> vote (a masked add)."""
+    inc = ir.e(f"add {_VH} {acc}, <i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, "
+               "i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1>")
+    return ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
+
+
+_VW = "<32 x i16>"
+#: horizontal reach the vote kernel's 32-lane windows allow (tile of 16 + 8 lanes each side)
+SIMD_VOTE_REACH = 8
+
+
+def ir_votes(offsets, printed):
+    """LLVM IR of ``kernel(R, D, Wp, r0, r1, nt, buf, Wb, g_lo, g_hi, mild, jump)``: votes of
+    the paper variant (uniform weights) for rows [r0, r1) into the block's private uint16
+    buffer ``buf`` (row ``i - r0`` at ``buf + (i - r0) * Wb``, column ``SIMD_PAD + j``).
+
+    Each forward pair (p, p + (a, b)) is evaluated once (votes are symmetric) for a tile of 16
+    pixels p; its 16-bit vote mask is added to p's counts (a register) and, shifted by
+    ``8 + b`` lanes, to a 32-lane uint16 window of row i + a covering columns
+    [j - 8, j + 24) (a register per a; masked adds). After the tile, each window is added to
+    the buffer once (read-modify-write of 64 bytes per row; consecutive tiles' windows overlap
+    by 16 lanes, far apart in time). Integer counts: the same numbers as the NumPy reference.
+    Needs |dj| <= ``SIMD_VOTE_REACH``."""
+    L = SIMD_PAD
+    ir = _IR()
+    _row_loops_head(ir, "ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
+                        "ptr noalias %buf, i64 %Wb, float %glo, float %ghi, float %mild, float %jump")
+    th = (_splat(ir, "%glo"), _splat(ir, "%ghi"), _splat(ir, "%mild"), _splat(ir, "%jump"))
+    ir.raw("  br label %row")
+    ir.raw("row:")
+    ir.raw("  %i = phi i64 [%r0, %entry], [%inext, %rowend]")
+    ir.raw("  %ic = icmp slt i64 %i, %r1")
+    ir.raw("  br i1 %ic, label %rowbody, label %exit")
+    ir.raw("rowbody:")
+    rows = sorted({a for a, _ in offsets} | {0})
+    base, bbase = {}, {}
+    li = ir.e("sub i64 %i, %r0")
+    for a in rows:
+        ia = ir.e(f"add i64 %i, {a}")
+        k = ir.e(f"add i64 {ir.e(f'mul i64 {ia}, %Wp')}, {L}")
+        base[a] = (ir.e(f"getelementptr float, ptr %R, i64 {k}"), ir.e(f"getelementptr float, ptr %D, i64 {k}"))
+        la = ir.e(f"add i64 {li}, {a}")
+        kb = ir.e(f"add i64 {ir.e(f'mul i64 {la}, %Wb')}, {L - 8}")
+        bbase[a] = ir.e(f"getelementptr i16, ptr %buf, i64 {kb}")
+    ir.raw("  br label %tile")
+    ir.raw("tile:")
+    ir.raw("  %t = phi i64 [0, %rowbody], [%tnext, %tilebody]")
+    ir.raw("  %tc = icmp slt i64 %t, %nt")
+    ir.raw("  br i1 %tc, label %tilebody, label %rowend")
+    ir.raw("tilebody:")
+    j = ir.e("shl i64 %t, 4")
+
+    def ld(ptr, off):
+        jj = ir.e(f"add i64 {j}, {off}") if off else j
+        return ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {ptr}, i64 {jj}')}, align 4")
+
+    ones16 = "<" + ", ".join(["i16 1"] * 16) + ">"
+    ones32 = "<" + ", ".join(["i16 1"] * 32) + ">"
+    pr, pd = ld(base[0][0], 0), ld(base[0][1], 0)
+    acc = "zeroinitializer"
+    win = {a: "zeroinitializer" for a in rows}
+    for a, b in offsets:
+        v = _ir_vote(ir, pr, pd, ld(base[a][0], b), ld(base[a][1], b), th, printed)
+        inc = ir.e(f"add {_VH} {acc}, {ones16}")
+        acc = ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
+        m = ir.e(f"zext i16 {ir.e(f'bitcast <16 x i1> {v} to i16')} to i32")
+        mk = ir.e(f"bitcast i32 {ir.e(f'shl i32 {m}, {8 + b}')} to <32 x i1>")
+        w = win[a]
+        winc = ir.e(f"add {_VW} {w}, {ones32}")
+        win[a] = ir.e(f"select <32 x i1> {mk}, {_VW} {winc}, {_VW} {w}")
+    lanes = ", ".join(f"i32 {16 + (k - 8) if 8 <= k < 24 else 0}" for k in range(32))
+    pw = ir.e(f"shufflevector {_VH} zeroinitializer, {_VH} {acc}, <32 x i32> <{lanes}>")
+    win[0] = ir.e(f"add {_VW} {win[0]}, {pw}")
+    for a in rows:
+        qp = ir.e(f"getelementptr i16, ptr {bbase[a]}, i64 {j}")
+        old = ir.e(f"load {_VW}, ptr {qp}, align 2")
+        ir.raw(f"  store {_VW} {ir.e(f'add {_VW} {old}, {win[a]}')}, ptr {qp}, align 2")
+    ir.raw("  %tnext = add i64 %t, 1")
+    ir.raw("  br label %tile")
+    ir.raw("rowend:")
+    ir.raw("  %inext = add i64 %i, 1")
+    ir.raw("  br label %row")
+    ir.raw("exit:")
+    ir.raw("  ret void")
+    ir.raw("}")
+    return "\n".join(ir.lines) + "\n" + _ATTRS
+
+
+_SIMD_CACHE = {}
+_SIMD_LOCK = __import__("threading").Lock()
+
+
+def _target_machine():
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    target = llvm.Target.from_triple(llvm.get_process_triple())
+    return target.create_target_machine(cpu=llvm.get_host_cpu_name(),
+                                        features=llvm.get_host_cpu_features().flatten(),
+                                        opt=3, codemodel="jitdefault")
+
+
+def simd_kernel(kind, offsets, printed=False):
+    """(ctypes function, assembly text) of the compiled ``ir_gamma`` / ``ir_votes`` kernel for
+    these offsets (tuples), compiled once per process (a few hundred ms) and cached."""
+    key = (kind, tuple(offsets), bool(printed))
+    with _SIMD_LOCK:
+        hit = _SIMD_CACHE.get(key)
+        if hit is not None:
+            return hit[0], hit[1]
+        import ctypes
+
+        import llvmlite.binding as llvm
+
+        text = ir_gamma(list(offsets)) if kind == "gamma" else ir_votes(list(offsets), printed)
+        tm = _target_machine()
+        mod = llvm.parse_assembly(text)
+        mod.triple = tm.triple
+        mod.data_layout = str(tm.target_data)
+        mod.verify()
+        pto = llvm.create_pipeline_tuning_options(speed_level=3)
+        pb = llvm.create_pass_builder(tm, pto)
+        pb.getModulePassManager().run(mod, pb)
+        asm = tm.emit_assembly(mod)
+        ee = llvm.create_mcjit_compiler(mod, tm)
+        ee.finalize_object()
+        addr = ee.get_function_address("kernel")
+        P, I, F = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float
+        if kind == "gamma":
+            proto = ctypes.CFUNCTYPE(None, P, P, I, I, I, I, P, P)
+        else:
+            proto = ctypes.CFUNCTYPE(None, P, P, I, I, I, I, P, I, F, F, F, F)
+        fn = proto(addr)
+        hit = (fn, asm, ee, mod)  # keep the engine alive
+        _SIMD_CACHE[key] = hit
+        return hit[0], hit[1]
+
+
+_POOL = {}
+
+
+def _pool(n):
+    from concurrent.futures import ThreadPoolExecutor
+
+    p = _POOL.get(n)
+    if p is None:
+        p = _POOL[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="ddcv-simd")
+    return p
+
+
+def _run_blocks(jobs, nthreads):
+    if nthreads <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            j()
+        return
+    for f in [_pool(nthreads).submit(j) for j in jobs]:
+        f.result()
+
+
+def simd_layout(H, W):
+    """(ntiles, Wp): 16-pixel tiles per row and the padded row length of the NaN-padded maps."""
+    nt = -(-W // SIMD_LANES)
+    return nt, SIMD_PAD + nt * SIMD_LANES + SIMD_PAD
+
+
+def simd_gamma(Dp, Rp, H, offsets, nthreads, nblocks):
+    """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
+    fn, _ = simd_kernel("gamma", offsets)
+    Wp = Dp.shape[1]
+    nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
+    rowsR = np.zeros(H, np.float64)
+    rowsD = np.zeros(H, np.float64)
+    rows_per = -(-H // nblocks)
+    pR, pD, po, qo = Rp.ctypes.data, Dp.ctypes.data, rowsR.ctypes.data, rowsD.ctypes.data
+    jobs = [lambda r0=r0: fn(pR, pD, Wp, r0, min(H, r0 + rows_per), nt, po, qo)
+            for r0 in range(0, H, rows_per)]
+    _run_blocks(jobs, nthreads)
+    return rowsR, rowsD
+
+
+def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks):
+    """Vote buffers (nb, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``); merged by
+    ``merge_votes_conf``."""
+    fn, _ = simd_kernel("votes", offsets, printed)
+    Wp = Dp.shape[1]
+    nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
+    maxdi = max(a for a, _ in offsets)
+    rows_per = -(-H // nblocks)
+    nb = -(-H // rows_per)
+    buf = np.zeros((nb, rows_per + maxdi, Wp), np.uint16)
+    pR, pD = Rp.ctypes.data, Dp.ctypes.data
+    g_lo, g_hi, mild, jump = (float(x) for x in th)
+    jobs = [lambda b=b: fn(pR, pD, Wp, b * rows_per, min(H, (b + 1) * rows_per), nt,
+                           buf[b].ctypes.data, Wp, g_lo, g_hi, mild, jump) for b in range(nb)]
+    _run_blocks(jobs, nthreads)
+    return buf, rows_per
