@@ -1,53 +1,83 @@
-"""The DDCV paper's published Tables II and III (from ../shared/docs/paper.md).
+"""The DDCV paper's published Tables II and III, as data (``confbench/data/paper_*.csv``).
 
-These numbers were computed by the paper's authors on data and weights that
-confbench does not have. They are only ever shown beside computed numbers and
-always labelled "paper" — never as confbench's own results.
+* ``paper_table2.csv``: dataset, input network, input EPE, method, AUC x100 (the paper's Table II);
+* ``paper_table3.csv``: method, ms per megapixel, device (Table III, RTX 4090);
+* ``paper_mapping.csv``: which confbench method / dataset adapter / input stands for which paper
+  entry (empty = none: e.g. ``sednet-head``, trained here, is NOT the paper's SEDNet, and the
+  ``middlebury-legacy`` 2001-2006 scenes are not the paper's MiddEval3 set).
+
+These numbers were computed by the paper's authors on data and weights that confbench does not
+have. They are only ever shown beside computed numbers and always labelled "paper", never as
+confbench's own results.
 """
+from __future__ import annotations
+
+import csv
+from functools import lru_cache
+from pathlib import Path
+from typing import Dict, Optional, Tuple
+
 PAPER_CITATION = ("C.-W. Liu et al., Integrating Disparity Confidence Estimation into Relative Depth "
                   "Prior-Guided Unsupervised Stereo Matching, IEEE TCSVT")
-
-TABLE2_METHODS = ["CCNN", "LGC", "OTB", "SEDNet", "DDCV"]
-#: (dataset, input network) -> (input EPE, {method: AUC x100}, optimal)
-TABLE2 = {
-    ("KITTI", "SEDNet"): (1.16, dict(CCNN=72.5, LGC=67.6, OTB=73.1, SEDNet=66.9, DDCV=62.1), 26.4),
-    ("KITTI", "Un-ViTAStereo"): (1.02, dict(CCNN=64.2, LGC=58.4, OTB=74.0, SEDNet=55.9, DDCV=54.4), 25.1),
-    ("KITTI", "IGEV-Stereo"): (1.01, dict(CCNN=75.0, LGC=70.3, OTB=79.5, SEDNet=66.8, DDCV=69.0), 30.1),
-    ("KITTI", "CREStereo"): (0.92, dict(CCNN=56.2, LGC=59.2, OTB=64.5, SEDNet=45.9, DDCV=51.2), 22.4),
-    ("Middlebury", "SEDNet"): (2.24, dict(CCNN=111, LGC=99.5, OTB=115, SEDNet=52.1, DDCV=70.8), 27.2),
-    ("Middlebury", "Un-ViTAStereo"): (1.96, dict(CCNN=114, LGC=103, OTB=113, SEDNet=81.9, DDCV=75.4), 30.1),
-    ("Middlebury", "IGEV-Stereo"): (1.01, dict(CCNN=76.9, LGC=65.3, OTB=70.1, SEDNet=44.6, DDCV=46.1), 16.7),
-    ("Middlebury", "CREStereo"): (0.64, dict(CCNN=37.1, LGC=31.9, OTB=35.7, SEDNet=27.8, DDCV=26.5), 9.51),
-    ("ETH3D", "SEDNet"): (0.78, dict(CCNN=37.3, LGC=37.1, OTB=36.8, SEDNet=37.6, DDCV=36.7), 13.8),
-    ("ETH3D", "Un-ViTAStereo"): (0.36, dict(CCNN=27.8, LGC=25.7, OTB=24.9, SEDNet=17.9, DDCV=21.7), 9.13),
-    ("ETH3D", "IGEV-Stereo"): (0.09, dict(CCNN=8.38, LGC=7.50, OTB=7.92, SEDNet=5.89, DDCV=7.49), 2.72),
-    ("ETH3D", "CREStereo"): (0.21, dict(CCNN=15.8, LGC=15.0, OTB=14.2, SEDNet=12.0, DDCV=13.9), 5.68),
-}
-#: Table III, ms per megapixel on an RTX 4090
-TABLE3 = {"CCNN": 47.2, "OTB": 678, "SEDNet": 6.42, "DDCV": 9.13}
 TABLE3_DEVICE = "NVIDIA RTX 4090 (paper)"
-
-#: confbench method name -> paper column
-METHOD_TO_PAPER = {"ccnn": "CCNN", "lgc": "LGC", "otb": "OTB", "sednet": "SEDNet", "sednet-head": "SEDNet",
-                   "ddcv": "DDCV"}
+_DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-def paper_dataset(label: str):
-    """Map a dataset label to the paper's dataset family (KITTI / Middlebury / ETH3D) or None."""
-    l = label.lower()
-    if "kitti" in l:
-        return "KITTI"
-    if "midd" in l:
-        return "Middlebury"
-    if "eth3d" in l:
-        return "ETH3D"
-    return None
+def _rows(name: str):
+    with open(_DATA / name, newline="") as f:
+        return list(csv.DictReader(line for line in f if not line.startswith("#")))
 
 
-def paper_input(label: str):
-    l = label.lower().replace("_", "-")
-    for key, name in (("sednet", "SEDNet"), ("vita", "Un-ViTAStereo"), ("igev", "IGEV-Stereo"),
-                      ("crestereo", "CREStereo")):
-        if key in l:
-            return name
+@lru_cache(maxsize=None)
+def _table2() -> Tuple[list, Dict[Tuple[str, str], tuple]]:
+    methods, table = [], {}
+    for r in _rows("paper_table2.csv"):
+        key = (r["dataset"], r["input"])
+        epe, aucs, opt = table.get(key, (float(r["input_epe"]), {}, None))
+        if r["method"] == "optimal":
+            opt = float(r["auc_x100"])
+        else:
+            aucs[r["method"]] = float(r["auc_x100"])
+            if r["method"] not in methods:
+                methods.append(r["method"])
+        table[key] = (epe, aucs, opt)
+    return methods, table
+
+
+@lru_cache(maxsize=None)
+def _mapping() -> Dict[Tuple[str, str], str]:
+    return {(r["kind"], r["confbench_name"]): r["paper_entry"] for r in _rows("paper_mapping.csv")}
+
+
+TABLE2_METHODS = _table2()[0]
+#: (dataset, input network) -> (input EPE, {method: AUC x100}, optimal)
+TABLE2 = _table2()[1]
+#: Table III, ms per megapixel on an RTX 4090
+TABLE3 = {r["method"]: float(r["ms_per_mp"]) for r in _rows("paper_table3.csv")}
+#: confbench method name -> paper column (only methods that ARE the paper's entry)
+METHOD_TO_PAPER = {k[1]: v for k, v in _mapping().items() if k[0] == "method" and v}
+
+
+def paper_method(name: str) -> Optional[str]:
+    """The paper column a confbench method (registry name) stands for, or None."""
+    return METHOD_TO_PAPER.get(name)
+
+
+def paper_dataset(label: str, adapter: Optional[str] = None) -> Optional[str]:
+    """The paper's dataset (KITTI / Middlebury / ETH3D) of a dataset, or None.
+
+    With the adapter name (run.json config) the mapping file decides (``middlebury-legacy`` and
+    ``folder`` datasets have none); without it, only labels naming the adapter exactly are mapped."""
+    m = _mapping()
+    if adapter is not None:
+        return m.get(("dataset", adapter)) or None
+    return m.get(("dataset", label.lower())) or None
+
+
+def paper_input(label: str) -> Optional[str]:
+    """The paper's input network an input name stands for (substring of the mapping's names)."""
+    l = label.lower().replace("_", "-").replace("-", "")
+    for (kind, name), entry in _mapping().items():
+        if kind == "input" and entry and name.replace("-", "") in l:
+            return entry
     return None

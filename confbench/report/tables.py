@@ -1,12 +1,19 @@
-"""Tables II and III from a saved results folder, as Markdown, LaTeX (booktabs) and CSV.
+"""Tables II and III from a saved results folder, as Markdown, LaTeX and CSV.
 
-Table II: one row per (dataset, input network): input EPE (px), coverage,
-one AUC column per method, optimal AUC; the best method per row is bold
-(lowest AUC: ``METRIC_INFO["auc"]["higher_is_better"]`` is False).
-Table III: time per megapixel (ms, median over frames) per method.
-Every table carries a footer with the protocol, the relative-depth source
-(and, when it was simulated, the words "relative depth simulated from ground
-truth") and the machine.
+Table II: one row per (dataset, input network): input EPE (px), D1, coverage, frames evaluated,
+one AUC column per method (in the configured order, display names such as DDCV, CCNN, LGC-Net,
+O(1)/OTB; the CSV keeps the code names), optimal AUC. With the results folder at hand each AUC
+carries its bootstrap interval over frames (``72.5 ± 3.1``: half-width of the 95 % percentile
+interval; exact bounds in the CSV columns ``<method>_lo`` / ``<method>_hi``) and the best
+(lowest: ``METRIC_INFO["auc"]["higher_is_better"]`` is False) entry per row is bold, marked †
+when it is not significantly better than the runner-up (paired bootstrap over the same frames;
+Wilcoxon p in the footer). Extra error criteria of the protocol get their own Table II
+(``table2_<name>``). Rows whose input network may have been trained on the dataset are marked ‡.
+Table III: time per megapixel (ms, median over frames) per method; methods of family
+"precomputed" read files and are shown as "precomputed", never bold/best, never timed against
+the paper. Every file carries ONE footer: protocol, relative-depth source (the words "relative
+depth simulated from ground truth" when it was), machine, accepted overrides and failures.
+LaTeX output is a plain ``tabular`` with ``\\hline`` (no package needed).
 """
 from __future__ import annotations
 
@@ -21,6 +28,14 @@ from ..metrics.info import METRIC_INFO
 from . import paper
 
 SIM_NOTE = "relative depth simulated from ground truth"
+TRAINED_NOTE = "input network possibly trained on these frames"
+DAGGER = "†"
+DDAGGER = "‡"
+
+#: display names of registry methods (tables and figures; CSVs keep the code names)
+DISPLAY_NAMES = {"ddcv": "DDCV", "ddcv-ref": "DDCV (NumPy ref.)", "ccnn": "CCNN", "lgc": "LGC-Net",
+                 "otb": "O(1)/OTB", "sednet-head": "SEDNet head (trained here)", "sednet": "SEDNet (files)",
+                 "precomputed": "precomputed", "onnx": "ONNX model", "optimal": "optimal"}
 
 
 def fmt_num(x, digits: int = 3) -> str:
@@ -35,9 +50,37 @@ def fmt_num(x, digits: int = 3) -> str:
     return f"{x:.{dec}f}"
 
 
+def _fmt_pm(est, half) -> str:
+    """``est ± half`` with the half-width at the estimate's decimals."""
+    s = fmt_num(est)
+    if half is None or not math.isfinite(half) or s == "-":
+        return s
+    dec = len(s.split(".")[1]) if "." in s else 0
+    return f"{s} ± {half:.{dec}f}"
+
+
 def method_order(meta: dict, present: List[str]) -> List[str]:
     order = [m for m in meta.get("method_order", list(meta.get("methods", {}))) if m in present]
     return order + [m for m in present if m not in order and m != "optimal"]
+
+
+def code_name(meta: dict, label: str) -> str:
+    return (meta.get("methods", {}).get(label) or {}).get("name", label)
+
+
+def family(meta: dict, label: str) -> str:
+    return (meta.get("methods", {}).get(label) or {}).get("family", "")
+
+
+def display_name(meta: dict, label: str) -> str:
+    """A method's name for people: the registry's display name (DDCV, LGC-Net, ...), upper-case
+    acronyms for hand-crafted measures, or the user's own label when it differs from the code."""
+    code = code_name(meta, label)
+    if label != code:
+        return label
+    if code in DISPLAY_NAMES:
+        return DISPLAY_NAMES[code]
+    return code.upper() if family(meta, label) == "hand-crafted" else code
 
 
 def reldepth_label(meta: dict) -> str:
@@ -50,6 +93,24 @@ def reldepth_label(meta: dict) -> str:
     return text
 
 
+def dataset_adapter(meta: dict, label: str) -> Optional[str]:
+    """The adapter name (kitti2015, middlebury, ...) of a dataset label of this run."""
+    for d in (meta.get("config") or {}).get("datasets", []):
+        if label in (d.get("label"), d.get("name")) or label == (d.get("label") or d.get("name")):
+            return d.get("name")
+    return None
+
+
+def trained_on(meta: dict, ds_label: str, inp: str) -> Optional[str]:
+    """The training note when input ``inp`` may have been trained on dataset ``ds_label``."""
+    src = (meta.get("input_sources") or {}).get(inp) or {}
+    names = src.get("possibly_trained_on") or []
+    ad = dataset_adapter(meta, ds_label)
+    if ad is not None and ad in names:
+        return src.get("training_note") or f"'{inp}' lists {ad} among its training data"
+    return None
+
+
 def footer(meta: dict) -> List[str]:
     mach = meta.get("machine", {})
     text = meta.get("protocol_text", "")
@@ -60,12 +121,27 @@ def footer(meta: dict) -> List[str]:
     if meta.get("reldepth_simulated"):
         lines.append(f"NOTE: {SIM_NOTE}; DDCV figures here measure the method with a synthetic prior, "
                      f"not with a monocular network.")
+    for o in meta.get("overrides") or []:
+        lines.append(f"Override accepted: {o}")
+    for f in meta.get("failures") or []:
+        lines.append(f"Failure accepted (--keep-going): {f}")
     return lines
 
 
-def table2_frame(meta: dict, summary) -> "pd.DataFrame":
+# ----------------------------------------------------------------------------- Table II
+
+
+def _auc_col(criterion: Optional[str]) -> str:
+    return "auc" if not criterion else f"auc_{criterion}"
+
+
+def table2_frame(meta: dict, summary, criterion: Optional[str] = None, intervals=None) -> "pd.DataFrame":
+    """Rows (dataset, input): input figures, frames evaluated, one AUC column per method label,
+    optimal; with ``intervals`` also ``<label>_lo`` / ``<label>_hi`` columns."""
     import pandas as pd
 
+    col = _auc_col(criterion)
+    opt_col = "opt_auc" if not criterion else f"opt_auc_{criterion}"
     rows = []
     ok = summary[summary.n_frames > 0]
     methods = method_order(meta, [m for m in dict.fromkeys(ok.method) if m != "optimal"])
@@ -74,19 +150,29 @@ def table2_frame(meta: dict, summary) -> "pd.DataFrame":
         first = next(iter(by.values()))
         row = {"dataset": ds, "input": inp, "input EPE": first.input_epe, "D1": first.input_d1,
                "coverage": first.coverage, "frames": int(by["optimal"].n_frames) if "optimal" in by else 0}
-        for m in methods:
-            row[m] = by[m].auc if m in by else np.nan
-        row["optimal"] = by["optimal"].auc if "optimal" in by else np.nan
+        for m in methods + ["optimal"]:
+            r = by.get(m)
+            v = getattr(r, col, np.nan) if r is not None else np.nan
+            if m == "optimal" and r is not None and criterion:
+                v = getattr(r, opt_col, v)
+            row[m] = v
+            if intervals is not None:
+                iv = intervals.get((str(ds), str(inp), m), {})
+                row[f"{m}_lo"], row[f"{m}_hi"] = iv.get("lo", np.nan), iv.get("hi", np.nan)
         rows.append(row)
-    return pd.DataFrame(rows, columns=["dataset", "input", "input EPE", "D1", "coverage", "frames"] + methods + ["optimal"])
+    cols = ["dataset", "input", "input EPE", "D1", "coverage", "frames"] + methods + ["optimal"]
+    if intervals is not None:
+        cols += [f"{m}_{b}" for m in methods + ["optimal"] for b in ("lo", "hi")]
+    return pd.DataFrame(rows, columns=cols)
 
 
-def _best(row, methods) -> Optional[str]:
+def _best_two(row, methods):
     vals = {m: row[m] for m in methods if isinstance(row[m], (int, float)) and math.isfinite(row[m])}
     if not vals:
-        return None
-    pick = max if METRIC_INFO["auc"]["higher_is_better"] else min
-    return pick(vals, key=vals.get)
+        return None, None
+    rev = METRIC_INFO["auc"]["higher_is_better"]
+    order = sorted(vals, key=vals.get, reverse=rev)
+    return order[0], (order[1] if len(order) > 1 else None)
 
 
 def _md(headers, body, bold) -> str:
@@ -98,61 +184,122 @@ def _md(headers, body, bold) -> str:
 
 def _tex_escape(s: str) -> str:
     for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#"),
-                 ("$", r"\$"), ("{", r"\{"), ("}", r"\}")):
+                 ("$", r"\$"), ("{", r"\{"), ("}", r"\}"), ("~", r"\textasciitilde{}"), ("^", r"\^{}")):
+        s = s.replace(a, b)
+    for a, b in (("±", r"$\pm$"), (DAGGER, r"$^\dagger$"), (DDAGGER, r"$^\ddagger$"), ("—", "--"),
+                 ("σ", r"$\sigma$"), ("ε", r"$\varepsilon$")):
         s = s.replace(a, b)
     return s
 
 
-def _tex(headers, body, bold, caption) -> str:
+def _tex(headers, body, bold, caption, foot) -> str:
     cols = "l" * 2 + "r" * (len(headers) - 2)
-    out = [r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex_escape(caption)}}}",
-           rf"\begin{{tabular}}{{{cols}}}", r"\toprule", " & ".join(_tex_escape(h) for h in headers) + r" \\",
-           r"\midrule"]
+    out = ["% plain LaTeX (no package needed): \\begin{tabular} with \\hline rules",
+           r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex_escape(caption)}}}",
+           rf"\begin{{tabular}}{{{cols}}}", r"\hline", " & ".join(_tex_escape(h) for h in headers) + r" \\",
+           r"\hline"]
     for cells, b in zip(body, bold):
         out.append(" & ".join(rf"\textbf{{{_tex_escape(c)}}}" if i in b else _tex_escape(c)
                               for i, c in enumerate(cells)) + r" \\")
-    out += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-    return "\n".join(out)
+    out += [r"\hline", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(out) + "\n% " + "\n% ".join(_tex_escape(l) for l in foot) + "\n"
 
 
-def render_table2(meta: dict, summary, compare_paper: bool = False) -> Dict[str, str]:
-    df = table2_frame(meta, summary)
-    methods = [c for c in df.columns if c not in ("dataset", "input", "input EPE", "D1", "coverage", "frames", "optimal")]
-    scale = meta["protocol"].get("scale", 100.0)
-    metric = meta["protocol"].get("metric", "epe")
-    auc_name = f"density-{'EPE' if metric == 'epe' else 'bad-' + str(meta['protocol'].get('tau', 3))} AUC" + \
-               (f" x{scale:g}" if scale != 1 else " (fraction)")
-    headers = ["dataset", "input network", "input EPE", "D1 %", "coverage %", "frames"] + methods + ["optimal"]
-    body, bold = [], []
+def _interval_note(meta, intervals, sig_notes) -> List[str]:
+    lines = []
+    if intervals is not None:
+        iv = next((v for v in intervals.values() if v.get("n_boot")), None)
+        pooled = meta["protocol"].get("pooling") == "pooled"
+        if iv is not None:
+            lines.append(f"± = half-width of the 95 % bootstrap percentile interval over frames ({iv['n_boot']} "
+                         f"resamples, seed fixed; {'pooled curve recomputed per resample' if pooled else 'mean of per-frame AUCs'}); "
+                         "exact bounds in the CSV (<method>_lo, <method>_hi).")
+        else:
+            lines.append("No intervals: fewer than 2 frames per entry.")
+    lines += sig_notes
+    return lines
+
+
+def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, out=None,
+                  criterion: Optional[str] = None, intervals=None, with_footer: bool = True) -> Dict[str, str]:
+    """Table II as {"md", "tex", "csv"}. Pass ``out`` (the results folder) and ``pf`` (per_frame)
+    for intervals and the significance marker; ``criterion`` renders an extra criterion's AUCs."""
+    if intervals is None and out is not None and pf is not None:
+        from .intervals import auc_intervals
+
+        intervals = auc_intervals(out, meta, pf, summary, column=_auc_col(criterion))
+    df = table2_frame(meta, summary, criterion, intervals)
+    methods = [c for c in df.columns if c not in ("dataset", "input", "input EPE", "D1", "coverage", "frames", "optimal")
+               and not c.endswith(("_lo", "_hi"))]
+    proto = meta["protocol"]
+    scale = proto.get("scale", 100.0)
+    if criterion:
+        what = "D1" if criterion == "d1" else ("EPE" if criterion == "epe" else criterion.replace("bad", "bad-"))
+    else:
+        what = {"epe": "EPE", "d1": "D1"}.get(proto.get("metric", "epe"), f"bad-{proto.get('tau', 3):g}")
+    auc_name = f"density-{what} AUC" + (f" x{scale:g}" if scale != 1 else " (fraction)")
+    headers = ["dataset", "input network", "input EPE", "D1 %", "coverage %", "frames"] + \
+              [display_name(meta, m) for m in methods] + ["optimal"]
+    body, bold, sig_notes, trained_notes = [], [], [], {}
     for _, r in df.iterrows():
-        cells = [str(r["dataset"]), str(r["input"]), fmt_num(r["input EPE"]),
+        def cell(m):
+            if intervals is None:
+                return fmt_num(r[m])
+            lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
+            half = (hi - lo) / 2 if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi) else None
+            return _fmt_pm(r[m], half)
+        note = trained_on(meta, str(r["dataset"]), str(r["input"]))
+        inp_cell = str(r["input"]) + (f" {DDAGGER}" if note else "")
+        if note:
+            trained_notes[str(r["input"])] = note
+        cells = [str(r["dataset"]), inp_cell, fmt_num(r["input EPE"]),
                  fmt_num(100 * r["D1"]), fmt_num(100 * r["coverage"]), str(r["frames"])]
-        cells += [fmt_num(r[m]) for m in methods] + [fmt_num(r["optimal"])]
+        cells += [cell(m) for m in methods] + [cell("optimal")]
+        b, second = _best_two(r, methods)
+        if b and second and out is not None and pf is not None and not criterion:
+            from .intervals import best_vs_runner_up
+
+            t = best_vs_runner_up(out, meta, pf, str(r["dataset"]), str(r["input"]), b, second)
+            if t is None or not t["significant"]:
+                i = 6 + methods.index(b)
+                cells[i] += f" {DAGGER}"
+                why = ("fewer than 2 common frames" if t is None else
+                       f"paired bootstrap 95 % interval of the difference [{t['lo']:.3g}, {t['hi']:.3g}] "
+                       f"{'includes' if t['hi'] >= 0 else 'excludes'} 0, p = {t['p_boot']:.2g}; "
+                       f"Wilcoxon p = {t['p_wilcoxon']:.2g} (needs < 0.05); "
+                       f"{t['n_frames']} frames")
+                sig_notes.append(f"{DAGGER} {r['dataset']} / {r['input']}: {display_name(meta, b)} is not "
+                                 f"significantly better than {display_name(meta, second)} ({why}).")
         body.append(cells)
-        b = _best(r, methods)
         bold.append({6 + methods.index(b)} if b else set())
         if compare_paper:
-            pd_, pi = paper.paper_dataset(str(r["dataset"])), paper.paper_input(str(r["input"]))
-            if pd_ and pi and (pd_, pi) in paper.TABLE2:
+            pd_ = paper.paper_dataset(str(r["dataset"]), dataset_adapter(meta, str(r["dataset"])))
+            pi = paper.paper_input(str(r["input"]))
+            if pd_ and pi and (pd_, pi) in paper.TABLE2 and not criterion:
                 epe, aucs, opt = paper.TABLE2[(pd_, pi)]
                 pcells = [f"paper: {pd_}", f"paper: {pi}", fmt_num(epe), "-", "-", "-"]
-                pcells += [fmt_num(aucs.get(paper.METHOD_TO_PAPER.get(m, ""), float("nan"))) for m in methods]
+                pcells += [fmt_num(aucs.get(paper.paper_method(code_name(meta, m)) or "", float("nan")))
+                           for m in methods]
                 pcells += [fmt_num(opt)]
                 body.append(pcells)
                 bold.append(set())
     title = f"Table II — {auc_name} of confidence methods per input disparity (lower is better; best per row in bold)"
-    foot = footer(meta)
-    if compare_paper:
+    foot = footer(meta) if with_footer else []
+    foot += _interval_note(meta, intervals, sig_notes)
+    for inp, note in trained_notes.items():
+        foot.append(f"{DDAGGER} {inp}: {TRAINED_NOTE} ({note}).")
+    if compare_paper and not criterion:
         foot.append("Rows starting with 'paper:' are the figures PUBLISHED in the DDCV paper "
                     f"({paper.PAPER_CITATION}) on the full datasets with their networks and weights; "
-                    "they were not computed by confbench.")
+                    "they were not computed by confbench. Paper entries are matched through "
+                    "confbench/data/paper_mapping.csv (sednet-head and Middlebury 2001-2006 have none).")
         if not any(c[0].startswith("paper:") for c in body):
-            foot.append("No computed row matches a paper row (dataset KITTI/Middlebury/ETH3D x input "
+            foot.append("No computed row matches a paper row (dataset KITTI/MiddEval3/ETH3D x input "
                         "SEDNet/Un-ViTAStereo/IGEV-Stereo/CREStereo); the paper's table follows.")
     md = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n" + "\n".join(f"> {l}" for l in foot) + "\n"
-    if compare_paper:
+    if compare_paper and not criterion:
         md += "\n" + paper_table2_markdown()
-    tex = _tex(headers, body, bold, title) + "\n% " + "\n% ".join(foot) + "\n"
+    tex = _tex(headers, body, bold, title, foot)
     csv = df.to_csv(index=False, float_format="%.10g", lineterminator="\n")
     return {"md": md, "tex": tex, "csv": csv}
 
@@ -167,7 +314,12 @@ def paper_table2_markdown() -> str:
     return ("### Table II as PUBLISHED in the paper (not computed by confbench)\n\n" + _md(h, body, bold) + "\n")
 
 
+# ----------------------------------------------------------------------------- Table III
+
+
 def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
+    """One row per method label: family, median ms/MP over its timed frames (NaN for the
+    "precomputed" family, which reads files), frames timed, median megapixels, ms/MP per dataset."""
     import pandas as pd
 
     ok = per_frame[(per_frame.status == "ok") & (per_frame.method != "optimal")]
@@ -175,49 +327,74 @@ def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
     methods = method_order(meta, list(dict.fromkeys(ok.method)))
     for m in methods:
         g = ok[ok.method == m]
-        fam = meta.get("methods", {}).get(m, {}).get("family", "")
-        row = {"method": m, "family": fam, "ms_per_mp": float(g.ms_per_mp.median()), "frames": int(len(g)),
+        fam = family(meta, m) or (str(g.family.iloc[0]) if "family" in g and len(g) else "")
+        pre = fam == "precomputed"
+        row = {"method": m, "display": display_name(meta, m), "family": fam,
+               "ms_per_mp": np.nan if pre else float(g.ms_per_mp.median()), "frames_timed": 0 if pre else int(len(g)),
                "megapixels": float((g.height * g.width).median() / 1e6)}
         for ds, gd in g.groupby("dataset", sort=True):
-            row[f"ms/MP {ds}"] = float(gd.ms_per_mp.median())
+            row[f"ms/MP {ds}"] = np.nan if pre else float(gd.ms_per_mp.median())
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False) -> Dict[str, str]:
+def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *,
+                  with_footer: bool = True) -> Dict[str, str]:
     df = table3_frame(meta, summary, per_frame)
     mach = meta.get("machine", {})
     device = mach.get("cpu", "?")
     ds_cols = [c for c in df.columns if c.startswith("ms/MP ")]
-    headers = ["method", "family", "time / MP (ms)", "frames"] + ds_cols
+    headers = ["method", "family", "time / MP (ms)", "frames timed"] + ds_cols
     body, bold = [], []
     for _, r in df.iterrows():
-        cells = [r["method"], r["family"], fmt_num(r["ms_per_mp"]), str(r["frames"])] + [fmt_num(r[c]) for c in ds_cols]
+        pre = r["family"] == "precomputed"
+        t = "precomputed" if pre else fmt_num(r["ms_per_mp"])
+        cells = [r["display"], r["family"], t, str(r["frames_timed"])] + \
+                ["precomputed" if pre else fmt_num(r[c]) for c in ds_cols]
         if compare_paper:
-            pm = paper.METHOD_TO_PAPER.get(r["method"])
-            cells.append(fmt_num(paper.TABLE3[pm]) if pm in paper.TABLE3 else "-")
+            pm = paper.paper_method(code_name(meta, r["method"]))
+            cells.append(fmt_num(paper.TABLE3[pm]) if pm in paper.TABLE3 and not pre else "-")
         body.append(cells)
         bold.append(set())
     if compare_paper:
         headers = headers + ["paper (RTX 4090)"]
-    if len(df):
-        i = int(df.ms_per_mp.idxmin())
-        bold[i] = {2}
+    timed = df[df.family != "precomputed"] if len(df) else df
+    if len(timed) and timed.ms_per_mp.notna().any():
+        bold[int(timed.ms_per_mp.idxmin())] = {2}
     t = meta.get("timing", {})
     title = (f"Table III — time per megapixel of the confidence estimation alone (ms, median over frames; "
              f"{t.get('warmup', '?')} warm-up, {t.get('repeats', '?')} timed repeat(s) per frame) on {device}")
-    foot = footer(meta) + [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
-                           f"onnxruntime providers available: {mach.get('onnxruntime_providers', [])}."]
+    foot = footer(meta) if with_footer else []
+    foot += [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
+             f"onnxruntime providers available: {mach.get('onnxruntime_providers', [])}.",
+             "'frames timed' counts the (dataset, input, frame) evaluations whose time enters the median. "
+             "Methods of family 'precomputed' read their maps from files: they are not timed, not compared."]
     if compare_paper:
         foot.append("The 'paper (RTX 4090)' column is the PUBLISHED figure of the DDCV paper on a GPU, "
                     "not measured by confbench.")
     md = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n" + "\n".join(f"> {l}" for l in foot) + "\n"
-    tex = _tex(headers, body, bold, title) + "\n% " + "\n% ".join(foot) + "\n"
+    tex = _tex(headers, body, bold, title, foot)
     return {"md": md, "tex": tex, "csv": df.to_csv(index=False, float_format="%.10g", lineterminator="\n")}
 
 
+def extra_criteria(meta: dict) -> List[str]:
+    from ..metrics.protocol import Protocol, criteria
+
+    return [c.name for c in criteria(Protocol.from_dict(meta["protocol"]))[1:]]
+
+
+def render_all(meta: dict, sm, pf, compare_paper: bool = False, out=None) -> str:
+    """Every table of the run in one Markdown document with ONE footer at the end."""
+    parts = [render_table2(meta, sm, compare_paper, pf=pf, out=out, with_footer=False)["md"]]
+    for c in extra_criteria(meta):
+        parts.append(render_table2(meta, sm, False, pf=pf, out=out, criterion=c, with_footer=False)["md"])
+    parts.append(render_table3(meta, sm, pf, compare_paper, with_footer=False)["md"])
+    return "\n".join(parts) + "\n" + "\n".join(f"> {l}" for l in footer(meta)) + "\n"
+
+
 def write_tables(out, compare_paper: bool = False, dest=None) -> Dict[str, Path]:
-    """Write tables/table2.{md,tex,csv} and tables/table3.{md,tex,csv}; return the paths."""
+    """Write tables/table2.{md,tex,csv}, table2_<criterion>.* per extra criterion,
+    table3.{md,tex,csv} (each with one footer) and tables.md (all tables, one footer)."""
     from ..run import read_results
 
     out = Path(out)
@@ -225,10 +402,16 @@ def write_tables(out, compare_paper: bool = False, dest=None) -> Dict[str, Path]
     dest = Path(dest) if dest else out / "tables"
     written = {}
     suffix = "_compare" if compare_paper else ""
-    for name, rend in (("table2", render_table2(meta, sm, compare_paper)),
-                       ("table3", render_table3(meta, sm, pf, compare_paper))):
+    rendered = [("table2", render_table2(meta, sm, compare_paper, pf=pf, out=out))]
+    for c in extra_criteria(meta):
+        rendered.append((f"table2_{c}", render_table2(meta, sm, False, pf=pf, out=out, criterion=c)))
+    rendered.append(("table3", render_table3(meta, sm, pf, compare_paper)))
+    for name, rend in rendered:
         for ext, text in rend.items():
             p = dest / f"{name}{suffix}.{ext}"
             atomic_write_text(p, text)
             written[f"{name}.{ext}"] = p
+    p = dest / f"tables{suffix}.md"
+    atomic_write_text(p, render_all(meta, sm, pf, compare_paper, out=out))
+    written["tables.md"] = p
     return written
