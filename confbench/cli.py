@@ -519,9 +519,9 @@ def cmd_models(args) -> int:
         print(p)
         return 0
     for m in models.list_models():
-        status = "cached" if m.get("cached") else "not downloaded"
+        status = "cached" if m.get("cached") else ("not downloaded" if m.get("url") else "not converted")
         print(f"{m['name']:<26} {m.get('provider', '')}, licence {m.get('licence', '?')}, {status}")
-        print(f"{'':<26} {m.get('url', '')}  sha256 {m.get('sha256') or 'unknown'}")
+        print(f"{'':<26} {m.get('url') or 'create: ' + str(m.get('convert'))}  sha256 {m.get('sha256') or 'unknown'}")
     return 0
 
 

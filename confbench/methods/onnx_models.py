@@ -257,3 +257,5 @@ for _name in ("ccnn", "lgc", "otb"):
     register_method(_name + "-int8", family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True,
                     description=_DOCS[_name] + ", int8-quantised (baselines/quantize.py)",
                     provenance="baselines/README.md (quantised variants)", info=_i)(_f)
+
+from . import ccnn_official  # noqa: E402,F401  (registers 'ccnn-official': the official weights, converted locally)

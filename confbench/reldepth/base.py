@@ -181,7 +181,11 @@ class ModelFileMixin:
         return self._sha
 
     def model_info(self) -> dict:
-        info = {"model": str(self.model_path), "model_sha256": self.model_sha256}
+        from .models import where_found
+
+        model = str(self.model_path) if self.registry_name is None or self.model_ref != self.registry_name \
+            else f"{self.registry_name}: {self.model_path.name} {where_found(self.model_path)}"
+        info = {"model": model, "model_sha256": self.model_sha256}
         if self.entry is not None:
             info["registry_name"] = self.registry_name
             info["licence"] = self.entry.get("licence")

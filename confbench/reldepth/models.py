@@ -42,7 +42,9 @@ MODEL_TYPES_BY_SUFFIX = {".onnx": "onnx", ".tflite": "tflite"}
 
 _REGISTRY: Optional[Dict[str, dict]] = None
 #: preference order of best_offline_provider (better models first)
-_PREFERENCE = ("depth-anything-v2-small", "pydnet++")
+_PREFERENCE = ("depth-anything-v2-small", "pydnet++-onnx", "pydnet++")
+#: models shipped inside the package (searched after the model cache folders)
+PACKAGE_MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
 
 def _registry() -> Dict[str, dict]:
@@ -103,11 +105,19 @@ def model_dirs(cache_dir=None) -> List[Path]:
 
 
 def _find_local(entry: dict, cache_dir=None) -> Optional[Path]:
-    for d in model_dirs(cache_dir):
+    for d in model_dirs(cache_dir) + [PACKAGE_MODELS_DIR]:
         for cand in (d / entry["filename"], d / entry["name"] / entry["filename"]):
             if cand.is_file():
                 return cand
     return None
+
+
+def where_found(path: Path) -> str:
+    """Where a model file was found, without an absolute path (for run.json and tables)."""
+    path = Path(path)
+    if path.parent == PACKAGE_MODELS_DIR:
+        return "bundled with confbench (confbench/models/)"
+    return "in the local model cache"
 
 
 def list_models(cache_dir=None) -> List[dict]:
@@ -144,6 +154,8 @@ def fetch_model(name: str, cache_dir=None, sha256: Optional[str] = None, force: 
     (mirrors; ``file://`` URLs work).
     """
     entry = get_entry(name)
+    if not (url or entry.get("url")):
+        raise ConfigError(f"model '{name}' is not downloadable; create it locally: {entry.get('convert') or '(no recipe)'}")
     expected = (sha256 or entry.get("sha256") or "").lower() or None
     if sha256 and entry.get("sha256") and sha256.lower() != entry["sha256"].lower():
         raise ConfigError(f"model '{name}': the given sha256 {sha256} differs from the registry's {entry['sha256']}")
@@ -195,9 +207,10 @@ def resolve_model(name_or_path, cache_dir=None) -> Path:
         if found is not None:
             return found
         dirs = ", ".join(str(d) for d in model_dirs(cache_dir))
+        how = (f"create it once with `{reg[name]['convert']}`" if reg[name].get("convert") and not reg[name].get("url")
+               else f"fetch it once with `confbench models fetch {name}` (or confbench.reldepth.fetch_model('{name}'))")
         raise ConfigError(f"model '{name}' is not in the local model cache (looked for {reg[name]['filename']} in {dirs}); "
-                          f"fetch it once with `confbench models fetch {name}` (or confbench.reldepth.fetch_model('{name}')), "
-                          f"or point CONFBENCH_MODELS at a folder holding it")
+                          f"{how}, or point CONFBENCH_MODELS at a folder holding it")
     if p.suffix.lower() in MODEL_TYPES_BY_SUFFIX or os.sep in name or "/" in name:
         raise ConfigError(f"model file {p} does not exist")
     raise UnknownNameError("relative-depth model", name, reg)
@@ -217,7 +230,8 @@ def best_offline_provider() -> dict:
        if set; a value that does not resolve raises :class:`ConfigError`
        (an explicit setting never falls back silently);
     2. else the first registry entry (Depth Anything V2 Small, then
-       PyDNet++) present in the model cache whose runtime is installed;
+       PyDNet++ as ONNX, then PyDNet++ as TFLite) present in the model cache
+       (or bundled in ``confbench/models/``) whose runtime is installed;
     3. else ``{"type": "simulated"}`` — a prior derived from ground truth.
 
     The dict carries a ``why`` key explaining the choice (ignored by
@@ -239,7 +253,9 @@ def best_offline_provider() -> dict:
         e = _registry()[name]
         found = _find_local(e)
         if found is not None and _runtime_available(e["type"]):
-            return {"type": e["type"], "model": name, "why": f"model '{name}' found in the local cache at {found}"}
-    dirs = ", ".join(str(d) for d in model_dirs())
+            return {"type": e["type"], "model": name,
+                    "why": f"real monocular network '{name}' ({e['type']}, {found.name}) found {where_found(found)}"}
     return {"type": "simulated",
-            "why": f"no relative-depth model found offline (looked in {dirs}); using a prior SIMULATED from ground truth"}
+            "why": f"no relative-depth model found offline (looked in the model cache: $CONFBENCH_MODELS, else "
+                   f"$CONFBENCH_CACHE/models or ~/.cache/confbench/models; create PyDNet++ with `confbench models "
+                   f"convert pydnet++ --tflite FILE`); using a prior SIMULATED from ground truth"}

@@ -3,7 +3,8 @@
 Defaults follow Depth Anything V2 (see ``shared/docs/input-formats.md``):
 
 * input: RGB / 255, ImageNet mean (0.485, 0.456, 0.406) and std
-  (0.229, 0.224, 0.225), NCHW float32, resized **bicubically**;
+  (0.229, 0.224, 0.225), NCHW float32, resized **bicubically** (a registry
+  entry's ``input.interpolation`` overrides: PyDNet++ is resized bilinearly);
 * size: when the model's input has a fixed height and width (read from the
   session), exactly that; otherwise "lower bound, keep aspect": the image is
   scaled so that both sides are >= ``size`` (518), each side rounded to a
@@ -63,7 +64,7 @@ class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
 
     def __init__(self, model, size=None, keep_aspect: bool = True, multiple: int = 14,
                  normalize: Optional[str] = None, mean=None, std=None, scale: Optional[float] = None,
-                 orientation: Optional[str] = None, output: int = 0, interpolation: str = "bicubic",
+                 orientation: Optional[str] = None, output: int = 0, interpolation: Optional[str] = None,
                  threads: Optional[int] = None, providers=None, name: Optional[str] = None):
         self._resolve(model)
         conv = (self.entry or {}).get("input", {})
@@ -88,7 +89,8 @@ class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
             if len(size) != 2:
                 raise ConfigError(f"onnx relative depth: size must be an int (short side) or [H, W], got {size!r}")
         self.size, self.keep_aspect, self.multiple = size, bool(keep_aspect), int(multiple)
-        self.output, self.interpolation = int(output), interpolation
+        self.output = int(output)
+        self.interpolation = interpolation or conv.get("interpolation", "bicubic")
         self.threads = threads
         self.providers = list(providers) if providers else ["CPUExecutionProvider"]
         self.name = name or f"{self.registry_name or self.model_path.stem} (onnx)"

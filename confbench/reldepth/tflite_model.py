@@ -9,7 +9,12 @@ when ``model`` is a registry name (PyDNet++: input 1x448x640x3 RGB float in
   model's fixed input size read from the interpreter, scaled by 1/``scale``
   (255) after subtracting nothing (``mean``/``std`` optional), NHWC float32;
 * output ``output`` (0) is squeezed to (H, W), resized back bilinearly and,
-  for ``orientation="farther"`` (PyDNet++), negated so that larger = closer.
+  for ``orientation="farther"`` (PyDNet++), negated so that larger = closer;
+* kernels: TFLite's built-in kernels by default (``xnnpack=False``); the
+  XNNPACK delegate (``xnnpack=True``, ~3x faster) computes PyDNet++'s
+  dynamic-range-quantised convolutions differently: its output differs from
+  the built-in (= reference) kernels by up to 40 (of ~330) on KITTI 2015
+  000046 (measured; see :mod:`confbench.reldepth.pydnet_convert`).
 """
 from __future__ import annotations
 
@@ -39,8 +44,9 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
 
     def __init__(self, model="pydnet++", orientation: Optional[str] = None, output: Optional[int] = None,
                  mean=None, std=None, scale: Optional[float] = None, interpolation: Optional[str] = None,
-                 threads: Optional[int] = None, name: Optional[str] = None):
+                 threads: Optional[int] = None, name: Optional[str] = None, xnnpack: bool = False):
         _interpreter_class()  # fail early with the install hint
+        self.xnnpack = bool(xnnpack)
         self._resolve(model)
         conv = (self.entry or {}).get("input", {})
         out_conv = (self.entry or {}).get("output", {})
@@ -66,7 +72,11 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
         if self._interp is None:
             Interpreter = _interpreter_class()
             try:
-                it = Interpreter(model_path=str(self.model_path), num_threads=self.threads)
+                from ai_edge_litert.interpreter import OpResolverType
+
+                rt = OpResolverType.AUTO if self.xnnpack else OpResolverType.BUILTIN_WITHOUT_DEFAULT_DELEGATES
+                it = Interpreter(model_path=str(self.model_path), num_threads=self.threads,
+                                 experimental_op_resolver_type=rt)
                 it.allocate_tensors()
             except Exception as exc:
                 raise InputError(f"{self.model_path}: the TFLite interpreter cannot load the model "
@@ -87,7 +97,8 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
 
     def params(self) -> dict:
         return {"model_sha256": self.model_sha256, "mean": self.mean, "std": self.std, "scale": self.scale,
-                "interpolation": self.interpolation, "orientation": self.orientation, "output": self.output}
+                "interpolation": self.interpolation, "orientation": self.orientation, "output": self.output,
+                "kernels": "XNNPACK delegate" if self.xnnpack else "TFLite built-in kernels"}
 
     def run_network(self, left_image: np.ndarray) -> np.ndarray:
         """The raw output map at network resolution (no orientation change, no resize back)."""

@@ -1,0 +1,61 @@
+"""``confbench models convert NAME``: build, from files the user has, model files confbench cannot ship.
+
+* ``ccnn-official --checkpoint DIR``: the official CCNN TF1 checkpoint ->
+  ``ccnn-official.onnx`` + sidecar (numpy checkpoint reader, no TensorFlow;
+  :mod:`confbench.methods.ccnn_official`), used by the ``ccnn-official`` method;
+* ``pydnet++ --tflite FILE [--tf2onnx-python PY]``: the PyDNet++ TFLite file
+  -> ``pydnet++.onnx`` (tf2onnx run in ``PY``, a Python with tf2onnx and
+  tensorflow-cpu, then TFLite's hybrid convolutions emulated;
+  :mod:`confbench.reldepth.pydnet_convert`), found by ``--reldepth auto``.
+
+Files go to the model cache: the first folder of ``$CONFBENCH_MODELS``, else
+``$CONFBENCH_CACHE/models`` or ``~/.cache/confbench/models`` (``--out-dir``
+overrides). Nothing is downloaded.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional
+
+from .errors import ConfigError
+
+CONVERTIBLE = ("ccnn-official", "pydnet++")
+
+
+def convert_model(name: str, checkpoint=None, tflite=None, tf2onnx_python: Optional[str] = None,
+                  out_dir=None) -> Path:
+    """Convert ``name`` (one of :data:`CONVERTIBLE`) into ``out_dir`` (default: the model cache); returns the file."""
+    from .reldepth.models import model_dirs
+
+    dest = Path(out_dir) if out_dir else model_dirs()[0]
+    if name == "ccnn-official":
+        if not checkpoint:
+            raise ConfigError("models convert ccnn-official needs --checkpoint DIR (the folder holding "
+                              "CCNN.model-595140.index and .data-00000-of-00001, or that prefix)")
+        from .methods.ccnn_official import convert
+
+        return convert(checkpoint, dest)
+    if name in ("pydnet++", "pydnet++-onnx"):
+        if not tflite:
+            raise ConfigError("models convert pydnet++ needs --tflite FILE (optimized_pydnet++.tflite; "
+                              "`confbench models fetch pydnet++` downloads it)")
+        if not Path(tflite).is_file():
+            raise ConfigError(f"{tflite}: TFLite file not found")
+        from .reldepth.models import get_entry
+        from .reldepth.pydnet_convert import convert_pydnet
+
+        out = dest / get_entry("pydnet++-onnx")["filename"]
+        convert_pydnet(tflite, out, tf2onnx_python or sys.executable)
+        return out
+    raise ConfigError(f"models convert: unknown model '{name}'; convertible: {', '.join(CONVERTIBLE)}")
+
+
+def cmd_convert(args) -> int:
+    """CLI handler (``confbench models convert NAME ...``)."""
+    if not args.name:
+        raise ConfigError(f"models convert needs a model name: {', '.join(CONVERTIBLE)}")
+    p = convert_model(args.name, checkpoint=getattr(args, "checkpoint", None), tflite=getattr(args, "tflite", None),
+                      tf2onnx_python=getattr(args, "tf2onnx_python", None), out_dir=getattr(args, "out_dir", None))
+    print(p)
+    return 0
