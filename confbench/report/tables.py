@@ -4,7 +4,7 @@ Table II: one row per (dataset, input network): input EPE (px), D1, coverage, fr
 one AUC column per method (in the configured order, display names such as DDCV, CCNN, LGC-Net,
 O(1)/OTB; the CSV keeps the code names), optimal AUC. With the results folder at hand each AUC
 carries its bootstrap interval over frames (``72.5 ± 3.1``: half-width of the 95 % percentile
-interval; exact bounds in the CSV columns ``<method>_lo`` / ``<method>_hi``) and the best
+interval; exact bounds in ``table2_intervals.csv``) and the best
 (lowest: ``METRIC_INFO["auc"]["higher_is_better"]`` is False) entry per row is bold, marked †
 when it is not significantly better than the runner-up (paired bootstrap over the same frames;
 Wilcoxon p in the footer). Extra error criteria of the protocol get their own Table II
@@ -13,7 +13,8 @@ Table III: time per megapixel (ms, median over frames) per method; methods of fa
 "precomputed" read files and are shown as "precomputed", never bold/best, never timed against
 the paper. Every file carries ONE footer: protocol, relative-depth source (the words "relative
 depth simulated from ground truth" when it was), machine, accepted overrides and failures.
-LaTeX output is a plain ``tabular`` with ``\\hline`` (no package needed).
+LaTeX output is a ``tabular`` with booktabs rules; its first line states that it needs
+``\\usepackage{booktabs}`` (and nothing else).
 """
 from __future__ import annotations
 
@@ -137,7 +138,7 @@ def _auc_col(criterion: Optional[str]) -> str:
 
 def table2_frame(meta: dict, summary, criterion: Optional[str] = None, intervals=None) -> "pd.DataFrame":
     """Rows (dataset, input): input figures, frames evaluated, one AUC column per method label,
-    optimal; with ``intervals`` also ``<label>_lo`` / ``<label>_hi`` columns."""
+    optimal; with ``intervals`` also ``<label>_lo`` / ``<label>_hi`` columns (after the AUCs)."""
     import pandas as pd
 
     col = _auc_col(criterion)
@@ -194,14 +195,14 @@ def _tex_escape(s: str) -> str:
 
 def _tex(headers, body, bold, caption, foot) -> str:
     cols = "l" * 2 + "r" * (len(headers) - 2)
-    out = ["% plain LaTeX (no package needed): \\begin{tabular} with \\hline rules",
+    out = ["% needs \\usepackage{booktabs} (\\toprule, \\midrule, \\bottomrule); nothing else",
            r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex_escape(caption)}}}",
-           rf"\begin{{tabular}}{{{cols}}}", r"\hline", " & ".join(_tex_escape(h) for h in headers) + r" \\",
-           r"\hline"]
+           rf"\begin{{tabular}}{{{cols}}}", r"\toprule", " & ".join(_tex_escape(h) for h in headers) + r" \\",
+           r"\midrule"]
     for cells, b in zip(body, bold):
         out.append(" & ".join(rf"\textbf{{{_tex_escape(c)}}}" if i in b else _tex_escape(c)
                               for i, c in enumerate(cells)) + r" \\")
-    out += [r"\hline", r"\end{tabular}", r"\end{table}"]
+    out += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
     return "\n".join(out) + "\n% " + "\n% ".join(_tex_escape(l) for l in foot) + "\n"
 
 
@@ -213,7 +214,7 @@ def _interval_note(meta, intervals, sig_notes) -> List[str]:
         if iv is not None:
             lines.append(f"± = half-width of the 95 % bootstrap percentile interval over frames ({iv['n_boot']} "
                          f"resamples, seed fixed; {'pooled curve recomputed per resample' if pooled else 'mean of per-frame AUCs'}); "
-                         "exact bounds in the CSV (<method>_lo, <method>_hi).")
+                         "exact bounds in table2_intervals.csv.")
         else:
             lines.append("No intervals: fewer than 2 frames per entry.")
     lines += sig_notes
@@ -300,8 +301,16 @@ def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, 
     if compare_paper and not criterion:
         md += "\n" + paper_table2_markdown()
     tex = _tex(headers, body, bold, title, foot)
-    csv = df.to_csv(index=False, float_format="%.10g", lineterminator="\n")
-    return {"md": md, "tex": tex, "csv": csv}
+    main = df[[c for c in df.columns if not c.endswith(("_lo", "_hi"))]]
+    csv = main.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+    res = {"md": md, "tex": tex, "csv": csv}
+    if intervals is not None:
+        import pandas as pd
+
+        iv = pd.DataFrame([{"dataset": k[0], "input": k[1], "method": k[2], **{f: v.get(f) for f in
+                            ("est", "se", "lo", "hi", "n_boot", "n_frames")}} for k, v in intervals.items()])
+        res["intervals.csv"] = iv.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+    return res
 
 
 def paper_table2_markdown() -> str:
@@ -408,7 +417,7 @@ def write_tables(out, compare_paper: bool = False, dest=None) -> Dict[str, Path]
     rendered.append(("table3", render_table3(meta, sm, pf, compare_paper)))
     for name, rend in rendered:
         for ext, text in rend.items():
-            p = dest / f"{name}{suffix}.{ext}"
+            p = dest / (f"{name}{suffix}_{ext}" if ext == "intervals.csv" else f"{name}{suffix}.{ext}")
             atomic_write_text(p, text)
             written[f"{name}.{ext}"] = p
     p = dest / f"tables{suffix}.md"
