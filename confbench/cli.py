@@ -347,6 +347,8 @@ def cmd_run(args) -> int:
             if any("reldepth" in m.needs for m in plan.methods):
                 err(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or "
                     f"use --reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}")
+        elif isinstance(plan.reldepth, dict) and plan.reldepth.get("why"):
+            err(f"confbench: relative depth (auto): {plan.reldepth['why']}")
 
     run(cfg, out, executor=executor, progress=not args.quiet, force=args.force, log=log, on_planned=planned)
     meta, pf, sm, _ = read_results(out)
