@@ -1,21 +1,25 @@
 """ROC and confidence-map figures from a saved results folder (matplotlib, Agg).
 
-ROC figure: one panel per (dataset, input network); every method's aggregated
-density-error curve plus the optimal curve (dashed black); density on x,
-mean error of the retained pixels on y. Written as PNG and PDF.
-Confidence-map figures: for each saved frame (``maps/``), the input disparity,
-its error against GT, the relative depth prior and every method's map.
+ROC figure: one panel per (dataset, input network) that has curves (no empty panels); every
+method's aggregated density-error curve plus the optimal curve (dashed black); density on x,
+error of the retained pixels on y. Each method keeps ONE colour across all panels (assigned in
+the run's method order), the legend sits outside the axes and gives each method's AUC on that
+panel, ``methods`` restricts the figure to a subset (``--plot-methods ddcv,ccnn,otb``), and the
+relative-depth prior (real model or SIMULATED from GT) is named in every figure's title.
+Per-frame ROC figures (one per (dataset, input, frame), from the task records) on request.
+Confidence-map figures: for each saved frame (``maps/``), the input disparity, its error against
+GT, the relative depth prior and every method's map, side by side. PNG (+ PDF for the ROC).
 """
 from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
 from ..atomic import atomic_write_bytes
-from .tables import SIM_NOTE, method_order
+from .tables import SIM_NOTE, display_name, method_order, reldepth_label
 
 
 def _mpl():
@@ -27,109 +31,198 @@ def _mpl():
     return plt
 
 
+def figure_bytes(fig, fmt: str = "png", dpi: int = 110) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight")
+    return buf.getvalue()
+
+
 def _save(fig, path: Path, formats=("png", "pdf"), dpi: int = 130) -> List[Path]:
     paths = []
     for ext in formats:
-        buf = io.BytesIO()
-        fig.savefig(buf, format=ext, dpi=dpi, bbox_inches="tight")
         p = path.with_suffix("." + ext)
-        atomic_write_bytes(p, buf.getvalue())
+        atomic_write_bytes(p, figure_bytes(fig, ext, dpi))
         paths.append(p)
     return paths
 
 
-def roc_figure(meta: dict, curves: Dict[str, np.ndarray]):
-    """Return (figure, number of method curves per panel)."""
+def method_colours(meta: dict, labels: Sequence[str]) -> Dict[str, tuple]:
+    """One colour per method label, fixed by the run's method order (same in every panel/figure)."""
     plt = _mpl()
-    dens = curves["__densities__"]
+    order = method_order(meta, [m for m in dict.fromkeys(labels) if m != "optimal"])
+    cmap = plt.get_cmap("tab20" if len(order) > 10 else "tab10")
+    return {m: cmap(i % cmap.N) for i, m in enumerate(order)}
+
+
+def prior_line(meta: dict) -> str:
+    rd = reldepth_label(meta)
+    return f"relative-depth prior: {rd}" if not meta.get("reldepth_simulated") else \
+        f"relative-depth prior: {SIM_NOTE.upper()} ({rd})"
+
+
+def _style(meta, m):
+    fam = (meta.get("methods", {}).get(m) or {}).get("family", "")
+    # the paper's families stand out; the hand-crafted family is drawn thin and dotted
+    return {"prior-guided": ("-", 2.2), "learned-onnx": ("-", 1.5), "precomputed": ("-", 1.5)}.get(fam, (":", 1.2))
+
+
+def _panels(curves: Dict[str, np.ndarray], methods: Optional[Sequence[str]]):
     panels: Dict[tuple, Dict[str, np.ndarray]] = {}
     for k, v in curves.items():
         if k.startswith("__"):
             continue
-        ds, inp, m = k.split("|", 2)
+        parts = k.split("|")
+        if len(parts) != 3:          # extra curves ("|bad3_curve") are not drawn here
+            continue
+        ds, inp, m = parts
+        if methods and m != "optimal" and m not in methods:
+            continue
+        if v is None or not np.all(np.isfinite(v)):
+            continue
         panels.setdefault((ds, inp), {})[m] = v
+    return {k: v for k, v in panels.items() if any(m != "optimal" for m in v) or "optimal" in v}
+
+
+def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods: Optional[Sequence[str]] = None,
+               title_extra: str = ""):
+    """Return (figure, {(dataset, input): number of curves drawn})."""
+    plt = _mpl()
+    dens = curves["__densities__"]
+    panels = _panels(curves, methods)
     keys = sorted(panels)
+    colours = method_colours(meta, [m for p in panels.values() for m in p])
     n = max(len(keys), 1)
-    cols = min(n, 3)
+    cols = min(n, 2)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.6 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 3.8 * rows), squeeze=False)
     counts = {}
-    metric = meta["protocol"].get("metric", "epe")
-    ylabel = "EPE of retained pixels (px)" if metric == "epe" else f"bad-{meta['protocol'].get('tau', 3)} rate"
+    proto = meta["protocol"]
+    metric = proto.get("metric", "epe")
+    ylabel = {"epe": "EPE of retained pixels (px)", "d1": "D1 rate of retained pixels"}.get(
+        metric, f"bad-{proto.get('tau', 3):g} rate of retained pixels")
+    aucs = {}
+    if summary is not None:
+        for r in summary.itertuples():
+            aucs[(str(r.dataset), str(r.input), str(r.method))] = r.auc
+    x0 = 1 if proto.get("density_zero") == "omit" else 0   # LAF: no density-0 point
+    dens = dens[x0:]
     for ax, key in zip(axes.flat, keys):
-        ms = panels[key]
+        ms = {m: v[x0:] for m, v in panels[key].items()}
         order = method_order(meta, [m for m in ms if m != "optimal"])
-        cmap = plt.get_cmap("tab20" if len(order) > 10 else "tab10")
-        for i, m in enumerate(order):
-            fam = meta.get("methods", {}).get(m, {}).get("family", "")
-            # the paper's methods stand out; the hand-crafted family is drawn thin and dotted
-            style = {"prior-guided": ("-", 2.2), "learned-onnx": ("-", 1.5), "precomputed": ("-", 1.5)}.get(fam, (":", 1.0))
-            ax.plot(dens, ms[m], color=cmap(i % cmap.N), ls=style[0], lw=style[1], label=m)
+        for m in order:
+            ls, lw = _style(meta, m)
+            a = aucs.get((key[0], key[1], m))
+            lab = display_name(meta, m) + (f" (AUC {a:.3g})" if a is not None and np.isfinite(a) else "")
+            ax.plot(dens, ms[m], color=colours[m], ls=ls, lw=lw, label=lab)
         if "optimal" in ms:
-            ax.plot(dens, ms["optimal"], "k--", lw=1.6, label="optimal")
+            a = aucs.get((key[0], key[1], "optimal"))
+            ax.plot(dens, ms["optimal"], "k--", lw=1.6,
+                    label="optimal" + (f" (AUC {a:.3g})" if a is not None and np.isfinite(a) else ""))
         counts[key] = len(order) + ("optimal" in ms)
         ax.set_title(f"{key[0]} — {key[1]}", fontsize=9)
         ax.set_xlabel("density")
-        ax.set_ylabel(ylabel)
+        ax.set_ylabel(ylabel, fontsize=8)
         ax.set_xlim(0, 1)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
+        ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, frameon=False)
     for ax in list(axes.flat)[len(keys):]:
-        ax.axis("off")
-    title = f"density-{metric.upper()} ROC curves — protocol '{meta['protocol'].get('name')}'"
-    if meta.get("reldepth_simulated"):
-        title += f"\n({SIM_NOTE.upper()})"
-    fig.suptitle(title, fontsize=10)
+        fig.delaxes(ax)
+    crit = {"epe": "EPE", "d1": "D1"}.get(metric, f"bad-{proto.get('tau', 3):g}")
+    title = (f"density-{crit} ROC curves — protocol '{proto.get('name')}'{title_extra}\n"
+             f"{prior_line(meta)}")
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig, counts
 
 
-def confmap_figures(out: Path, meta: dict, dest: Path) -> List[Path]:
+def per_frame_roc_figures(out: Path, meta: dict, dest: Path, methods=None) -> List[Path]:
+    """One ROC figure per (dataset, input, frame) from the task records (``tasks/**/m-*.json``)."""
+    import json
+
+    plt = _mpl()
+    written = []
+    from ..metrics.roc import density_grid
+
+    dens = density_grid(meta["protocol"].get("density_steps", 20))
+    by_frame: Dict[tuple, Dict[str, np.ndarray]] = {}
+    for t in meta.get("manifest", []):
+        d = out / "tasks" / t["dir"]
+        for f in sorted(d.glob("*.json")):
+            rec = json.loads(f.read_text())
+            row = rec.get("row", {})
+            if row.get("status") != "ok" or "curve" not in (rec.get("curves") or {}):
+                continue
+            m = row.get("method") or rec.get("label") or "optimal"
+            if f.name == "frame.json":
+                m = "optimal"
+            key = (t["dataset"], t["input"], t["frame"])
+            by_frame.setdefault(key, {})[m] = np.asarray(rec["curves"]["curve"])
+    for (ds, inp, fr), ms in sorted(by_frame.items()):
+        curves = {f"{ds}|{inp}|{m}": v for m, v in ms.items()}
+        curves["__densities__"] = dens
+        fig, _ = roc_figure(meta, curves, None, methods, title_extra=f", frame {fr}")
+        written += _save(fig, dest / "roc_frames" / f"roc_{ds}_{inp}_{fr}".replace("/", "_"), formats=("png",), dpi=90)
+        plt.close(fig)
+    return written
+
+
+def confmap_figure(path: Path, out: Path, meta: dict, methods=None):
+    """The figure of one saved map file: input disparity, error, prior, each method's map."""
+    plt = _mpl()
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files}
+    confs = [k for k in data if k.startswith("conf/") and (not methods or k[5:] in methods)]
+    panels = ["disparity", "error"] + (["reldepth"] if "reldepth" in data else []) + confs
+    cols = 3
+    rows = (len(panels) + cols - 1) // cols
+    h, w = data["disparity"].shape
+    fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 4.4 * h / w * rows + 0.8), squeeze=False)
+    err = np.abs(data["disparity"].astype(np.float32) - data["gt"].astype(np.float32))
+    err[~data["valid"]] = np.nan
+    for ax, p in zip(axes.flat, panels):
+        if p == "error":
+            img, cm, t = err, "hot", "|d - GT| (px, evaluated pixels)"
+        elif p == "reldepth":
+            img, cm, t = data[p], "magma", "relative depth (larger = closer)" + (" — SIMULATED" if meta.get("reldepth_simulated") else "")
+        elif p == "disparity":
+            img, cm, t = data[p], "jet", "input disparity (px)"
+        else:
+            img, cm, t = data[p].astype(np.float32), "viridis", f"confidence: {display_name(meta, p[5:])}"
+        im = ax.imshow(img, cmap=cm)
+        ax.set_title(t, fontsize=8)
+        ax.axis("off")
+        fig.colorbar(im, ax=ax, fraction=0.03)
+    for ax in list(axes.flat)[len(panels):]:
+        fig.delaxes(ax)
+    rel = path.relative_to(out / "maps").with_suffix("")
+    fig.suptitle(f"{rel} — {prior_line(meta)}", fontsize=9)
+    fig.tight_layout()
+    return fig, rel
+
+
+def confmap_figures(out: Path, meta: dict, dest: Path, methods=None) -> List[Path]:
     plt = _mpl()
     written = []
     for f in sorted((out / "maps").rglob("*.npz")):
-        with np.load(f) as z:
-            data = {k: z[k] for k in z.files}
-        confs = [k for k in data if k.startswith("conf/")]
-        panels = ["disparity", "error"] + (["reldepth"] if "reldepth" in data else []) + confs
-        cols = 4
-        rows = (len(panels) + cols - 1) // cols
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.4 * rows), squeeze=False)
-        err = np.abs(data["disparity"].astype(np.float32) - data["gt"].astype(np.float32))
-        err[~data["valid"]] = np.nan
-        for ax, p in zip(axes.flat, panels):
-            if p == "error":
-                img, cm, t = err, "hot", "|d - GT| (px, valid pixels)"
-            elif p == "reldepth":
-                img, cm, t = data[p], "magma", "relative depth (larger = closer)" + (" — SIMULATED" if meta.get("reldepth_simulated") else "")
-            elif p == "disparity":
-                img, cm, t = data[p], "jet", "input disparity (px)"
-            else:
-                img, cm, t = data[p].astype(np.float32), "viridis", p[5:]
-            im = ax.imshow(img, cmap=cm)
-            ax.set_title(t, fontsize=8)
-            ax.axis("off")
-            fig.colorbar(im, ax=ax, fraction=0.03)
-        for ax in list(axes.flat)[len(panels):]:
-            ax.axis("off")
-        rel = f.relative_to(out / "maps").with_suffix("")
-        fig.suptitle(str(rel), fontsize=9)
-        fig.tight_layout()
+        fig, rel = confmap_figure(f, out, meta, methods)
         written += _save(fig, dest / ("confmaps_" + "__".join(rel.parts)), formats=("png",), dpi=72)
         plt.close(fig)
     return written
 
 
-def write_plots(out, dest=None, maps: bool = True) -> Dict[str, object]:
+def write_plots(out, dest=None, maps: bool = True, methods: Optional[Sequence[str]] = None,
+                per_frame: bool = False) -> Dict[str, object]:
     from ..run import read_results
 
     out = Path(out)
-    meta, _, _, curves = read_results(out)
+    meta, _, sm, curves = read_results(out)
     dest = Path(dest) if dest else out / "plots"
-    fig, counts = roc_figure(meta, curves)
+    fig, counts = roc_figure(meta, curves, sm, methods)
     paths = _save(fig, dest / "roc")
     _mpl().close(fig)
     res = {"roc": paths, "curves_per_panel": counts}
     if maps:
-        res["confmaps"] = confmap_figures(out, meta, dest)
+        res["confmaps"] = confmap_figures(out, meta, dest, methods)
+    if per_frame:
+        res["roc_frames"] = per_frame_roc_figures(out, meta, dest, methods)
     return res
