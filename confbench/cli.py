@@ -2,7 +2,9 @@
 
     confbench run [--dataset sample] [--inputs sgbm,bm] [--methods ...] [--out DIR]
     confbench table RUN [--compare-paper]
-    confbench plot RUN
+    confbench plot RUN [--plot-methods ddcv,ccnn] [--per-frame]
+    confbench compare RUN_A RUN_B ... [--allow-protocol-mismatch]
+    confbench report RUN
     confbench methods
     confbench datasets [check --dataset X --root R]
     confbench models [list | fetch NAME | convert NAME --checkpoint DIR | --tflite FILE]
@@ -415,8 +417,9 @@ def cmd_table(args) -> int:
 def cmd_plot(args) -> int:
     from .report.plots import write_plots
 
-    res = write_plots(args.run, maps=not args.no_maps)
-    for p in res["roc"] + res.get("confmaps", []):
+    methods = [m.strip() for m in args.plot_methods.split(",") if m.strip()] if args.plot_methods else None
+    res = write_plots(args.run, maps=not args.no_maps, methods=methods, per_frame=args.per_frame)
+    for p in res["roc"] + res.get("confmaps", []) + res.get("roc_frames", []):
         print(p)
     return 0
 
@@ -441,10 +444,7 @@ def cmd_methods(args) -> int:
             m = get_method(n)
             rows.append(m.describe())
         except ConfbenchError as exc:
-            spec = METHODS.get(n)
-            rows.append({"name": n, "family": spec["family"], "needs": sorted(spec["needs"]),
-                         "higher_is_better": spec["higher_is_better"], "description": spec["description"],
-                         "provenance": f"(needs parameters: {exc})"})
+            rows.append({**METHODS.get(n).summary(), "provenance": f"(needs parameters: {exc})"})
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
         return 0
@@ -567,7 +567,12 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="ROC and confidence-map figures from a results folder")
     pl.add_argument("run")
     pl.add_argument("--no-maps", action="store_true")
+    pl.add_argument("--plot-methods", default=None, help="methods to draw, comma-separated, e.g. ddcv,ccnn,otb")
+    pl.add_argument("--per-frame", action="store_true", help="also one ROC figure per (dataset, input, frame)")
     pl.set_defaults(func=cmd_plot)
+    from .report.commands import add_subcommands
+
+    add_subcommands(sub)  # confbench compare RUN_A RUN_B ..., confbench report RUN
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
     s.add_argument("run")
     s.set_defaults(func=cmd_summarize)

@@ -91,6 +91,10 @@ def compare_runs(runs: Sequence, allow_protocol_mismatch: bool = False, match: s
     if match not in ("entry", "method"):
         raise ConfigError(f"--match must be 'entry' or 'method', not {match!r}")
     R = [_load(r) for r in runs]
+    names = [r["name"] for r in R]
+    for i, r in enumerate(R):
+        if names.count(r["name"]) > 1:
+            r["name"] = f"{i + 1}:{r['name']}"
     same_protocol = True
     for r in R[1:]:
         diff = protocol_differences(R[0]["protocol"], r["protocol"])

@@ -1,0 +1,49 @@
+"""The ``compare`` and ``report`` subcommands (argument definitions and handlers)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def _csv(s):
+    return [x.strip() for x in s.split(",") if x.strip()] if s else None
+
+
+def cmd_compare(args) -> int:
+    from ..atomic import atomic_write_text
+    from .compare import compare_runs
+
+    res = compare_runs(args.runs, allow_protocol_mismatch=args.allow_protocol_mismatch, match=args.match,
+                       n_boot=args.n_boot, seed=args.seed)
+    print(res[args.format])
+    if args.out:
+        p = Path(args.out)
+        atomic_write_text(p, res[args.format])
+        print(f"written: {p}", file=sys.stderr)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .html import write_report
+
+    print(write_report(args.run, args.out, plot_methods=_csv(args.plot_methods)))
+    return 0
+
+
+def add_subcommands(sub) -> None:
+    c = sub.add_parser("compare", help="the same methods across saved runs, with differences and intervals")
+    c.add_argument("runs", nargs="+", metavar="RUN", help="results folders; the first is the reference")
+    c.add_argument("--allow-protocol-mismatch", action="store_true",
+                   help="compare runs whose protocols differ (the table says so)")
+    c.add_argument("--match", choices=["entry", "method"], default="entry",
+                   help="match (dataset, input, method) entries, or methods alone (one dataset/input per run)")
+    c.add_argument("--format", choices=["md", "csv"], default="md")
+    c.add_argument("--out", default=None, help="also write the table to this file")
+    c.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples (default 1000)")
+    c.add_argument("--seed", type=int, default=0)
+    c.set_defaults(func=cmd_compare)
+    r = sub.add_parser("report", help="one static HTML page (tables, ROC, maps, per-frame results) of a run")
+    r.add_argument("run")
+    r.add_argument("--out", default=None, help="page path (default: RUN/report.html)")
+    r.add_argument("--plot-methods", default=None, help="methods to draw, comma-separated (default: all)")
+    r.set_defaults(func=cmd_report)
