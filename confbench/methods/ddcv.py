@@ -572,7 +572,8 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
         den = _np_ref_den(D, R, w1, radius, dilation)
         out = _np_ref_conf(D, R, den, odi, odj, wq, scale, *th)
     if right is not None and lr_check:
-        out = np.where(lr_unconfident(D, right, lr_quantile), np.float32(0), out).astype(np.float32)
+        out = np.where(lr_unconfident(D, right, lr_quantile, backend=backend), np.float32(0),
+                       out).astype(np.float32)
     return (out, gamma) if return_gamma else out
 
 
@@ -598,20 +599,71 @@ def warp_right_to_left(disp_left, disp_right):
     return (sample(x0) * (1 - a) + sample(x0 + 1) * a).astype(np.float32)
 
 
-def lr_unconfident(disp_left, disp_right, quantile: float = 0.85) -> np.ndarray:
+def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str = "numba") -> np.ndarray:
     """bool (H, W): valid left pixels whose |D_L − warp(D_R)| exceeds the ``quantile`` of it.
 
     The quantile (linear interpolation, as ``torch.quantile``) is taken over the valid left
-    pixels (the authors' maps are dense, where this is the whole map).
+    pixels (the authors' maps are dense, where this is the whole map) with ``np.quantile``
+    (a selection, ``np.partition``, not a sort). ``backend="numba"`` fuses the warp and the
+    difference in one compiled pass (``ddcv_kernel.lr_warp_diff``, the same float64
+    operations as :func:`warp_right_to_left`, so the same mask); ``"numpy"`` is the plain
+    reference.
     """
-    DL = np.asarray(disp_left, np.float32)
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(DL) & (DL > 0)
+    _check_choice("backend", backend, _BACKENDS)
+    if backend != "numpy":
+        from . import ddcv_kernel as K
+
+        DL = np.asarray(disp_left)
+        DL = np.ascontiguousarray(DL, np.float32)  # the reference warps the float32 map too
+        DR = np.asarray(disp_right)
+        DR = DR if DR.dtype in (np.float32, np.float64) else DR.astype(np.float64)
+        diff, valid = K.lr_warp_diff(DL, np.ascontiguousarray(DR), DL)
+    else:
+        DL = np.asarray(disp_left, np.float32)
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(DL) & (DL > 0)
+        diff = None
     if not valid.any():
-        return np.zeros(DL.shape, bool)
-    diff = np.abs(warp_right_to_left(DL, disp_right) - np.where(valid, DL, np.float32(0)))
-    thr = np.quantile(diff[valid], quantile)
+        return np.zeros(valid.shape, bool)
+    if diff is None:
+        diff = np.abs(warp_right_to_left(DL, disp_right) - np.where(valid, DL, np.float32(0)))
+        thr = np.quantile(diff[valid], quantile)
+    else:
+        thr = quantile_nonneg(diff, valid, quantile)
     return valid & (diff > thr)
+
+
+def quantile_nonneg(x: np.ndarray, valid: np.ndarray, q: float):
+    """``np.quantile(x[valid], q)`` (method "linear", scalar q) of a non-negative float32 map,
+    bitwise as NumPy computes it, by an exact two-pass radix selection
+    (``ddcv_kernel.nonneg_hist`` / ``nonneg_select``) instead of a partition of a copy: the
+    two order statistics NumPy's partition finds, then NumPy's own interpolation arithmetic
+    (``numpy.lib._function_base_impl._lerp`` on float32 scalars with a Python-float weight)."""
+    from . import ddcv_kernel as K
+
+    x = np.ascontiguousarray(x, np.float32)
+    bits = x.view(np.uint32)
+    hist, n, has_nan = K.nonneg_hist(bits, np.ascontiguousarray(valid))
+    if n == 0:
+        raise InputError("quantile of no values")
+    if has_nan:
+        return np.float32(np.nan)
+    virtual = (n - 1) * np.asanyarray(float(q))  # as numpy: 0-d float64
+    if virtual >= n - 1:
+        prev = nxt = n - 1
+        prev_idx = -1
+    elif virtual < 0:
+        prev = nxt = prev_idx = 0
+    else:
+        prev_idx = int(np.floor(virtual))
+        prev, nxt = prev_idx, prev_idx + 1
+    gamma = float(virtual - prev_idx)
+    bl, bh = K.nonneg_select(bits, np.ascontiguousarray(valid), hist, prev, nxt)
+    a = np.array([bl], np.uint32).view(np.float32)[0]
+    b = np.array([bh], np.uint32).view(np.float32)[0]
+    with np.errstate(invalid="ignore"):  # inf - inf, as NumPy's own _lerp meets it
+        d = b - a
+        return (b - d * (1 - gamma)) if gamma >= 0.5 else (a + d * gamma)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1125,3 +1125,100 @@ def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks):
                            buf[b].ctypes.data, Wp, g_lo, g_hi, mild, jump) for b in range(nb)]
     _run_blocks(jobs, nthreads)
     return buf, rows_per
+
+
+# --------------------------------------------------------------------------------------------
+# reference variant: left-right step (fused warp + difference)
+# --------------------------------------------------------------------------------------------
+@njit(inline="always")
+def _lr_clean(x):
+    """``max(nan_to_num(x, nan=0, posinf=0, neginf=0), 0)`` as NumPy computes it (float64)."""
+    if not np.isfinite(x):
+        return 0.0
+    return x if x >= 0.0 else 0.0
+
+
+@njit(parallel=True, cache=True)
+def lr_warp_diff(DLw, DR, DL32):
+    """``|warp(D_R) - D_L|`` (float32 (H, W)) and the valid-left mask, fused: the authors'
+    bilinear warp ``x - D_L·(W-1)/W`` (zero outside) in float64 exactly as
+    ``ddcv.warp_right_to_left`` computes it (same operations in the same order), cast to
+    float32, minus D_L (float32; 0 where not valid = finite and > 0). ``DLw``/``DR`` float32
+    or float64 (converted to float64 per pixel, as NumPy's ``asarray(.., float64)``)."""
+    H, W = DLw.shape
+    diff = np.empty((H, W), np.float32)
+    valid = np.empty((H, W), np.bool_)
+    c = (W - 1) / W
+    for i in prange(H):
+        for j in range(W):
+            dl = _lr_clean(np.float64(DLw[i, j]))
+            xs = np.float64(j) - dl * c
+            x0f = np.floor(xs)
+            a = xs - x0f
+            x0 = np.int64(x0f)
+            x1 = x0 + 1
+            s0 = _lr_clean(np.float64(DR[i, x0])) if (x0 >= 0 and x0 <= W - 1) else 0.0
+            s1 = _lr_clean(np.float64(DR[i, x1])) if (x1 >= 0 and x1 <= W - 1) else 0.0
+            w = np.float32(s0 * (1 - a) + s1 * a)
+            d32 = DL32[i, j]
+            ok = np.isfinite(d32) and d32 > np.float32(0.0)
+            valid[i, j] = ok
+            diff[i, j] = abs(w - (d32 if ok else np.float32(0.0)))
+    return diff, valid
+
+
+@njit(cache=True)
+def nonneg_hist(bits, valid):
+    """Pass 1 of an exact radix selection over the valid entries of a non-negative float32 map
+    given as its uint32 bit patterns (monotonic in the value for +0..+inf): a histogram of the
+    top 16 bits, the number of valid entries and whether any is NaN."""
+    hist = np.zeros(65536, np.int64)
+    n = 0
+    nan = False
+    b = bits.ravel()
+    v = valid.ravel()
+    for k in range(b.size):
+        if v[k]:
+            x = b[k]
+            n += 1
+            if x > np.uint32(0x7F800000):
+                nan = True
+            else:
+                hist[x >> np.uint32(16)] += 1
+    return hist, n, nan
+
+
+@njit(cache=True)
+def nonneg_select(bits, valid, hist, lo, hi):
+    """Pass 2: the values of rank ``lo`` and ``hi`` (0-based, ``lo <= hi``) among the valid
+    entries, exactly (the entries of the two histogram bins holding these ranks are gathered
+    and sorted). Returns the two uint32 bit patterns."""
+    cum = 0
+    blo = -1
+    bhi = -1
+    base_lo = 0
+    for k in range(65536):
+        c = hist[k]
+        if blo < 0 and cum + c > lo:
+            blo = k
+            base_lo = cum
+        if cum + c > hi:
+            bhi = k
+            break
+        cum += c
+    b = bits.ravel()
+    v = valid.ravel()
+    m = 0
+    for k in range(blo, bhi + 1):
+        m += hist[k]
+    sel = np.empty(m, np.uint32)
+    t = 0
+    for k in range(b.size):
+        if v[k]:
+            x = b[k]
+            top = np.int64(x >> np.uint32(16))
+            if top >= blo and top <= bhi:
+                sel[t] = x
+                t += 1
+    sel.sort()
+    return sel[lo - base_lo], sel[hi - base_lo]
