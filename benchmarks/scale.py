@@ -61,7 +61,7 @@ def main(argv=None) -> int:
 
     import pandas as pd
 
-    from confbench import runner
+    import confbench.run as runner
     from confbench.config import DatasetSpec, MethodSpec, RunConfig
     from confbench.executors import ProcessExecutor, SerialExecutor
     from confbench.timing import cpu_model
@@ -100,10 +100,10 @@ def main(argv=None) -> int:
         runner.run(cfg(), out, executor=ex, progress=False, log=None)
         times[name] = time.perf_counter() - t0
         folders[name] = out
-    base = pd.read_csv(folders["serial"] / "per_frame.csv").drop(columns=["time_ms", "ms_per_mp", "host"])
+    base = pd.read_csv(folders["serial"] / "per_frame.csv").drop(columns=["time_ms", "cpu_ms", "ms_per_mp", "host"], errors="ignore")
     print(f"\n{'executor':<16} {'wall s':>8} {'frames/s':>9} {'speed-up':>9}  per_frame.csv")
     for name in times:
-        other = pd.read_csv(folders[name] / "per_frame.csv").drop(columns=["time_ms", "ms_per_mp", "host"])
+        other = pd.read_csv(folders[name] / "per_frame.csv").drop(columns=["time_ms", "cpu_ms", "ms_per_mp", "host"], errors="ignore")
         same = "identical" if other.equals(base) else "DIFFERENT"
         print(f"{name:<16} {times[name]:8.1f} {n_tasks / times[name]:9.3f} {times['serial'] / times[name]:9.2f}x  {same}")
 

@@ -44,7 +44,6 @@ import resource
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -59,92 +58,10 @@ N_BASES = 6
 BASE_KINDS = ("planes", "sphere", "boxes")
 DATA_VERSION = 2               # bump when the generator changes (invalidates the cache)
 CNN_METHODS = ("ccnn", "lgc", "otb")
-TIMING_COLUMNS = ("time_ms", "ms_per_mp", "host")
+TIMING_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp", "host")
 
-#: the synthetic input networks: Gaussian noise sigma (px), outlier fraction, outlier
-#: amplitude (px), hole fraction, hole blob radius (px), edge blur (px)
-NETWORKS = [
-    {"name": "net-a", "sigma": 0.25, "outliers": 0.01, "amp": 10.0, "holes": 0.00, "blob": 0, "blur": 0},
-    {"name": "net-b", "sigma": 0.50, "outliers": 0.04, "amp": 20.0, "holes": 0.02, "blob": 2, "blur": 1},
-    {"name": "net-c", "sigma": 0.90, "outliers": 0.08, "amp": 30.0, "holes": 0.05, "blob": 4, "blur": 2},
-    {"name": "net-d", "sigma": 1.50, "outliers": 0.15, "amp": 40.0, "holes": 0.10, "blob": 6, "blur": 3},
-]
-
-
-# --------------------------------------------------------------------------- synthetic data
-
-
-def _upsample_scene(sc: dict) -> dict:
-    import cv2
-
-    H, W = SHAPE
-    out = {v: cv2.resize(sc[v], (W, H), interpolation=cv2.INTER_LINEAR) for v in ("left", "right")}
-    out["gt"] = (cv2.resize(sc["gt"], (W, H), interpolation=cv2.INTER_NEAREST) * np.float32(W / HALF[1])
-                 ).astype(np.float32)
-    return out
-
-
-def right_view_disparity(gt_left: np.ndarray) -> np.ndarray:
-    """Right-view disparity by forward-warping the left one (z-buffer: the largest disparity wins);
-    pixels nothing maps to are NaN. float32 px."""
-    H, W = gt_left.shape
-    yy, xx = np.mgrid[0:H, 0:W]
-    fin = np.isfinite(gt_left)
-    xr = np.rint(xx - np.where(fin, gt_left, 0)).astype(np.int64)
-    ok = fin & (xr >= 0) & (xr < W)
-    flat = np.full(H * W, -np.inf, np.float64)
-    np.maximum.at(flat, yy[ok] * W + xr[ok], gt_left[ok].astype(np.float64))
-    out = flat.reshape(H, W).astype(np.float32)
-    out[~np.isfinite(out)] = np.nan
-    return out
-
-
-def degrade(d: np.ndarray, net: dict, rng: np.random.Generator) -> np.ndarray:
-    """A synthetic network's prediction from an exact disparity map (px): edge blur, Gaussian
-    noise, sparse outliers and blob-shaped holes (NaN). Deterministic given ``rng``. float32."""
-    import cv2
-
-    x = d.astype(np.float32).copy()
-    valid = np.isfinite(x)
-    x[~valid] = 0
-    if net["blur"]:
-        k = 2 * net["blur"] + 1
-        x = cv2.dilate(x, np.ones((k, k), np.uint8))     # foreground fattening at depth edges
-    x = x + rng.normal(0, net["sigma"], x.shape).astype(np.float32)
-    out = rng.random(x.shape) < net["outliers"]
-    x[out] += rng.uniform(-net["amp"], net["amp"], int(out.sum())).astype(np.float32)
-    x = np.clip(x, 0.5, 250.0)
-    if net["holes"] > 0:
-        seeds = (rng.random(x.shape) < net["holes"] / max(1, (2 * net["blob"] + 1) ** 2 / 2)).astype(np.uint8)
-        k = 2 * net["blob"] + 1
-        holes = cv2.dilate(seeds, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))) > 0
-        x[holes] = np.nan
-    x[~valid] = np.nan
-    return x.astype(np.float32)
-
-
-def stack_from(d: np.ndarray) -> np.ndarray:
-    """A 4-level multi-scale stack (full, 1/2, 1/4, 1/8 resolution, upsampled back, px), float32."""
-    import cv2
-
-    H, W = d.shape
-    filled = np.where(np.isfinite(d), d, 0).astype(np.float32)
-    levels = [d.astype(np.float32)]
-    for k in (2, 4, 8):
-        small = cv2.resize(filled, (W // k, H // k), interpolation=cv2.INTER_AREA) / np.float32(k)
-        up = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR) * np.float32(k)
-        up[~np.isfinite(d)] = np.nan
-        levels.append(up.astype(np.float32))
-    return np.stack(levels)
-
-
-def sparse_gt(gt: np.ndarray, frame_index: int, keep: float = 0.4, top: float = 0.3) -> np.ndarray:
-    """KITTI-like sparse GT: none in the top ``top`` of rows, a fraction ``keep`` of the rest,
-    a random pattern seeded by the frame index (NaN = no GT)."""
-    rng = np.random.default_rng([2024, frame_index])
-    m = rng.random(gt.shape) < keep
-    m[: int(round(top * gt.shape[0]))] = False
-    return np.where(m, gt, np.nan).astype(np.float32)
+sys.path.insert(0, str(ROOT / "tests" / "helpers"))
+from stress_data import NETWORKS, _upsample_scene, degrade, right_view_disparity, sparse_gt, stack_from  # noqa: E402,F401
 
 
 def _link(src: Path, dst: Path) -> None:
@@ -249,54 +166,7 @@ def input_specs(root: Path, n_inputs: int) -> List[dict]:
 # --------------------------------------------------------------------------- measuring one run (child process)
 
 
-def vmrss_mb() -> float:
-    """Current resident set size of this process (MiB), from /proc/self/status (0 if unavailable)."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return 0.0
-
-
-def maxrss_mb(who=resource.RUSAGE_SELF) -> float:
-    """Peak RSS (MiB) from getrusage (Linux reports KiB)."""
-    return resource.getrusage(who).ru_maxrss / 1024.0
-
-
-class RSSSampler:
-    """A daemon thread sampling VmRSS every ``interval`` s; peak per named phase."""
-
-    def __init__(self, interval: float = 0.05):
-        self.interval, self.phase = interval, "setup"
-        self.peaks: Dict[str, float] = {}
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._loop, daemon=True)
-
-    def _loop(self):
-        while not self._stop.is_set():
-            self.sample()
-            self._stop.wait(self.interval)
-
-    def sample(self):
-        r = vmrss_mb()
-        self.peaks[self.phase] = max(self.peaks.get(self.phase, 0.0), r)
-
-    def set_phase(self, name: str):
-        self.sample()
-        self.phase = name
-        self.sample()
-
-    def __enter__(self):
-        self._t.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._t.join()
-        self.sample()
+from confbench.memory import RSSSampler, maxrss_mb, vmrss_mb  # noqa: E402
 
 
 class PhaseExecutor:
@@ -325,7 +195,7 @@ class PhaseExecutor:
 
 def child_run(spec: dict) -> dict:
     """One measured ``runner.run`` (or ``runner.summarize`` only) in this process; returns figures."""
-    from confbench import runner
+    import confbench.run as runner
     from confbench.config import DatasetSpec, MethodSpec, RunConfig
     from confbench.executors import ProcessExecutor, SerialExecutor
 
@@ -387,29 +257,7 @@ def measured(spec: dict, log=print) -> dict:
 # --------------------------------------------------------------------------- comparing folders
 
 
-def compare_folders(a: Path, b: Path) -> dict:
-    """per_frame.csv, summary.csv (timing columns dropped) and curves.npz of two results folders."""
-    import pandas as pd
-
-    out = {}
-    for name in ("per_frame.csv", "summary.csv"):
-        da = pd.read_csv(a / name, keep_default_na=False, na_values=[""])
-        db = pd.read_csv(b / name, keep_default_na=False, na_values=[""])
-        drop = [c for c in TIMING_COLUMNS if c in da.columns]
-        da, db = da.drop(columns=drop), db.drop(columns=drop)
-        same = list(da.columns) == list(db.columns) and da.shape == db.shape and da.equals(db)
-        # also the raw text of the non-timing columns, byte for byte
-        out[name] = {"rows": int(len(da)), "columns_compared": int(da.shape[1]), "identical": bool(same),
-                     "dropped": drop}
-        if not same and da.shape == db.shape:
-            diff = (da != db) & ~(da.isna() & db.isna())
-            out[name]["differing_cells"] = int(diff.values.sum())
-    with np.load(a / "curves.npz") as za, np.load(b / "curves.npz") as zb:
-        keys_same = sorted(za.files) == sorted(zb.files)
-        bits_same = keys_same and all(np.array_equal(za[k], zb[k]) for k in za.files)
-        out["curves.npz"] = {"keys": len(za.files), "identical": bool(bits_same)}
-    out["identical"] = all(v["identical"] for v in out.values() if isinstance(v, dict))
-    return out
+from confbench.run.compare import compare_folders  # noqa: E402
 
 
 # --------------------------------------------------------------------------- the benchmark
@@ -418,7 +266,7 @@ def compare_folders(a: Path, b: Path) -> dict:
 def all_non_cnn_methods() -> List[str]:
     """What ``methods = "auto"`` runs, minus the CNN baselines (in the runner's order)."""
     from confbench.config import RunConfig
-    from confbench.runner import resolve_methods
+    from confbench.run import resolve_methods
 
     specs = resolve_methods(RunConfig(datasets=[], inputs=[], methods=[], methods_auto=True))
     return [m.name for m in specs if m.name not in CNN_METHODS]
@@ -438,7 +286,7 @@ def machine() -> dict:
 
 
 def git_rev() -> Optional[str]:
-    from confbench.runner import git_revision
+    from confbench.run import git_revision
 
     return git_revision()
 

@@ -1,7 +1,8 @@
 """Atomic file writes: write to a temporary file in the same folder, then ``os.replace``.
 
 A run killed at any moment leaves either the old file or the new one, never a
-half-written file.
+half-written file. The file gets the permissions a plain ``open(path, "w")`` would give
+(0666 minus the umask, typically 0644), not the temporary file's private 0600.
 """
 from __future__ import annotations
 
@@ -9,8 +10,18 @@ import io
 import json
 import os
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Callable
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _umask() -> int:
+    with _UMASK_LOCK:  # os.umask can only be read by setting it
+        m = os.umask(0o022)
+        os.umask(m)
+    return m
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -21,6 +32,7 @@ def atomic_write_bytes(path, data: bytes) -> None:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:

@@ -8,13 +8,13 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from confbench import runner  # noqa: E402
+import confbench.run as runner  # noqa: E402
 from confbench.config import DatasetSpec, MethodSpec, RunConfig  # noqa: E402
 from confbench.dask_executor import DaskExecutor  # noqa: E402
 
 from synth import make_folder_dataset  # noqa: E402
 
-TIMING = ["time_ms", "ms_per_mp"]
+TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 
 
 def cfg_for(root):
@@ -58,7 +58,9 @@ def test_killed_worker_loses_nothing(dataset, tmp_path, monkeypatch):
     ref = runner.run(cfg, tmp_path / "ref", progress=False, log=None)
     marker = tmp_path / "marker"
     monkeypatch.setenv(MARKER_ENV, str(marker))
-    monkeypatch.setattr(runner, "run_task", kill_worker_once)
+    import confbench.run.execute as execute
+
+    monkeypatch.setattr(execute, "run_task", kill_worker_once)
     out = runner.run(cfg, tmp_path / "killed", executor=DaskExecutor(workers=2, retries=2), progress=False, log=None)
     assert marker.exists()  # a worker really died
     pd.testing.assert_frame_equal(_frame(ref / "per_frame.csv"), _frame(out / "per_frame.csv"))

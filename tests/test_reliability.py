@@ -5,7 +5,6 @@ SIGKILL of a ``confbench run`` subprocess followed by a resume compared with an 
 and the bad-input scenarios (exit code 1 and one ``confbench: error:`` line naming the file, or a
 counted skip). Everything runs on generated data.
 """
-import importlib.util
 import json
 import random
 import sys
@@ -17,15 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("confbench_reliability", ROOT / "benchmarks" / "reliability.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-rel = _load()
+sys.path.insert(0, str(ROOT / "tests" / "helpers"))
+import reliability as rel  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- the harness can fail
@@ -152,7 +144,7 @@ def test_compare_detects_a_lost_row(tmp_path):
     import pandas as pd
 
     res = tmp_path / "a"
-    from confbench import runner
+    import confbench.run as runner
     from confbench.config import DatasetSpec, MethodSpec, RunConfig
 
     data = rel.build_folder(tmp_path / "ds", n=2, shape=(32, 40))
@@ -238,7 +230,7 @@ def test_spearman_orientation_check():
     """prior_disparity_spearman against a brute-force Spearman (scipy) and its sign conventions."""
     from scipy.stats import spearmanr
 
-    from confbench.runner import prior_disparity_spearman
+    from confbench.run import prior_disparity_spearman
 
     rng = np.random.default_rng(0)
     disp = rng.uniform(1, 50, (30, 40)).astype(np.float32)

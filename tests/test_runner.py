@@ -8,19 +8,21 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from confbench import runner
+import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
 from confbench.methods import register_method
 
 from synth import make_folder_dataset
 
-TIMING = ["time_ms", "ms_per_mp"]
+TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 
 
 @register_method("_test_random", family="other", needs={"disparity"})
 def _random_conf(inputs, seed: int = 0):
     """Uniform random confidence (a method that knows nothing)."""
-    rng = np.random.default_rng(abs(hash(inputs.frame_id)) % (2**32) + seed)
+    import zlib
+
+    rng = np.random.default_rng(zlib.crc32(inputs.frame_id.encode()) + seed)  # same in every interpreter
     return rng.random(inputs.shape).astype(np.float32)
 
 
@@ -62,9 +64,9 @@ def test_end_to_end_folder(dataset, tmp_path):
     from confbench.metrics.roc import auc, density_grid, roc_curve
 
     errs, confs = [], []
-    for f in sorted((out / "tasks").rglob("*.npz")):
-        with np.load(f) as z:
-            errs.append(z["err"]), confs.append(z["conf/ddcv"])
+    for _, err, conf, _ in runner.iter_pixels(out, "synth", "sgbm", "ddcv"):
+        errs.append(err), confs.append(conf)
+    assert len(errs) == 3
     e, c = np.concatenate(errs).astype(np.float64), np.concatenate(confs).astype(np.float64)
     d = density_grid(20)
     assert np.isclose(100 * auc(roc_curve(e, c, d, ties="exact"), d), s.loc["ddcv", "auc"], rtol=1e-9)
@@ -92,7 +94,7 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
     out = tmp_path / "killed"
     with pytest.raises(Killed):
         runner.run(cfg, out, executor=DyingExecutor(), progress=False, log=None)
-    assert len(list((out / "tasks").rglob("*.json"))) == 2
+    assert len(list((out / "tasks").rglob("frame.json"))) == 2
     assert json.loads((out / "run.json").read_text())["status"] == "running"
     # a half-written temp file from the kill must not matter
     (out / "tasks" / "junk.json.tmp").write_text("{")
@@ -103,12 +105,13 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
         calls.append(task.key)
         return real(task)
 
-    runner_run_task = runner.run_task
+    import confbench.run.execute as execute
+
     try:
-        runner.run_task = counting
+        execute.run_task = counting
         runner.run(cfg, out, progress=False, log=None)
     finally:
-        runner.run_task = runner_run_task
+        execute.run_task = real
     assert len(calls) == 1  # only the unfinished task was recomputed
     a = pd.read_csv(ref / "per_frame.csv")
     b = pd.read_csv(out / "per_frame.csv")
@@ -117,16 +120,16 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
                                   strip_timing(pd.read_csv(out / "summary.csv")))
 
 
-def test_rerun_is_deterministic_and_config_change_is_refused(dataset, tmp_path):
+def test_rerun_is_deterministic_and_a_smaller_config_reports_only_its_methods(dataset, tmp_path):
     cfg = make_cfg(dataset, methods=("da", "mdd"))
     a = runner.run(cfg, tmp_path / "a", progress=False, log=None)
     b = runner.run(cfg, tmp_path / "b", progress=False, log=None)
     pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
     pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
-    from confbench.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="different configuration"):
-        runner.run(make_cfg(dataset, methods=("da",)), a, progress=False, log=None)
+    # the same folder with fewer methods: stored results are reused, the tables show only the plan
+    runner.run(make_cfg(dataset, methods=("da",)), a, progress=False, log=None)
+    _, pf, sm, _ = runner.read_results(a)
+    assert set(pf.method) == {"da", "optimal"} and set(sm.method) == {"da", "optimal"}
 
 
 def test_process_executor_matches_serial(dataset, tmp_path):
@@ -219,3 +222,168 @@ def test_missing_prediction_is_an_error_unless_skip_missing(dataset, tmp_path):
     s = sm.set_index("method")
     assert np.isclose(s.loc["da", "input_epe"], 0.5, atol=1e-5)
     assert np.isclose(s.loc["da", "auc"], 48.75, atol=1e-3) and np.isclose(s.loc["optimal", "auc"], 48.75, atol=1e-3)
+
+
+def _counting(monkeypatch):
+    """Patch the task function to record which (frame, methods) each rerun computes."""
+    import confbench.run.execute as execute
+
+    calls = []
+    real = execute.run_task
+
+    def counting(task):
+        calls.append((task.frame.frame_id, tuple(task.todo)))
+        return real(task)
+
+    monkeypatch.setattr(execute, "run_task", counting)
+    return calls
+
+
+def _preds(dataset, folder, offset=0.5, frames=("f000", "f001", "f002")):
+    from confbench.io.pfm import read_pfm, write_pfm
+
+    folder.mkdir(exist_ok=True)
+    for fid in frames:
+        write_pfm(folder / f"{fid}.pfm", read_pfm(dataset / "gt" / f"{fid}.pfm") + offset)
+    return folder
+
+
+def test_replacing_a_prediction_recomputes_exactly_that_task(dataset, tmp_path, monkeypatch):
+    """#13.1: keys follow the data read; main used the config text and kept the stale EPE."""
+    from confbench.io.pfm import read_pfm, write_pfm
+
+    preds = _preds(dataset, tmp_path / "preds")
+    cfg = make_cfg(dataset, methods=("da", "mdd"), inputs=())
+    cfg.inputs = [{"name": "mine", "type": "files", "root": str(preds)}]
+    out = runner.run(cfg, tmp_path / "run", progress=False, log=None)
+    before = runner.read_results(out)[1].set_index(["frame", "method"])
+    assert np.allclose(before.xs("optimal", level="method").input_epe, 0.5, atol=1e-5)
+    gt = read_pfm(dataset / "gt" / "f001.pfm")
+    write_pfm(preds / "f001.pfm", gt + 2.0)  # a different prediction for one frame
+    calls = _counting(monkeypatch)
+    logs = []
+    runner.run(cfg, out, progress=False, log=logs.append)
+    assert calls == [("f001", ("da", "mdd"))]
+    assert any("prediction file changed" in line for line in logs), logs
+    after = runner.read_results(out)[1].set_index(["frame", "method"])
+    assert np.isclose(after.loc[("f001", "optimal"), "input_epe"], 2.0, atol=1e-5)
+    assert np.isclose(after.loc[("f000", "optimal"), "input_epe"], 0.5, atol=1e-5)
+    # a fresh folder gives the same numbers as the resumed one
+    fresh = runner.read_results(runner.run(cfg, tmp_path / "fresh", progress=False, log=None))[1]
+    pd.testing.assert_frame_equal(strip_timing(fresh).reset_index(drop=True),
+                                  strip_timing(runner.read_results(out)[1]).reset_index(drop=True))
+    # touching a file (same bytes, new mtime) keeps its results
+    import os
+
+    os.utime(preds / "f002.pfm")
+    calls.clear()
+    runner.run(cfg, out, progress=False, log=None)
+    assert calls == []
+
+
+def test_adding_a_method_computes_only_that_method(dataset, tmp_path, monkeypatch):
+    cfg = make_cfg(dataset, methods=("da",))
+    out = runner.run(cfg, tmp_path / "run", progress=False, log=None)
+    first = runner.read_results(out)[1]
+    calls = _counting(monkeypatch)
+    logs = []
+    runner.run(make_cfg(dataset, methods=("da", "mdd")), out, progress=False, log=logs.append)
+    assert sorted(calls) == [("f000", ("mdd",)), ("f001", ("mdd",)), ("f002", ("mdd",))]
+    assert any("3 method added" in line for line in logs), logs
+    pf = runner.read_results(out)[1]
+    da = lambda df: strip_timing(df[df.method == "da"]).reset_index(drop=True)  # noqa: E731
+    pd.testing.assert_frame_equal(da(first), da(pf))
+    # changing a parameter recomputes that method only, and says why
+    calls.clear()
+    logs.clear()
+    cfg2 = make_cfg(dataset, methods=("da", "mdd"))
+    cfg2.methods[1].params = {"radius": 2}
+    runner.run(cfg2, out, progress=False, log=logs.append)
+    assert sorted(calls) == [("f000", ("mdd",)), ("f001", ("mdd",)), ("f002", ("mdd",))]
+    assert any("method parameters or weights changed" in line for line in logs), logs
+
+
+def test_run_json_records_every_resolved_parameter(dataset, tmp_path):
+    """#18: run.json holds each method's full record (defaults included), not just overrides."""
+    from confbench.methods import get_method
+
+    cfg = make_cfg(dataset, methods=("da", "ddcv"))
+    cfg.methods[1].params = {"sigma": 3.0}
+    meta = runner.read_results(runner.run(cfg, tmp_path / "run", progress=False, log=None))[0]
+    rec = meta["methods"]["ddcv"]
+    assert rec["params"] == {**get_method("ddcv").params, "sigma": 3.0} and rec["overrides"] == {"sigma": 3.0}
+    assert len(rec["params"]) > 5 and rec["module"] == "confbench.methods.ddcv"
+    assert rec["distribution"].startswith("confbench ")
+    assert meta["methods"]["da"]["params"] == get_method("da").params
+
+
+def test_bad_parameters_fail_before_any_work(dataset, tmp_path):
+    """#13.6: a typo'd or mistyped parameter is a ConfigError at planning, not a dropped column."""
+    from confbench.errors import ConfigError
+
+    cfg = make_cfg(dataset, methods=("da",))
+    cfg.methods[0].params = {"radiuss": 3}
+    with pytest.raises(ConfigError, match=r"no parameter 'radiuss' \(did you mean 'radius'\?\)"):
+        runner.run(cfg, tmp_path / "a", progress=False, log=None)
+    cfg.methods[0].params = {"radius": "3x"}
+    with pytest.raises(ConfigError, match="parameter radius expects int"):
+        runner.run(cfg, tmp_path / "b", progress=False, log=None)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+@register_method("_test_fails_on_f001", family="other", needs={"disparity"})
+def _fails_on_f001(inputs):
+    """A method (a plugin, say) that raises a plain Python error on one frame."""
+    if inputs.frame_id == "f001":
+        raise ValueError("boom on f001")
+    return np.ones(inputs.shape, np.float32)
+
+
+def test_a_method_failing_on_a_frame_is_recorded_and_retried(dataset, tmp_path, monkeypatch):
+    out = runner.run(make_cfg(dataset, methods=("da", "_test_fails_on_f001")), tmp_path / "run",
+                     progress=False, log=None)
+    meta, pf, _, _ = runner.read_results(out)
+    bad = pf[(pf.method == "_test_fails_on_f001") & (pf.frame == "f001")]
+    assert list(bad.status) == ["failed"] and "ValueError: boom on f001" in bad.reason.iloc[0]
+    assert len(meta["failures"]) == 1 and "f001" in meta["failures"][0]
+    calls = _counting(monkeypatch)
+    runner.run(make_cfg(dataset, methods=("da", "_test_fails_on_f001")), out, progress=False, log=None)
+    assert calls == [("f001", ("_test_fails_on_f001",))]  # a failure is not a result: retried
+
+
+def _local_method_plan(dataset):
+    from confbench.methods.base import METHODS, register_method
+
+    def local_conf(inputs):  # defined inside a function: process workers cannot import it
+        return np.ones(inputs.shape, np.float32)
+
+    register_method("_test_local", family="other")(local_conf)
+    return METHODS
+
+
+def test_a_method_workers_cannot_import_is_refused_up_front(dataset, tmp_path):
+    """#13.8: main ran it in process workers where it was 'unknown' and exited 0."""
+    from confbench.errors import ConfigError
+    from confbench.executors import ProcessExecutor
+
+    _local_method_plan(dataset)
+    with pytest.raises(ConfigError, match="method '_test_local'.*cannot be sent to processes workers"):
+        runner.run(make_cfg(dataset, methods=("_test_local",)), tmp_path / "p", executor=ProcessExecutor(2),
+                   progress=False, log=None)
+    # serially it runs
+    runner.run(make_cfg(dataset, methods=("_test_local",)), tmp_path / "s", progress=False, log=None)
+
+
+def test_results_files_honour_the_umask_and_name_no_absolute_path(dataset, tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        out = runner.run(make_cfg(dataset, methods=("da",)), tmp_path / "run", progress=False, log=None)
+    finally:
+        os.umask(old)
+    for f in [out / "run.json", out / "per_frame.csv", out / "summary.csv", next((out / "tasks").rglob("frame.json"))]:
+        assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
+    text = (out / "run.json").read_text()
+    assert str(tmp_path) not in text and str(dataset) not in text

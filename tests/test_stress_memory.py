@@ -8,14 +8,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from confbench import runner
+import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
 from confbench.metrics import pooling
 
 from synth import make_folder_dataset
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import stress  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
+import stress_data as stress  # noqa: E402
+from confbench.memory import RSSSampler  # noqa: E402
+from confbench.run.compare import compare_folders  # noqa: E402
 
 
 def test_right_view_disparity_matches_a_loop():
@@ -72,9 +74,9 @@ def test_small_summarize_budget_spills_and_gives_identical_files(run_folder, mon
     spills = []
     orig = pooling.CurveAccumulator._spill
 
-    def counting(self, c, vals):
-        spills.append(vals.shape)
-        return orig(self, c, vals)
+    def counting(self, *arrays):
+        spills.append(arrays[1].shape)
+        return orig(self, *arrays)
 
     monkeypatch.setattr(pooling.CurveAccumulator, "_spill", counting)
     runner.summarize(run_folder, memory_budget=1024)            # 1 KiB: every frame's pixels spill
@@ -89,26 +91,41 @@ def test_small_summarize_budget_spills_and_gives_identical_files(run_folder, mon
 def test_compare_folders_ignores_timing_only(run_folder, tmp_path):
     b = tmp_path / "b"
     shutil.copytree(run_folder, b)
-    assert stress.compare_folders(run_folder, b)["identical"]
+    assert compare_folders(run_folder, b)["identical"]
     pf = pd.read_csv(b / "per_frame.csv", keep_default_na=False, na_values=[""])
     pf.loc[0, "time_ms"] = 12345.0
     pf.loc[0, "host"] = "elsewhere"
     pf.to_csv(b / "per_frame.csv", index=False)
-    assert stress.compare_folders(run_folder, b)["identical"]
+    assert compare_folders(run_folder, b)["identical"]
     ok = pf.index[pf.status == "ok"][0]
     pf.loc[ok, "auc"] = pf.loc[ok, "auc"] + 1e-6
     pf.to_csv(b / "per_frame.csv", index=False)
-    r = stress.compare_folders(run_folder, b)
+    r = compare_folders(run_folder, b)
     assert not r["identical"] and r["per_frame.csv"]["differing_cells"] == 1
 
 
+def test_rss_sampler_keeps_the_peak_of_each_phase(monkeypatch):
+    """Deterministic: the sampler's bookkeeping with a scripted RSS reading."""
+    import confbench.memory as memory
+
+    readings = iter([100.0, 100.0, 180.0, 120.0, 90.0] + [90.0] * 1000)
+    monkeypatch.setattr(memory, "vmrss_mb", lambda: next(readings))
+    s = RSSSampler(interval=3600)            # the thread takes one sample, then waits
+    s.sample()                               # setup: 100
+    s.set_phase("big")                       # setup: 100, big: 180
+    s.sample()                               # big: 120 (peak stays 180)
+    s.set_phase("after")                     # big: 90, after: 90
+    assert s.peaks == {"setup": 100.0, "big": 180.0, "after": 90.0}
+
+
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
-def test_rss_sampler_sees_an_allocation():
-    with stress.RSSSampler(interval=0.01) as s:
-        s.set_phase("big")
-        base = stress.vmrss_mb()
-        a = np.ones(64 * 2 ** 20 // 8)                          # 64 MiB, touched
-        s.sample()
-        del a
-    assert s.peaks["big"] >= base + 50
-    assert stress.maxrss_mb() >= s.peaks["big"] - 1
+def test_vmrss_sees_an_allocation_in_a_fresh_process():
+    """In a small fresh interpreter (not a ~1 GB pytest process whose freed memory may be reused)
+    touching 64 MiB raises VmRSS by about that much."""
+    import subprocess
+
+    code = ("import numpy as np; from confbench.memory import vmrss_mb, maxrss_mb; b = vmrss_mb(); "
+            "a = np.ones(64 * 2**20 // 8); print(b, vmrss_mb(), maxrss_mb())")
+    before, after, peak = map(float, subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                                    check=True).stdout.split())
+    assert after - before >= 60 and peak >= after - 1

@@ -120,8 +120,10 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     todo = [t for t in plan.tasks if t.todo]
     n_pairs = sum(len(t.todo) for t in todo)
     total = sum(len(t.methods) for t in plan.tasks)
+    if log and len(todo) < len(plan.tasks):
+        log(f"resuming: {len(plan.tasks) - len(todo)} of {len(plan.tasks)} tasks already finished in {out}")
     if log and total and n_pairs < total:
-        log(f"reusing {total - n_pairs} of {total} stored (frame, input, method) results in {out}")
+        log(f"reusing {total - n_pairs} of {total} stored (frame, input, method) results")
     if log and reasons and n_pairs < total:
         log(f"{len(todo)} task(s) to compute ({n_pairs} method results): " +
             ", ".join(f"{n} {why}" for why, n in reasons.most_common()))

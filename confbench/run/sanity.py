@@ -28,7 +28,10 @@ _COMMON_SCALES = (1, 2, 4, 8, 16, 32, 64, 100, 128, 256, 512, 1000, 1024)
 
 
 def median_ratio(pred: np.ndarray, gt: np.ndarray) -> Optional[tuple]:
-    """(median of pred / GT, number of pixels) over pixels where both are finite and > 0, or None."""
+    """(median of pred / GT, number of pixels) over pixels where both are finite and > 0, or None
+    (also when the shapes differ: that error is reported, with the file, where the map is read)."""
+    if np.shape(pred) != np.shape(gt):
+        return None
     with np.errstate(invalid="ignore", divide="ignore"):
         ok = np.isfinite(pred) & np.isfinite(gt) & (pred > 0) & (gt > 0)
     n = int(ok.sum())

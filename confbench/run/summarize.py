@@ -121,7 +121,7 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
             vals.update(auc=auc, opt_auc=opt_auc,
                         ratio=auc / opt_auc if opt_auc and np.isfinite(opt_auc) else np.nan,
                         ms_per_mp=float(ok.ms_per_mp.median()) if meth != OPTIMAL else np.nan)
-            summary.append({**rec, **vals})
+            summary.append({**vals, **rec})
             if main is not None:
                 curves[f"{ds}|{inp}|{meth}"] = np.asarray(main, dtype=np.float64)
             for name, c in crv.items():

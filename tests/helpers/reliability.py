@@ -55,7 +55,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests"))
 os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # before cv2 is imported
 
@@ -78,7 +78,7 @@ def quiet_fd2(enabled: bool = True):
         os.close(saved)
         os.close(null)
 
-TIME_COLUMNS = ("time_ms", "ms_per_mp")
+TIME_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp")
 
 
 # =============================================================================== seeds
@@ -698,7 +698,7 @@ def _task_files(out: Path) -> Dict[str, str]:
     if not t.is_dir():
         return {}
     res = {}
-    for p in t.rglob("*.json"):
+    for p in t.rglob("frame.json"):  # one per finished task (written last)
         try:
             res[p.relative_to(t).as_posix()] = hashlib.sha256(p.read_bytes()).hexdigest()
         except OSError:
@@ -724,46 +724,11 @@ def _env():
 
 
 def compare_folders(ref: Path, out: Path) -> dict:
-    """Rows lost / differing (time columns aside), unreadable files, summary and curves equality."""
-    import pandas as pd
+    """confbench.run.compare.compare_folders plus what the kill test also checks: the run's status,
+    task files and temporary files left."""
+    from confbench.run.compare import compare_folders as compare
 
-    res = {}
-    a = pd.read_csv(ref / "per_frame.csv", keep_default_na=False, na_values=[""])
-    try:
-        b = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
-    except Exception as exc:
-        return {"unreadable": [f"per_frame.csv: {exc}"], "rows_ref": len(a), "rows_lost": len(a),
-                "rows_differing": 0, "summary_equal": False, "curves_equal": False}
-    key = ["dataset", "input", "frame", "method"]
-    drop = [c for c in TIME_COLUMNS if c in a.columns]
-    a2, b2 = a.drop(columns=drop).set_index(key), b.drop(columns=drop).set_index(key)
-    res["rows_ref"], res["rows_out"] = len(a2), len(b2)
-    res["rows_lost"] = int(len(a2.index.difference(b2.index)))
-    res["rows_extra"] = int(len(b2.index.difference(a2.index)))
-    common = a2.index.intersection(b2.index)
-    x, y = a2.loc[common].sort_index(), b2.loc[common].sort_index()
-    diff = ~((x == y) | (x.isna() & y.isna()))
-    res["rows_differing"] = int(diff.any(axis=1).sum())
-    sa, sb = pd.read_csv(ref / "summary.csv"), pd.read_csv(out / "summary.csv")
-    sd = [c for c in TIME_COLUMNS if c in sa.columns]
-    res["summary_equal"] = bool(sa.drop(columns=sd).equals(sb.drop(columns=sd)))
-    with np.load(ref / "curves.npz") as za, np.load(out / "curves.npz") as zb:
-        res["curves_equal"] = set(za.files) == set(zb.files) and all(np.array_equal(za[k], zb[k], equal_nan=True)
-                                                                      for k in za.files)
-    bad = []
-    for p in sorted((out / "tasks").rglob("*")):
-        if p.suffix == ".json":
-            try:
-                json.loads(p.read_text())
-            except Exception as exc:
-                bad.append(f"{p.name}: {exc}")
-        elif p.suffix == ".npz":
-            try:
-                with np.load(p) as z:
-                    [z[k] for k in z.files]
-            except Exception as exc:
-                bad.append(f"{p.name}: {exc}")
-    res["unreadable"] = bad
+    res = compare(ref, out)
     meta = json.loads((out / "run.json").read_text())
     res["status"] = meta.get("status")
     res["task_files"] = len(_task_files(out))
@@ -988,9 +953,11 @@ def build_bad_inputs(tmp: Path, n: int = 3, shape=(72, 104)) -> List[dict]:
         ("config: typo'd input key (fromat)", ["run", "--config", str(tmp / "typo_input.toml")], "error", "fromat"),
         ("config: typo'd relative-depth key (strenght)", ["run", "--config", str(tmp / "typo_reldepth.toml")],
          "error", "strenght"),
-        ("results folder from another config (--out reused)", None, "error", "different configuration"),
+        # results are keyed on the data each task read: another config in the same folder reuses what
+        # applies and computes the rest; a corrupt run.json is rebuilt from the task files
+        ("results folder from another config (--out reused)", None, "ok", None),
         ("results folder with a corrupt run.json", base + ["--inputs", "sgbm", "--out", str(corrupt_out)],
-         "error", "run.json"),
+         "ok", None),
     ]
     out = []
     for i, (name, argv, expect, needle) in enumerate(S):
@@ -1264,7 +1231,7 @@ def main(argv=None) -> int:
     import warnings
 
     warnings.simplefilter("ignore")
-    from confbench.runner import git_revision
+    from confbench.run import git_revision
 
     with tempfile.TemporaryDirectory(prefix="confbench-reliability-") as td:
         tmp = Path(td)
