@@ -116,7 +116,7 @@ def _ensure_builtin_inputs() -> None:
     if _BUILTINS_LOADED:
         return
     _BUILTINS_LOADED = True
-    from . import files, matchers  # noqa: F401  (importing registers "sgbm", "bm", "files")
+    from . import files, matchers, psmnet  # noqa: F401  (importing registers "sgbm", "bm", "files", "psmnet")
     from . import adcensus  # noqa: F401  (registers "adcensus", "adcensus-sgm")
 
 
