@@ -132,7 +132,7 @@ def neighbours(cv, d1, y0, y1, lo, hi):
                 hi[y, x] = b
 
 
-@nb.njit(cache=True, nogil=True, fastmath={"nsz", "contract", "arcp", "afn"})
+@nb.njit(cache=True, nogil=True)
 def exp_sums(cv, c1, d1, mode, scale, y0, y1, out):
     """Per pixel sums over the finite costs of the curve (c1: the minimum):
 
@@ -140,33 +140,39 @@ def exp_sums(cv, c1, d1, mode, scale, y0, y1, out):
     mode 1 (AML): sum_d exp(-(c_d - c1)^2 * scale)
     mode 2 (PER): sum_{d != d1} exp(-(c_d - c1)^2 * scale)
     mode 3 (NEM): sum_d p_d log p_d with p = softmax(-(c - c1) * scale)  (two sums)
-    Accumulation in float64. Pixels with d1 < 0 get NaN.
+    Terms in float32 (each in [0, 1]; an undefined cost gives exp(-inf) = 0),
+    sums in float64. Pixels with d1 < 0 get NaN.
     """
     D, H, W = cv.shape
     acc = np.empty(W, np.float64)
     acc2 = np.empty(W, np.float64)
+    sc = np.float32(scale)
     for y in range(y0, y1):
         for x in range(W):
             acc[x] = 0.0
             acc2[x] = 0.0
+        m = c1[y]
         for d in range(D):
-            for x in range(W):
-                v = cv[d, y, x]
-                if not v < INF:
-                    continue
-                t = np.float64(v) - np.float64(c1[y, x])
-                if mode == 0:
-                    acc[x] += np.exp(-t * scale)
-                elif mode == 1:
-                    acc[x] += np.exp(-t * t * scale)
-                elif mode == 2:
+            row = cv[d, y]
+            if mode == 0:
+                for x in range(W):
+                    acc[x] += np.exp(-(row[x] - m[x]) * sc)
+            elif mode == 1:
+                for x in range(W):
+                    t = row[x] - m[x]
+                    acc[x] += np.exp(-(t * t) * sc)
+            elif mode == 2:
+                for x in range(W):
+                    t = row[x] - m[x]
                     if d != d1[y, x]:
-                        acc[x] += np.exp(-t * t * scale)
-                else:
-                    z = -t * scale
-                    e = np.exp(z)
-                    acc[x] += e
-                    acc2[x] += e * z
+                        acc[x] += np.exp(-(t * t) * sc)
+            else:
+                for x in range(W):
+                    z = -(row[x] - m[x]) * sc
+                    if z > -INF:
+                        e = np.exp(z)
+                        acc[x] += e
+                        acc2[x] += e * z
         for x in range(W):
             if d1[y, x] < 0:
                 out[y, x] = np.nan
@@ -262,49 +268,55 @@ def samm(cv, llp, lln, d1, out):
 
     llp[t, y, x] = self cost at offset +t (left x vs left x - t), lln[t, y, x]
     at offset -t (left x vs left x + t), t = 0..T. Fewer than 2 samples -> NaN;
-    a constant curve -> 0.
+    a constant curve -> 0. One pass per row (d outer, x inner), float64 sums,
+    the correlation from the raw moments.
     """
     D, H, W = cv.shape
     T = llp.shape[0] - 1
+    n = np.empty(W, np.float64)
+    sa = np.empty(W, np.float64)
+    sb = np.empty(W, np.float64)
+    saa = np.empty(W, np.float64)
+    sbb = np.empty(W, np.float64)
+    sab = np.empty(W, np.float64)
     for y in range(H):
         for x in range(W):
-            k = d1[y, x]
-            if k < 0:
-                out[y, x] = np.nan
-                continue
-            n = 0
-            sa = 0.0
-            sb = 0.0
-            for d in range(D):
+            n[x] = 0.0
+            sa[x] = 0.0
+            sb[x] = 0.0
+            saa[x] = 0.0
+            sbb[x] = 0.0
+            sab[x] = 0.0
+        for d in range(D):
+            for x in range(W):
+                k = d1[y, x]
+                if k < 0:
+                    continue
                 t = d - k
                 if t > T or t < -T:
                     continue
-                a = cv[d, y, x]
-                b = llp[t, y, x] if t >= 0 else lln[-t, y, x]
-                if a < INF and b < INF:
-                    n += 1
-                    sa += a
-                    sb += b
-            if n < 2:
+                a = np.float64(cv[d, y, x])
+                b = np.float64(llp[t, y, x] if t >= 0 else lln[-t, y, x])
+                if a < np.inf and b < np.inf:
+                    n[x] += 1.0
+                    sa[x] += a
+                    sb[x] += b
+                    saa[x] += a * a
+                    sbb[x] += b * b
+                    sab[x] += a * b
+        for x in range(W):
+            if d1[y, x] < 0 or n[x] < 2:
                 out[y, x] = np.nan
                 continue
-            ma = sa / n
-            mb = sb / n
-            sab = 0.0
-            saa = 0.0
-            sbb = 0.0
-            for d in range(D):
-                t = d - k
-                if t > T or t < -T:
-                    continue
-                a = cv[d, y, x]
-                b = llp[t, y, x] if t >= 0 else lln[-t, y, x]
-                if a < INF and b < INF:
-                    sab += (a - ma) * (b - mb)
-                    saa += (a - ma) * (a - ma)
-                    sbb += (b - mb) * (b - mb)
-            den = np.sqrt(saa * sbb)
-            out[y, x] = sab / den if den > 0 else 0.0
+            cab = n[x] * sab[x] - sa[x] * sb[x]
+            caa = n[x] * saa[x] - sa[x] * sa[x]
+            cbb = n[x] * sbb[x] - sb[x] * sb[x]
+            # a (numerically) constant curve has no shape to correlate: 0
+            if caa <= 1e-9 * n[x] * saa[x] or cbb <= 1e-9 * n[x] * sbb[x]:
+                out[y, x] = 0.0
+                continue
+            den = np.sqrt(caa * cbb)
+            out[y, x] = cab / den if den > 0 else 0.0
 
 
 @nb.njit(cache=True, nogil=True)
