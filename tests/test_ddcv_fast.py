@@ -109,3 +109,23 @@ def test_lr_fused_equals_numpy(right_dtype):
                                   ddcv_ref_confidence(DL, R, DR, backend="numpy"))
     no_valid = np.full(D.shape, np.nan, np.float32)
     assert not lr_unconfident(no_valid, DR, backend="numba").any()
+
+
+@pytest.mark.parametrize("printed", [False, True])
+def test_portable_votes_kernel_equals_masked_one(printed):
+    """The portable IR (CPUs without AVX-512) counts the same votes as the masked-instruction
+    IR used on AVX-512 hosts (on such a host both run here)."""
+    from confbench.methods.ddcv import window_offsets
+
+    D, R = smooth_maps(29, 70, seed=12)
+    H, W = D.shape
+    nt, Wp = K.simd_layout(H, W)
+    Dp, Rp = K.prep_paper_padded(D, R, False, 5, K.SIMD_PAD, Wp)
+    odi, odj = window_offsets(5, 1, forward=True)
+    offs = tuple(zip(odi.tolist(), odj.tolist()))
+    f32 = np.float32
+    th = (f32(0.3), f32(0.6), f32(2.0), f32(1.0))
+    a, _ = K.simd_votes(Dp, Rp, H, offs, th, printed, 1, 3, "votes")
+    b, _ = K.simd_votes(Dp, Rp, H, offs, th, printed, 1, 3, "votes-portable")
+    np.testing.assert_array_equal(a, b)
+    assert a.sum() > 0

@@ -927,6 +927,41 @@ def _ir_vote(ir, pr, pd, qr, qd, th, printed):
     return ir.e(f"and <16 x i1> {rc}, {nb}")
 
 
+_CMP = {"ole": 18, "olt": 17, "oge": 29, "ogt": 30}  # _CMP_*_OQ predicates of vcmpps
+_ALL16 = "<" + ", ".join(["i1 true"] * 16) + ">"
+
+
+def _ir_vote_avx512(ir, pr, pd, qr, qd, th, printed):
+    """As :func:`_ir_vote`, with AVX-512 masked compares spelled out
+    (``llvm.x86.avx512.mask.cmp.ps.512``: the mask input ANDs for free):
+    ``bad1 = cmp(|dD|){cmp(|dR|)}``, ``bad2`` likewise, ``v = cmp(dR·dD >= 0) & ~(bad1 | bad2)``."""
+    glo, ghi, mild, jump = th
+    dr = ir.e(f"fsub {_VF} {pr}, {qr}")
+    dd = ir.e(f"fsub {_VF} {pd}, {qd}")
+    prod = ir.e(f"fmul {_VF} {dr}, {dd}")
+    adr = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dr})")
+    add = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dd})")
+    if printed:
+        c = (("oge", ghi, "ogt", jump), ("ole", glo, "olt", mild))
+    else:
+        c = (("ole", glo, "ogt", mild), ("oge", ghi, "olt", jump))
+
+    def cmp(x, t, pred, mask):
+        return ir.e(f"call <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512({_VF} {x}, {_VF} {t}, "
+                    f"i32 {_CMP[pred]}, <16 x i1> {mask}, i32 4)")
+
+    bad = [cmp(add, tb, cb, cmp(adr, ta, ca, _ALL16)) for ca, ta, cb, tb in c]
+    good = ir.e(f"xor <16 x i1> {ir.e(f'or <16 x i1> {bad[0]}, {bad[1]}')}, {_ALL16}")
+    return cmp(prod, "zeroinitializer", "oge", good)
+
+
+def _ir_masked_inc(ir, acc, mask, ty, nl):
+    """``acc + 1`` where ``mask`` (``<nl x i1>``), as one masked ``vpsubw acc, -1`` (inline asm:
+    LLVM would otherwise materialise the mask as a vector and subtract, two operations)."""
+    return ir.e(f'call {ty} asm "vpsubw $2, $1, $0 {{$3}}", "=v,v,v,^Yk,0"'
+                f"({ty} {acc}, {ty} <{', '.join(['i16 -1'] * nl)}>, <{nl} x i1> {mask}, {ty} {acc})")
+
+
 def _ir_count(ir, acc, v):
     """``acc + v`` for a <16 x i1> vote (a masked add)."""
     inc = ir.e(f"add {_VH} {acc}, <i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, "
@@ -939,7 +974,7 @@ _VW = "<32 x i16>"
 SIMD_VOTE_REACH = 8
 
 
-def ir_votes(offsets, printed):
+def ir_votes(offsets, printed, avx512=None):
     """LLVM IR of ``kernel(R, D, Wp, r0, r1, nt, buf, Wb, g_lo, g_hi, mild, jump)``: votes of
     the paper variant (uniform weights) for rows [r0, r1) into the block's private uint16
     buffer ``buf`` (row ``i - r0`` at ``buf + (i - r0) * Wb``, column ``SIMD_PAD + j``).
@@ -950,7 +985,12 @@ def ir_votes(offsets, printed):
     [j - 8, j + 24) (a register per a; masked adds). After the tile, each window is added to
     the buffer once (read-modify-write of 64 bytes per row; consecutive tiles' windows overlap
     by 16 lanes, far apart in time). Integer counts: the same numbers as the NumPy reference.
-    Needs |dj| <= ``SIMD_VOTE_REACH``."""
+    Needs |dj| <= ``SIMD_VOTE_REACH``. ``avx512`` (default: the host has AVX-512 F/BW/VL):
+    spell the compares and counts with AVX-512 masked instructions (fewer operations than LLVM
+    picks); otherwise portable IR (same results)."""
+    if avx512 is None:
+        avx512 = host_has_avx512()
+    vote = _ir_vote_avx512 if avx512 else _ir_vote
     L = SIMD_PAD
     ir = _IR()
     _row_loops_head(ir, "ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
@@ -990,12 +1030,16 @@ def ir_votes(offsets, printed):
     acc = "zeroinitializer"
     win = {a: "zeroinitializer" for a in rows}
     for a, b in offsets:
-        v = _ir_vote(ir, pr, pd, ld(base[a][0], b), ld(base[a][1], b), th, printed)
-        inc = ir.e(f"add {_VH} {acc}, {ones16}")
-        acc = ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
+        v = vote(ir, pr, pd, ld(base[a][0], b), ld(base[a][1], b), th, printed)
         m = ir.e(f"zext i16 {ir.e(f'bitcast <16 x i1> {v} to i16')} to i32")
         mk = ir.e(f"bitcast i32 {ir.e(f'shl i32 {m}, {8 + b}')} to <32 x i1>")
         w = win[a]
+        if avx512:
+            acc = _ir_masked_inc(ir, acc, v, _VH, 16)
+            win[a] = _ir_masked_inc(ir, w, mk, _VW, 32)
+            continue
+        inc = ir.e(f"add {_VH} {acc}, {ones16}")
+        acc = ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
         winc = ir.e(f"add {_VW} {w}, {ones32}")
         win[a] = ir.e(f"select <32 x i1> {mk}, {_VW} {winc}, {_VW} {w}")
     lanes = ", ".join(f"i32 {16 + (k - 8) if 8 <= k < 24 else 0}" for k in range(32))
@@ -1013,7 +1057,17 @@ def ir_votes(offsets, printed):
     ir.raw("exit:")
     ir.raw("  ret void")
     ir.raw("}")
-    return "\n".join(ir.lines) + "\n" + _ATTRS
+    decl = ("declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, <16 x float>, i32, "
+            "<16 x i1>, i32)\n") if avx512 else ""
+    return "\n".join(ir.lines) + "\n" + _ATTRS + decl
+
+
+def host_has_avx512() -> bool:
+    """True when LLVM reports AVX-512 F, BW and VL for this CPU (the masked-instruction path)."""
+    import llvmlite.binding as llvm
+
+    f = llvm.get_host_cpu_features()
+    return all(f.get(k, False) for k in ("avx512f", "avx512bw", "avx512vl"))
 
 
 _SIMD_CACHE = {}
@@ -1025,6 +1079,7 @@ def _target_machine():
 
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
+    llvm.initialize_native_asmparser()  # inline asm (masked vpsubw)
     target = llvm.Target.from_triple(llvm.get_process_triple())
     return target.create_target_machine(cpu=llvm.get_host_cpu_name(),
                                         features=llvm.get_host_cpu_features().flatten(),
@@ -1043,7 +1098,10 @@ def simd_kernel(kind, offsets, printed=False):
 
         import llvmlite.binding as llvm
 
-        text = ir_gamma(list(offsets)) if kind == "gamma" else ir_votes(list(offsets), printed)
+        if kind == "gamma":
+            text = ir_gamma(list(offsets))
+        else:
+            text = ir_votes(list(offsets), printed, avx512=False if kind == "votes-portable" else None)
         tm = _target_machine()
         mod = llvm.parse_assembly(text)
         mod.triple = tm.triple
@@ -1109,10 +1167,10 @@ def simd_gamma(Dp, Rp, H, offsets, nthreads, nblocks):
     return rowsR, rowsD
 
 
-def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks):
+def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks, kind="votes"):
     """Vote buffers (nb, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``); merged by
     ``merge_votes_conf``."""
-    fn, _ = simd_kernel("votes", offsets, printed)
+    fn, _ = simd_kernel(kind, offsets, printed)
     Wp = Dp.shape[1]
     nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
     maxdi = max(a for a, _ in offsets)
