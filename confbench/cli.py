@@ -17,7 +17,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 from .errors import ConfbenchError, ConfigError
 
@@ -527,10 +527,63 @@ def cmd_models(args) -> int:
     return 0
 
 
-def cmd_predict(args) -> int:
-    from .inputs import onnx_stereo
+def _add_predict_args(parser) -> None:
+    """Arguments of ``confbench predict``."""
+    from .inputs.onnx_stereo import NORMALIZATIONS, OUT_FORMATS, PRESETS
 
-    return onnx_stereo.run_predict(args) or 0
+    parser.add_argument("--onnx", required=True, help="the ONNX stereo network (left/right images in, disparity out)")
+    parser.add_argument("--dataset", required=True, help="dataset adapter name (see `confbench datasets`)")
+    parser.add_argument("--root", default=None, help="dataset root folder")
+    parser.add_argument("--split", default=None)
+    parser.add_argument("--out", required=True, help="output folder: <out>/<frame_id>.<fmt>")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="generic")
+    parser.add_argument("--input-size", default=None, help="HxW the network is fed (dynamic models), e.g. 480x640")
+    parser.add_argument("--pad-multiple", type=int, default=None)
+    parser.add_argument("--fit", choices=["pad", "resize"], default=None,
+                        help="fixed-size models: pad when the image fits, or always resize")
+    parser.add_argument("--normalize", choices=NORMALIZATIONS, default=None)
+    parser.add_argument("--channel-order", choices=["rgb", "bgr"], default=None)
+    parser.add_argument("--output-channel", type=int, default=None)
+    parser.add_argument("--output-scale", type=float, default=None, help="multiply the raw output (-1: RAFT-style)")
+    parser.add_argument("--init-model", default=None, help="CREStereo: the no-flow model for the half-size pass")
+    parser.add_argument("--format", dest="fmt", choices=sorted(OUT_FORMATS), default="pfm")
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--provider", action="append", default=None, help="onnxruntime execution provider (repeatable)")
+    parser.add_argument("--overwrite", action="store_true", help="redo frames whose output exists")
+    parser.add_argument("--skip-missing", action="store_true", help="use only the complete frames of the dataset")
+    parser.add_argument("--quiet", action="store_true")
+
+
+def _parse_size(text) -> Optional[Tuple[int, int]]:
+    """``--input-size HxW`` -> (H, W)."""
+    if text is None:
+        return None
+    parts = str(text).lower().replace(",", "x").split("x")
+    try:
+        h, w = (int(p) for p in parts)
+    except ValueError:
+        raise ConfigError(f"--input-size must look like HxW (e.g. 480x640), got {text!r}") from None
+    return h, w
+
+
+def cmd_predict(args) -> int:
+    """``confbench predict``: prints the number of maps written and the output folder."""
+    from .datasets.base import get_dataset
+    from .inputs.onnx_stereo import output_path, predict_dataset
+
+    frames = get_dataset(args.dataset).frames(args.root, split=getattr(args, "split", None),
+                                              skip_missing=getattr(args, "skip_missing", False))
+    out = Path(args.out)
+    before = {p for p in (output_path(out, f, args.fmt) for f in frames) if p.exists()}
+    paths = predict_dataset(args.onnx, frames, out, preset=args.preset, input_size=_parse_size(args.input_size),
+                            pad_multiple=args.pad_multiple, normalize=args.normalize,
+                            channel_order=args.channel_order, output_channel=args.output_channel,
+                            output_scale=args.output_scale, fit=args.fit, init_model=args.init_model,
+                            fmt=args.fmt, providers=args.provider, threads=args.threads,
+                            progress=not args.quiet, overwrite=args.overwrite)
+    skipped = 0 if args.overwrite else len(before)
+    print(f"{len(paths) - skipped} maps written, {skipped} already present: {out}")
+    return 0
 
 
 def cmd_prior_sweep(args) -> int:
@@ -595,12 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--out-dir", default=None, help="convert: write here instead of the model cache")
     mo.set_defaults(func=cmd_models)
     pr = sub.add_parser("predict", help="run a user's ONNX stereo network over a dataset and write disparity maps")
-    try:
-        from .inputs import onnx_stereo
-
-        onnx_stereo.add_predict_arguments(pr)
-    except (ImportError, AttributeError):
-        pr.add_argument("rest", nargs=argparse.REMAINDER)
+    _add_predict_args(pr)
     pr.set_defaults(func=cmd_predict)
     sw = sub.add_parser("prior-sweep", help="DDCV AUC as a simulated prior degrades")
     _add_run_args(sw, sweep=True)

@@ -13,16 +13,17 @@ they are loaded lazily the first time the registry is queried.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Iterator, Optional
+from typing import Any, Callable, Dict, Iterator, Optional, Sequence
 
 from .errors import ConfbenchError, UnknownNameError
 
 
 class Registry:
-    def __init__(self, kind: str, entry_point_group: Optional[str] = None,
-                 builtin_loader: Optional[Callable[[], None]] = None):
+    def __init__(self, kind: str, entry_point_group: Optional[str] = None, builtin_modules: Sequence[str] = ()):
         self.kind = kind
-        self.builtin_loader = builtin_loader
+        #: modules that register the built-in entries when imported (loaded on first query)
+        self.builtin_modules = tuple(builtin_modules)
+        self._builtins_loaded = not self.builtin_modules
         self.entry_point_group = entry_point_group
         self._items: Dict[str, Any] = {}
         self._meta: Dict[str, dict] = {}
@@ -41,10 +42,21 @@ class Registry:
 
         return deco(obj) if obj is not None else deco
 
+    def load(self) -> None:
+        """Import the built-in modules, then the entry-point plugins (once; idempotent)."""
+        self._load_plugins()
+
     def _load_plugins(self) -> None:
-        if self.builtin_loader is not None:
-            loader, self.builtin_loader = self.builtin_loader, None
-            loader()
+        if not self._builtins_loaded:
+            self._builtins_loaded = True
+            import importlib
+
+            for mod in self.builtin_modules:
+                try:
+                    importlib.import_module(mod)
+                except ModuleNotFoundError as exc:
+                    if exc.name != mod:  # a missing dependency of a built-in module is a real error
+                        raise
         if self._plugins_loaded:
             return
         self._plugins_loaded = True

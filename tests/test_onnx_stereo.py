@@ -1,5 +1,4 @@
 """`confbench predict`: tiny ONNX stereo models built here, one per preset's tensor convention."""
-import argparse
 import json
 
 import cv2
@@ -298,11 +297,11 @@ def test_predict_resumes_missing_frames_only(models, tmp_path):
 
 
 def test_cli_arguments():
-    p = argparse.ArgumentParser()
-    os_.add_predict_arguments(p)
-    a = p.parse_args(["--onnx", "m.onnx", "--dataset", "kitti2015", "--out", "o", "--preset", "crestereo",
-                      "--input-size", "480x640", "--output-scale", "-1"])
-    assert a.preset == "crestereo" and os_._parse_size(a.input_size) == (480, 640) and a.output_scale == -1
-    assert a.fmt == "pfm"
+    from confbench import cli
+
+    a = cli.build_parser().parse_args(["predict", "--onnx", "m.onnx", "--dataset", "kitti2015", "--out", "o",
+                                       "--preset", "crestereo", "--input-size", "480x640", "--output-scale", "-1"])
+    assert a.preset == "crestereo" and cli._parse_size(a.input_size) == (480, 640) and a.output_scale == -1
+    assert a.fmt == "pfm" and a.func is cli.cmd_predict
     with pytest.raises(ConfigError, match="HxW"):
-        os_._parse_size("480")
+        cli._parse_size("480")

@@ -20,7 +20,8 @@ from ..frame import Frame
 from ..registry import Registry
 
 DATASETS = Registry("dataset", entry_point_group="confbench.datasets",
-                    builtin_loader=lambda: _ensure_builtin_datasets())
+                    builtin_modules=[f"confbench.datasets.{m}" for m in
+                                     ("kitti", "middlebury", "eth3d", "sceneflow", "sample", "generic")])
 
 
 @dataclass
@@ -113,28 +114,8 @@ def register_dataset(cls):
 
 
 def get_dataset(name: str) -> DatasetAdapter:
-    _ensure_builtin_datasets()
     return DATASETS.get(name)
 
 
 def dataset_names() -> list:
-    _ensure_builtin_datasets()
     return DATASETS.names()
-
-
-_LOADED = False
-
-
-def _ensure_builtin_datasets() -> None:
-    global _LOADED
-    if _LOADED:
-        return
-    _LOADED = True
-    import importlib
-
-    for mod in ("kitti", "middlebury", "eth3d", "sceneflow", "sample", "generic"):
-        try:
-            importlib.import_module(f"confbench.datasets.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"confbench.datasets.{mod}":
-                raise

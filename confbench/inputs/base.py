@@ -38,7 +38,8 @@ from ..frame import Frame
 from ..registry import Registry
 
 #: input-source factories: ``INPUTS.get(kind)(name=..., **params) -> InputSource``
-INPUTS = Registry("input disparity source", entry_point_group="confbench.inputs")
+INPUTS = Registry("input disparity source", entry_point_group="confbench.inputs",
+                  builtin_modules=[f"confbench.inputs.{m}" for m in ("files", "matchers", "psmnet", "adcensus")])
 
 
 @dataclass
@@ -108,24 +109,6 @@ class InputSource:
         return f"{type(self).__name__}(name={self.name!r})"
 
 
-_BUILTINS_LOADED = False
-
-
-def _ensure_builtin_inputs() -> None:
-    global _BUILTINS_LOADED
-    if _BUILTINS_LOADED:
-        return
-    _BUILTINS_LOADED = True
-    from . import files, matchers, psmnet  # noqa: F401  (importing registers "sgbm", "bm", "files", "psmnet")
-    from . import adcensus  # noqa: F401  (registers "adcensus", "adcensus-sgm")
-
-
-def input_kinds() -> list:
-    """Names of the registered input kinds (``sgbm``, ``bm``, ``files``, plug-ins)."""
-    _ensure_builtin_inputs()
-    return INPUTS.names()
-
-
 def make_input(spec: Any) -> InputSource:
     """Build an :class:`InputSource` from a spec.
 
@@ -135,7 +118,6 @@ def make_input(spec: Any) -> InputSource:
     label; defaults to the kind) and the kind's parameters, either flat or
     under ``params``.
     """
-    _ensure_builtin_inputs()
     if isinstance(spec, InputSource):
         return spec
     if isinstance(spec, str):

@@ -42,10 +42,7 @@ def _io():
     return read_disparity, write_disparity, atomic_write_bytes
 
 
-def safe_name(name: str) -> str:
-    """A source name usable as one folder name (path separators replaced by ``_``)."""
-    out = str(name).replace("/", "_").replace("\\", "_").strip()
-    return out if out not in ("", ".", "..") else "_"
+from ..naming import slug as safe_name  # noqa: E402  (the one slug function)
 
 
 def frame_dir(cache_dir, source_name: str, frame: Frame) -> Path:

@@ -30,8 +30,12 @@ from ..registry import Registry
 #: families, used to group ``confbench methods``
 FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "cost-volume", "precomputed", "other")
 
+#: modules of confbench.methods that register the built-in methods
+BUILTIN_MODULES = ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "precomputed",
+                   "psmnet_conf", "sednet")
+
 METHODS = Registry("confidence method", entry_point_group="confbench.methods",
-                   builtin_loader=lambda: _ensure_builtin_methods())
+                   builtin_modules=[f"confbench.methods.{m}" for m in BUILTIN_MODULES])
 
 
 @dataclass(frozen=True)
@@ -238,31 +242,9 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
 def get_method(name: str, **params) -> ConfidenceMethod:
     """Build the method ``name`` with ``params`` overriding its registered defaults (names, types
     and values checked: :class:`~confbench.errors.ConfigError` on a typo or a bad value)."""
-    _ensure_builtin_methods()
     rec = METHODS.get(name)
     return ConfidenceMethod(record=rec, params=rec.resolve(params), overrides=dict(params))
 
 
 def method_names() -> list:
-    _ensure_builtin_methods()
     return METHODS.names()
-
-
-_BUILTINS_LOADED = False
-
-
-def _ensure_builtin_methods() -> None:
-    """Import the built-in method modules (each registers itself)."""
-    global _BUILTINS_LOADED
-    if _BUILTINS_LOADED:
-        return
-    _BUILTINS_LOADED = True
-    import importlib
-
-    for mod in ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "precomputed",
-                "psmnet_conf", "sednet"):
-        try:
-            importlib.import_module(f"confbench.methods.{mod}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"confbench.methods.{mod}":
-                raise

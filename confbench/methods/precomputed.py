@@ -42,7 +42,7 @@ import numpy as np
 
 from ..errors import ConfigError, FormatError, InputError
 from ..frame import Frame, Inputs
-from .base import METHODS, ConfidenceMethod, _ensure_builtin_methods, get_method, register_method
+from .base import METHODS, ConfidenceMethod, get_method, register_method
 
 ORIENTATIONS = ("confidence", "uncertainty")
 CONF_FORMATS = ("auto", "pfm", "png", "npy", "npz", "tiff")
@@ -154,7 +154,7 @@ def make_precomputed_method(name: str, root, *, fmt: str = "auto", scale: Option
                   invalid=invalid)
     desc = description or f"precomputed {orientation} maps from {root}" + (" (log)" if log else "")
     if register:
-        _ensure_builtin_methods()  # a built-in name must not be taken before its module registers it
+        METHODS.load()  # a built-in name must not be taken before its module registers it
         if name in METHODS:
             rec = METHODS.get(name)
             if rec.func is not precomputed or dict(rec.defaults) != params:

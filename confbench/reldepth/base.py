@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 from pathlib import Path
 from typing import Any, Optional
 
@@ -38,10 +37,7 @@ from ..registry import Registry
 RELDEPTH = Registry("relative depth provider", entry_point_group="confbench.reldepth")
 
 
-def slugify(text: str) -> str:
-    """A file-name-safe version of ``text`` (letters, digits, ``.``, ``_``, ``-``, ``+``)."""
-    s = re.sub(r"[^A-Za-z0-9._+-]+", "-", str(text)).strip("-.")
-    return s or "x"
+from ..naming import slug as slugify  # noqa: E402  (the one slug function)
 
 
 def _safe_relpath(part: str) -> str:

@@ -15,7 +15,6 @@ second instead of after minutes of compute:
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field, replace
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -23,6 +22,7 @@ from .. import __version__
 from ..config import DatasetSpec, MethodSpec, RunConfig
 from ..errors import ConfbenchError, ConfigError, DatasetError, InputError
 from ..frame import Frame
+from ..naming import slug
 from .identity import files_identity, stable_hash
 
 #: bump when the meaning of a stored result changes (invalidates every earlier result)
@@ -32,11 +32,6 @@ OPTIMAL = "optimal"
 #: methods not run when ``methods = "auto"``: they need parameters a user must give
 _NOT_AUTO_FAMILIES = {"precomputed"}
 _NOT_AUTO_METHODS = {"onnx"}
-
-
-def slug(text: str) -> str:
-    """A file-name-safe version of a label (frame ids may contain '/')."""
-    return re.sub(r"[^A-Za-z0-9._+-]+", "_", str(text)).strip("_") or "_"
 
 
 @dataclass

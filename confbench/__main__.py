@@ -1,0 +1,4 @@
+"""``python -m confbench ...`` is the same as ``confbench ...``."""
+from .cli import main
+
+raise SystemExit(main())
