@@ -119,8 +119,7 @@ def test_portable_votes_kernel_equals_masked_one(printed):
 
     D, R = smooth_maps(29, 70, seed=12)
     H, W = D.shape
-    nt, Wp = K.simd_layout(H, W)
-    Dp, Rp = K.prep_paper_padded(D, R, False, 5, K.SIMD_PAD, Wp)
+    Dp, Rp = K.simd_prep(D, R, False, 5, 1, 2)
     odi, odj = window_offsets(5, 1, forward=True)
     offs = tuple(zip(odi.tolist(), odj.tolist()))
     f32 = np.float32

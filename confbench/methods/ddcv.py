@@ -482,11 +482,10 @@ def _paper_simd(D, R, negate, radius, dilation, godi, godj, odi, odj, gamma, sta
     from . import ddcv_kernel as K
 
     H, W = D.shape
-    nt, Wp = K.simd_layout(H, W)
     reach = max(radius * dilation, int(godi.max(initial=0)))
-    Dp, Rp = K.prep_paper_padded(D, R, bool(negate), reach, K.SIMD_PAD, Wp)
     threads = numba.get_num_threads()
     nblocks = _nblocks(H)
+    Dp, Rp = K.simd_prep(D, R, bool(negate), reach, threads, nblocks)
     if gamma is None:
         rowsR, rowsD = K.simd_gamma(Dp, Rp, H, tuple(zip(godi.tolist(), godj.tolist())), threads, nblocks)
         gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
@@ -494,7 +493,7 @@ def _paper_simd(D, R, negate, radius, dilation, godi, godj, odi, odj, gamma, sta
     th = (f32(gamma * stable_scale), f32(gamma * jump_scale), f32(mild_px), f32(jump_px))
     buf, rows_per = K.simd_votes(Dp, Rp, H, tuple(zip(odi.tolist(), odj.tolist())), th, printed,
                                  threads, nblocks)
-    out = K.merge_votes_conf(buf, rows_per, K.SIMD_PAD, Dp, H, W, radius, dilation, count_centre)
+    out = K.simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, threads, nblocks)
     return out, gamma
 
 

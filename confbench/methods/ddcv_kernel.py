@@ -699,27 +699,28 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
 # zmm registers where the CPU has AVX-512, two ymm / four xmm halves elsewhere (same results).
 # Only IEEE-exact operations are used (fsub, fmul, fabs, ordered compares, fadd in a fixed
 # order, integer adds; no fast-math flags, no FMA contraction), so they compute bitwise what
-# the NumPy reference computes. Inputs are NaN-padded copies (``prep_paper_padded``): a window
+# the NumPy reference computes. Inputs are NaN-padded copies (``simd_prep``): a window
 # offset that falls outside the image meets a NaN, which adds +0 to a gamma sum (identical to
 # skipping it, as every term is >= +0) and never votes, so no border code is needed.
 #
-# Threads: the compiled functions are called through ctypes (which releases the GIL) from a
-# thread pool of ``numba.get_num_threads()`` workers over row blocks.
+# Threads: every pass of this pipeline runs in row blocks on one thread pool of
+# ``numba.get_num_threads()`` workers: the IR kernels through ctypes (which releases the GIL),
+# the numba ones (prep, merge) compiled ``nogil``. Workers block instead of spinning at the end of
+# a pass, which keeps a shared, oversubscribed machine's cores for useful work.
 
 SIMD_LANES = 16
 SIMD_PAD = 16  # left/right padding in pixels (>= radius * dilation); rows: radius*dilation below
 
 
-@njit(parallel=True, cache=True)
-def prep_paper_padded(D, R, negate, pad_rows, pad_left, Wp):
-    """NaN-padded float32 copies (H + pad_rows, Wp) of D and R, the image at columns
-    [pad_left, pad_left + W); NaN wherever D or R is not finite (as ``prep_paper``), R negated
-    if ``negate``."""
+@njit(cache=True, nogil=True)
+def prep_paper_padded_rows(D, R, negate, Dp, Rp, r0, r1, pad_left):
+    """Rows [r0, r1) of the NaN-padded float32 copies ``Dp``/``Rp`` ((H + pad rows, Wp)): the
+    image at columns [pad_left, pad_left + W), NaN wherever D or R is not finite (as
+    ``prep_paper``) and in the padding (rows >= H too); R negated if ``negate``."""
     H, W = D.shape
-    Dp = np.empty((H + pad_rows, Wp), np.float32)
-    Rp = np.empty((H + pad_rows, Wp), np.float32)
+    Wp = Dp.shape[1]
     nan = np.float32(np.nan)
-    for i in prange(H + pad_rows):
+    for i in range(r0, r1):
         dr = Dp[i]
         rr = Rp[i]
         if i >= H:
@@ -745,30 +746,35 @@ def prep_paper_padded(D, R, negate, pad_rows, pad_left, Wp):
             ok = np.isfinite(d) & np.isfinite(r)
             do[j] = d if ok else nan
             ro[j] = r if ok else nan
-    return Dp, Rp
 
 
-@njit(parallel=True, cache=True)
-def merge_votes_conf(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_centre):
-    """Sum the row blocks' uint16 vote buffers (see ``ir_votes``), count the valid neighbours
-    ``m`` (separable: valid pixels (i + a·dil, j) summed over a, then over b) and write
-    ``C = votes / m`` exactly as ``paper_conf_sym`` does. ``Dp``: the NaN-padded disparity."""
+@njit(cache=True, nogil=True)
+def merge_votes_rows(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_centre, out, r0, r1):
+    """Rows [r0, r1) of ``C``: sum the row blocks' uint16 vote buffers (see ``ir_votes``), count
+    the valid neighbours ``m`` (separable: valid pixels (i + a·dil, j) summed over a, then over
+    b) and write ``C = votes / m`` exactly as ``paper_conf_sym`` does (float32 division of exact
+    integers; ``(votes + 1) / (m + 1)`` with ``count_centre``; 0 for an invalid centre or no
+    valid neighbour). ``Dp``: the NaN-padded disparity."""
     nb, BR, Wb = buf.shape
-    out = np.empty((H, W), np.float32)
     one = np.float32(1.0)
     zero = np.float32(0.0)
     L = pad_left
     reach = radius * dilation
-    for i in prange(H):
+    votes = np.empty(W, np.int32)
+    c = np.empty(W + 2 * reach, np.int32)
+    m = np.empty(W, np.int32)
+    for i in range(r0, r1):
         b = i // rows_per
-        votes = buf[b, i - b * rows_per, L:L + W].astype(np.int32)
+        own = buf[b, i - b * rows_per, L:L + W]
+        for j in range(W):
+            votes[j] = own[j]
         bb = b - 1
         while bb >= 0 and i - bb * rows_per < BR:
             prev = buf[bb, i - bb * rows_per, L:L + W]
             for j in range(W):
                 votes[j] += prev[j]
             bb -= 1
-        c = np.zeros(W + 2 * reach, np.int32)
+        c[:] = 0
         for a in range(-radius, radius + 1):
             iv = i + a * dilation
             if iv < 0 or iv >= H:
@@ -776,7 +782,7 @@ def merge_votes_conf(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_
             row = Dp[iv, L - reach:L + W + reach]
             for j in range(W + 2 * reach):
                 c[j] += np.int32(row[j] == row[j])
-        m = np.zeros(W, np.int32)
+        m[:] = 0
         for bo in range(-radius, radius + 1):
             cq = c[reach + bo * dilation:reach + bo * dilation + W]
             for j in range(W):
@@ -792,7 +798,6 @@ def merge_votes_conf(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_
                 orow[j] = (np.float32(votes[j]) + one) / (np.float32(mm) + one)
             else:
                 orow[j] = np.float32(votes[j]) / np.float32(mm)
-    return out
 
 
 _VF = "<16 x float>"
@@ -834,7 +839,7 @@ def ir_gamma(offsets):
     and each pixel p of its ``nt`` 16-pixel tiles, the float32 sum over ``offsets`` (forward
     (di, dj) list, in this order) of ``x if x > 0 else 0``, x = |R(p) - R(p + o)| (the same for
     D), then the float64 sum of these per-pixel sums in column order, written to
-    ``rowsR[i]`` / ``rowsD[i]``. ``R``/``D``: NaN-padded (``prep_paper_padded``); the padding
+    ``rowsR[i]`` / ``rowsD[i]``. ``R``/``D``: NaN-padded (``simd_prep``); the padding
     pixels of the last tile add +0. The row sum is a sequential scalar chain that runs in the
     shadow of the vector work (out-of-order execution)."""
     L = SIMD_PAD
@@ -1152,6 +1157,32 @@ def simd_layout(H, W):
     return nt, SIMD_PAD + nt * SIMD_LANES + SIMD_PAD
 
 
+def simd_prep(D, R, negate, pad_rows, nthreads, nblocks):
+    """NaN-padded float32 copies (Dp, Rp) of D and R (``prep_paper_padded_rows``) in row blocks
+    on the thread pool."""
+    H, W = D.shape
+    _, Wp = simd_layout(H, W)
+    Dp = np.empty((H + pad_rows, Wp), np.float32)
+    Rp = np.empty((H + pad_rows, Wp), np.float32)
+    n = H + pad_rows
+    rows_per = -(-n // nblocks)
+    jobs = [lambda r0=r0: prep_paper_padded_rows(D, R, negate, Dp, Rp, r0, min(n, r0 + rows_per), SIMD_PAD)
+            for r0 in range(0, n, rows_per)]
+    _run_blocks(jobs, nthreads)
+    return Dp, Rp
+
+
+def simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, nthreads, nblocks):
+    """C (float32 (H, W)) from the vote buffers (``merge_votes_rows``) on the thread pool."""
+    out = np.empty((H, W), np.float32)
+    rp = -(-H // nblocks)
+    jobs = [lambda r0=r0: merge_votes_rows(buf, rows_per, SIMD_PAD, Dp, H, W, radius, dilation,
+                                           count_centre, out, r0, min(H, r0 + rp))
+            for r0 in range(0, H, rp)]
+    _run_blocks(jobs, nthreads)
+    return out
+
+
 def simd_gamma(Dp, Rp, H, offsets, nthreads, nblocks):
     """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
     fn, _ = simd_kernel("gamma", offsets)
@@ -1169,7 +1200,7 @@ def simd_gamma(Dp, Rp, H, offsets, nthreads, nblocks):
 
 def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks, kind="votes"):
     """Vote buffers (nb, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``); merged by
-    ``merge_votes_conf``."""
+    ``simd_merge``."""
     fn, _ = simd_kernel(kind, offsets, printed)
     Wp = Dp.shape[1]
     nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
