@@ -331,26 +331,35 @@ def auc_ratio(auc_value: float, opt_auc: float) -> float:
 # ---------------------------------------------------------------------------
 
 def finite_ranks_floor(conf) -> np.ndarray:
-    """``conf`` with -inf replaced by the float just below its smallest finite value (0 when none
-    is finite) and +inf by the float just above the largest, same dtype.
+    """``conf`` with -inf replaced by a finite value well below its smallest finite value
+    (``min - max(1, |min|)``) and +inf by one well above the largest (``max + max(1, |max|)``),
+    same dtype; 0 / 1 when nothing is finite.
 
     Percentile thresholds interpolate between neighbouring values, and ``inf - inf`` is NaN: with
     this substitution infinite confidences keep their rank (lowest / highest), every threshold is
-    finite, and a threshold landing between the substitute and the smallest finite value keeps
-    exactly the finite pixels, as "infinitely low" would.
+    finite, a threshold interpolated between a substitute and a finite value lies strictly
+    between them (so it keeps exactly the finite pixels on its side), and a threshold falling
+    inside the block of substitutes takes the whole block.
     """
     c = np.asarray(conf)
     fin = np.isfinite(c)
     if fin.all():
         return c
     out = np.array(c, copy=True)
+    t = c.dtype.type
     if fin.any():
-        lo, hi = c[fin].min(), c[fin].max()
-        out[c == -np.inf] = np.nextafter(lo, c.dtype.type(-np.inf))
-        out[c == np.inf] = np.nextafter(hi, c.dtype.type(np.inf))
+        lo, hi = float(c[fin].min()), float(c[fin].max())
+        with np.errstate(over="ignore"):
+            s_lo, s_hi = t(lo - max(1.0, abs(lo))), t(hi + max(1.0, abs(hi)))
+        if not np.isfinite(s_lo):
+            s_lo = np.nextafter(t(lo), t(-np.inf))
+        if not np.isfinite(s_hi):
+            s_hi = np.nextafter(t(hi), t(np.inf))
+        out[c == -np.inf] = s_lo
+        out[c == np.inf] = s_hi
     else:
-        out[c == -np.inf] = c.dtype.type(0)
-        out[c == np.inf] = c.dtype.type(1) if (c == -np.inf).any() else c.dtype.type(0)
+        out[c == -np.inf] = t(0)
+        out[c == np.inf] = t(1)
     return out
 
 
