@@ -371,7 +371,7 @@ def cmd_run(args) -> int:
         err(f"confbench: error: {len(failures)} method result(s) failed, e.g. {failures[0]}; fix the cause and rerun "
             f"(finished results are kept), or pass --keep-going to accept the run without them (results: {out})")
         return 1
-    print(render_table2(meta, sm, args.compare_paper)["md"])
+    print(render_table2(meta, sm, args.compare_paper, pf=pf, out=out)["md"])  # intervals: cached by write_tables
     print(render_table3(meta, sm, pf, args.compare_paper)["md"])
     _print_skips(pf)
     for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
@@ -406,7 +406,8 @@ def cmd_table(args) -> int:
 
     paths = write_tables(args.run, compare_paper=args.compare_paper)
     meta, pf, sm, _ = read_results(args.run)
-    t = {"2": render_table2(meta, sm, args.compare_paper), "3": render_table3(meta, sm, pf, args.compare_paper)}
+    t = {"2": render_table2(meta, sm, args.compare_paper, pf=pf, out=args.run),
+         "3": render_table3(meta, sm, pf, args.compare_paper)}
     for which in ("2", "3"):
         if args.which in (which, "all"):
             print(t[which][args.format])

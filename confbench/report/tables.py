@@ -221,6 +221,23 @@ def _interval_note(meta, intervals, sig_notes) -> List[str]:
     return lines
 
 
+def _ties_note(meta: dict, summary) -> List[str]:
+    """Which methods have tied confidences across density cuts (order-dependent under sort orders)."""
+    if "ties_at_cuts" not in summary or meta["protocol"].get("thresholds", "prefix") != "prefix":
+        return []
+    t = summary[(summary.method != "optimal") & (summary.ties_at_cuts > 0)]
+    if t.empty:
+        return []
+    names = ", ".join(sorted({display_name(meta, m) for m in t.method}))
+    ties = meta["protocol"].get("ties", "exact")
+    how = {"exact": "this table uses their expected value over tie orders (ties = exact)",
+           "sort": "this table keeps them in pixel order (ties = sort), one arbitrary order",
+           "numpy-argsort": ("this table uses numpy's default argsort order (ties = numpy-argsort), as SEDNet's "
+                             "generate_statistic.py does: that number depends on the numpy version")}[ties]
+    return [f"Ties: {names} have blocks of equal confidence cut by a density step, so a script that sorts "
+            f"(SEDNet's unstable argsort) gets an order-dependent AUC for them; {how}."]
+
+
 def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, out=None,
                   criterion: Optional[str] = None, intervals=None, with_footer: bool = True) -> Dict[str, str]:
     """Table II as {"md", "tex", "csv"}. Pass ``out`` (the results folder) and ``pf`` (per_frame)
@@ -287,6 +304,7 @@ def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, 
     title = f"Table II — {auc_name} of confidence methods per input disparity (lower is better; best per row in bold)"
     foot = footer(meta) if with_footer else []
     foot += _interval_note(meta, intervals, sig_notes)
+    foot += _ties_note(meta, summary)
     for inp, note in trained_notes.items():
         foot.append(f"{DDAGGER} {inp}: {TRAINED_NOTE} ({note}).")
     if compare_paper and not criterion:
