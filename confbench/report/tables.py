@@ -258,7 +258,7 @@ def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, 
     auc_name = f"density-{what} AUC" + (f" x{scale:g}" if scale != 1 else " (fraction)")
     headers = ["dataset", "input network", "input EPE", "D1 %", "coverage %", "frames"] + \
               [display_name(meta, m) for m in methods] + ["optimal"]
-    body, bold, sig_notes, trained_notes = [], [], [], {}
+    body, bold, sig_notes, trained_notes, untested = [], [], [], {}, []
     for _, r in df.iterrows():
         def cell(m):
             if intervals is None:
@@ -281,13 +281,14 @@ def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, 
             if t is None or not t["significant"]:
                 i = 6 + methods.index(b)
                 cells[i] += f" {DAGGER}"
-                why = ("fewer than 2 common frames" if t is None else
-                       f"paired bootstrap 95 % interval of the difference [{t['lo']:.3g}, {t['hi']:.3g}] "
-                       f"{'includes' if t['hi'] >= 0 else 'excludes'} 0, p = {t['p_boot']:.2g}; "
-                       f"Wilcoxon p = {t['p_wilcoxon']:.2g} (needs < 0.05); "
-                       f"{t['n_frames']} frames")
-                sig_notes.append(f"{DAGGER} {r['dataset']} / {r['input']}: {display_name(meta, b)} is not "
-                                 f"significantly better than {display_name(meta, second)} ({why}).")
+                if t is None:
+                    untested.append(f"{r['dataset']} / {r['input']}")
+                else:
+                    why = (f"paired bootstrap 95 % interval of the difference [{t['lo']:.3g}, {t['hi']:.3g}] "
+                           f"{'includes' if t['hi'] >= 0 else 'excludes'} 0, p = {t['p_boot']:.2g}; "
+                           f"Wilcoxon p = {t['p_wilcoxon']:.2g} (needs < 0.05); {t['n_frames']} frames")
+                    sig_notes.append(f"{DAGGER} {r['dataset']} / {r['input']}: {display_name(meta, b)} is not "
+                                     f"significantly better than {display_name(meta, second)} ({why}).")
         body.append(cells)
         bold.append({6 + methods.index(b)} if b else set())
         if compare_paper:
@@ -303,6 +304,9 @@ def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, 
                 bold.append(set())
     title = f"Table II — {auc_name} of confidence methods per input disparity (lower is better; best per row in bold)"
     foot = footer(meta) if with_footer else []
+    if untested:
+        sig_notes.append(f"{DAGGER} no significance test possible (fewer than 2 common frames), so the best "
+                         f"entry is not shown to beat the runner-up: {'; '.join(untested)}.")
     foot += _interval_note(meta, intervals, sig_notes)
     foot += _ties_note(meta, summary)
     for inp, note in trained_notes.items():
