@@ -70,10 +70,14 @@ def test_run_table_plot(dataset, tmp_path, capsys):
 
     meta = json.loads((out / "run.json").read_text())
     assert meta["methods"]["ddcv"]["params"]["sigma"] == 3
-    # the same command again resumes: nothing recomputed, same numbers
-    before = (out / "summary.csv").read_text()
-    assert main(args) == 0
-    assert (out / "summary.csv").read_text().split("\n")[0] == before.split("\n")[0]
+    # the same command again resumes: nothing recomputed, the same numbers (every line, timings included:
+    # a reused result keeps its stored time)
+    before = {f: (out / f).read_text() for f in ("summary.csv", "per_frame.csv")}
+    stored = sorted((p.name, p.stat().st_mtime_ns) for p in (out / "tasks").rglob("*.json"))
+    capsys.readouterr()
+    assert main(args[:-2] + ["--param", "ddcv.sigma=3"]) == 0
+    assert {f: (out / f).read_text() for f in before} == before
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in (out / "tasks").rglob("*.json")) == stored
     capsys.readouterr()
     for f in ("tables/table2.md", "plots/roc.png"):
         (out / f).unlink()

@@ -24,7 +24,9 @@ UNVITA = Path(os.environ.get("CONFBENCH_UNVITA", "/tmp/Un-ViTAStereo"))
 def authors_modules():
     torch = pytest.importorskip("torch")
     if not (UNVITA / "toolkit/function/depth_function/local_ranking_loss.py").is_file():
-        pytest.skip(f"authors' code not found under {UNVITA} (set CONFBENCH_UNVITA)")
+        pytest.skip(f"the authors' code is not at {UNVITA}: set CONFBENCH_UNVITA to a checkout of "
+                    f"github.com/CwLiuzzZ/Un-ViTAStereo (the folder holding toolkit/function/depth_function/); "
+                    f"needs torch and ../shared/data (README: 'DDCV against the authors' code')")
     if str(UNVITA) not in sys.path:
         sys.path.insert(0, str(UNVITA))
     from toolkit.function import base_function as bf

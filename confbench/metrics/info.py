@@ -11,7 +11,3 @@ METRIC_INFO = {
     "coverage": {"label": "coverage", "higher_is_better": True, "unit": "fraction of valid GT pixels"},
     "ms_per_mp": {"label": "time / MP", "higher_is_better": False, "unit": "ms per megapixel"},
 }
-
-
-def higher_is_better(metric: str) -> bool:
-    return METRIC_INFO[metric]["higher_is_better"]
