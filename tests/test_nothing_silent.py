@@ -290,3 +290,22 @@ def test_pred_options_per_prediction(tmp_path):
 
     with pytest.raises(ConfigError, match="unknown option 'scal=2'"):
         parse_pred(f"x={tmp_path}:fmt=png:scal=2")
+
+
+def test_pred_right_feeds_left_right_methods_and_optional_inputs_are_recorded(ds, tmp_path, capsys):
+    """--pred-right gives a files input its right view: lrc runs on it and ddcv-ref's left-right
+    step is recorded per frame (optional_used); without it lrc is 'unavailable', said per method."""
+    noisy_preds(ds, tmp_path / "L")
+    noisy_preds(ds, tmp_path / "R", seed=3)
+    args = ["run", "--dataset", "folder", "--root", str(ds), "--pred", f"net={tmp_path / 'L'}",
+            "--methods", "lrc,ddcv-ref", "--reldepth", "simulated", "--no-plots", "--quiet"]
+    rc, _, err = run_cli(args + ["--pred-right", f"net={tmp_path / 'R'}", "--out", str(tmp_path / "a")], capsys)
+    assert rc == 0, err
+    pf = pd.read_csv(tmp_path / "a" / "per_frame.csv", keep_default_na=False)
+    assert set(pf[pf.method == "lrc"].status) == {"ok"}
+    assert set(pf[pf.method == "ddcv-ref"].optional_used) == {"right_disparity"}
+    rc, _, err = run_cli(args + ["--out", str(tmp_path / "b")], capsys)
+    pf = pd.read_csv(tmp_path / "b" / "per_frame.csv", keep_default_na=False)
+    assert rc == 0 and set(pf[pf.method == "lrc"].status) == {"unavailable"}
+    assert set(pf[pf.method == "ddcv-ref"].optional_used) == {""}
+    assert "not run: lrc: needs 'right_disparity'" in err

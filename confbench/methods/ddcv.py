@@ -690,6 +690,7 @@ def ddcv(inputs, radius: int = 5, dilation: int = 1, sigma: float = 2.0, vc: str
 
 
 @register_method("ddcv-ref", family="prior-guided", needs={"disparity", "reldepth"},
+                 optional_needs={"right_disparity"},  # its left-right step runs when the input has a right view
                  higher_is_better=True, provenance=_PROV + " (LoRa_Window_Vote_test, reference variant)")
 def ddcv_ref(inputs, radius: int = 6, dilation: int = 4, direction_factor: float = 0.67,
              jump_factor: float = 2.0, stable_factor: float = 1.0, flat_px: float = 1.0,
