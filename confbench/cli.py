@@ -101,6 +101,9 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
 
 
 def _reldepth_spec(text: str, orientation: str):
+    if text in ("auto", "simulated", "none") or text.startswith("simulated:"):
+        if orientation:
+            raise ConfigError(f"--reldepth-orientation applies to files:/onnx:/tflite: priors, not --reldepth {text}")
     if text in ("auto", "simulated", "none"):
         return text
     if ":" in text:
