@@ -10,7 +10,10 @@ the fp32 model's sha256, so a changed fp32 model is detectable: ``quantized_from
 Method: **static** post-training quantisation (``onnxruntime.quantization.quantize_static``),
 QDQ format, activations uint8 (asymmetric), weights int8 per output channel, MinMax
 calibration; onnxruntime's graph optimiser fuses the QDQ pairs into ``QLinearConv`` /
-integer kernels (VNNI / AMX-int8 where the CPU has them). Dynamic quantisation is not used:
+integer kernels (VNNI / AMX-int8 where the CPU has them). The output head (the logit
+convolution and the sigmoid, :func:`output_head`) stays float32 except for the models in
+``QUANTISE_HEAD``, so the confidence keeps its resolution (a uint8 sigmoid has 256 levels:
+ties in the AUC ranking). Dynamic quantisation is not used:
 it quantises only MatMul/Conv weights and computes activation ranges per call, which for
 these all-convolution networks is slower than fp32 on onnxruntime's CPU provider.
 
@@ -31,6 +34,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "confbench" / "models"
 DEFAULT_MODELS = ("ccnn", "lgc", "otb", "psmnet")
+#: models whose output head (logit conv + sigmoid) is quantised too: for CCNN the float head
+#: costs most of the int8 gain (a 100-channel dequantisation per pixel) and the uint8 head's
+#: AUC stays within 1 % of fp32 on the shared frames (baselines/README.md); the U-Nets keep it
+QUANTISE_HEAD = {"ccnn"}
 CROP = 256
 
 
@@ -80,6 +87,25 @@ class _Reader:
         pass
 
 
+def output_head(model_path) -> list:
+    """Names of the nodes from each graph output back to (and including) the first Conv: the
+    logit convolution and the sigmoid. They stay float32: a uint8 sigmoid output would have
+    only 256 levels, i.e. massive ties in the confidence ranking that the AUC measures."""
+    import onnx
+
+    g = onnx.load(str(model_path)).graph
+    producer = {o: n for n in g.node for o in n.output}
+    names = []
+    for out in g.output:
+        n = producer.get(out.name)
+        while n is not None:
+            names.append(n.name)
+            if n.op_type in ("Conv", "ConvTranspose"):
+                break
+            n = next((producer[i] for i in n.input if i in producer), None)
+    return names
+
+
 def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
     """Write ``NAME-int8.onnx`` + sidecar next to ``NAME.onnx``; returns the int8 path."""
     import onnxruntime
@@ -97,9 +123,11 @@ def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
     with tempfile.TemporaryDirectory() as td:
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(src), str(pre), skip_symbolic_shape=True)  # ONNX shape inference (symbolic fails on lgc)
+        keep_float = [] if name in QUANTISE_HEAD else output_head(pre)
         quantize_static(str(pre), str(dst), _Reader(feeds), quant_format=QuantFormat.QDQ,
                         activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        per_channel=True, calibrate_method=CalibrationMethod.MinMax)
+                        per_channel=True, calibrate_method=CalibrationMethod.MinMax,
+                        nodes_to_exclude=keep_float)
     side_src = src.with_suffix(".json")
     side = json.loads(side_src.read_text()) if side_src.exists() else {}
     side.update({
@@ -113,6 +141,7 @@ def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
             "calibration_data": f"{n_crops} crops of {CROP}x{CROP} (or smaller) per training frame "
                                 "(baselines.data.TRAIN_FRAMES, SGBM input); no evaluation frame",
             "calibration_crops": len(feeds),
+            "float32_nodes": keep_float,
             "script": "python -m baselines.quantize",
         },
         "sha256": sha256_file(dst),

@@ -8,7 +8,12 @@ ratios measured in this one run. From the serial run's per-frame costs it also
 prints an estimate of the wall time of SceneFlow's test set (4,370 frames of
 960 x 540) x 4 input networks x the same methods on 32 workers.
 
-    python benchmarks/scale.py [--frames 6] [--methods da,ddcv,ccnn] [--skip-dask]
+    python benchmarks/scale.py [--frames 6] [--methods default|da,ddcv,ccnn] [--skip-dask]
+
+``--methods default`` (the default) is the method set of a plain ``confbench run`` (every
+registered method the runner picks automatically, resolved by ``confbench.run.resolve_methods``);
+the warm-up run also prints the serial frames/s of that set per input, and the summary the
+per-method share of the confidence time.
 """
 from __future__ import annotations
 
@@ -52,7 +57,8 @@ def make_kitti_like(root: Path, n: int) -> Path:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=6)
-    ap.add_argument("--methods", default="da,mdd,dtd,lrc,ddcv,ddcv-ref,ccnn,otb,sednet-head")
+    ap.add_argument("--methods", default="default",
+                    help="'default' (a plain confbench run's method set) or a comma-separated list")
     ap.add_argument("--inputs", default="sgbm")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-dask", action="store_true")
@@ -66,6 +72,11 @@ def main(argv=None) -> int:
     from confbench.executors import ProcessExecutor, SerialExecutor
     from confbench.timing import cpu_model
 
+    if args.methods == "default":
+        names = [m.name for m in runner.resolve_methods(RunConfig(datasets=[], inputs=[], methods=[], methods_auto=True))]
+    else:
+        names = args.methods.split(",")
+    args.methods = ",".join(names)
     work = Path(args.keep or tempfile.mkdtemp(prefix="confbench-scale-"))
     data = make_kitti_like(work / "data", args.frames)
     cache = work / "shared-cache"
@@ -117,6 +128,9 @@ def main(argv=None) -> int:
     est = sf_tasks * per_task_s * mp_ratio / 32
     print(f"\nper task (1 frame x 1 input, all {len(args.methods.split(','))} methods): {per_task_s:.2f} s wall, "
           f"of which confidence methods {method_s:.2f} s")
+    share = ok.groupby("method").time_ms.sum().sort_values(ascending=False)
+    print("confidence time by method (serial run, share of the total): " +
+          ", ".join(f"{m} {100 * t / share.sum():.0f}%" for m, t in share.items() if t / share.sum() >= 0.01))
     print(f"estimate: SceneFlow test (4,370 frames, 960x540) x 4 inputs = {sf_tasks} tasks on 32 workers of this CPU "
           f"kind: {est / 60:.1f} min (+ input matching/prior inference, which the warm cache excluded here); "
           f"serially on this machine: {sf_tasks * per_task_s * mp_ratio / 3600:.1f} h")

@@ -774,14 +774,26 @@ def merge_votes_rows(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_
             for j in range(W):
                 votes[j] += prev[j]
             bb -= 1
-        c[:] = 0
-        for a in range(-radius, radius + 1):
-            iv = i + a * dilation
-            if iv < 0 or iv >= H:
-                continue
-            row = Dp[iv, L - reach:L + W + reach]
-            for j in range(W + 2 * reach):
-                c[j] += np.int32(row[j] == row[j])
+        if i == r0 or dilation != 1:  # full vertical count of the 2r+1 tap rows
+            c[:] = 0
+            for a in range(-radius, radius + 1):
+                iv = i + a * dilation
+                if iv < 0 or iv >= H:
+                    continue
+                row = Dp[iv, L - reach:L + W + reach]
+                for j in range(W + 2 * reach):
+                    c[j] += np.int32(row[j] == row[j])
+        else:  # dilation 1: slide the tap rows i-1-r..i-1+r down to i-r..i+r (exact integers)
+            ib = i + radius
+            ia = i - 1 - radius
+            if ib < H:
+                row = Dp[ib, L - reach:L + W + reach]
+                for j in range(W + 2 * reach):
+                    c[j] += np.int32(row[j] == row[j])
+            if ia >= 0:
+                row = Dp[ia, L - reach:L + W + reach]
+                for j in range(W + 2 * reach):
+                    c[j] -= np.int32(row[j] == row[j])
         m[:] = 0
         for bo in range(-radius, radius + 1):
             cq = c[reach + bo * dilation:reach + bo * dilation + W]
