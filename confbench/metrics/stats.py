@@ -10,7 +10,8 @@ with :class:`numpy.random.default_rng`, so results are deterministic for a given
   prefix thresholds this uses one sort of all pixels and weighted prefix sums per replicate
   (:func:`pooled_auc_weighted`, equal to rebuilding the curve); other tie rules rebuild it with
   :class:`~confbench.metrics.pooling.CurveAccumulator` (drawn frames in frame order, copies of a
-  frame adjacent).
+  frame adjacent), which re-sorts every pixel per replicate: those use the first
+  :data:`SLOW_MAX_BOOT` draws only (``n_boot`` of the result says how many).
 
 Intervals are percentile intervals of the replicates (``level`` = 0.95 -> 2.5 % and 97.5 %
 quantiles); ``se`` is their standard deviation. Paired comparisons use the SAME draws for both
@@ -32,6 +33,8 @@ __all__ = ["frame_counts", "bootstrap_mean", "pooled_auc_weighted", "bootstrap_p
 
 DEFAULT_BOOT = 1000
 DEFAULT_SEED = 0
+#: resamples for pooled protocols whose tie rule needs a full re-sort per replicate
+SLOW_MAX_BOOT = 200
 
 
 def frame_counts(n_frames: int, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED) -> np.ndarray:
@@ -124,7 +127,7 @@ class _Sorted:
 
 
 def _fast_ok(p: Protocol) -> bool:
-    return p.pooling == "pooled" and p.thresholds == "prefix" and p.ties == "exact" and p.optimum == "sorted"
+    return p.pooling == "pooled" and p.thresholds == "prefix" and p.ties == "exact"
 
 
 def pooled_auc_weighted(frames, protocol, weights) -> float:
@@ -136,24 +139,45 @@ def pooled_auc_weighted(frames, protocol, weights) -> float:
 
 
 def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
-    from .pooling import CurveAccumulator
+    """Pooled AUC of the drawn frames (copies adjacent, frames in order) under any tie rule."""
+    from .pooling import _check_inputs, criterion_values
+    from .roc import curve_area, density_grid, optimal_curve, roc_curve
 
-    acc = CurveAccumulator(p)
+    vs, cs = [], []
     for i, k in enumerate(w):
-        for _ in range(int(k)):
-            err, conf, gt = frames[i]
-            acc.add(err, conf, gt=gt)
-    r = acc.result()
-    acc.close()
-    return float(r["auc"]) if r["auc"] is not None else float("nan")
+        if k == 0:
+            continue
+        e, c, g = _check_inputs(*frames[i])
+        v = criterion_values(e, criteria(p)[0], g)
+        vs += [v] * int(k)
+        cs += [c] * int(k)
+    if not vs:
+        return float("nan")
+    v = np.concatenate(vs)
+    dens = density_grid(p.density_steps)
+    cur = optimal_curve(v, dens, p.prefix) if cs[0] is None else roc_curve(v, np.concatenate(cs), dens, p.ties, p.prefix)
+    return curve_area(cur, p.density_steps, p.thresholds, p.density_zero) * p.scale
 
 
 def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.ndarray]:
     ones = np.ones(len(frames), dtype=np.int64)
-    if _fast_ok(p):
+    if p.optimum == "closed-form" and all(f[1] is None for f in frames):
+        from .pooling import _check_inputs, criterion_values
+        from .roc import optimal_bad_auc_closed_form
+
+        sums, ns = [], []
+        for fr in frames:
+            e, _, g = _check_inputs(*fr)
+            v = criterion_values(e, criteria(p)[0], g)
+            sums.append(float(v.sum(dtype=np.float64)))
+            ns.append(v.size)
+        sums, ns = np.array(sums), np.array(ns, dtype=np.float64)
+        cf = lambda w: optimal_bad_auc_closed_form(float(w @ sums / (w @ ns))) * p.scale  # noqa: E731
+        return cf(ones), np.array([cf(w) for w in counts])
+    if _fast_ok(p) or all(f[1] is None for f in frames):   # the optimum does not depend on ties
         s = _Sorted(frames, p)
         return s.auc(ones), np.array([s.auc(w) for w in counts])
-    return _slow_auc(frames, p, ones), np.array([_slow_auc(frames, p, w) for w in counts])
+    return _slow_auc(frames, p, ones), np.array([_slow_auc(frames, p, w) for w in counts[:SLOW_MAX_BOOT]])
 
 
 def bootstrap_pooled(frames, protocol, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
@@ -186,7 +210,7 @@ def paired_bootstrap(a, b, protocol=None, n_boot: int = DEFAULT_BOOT, seed: int 
     else:
         ea, ra = _pooled_reps(a, p, w)
         eb, rb = _pooled_reps(b, p, w)
-        est, reps = ea - eb, ra - rb
+        est, reps = ea - eb, ra - rb      # same draws (the slow path keeps the first ones for both)
     out = interval(est, reps, level)
     out["p"] = float(min(1.0, 2 * min(np.mean(reps <= 0), np.mean(reps >= 0))))
     return out

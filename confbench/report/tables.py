@@ -212,8 +212,10 @@ def _interval_note(meta, intervals, sig_notes) -> List[str]:
         iv = next((v for v in intervals.values() if v.get("n_boot")), None)
         pooled = meta["protocol"].get("pooling") == "pooled"
         if iv is not None:
-            lines.append(f"± = half-width of the 95 % bootstrap percentile interval over frames ({iv['n_boot']} "
-                         f"resamples, seed fixed; {'pooled curve recomputed per resample' if pooled else 'mean of per-frame AUCs'}); "
+            nb = sorted({v["n_boot"] for v in intervals.values() if v.get("n_boot")})
+            lines.append(f"± = half-width of the 95 % bootstrap percentile interval over frames "
+                         f"({' or '.join(map(str, nb))} resamples, seed fixed; "
+                         f"{'pooled curve recomputed per resample' if pooled else 'mean of per-frame AUCs'}); "
                          "exact bounds in table2_intervals.csv.")
         else:
             lines.append("No intervals: fewer than 2 frames per entry.")
