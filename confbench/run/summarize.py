@@ -39,6 +39,12 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
 
     out = Path(out)
     meta = read_run_json(out)
+    if "manifest" not in meta:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"{out} was written by an older confbench (results format {meta.get('format', '?')}, no "
+                          f"manifest of its results): its tables can still be printed ('confbench table'), but to "
+                          f"summarize it again rerun 'confbench run --out {out}' with its configuration")
     protocol = Protocol.from_dict(meta["protocol"])
     rows: List[dict] = []
     per_frame_curves: Dict[tuple, List[list]] = {}
