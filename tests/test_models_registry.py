@@ -36,13 +36,16 @@ def served(tmp_path):
 def test_registry_entries_are_complete():
     doc = json.loads((Path(M.__file__).resolve().parents[1] / "data" / "models.json").read_text())
     names = [e["name"] for e in doc["models"]]
-    assert names == ["depth-anything-v2-small", "pydnet++"]
+    assert names == ["depth-anything-v2-small", "pydnet++", "pydnet++-onnx"]
     for e in doc["models"]:
         for key in ("type", "url", "filename", "sha256", "licence", "input", "output", "description"):
             assert key in e, (e["name"], key)
-        assert e["url"].startswith("https://") and e["type"] in ("onnx", "tflite")
+        # downloadable, or made locally by a documented convert command (pydnet++-onnx)
+        assert (e["url"] or "").startswith("https://") or e["convert"].startswith("confbench models convert ")
+        assert e["type"] in ("onnx", "tflite")
         assert e["output"]["orientation"] in ("closer", "farther")
-    da, pyd = doc["models"]
+    da, pyd, pyd_onnx = doc["models"]
+    assert pyd_onnx["input"] == pyd["input"] and pyd_onnx["output"] == pyd["output"]
     assert da["sha256"] is None  # not verifiable offline: fetch refuses without --sha256
     assert pyd["output"]["orientation"] == "farther" and pyd["input"]["size"] == [448, 640]
     assert len(pyd["sha256"]) == 64 and int(pyd["sha256"], 16) >= 0

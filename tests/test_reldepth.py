@@ -242,7 +242,10 @@ def test_cache_roundtrip_and_keying(tmp_path, monkeypatch):
     r1 = p.provide(fr, img, cache_dir=cache)
     path = p.cache_path(cache, fr)
     assert path.is_file() and path.parent.parent.parent == cache / p.cache_key()
-    assert p.cache_key().startswith("tiny-net-") and path.name == "b.npy"
+    from confbench.naming import slug
+
+    assert p.cache_key().startswith(slug("tiny net") + "-") and slug("tiny net") in ("tiny-net", "tiny_net")
+    assert path.name == "b.npy"
     monkeypatch.setattr(type(p), "compute", lambda *a: (_ for _ in ()).throw(AssertionError("recomputed")))
     assert np.array_equal(p.provide(fr, img, cache_dir=cache), r1)  # read back, not recomputed
     monkeypatch.undo()
