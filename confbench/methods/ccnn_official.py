@@ -91,7 +91,7 @@ def sidecar(onnx_bytes: bytes, checkpoint_name: str) -> dict:
     return {"name": NAME, "source": "official CCNN TF1 checkpoint (fabiotosi92/CCNN-Tensorflow, "
                                     "Poggi & Mattoccia BMVC 2016)",
             "checkpoint": checkpoint_name, "iterations": PAPER_ITERATIONS,
-            "trained_on": ["KITTI 2012 training frames 0-19 (AD-CENSUS input), per the paper"],
+            "paper_training": "KITTI 2012 training frames 0-19 (AD-CENSUS input), 14 epochs, batch 64",
             "inputs": ["disparity"], "outputs": ["confidence"], "normalisation": "raw", "pad": 4, "multiple": 1,
             "radius": 4, "notes": "feed RAW disparity values (pixels; AD-CENSUS uint8 in training), zero-padded by 4; "
                                   "sigmoid output", "converted_with": "confbench.tfcheckpoint (numpy, no TensorFlow)",
@@ -163,8 +163,8 @@ def _info(**params) -> dict:
     d = {"model_path": str(p) if params.get("model") else f"{p.name} {where_found(p)}",
          "model_sha256": sha256_file(p)}
     side = read_sidecar(p)
-    if side:
-        d["model_provenance"] = side
+    if side:  # not "model_provenance": that key means "trained here" to `confbench methods`
+        d["weights_provenance"] = side
     return d
 
 
