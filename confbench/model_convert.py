@@ -46,7 +46,16 @@ def convert_model(name: str, checkpoint=None, tflite=None, tf2onnx_python: Optio
         from .reldepth.pydnet_convert import convert_pydnet
 
         out = dest / get_entry("pydnet++-onnx")["filename"]
-        convert_pydnet(tflite, out, tf2onnx_python or sys.executable)
+        n = convert_pydnet(tflite, out, tf2onnx_python or sys.executable)
+        from .atomic import atomic_write_json
+        from .checksum import sha256_file
+
+        atomic_write_json(out.with_suffix(".json"), {
+            "name": "pydnet++-onnx", "sha256": sha256_file(out),
+            "source": {"file": Path(tflite).name, "sha256": sha256_file(tflite),
+                       "sha256_matches_registry": sha256_file(tflite) == get_entry("pydnet++")["sha256"]},
+            "converted_with": "tf2onnx (opset 17) + confbench.reldepth.pydnet_convert.emulate_hybrid_convs",
+            "hybrid_convolutions_emulated": n, "licence": get_entry("pydnet++-onnx")["licence"]})
         return out
     raise ConfigError(f"models convert: unknown model '{name}'; convertible: {', '.join(CONVERTIBLE)}")
 

@@ -207,3 +207,18 @@ def test_whole_network_within_tflite_own_one_ulp_sensitivity(converted):
     assert 0 < self_diff  # TFLite itself is not continuous at this scale
     assert ours <= 1.5 * self_diff
     assert plain > 1.5 * self_diff  # the bound is tight enough to reject the unemulated graph
+
+
+def test_convert_command_errors(tmp_path):
+    from confbench.errors import ConfigError
+    from confbench.model_convert import convert_model
+
+    with pytest.raises(ConfigError, match="--tflite FILE"):
+        convert_model("pydnet++", out_dir=tmp_path)
+    with pytest.raises(ConfigError, match="not found"):
+        convert_model("pydnet++", tflite=tmp_path / "none.tflite", out_dir=tmp_path)
+    (tmp_path / "x.tflite").write_bytes(b"not a model")
+    with pytest.raises(ConfigError, match="tf2onnx failed.*--tf2onnx-python"):
+        convert_model("pydnet++", tflite=tmp_path / "x.tflite", tf2onnx_python=sys.executable, out_dir=tmp_path)
+    with pytest.raises(ConfigError, match="unknown model 'nope'"):
+        convert_model("nope")
