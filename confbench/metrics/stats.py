@@ -71,7 +71,11 @@ def bootstrap_mean(values: Sequence[float], n_boot: int = DEFAULT_BOOT, seed: in
 # ---------------------------------------------------------------------------
 
 class _Sorted:
-    """All pixels of (dataset, input, method) sorted once by descending confidence."""
+    """All pixels of (dataset, input, method) sorted once by descending confidence, kept per frame
+    as (block index, running sum) so that a replicate's pooled curve costs O(F log N) per density
+    point instead of a pass over every pixel: the k-th pixel of the weighted order is found by a
+    binary search over the tie blocks (count below a block = sum over frames of weight x that
+    frame's pixels in earlier blocks), exact ties interpolate linearly inside the block."""
 
     def __init__(self, frames: List[Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]],
                  protocol: Protocol):
@@ -87,43 +91,68 @@ class _Sorted:
             fs.append(np.full(v.size, i, dtype=np.int64))
         v, c, f = np.concatenate(vs), np.concatenate(cs), np.concatenate(fs)
         order = np.argsort(-c, kind="stable")
-        self.v, self.f = v[order], f[order]
-        cs_sorted = c[order]
+        v, f, cs_sorted = v[order], f[order], c[order]
         new_block = np.ones(cs_sorted.size, dtype=bool)
         new_block[1:] = cs_sorted[1:] != cs_sorted[:-1]
-        self.block_end = np.append(np.flatnonzero(new_block)[1:] - 1, cs_sorted.size - 1)
-        self.n_frames = len(frames)
+        blk = np.cumsum(new_block) - 1
+        self.n_blocks = int(blk[-1]) + 1
+        self.blocks, self.csums, self.sizes = [], [], []
+        for i in range(len(frames)):
+            sel = f == i
+            self.blocks.append(blk[sel])
+            self.csums.append(np.concatenate([[0.0], np.cumsum(v[sel])]))
+            self.sizes.append(int(sel.sum()))
+        self.sizes = np.asarray(self.sizes, dtype=np.float64)
         self.protocol = p
 
-    def auc(self, w: np.ndarray) -> float:
-        from .roc import curve_area, density_grid, prefix_lengths
+    def _at(self, W: np.ndarray, b: np.ndarray):
+        """Weighted (count, sum) of the pixels in blocks <= b (b: (B, K) ints, -1 = none)."""
+        cn = np.zeros(b.shape)
+        sm = np.zeros(b.shape)
+        for i, (bf, cf) in enumerate(zip(self.blocks, self.csums)):
+            idx = np.searchsorted(bf, b, side="right")
+            w = W[:, i][:, None]
+            cn += w * idx
+            sm += w * cf[idx]
+        return cn, sm
+
+    def aucs(self, W: np.ndarray) -> np.ndarray:
+        """Pooled AUC for each row of frame weights ``W`` (B, F)."""
+        from .roc import curve_area, density_grid
 
         p = self.protocol
-        pw = np.asarray(w, dtype=np.float64)[self.f]
-        cn = np.cumsum(pw)[self.block_end]
-        cs = np.cumsum(pw * self.v)[self.block_end]
-        n = cn[-1]
-        if n == 0:
-            return float("nan")
-        cn0 = np.concatenate([[0.0], cn[:-1]])
-        cs0 = np.concatenate([[0.0], cs[:-1]])
+        W = np.atleast_2d(np.asarray(W, dtype=np.float64))
         dens = density_grid(p.density_steps)
-        L = prefix_lengths(int(n), dens, p.prefix)
+        N = W @ self.sizes                                             # (B,)
+        if p.prefix == "trunc":
+            L = np.floor(dens[None, :] * N[:, None])
+        elif p.prefix == "exact":
+            L = dens[None, :] * N[:, None]
+        else:                                                          # SEDNet's int(linspace)
+            L = np.linspace(0, N, dens.size, axis=1).astype(np.int64).astype(np.float64)
+        L = np.clip(L, 0, N[:, None])
+        k = np.where((L > 0) & (L < 1), 1.0, L)                        # limit value below one pixel
+        lo = np.zeros(k.shape, dtype=np.int64)
+        hi = np.full(k.shape, self.n_blocks - 1, dtype=np.int64)
+        while np.any(lo < hi):                                         # first block with count >= k
+            mid = (lo + hi) // 2
+            cn, _ = self._at(W, mid)
+            ok = cn >= k
+            hi = np.where(ok, mid, hi)
+            lo = np.where(ok, lo, mid + 1)
+        cn_hi, s_hi = self._at(W, lo)
+        cn_lo, s_lo = self._at(W, lo - 1)
+        width = cn_hi - cn_lo
+        s = s_lo + (k - cn_lo) * np.where(width > 0, (s_hi - s_lo) / np.where(width > 0, width, 1), 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            curve = np.where(k > 0, s / np.where(k > 0, k, 1), 0.0)
+        curve[:, dens == 0] = 0.0
+        out = np.array([curve_area(cv, p.density_steps, p.thresholds, p.density_zero) for cv in curve]) * p.scale
+        out[N == 0] = np.nan
+        return out
 
-        def s_at(k):
-            b = np.searchsorted(cn, k, side="left")
-            b = np.minimum(b, cn.size - 1)
-            width = cn[b] - cn0[b]
-            return cs0[b] + (k - cn0[b]) * np.where(width > 0, (cs[b] - cs0[b]) / np.where(width > 0, width, 1), 0)
-
-        curve = np.zeros(L.size)
-        pos = L >= 1
-        curve[pos] = s_at(L[pos]) / L[pos]
-        small = (L > 0) & (L < 1)
-        if small.any():
-            curve[small] = s_at(np.ones(1))[0]
-        curve[dens == 0] = 0.0
-        return curve_area(curve, p.density_steps, p.thresholds, p.density_zero) * p.scale
+    def auc(self, w: np.ndarray) -> float:
+        return float(self.aucs(np.asarray(w)[None, :])[0])
 
 
 def _fast_ok(p: Protocol) -> bool:
@@ -176,7 +205,8 @@ def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.nda
         return cf(ones), np.array([cf(w) for w in counts])
     if _fast_ok(p) or all(f[1] is None for f in frames):   # the optimum does not depend on ties
         s = _Sorted(frames, p)
-        return s.auc(ones), np.array([s.auc(w) for w in counts])
+        reps = np.concatenate([s.aucs(counts[i:i + 250]) for i in range(0, len(counts), 250)])
+        return s.auc(ones), reps
     return _slow_auc(frames, p, ones), np.array([_slow_auc(frames, p, w) for w in counts[:SLOW_MAX_BOOT]])
 
 
