@@ -348,7 +348,9 @@ def cmd_run(args) -> int:
             err(f"confbench: note: {n}")
         for o in plan.overrides:
             err(f"confbench: WARNING: {o}")
-        if isinstance(plan.reldepth, dict) and plan.reldepth.get("type") == "simulated" or plan.reldepth == "simulated":
+        from .run.driver import is_simulated
+
+        if is_simulated(plan.reldepth):
             if any("reldepth" in m.needs for m in plan.methods):
                 err(f"confbench: NOTE: no monocular depth model configured (set CONFBENCH_RELDEPTH_MODEL or "
                     f"use --reldepth); using a prior SIMULATED from ground truth: {SIM_NOTE}")

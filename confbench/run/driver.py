@@ -141,7 +141,7 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
         "machine": machine_info(),
         "timing": {"warmup": cfg.warmup, "repeats": cfg.repeats, "statistic": "median of repeats",
                    "excludes": "file I/O, input matching, relative-depth inference"},
-        "reldepth_simulated": _is_simulated(plan.reldepth),
+        "reldepth_simulated": is_simulated(plan.reldepth),
     }
     meta["input_sources"] = _input_sources(plan)
     write_run_json(out, {**meta, "status": "running"})
@@ -221,7 +221,8 @@ def _outcome(out: Path, plan: Plan, cfg: RunConfig) -> dict:
             "keep_going": bool(cfg.keep_going)}
 
 
-def _is_simulated(spec) -> bool:
+def is_simulated(spec) -> bool:
+    """Whether a relative-depth spec is the prior simulated from ground truth."""
     if spec in (None, "none"):
         return False
     if spec == "simulated":
