@@ -71,6 +71,19 @@ def _runners(a, which):
     return out, left.shape[:2], L.shape[2:]
 
 
+def _peak_rss_mib() -> float:
+    """This process's peak RSS (MiB): VmHWM, which execve resets (getrusage's ru_maxrss keeps the
+    forking parent's RSS across fork + exec, so a child would report the parent's peak)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def _rss_child(a, which) -> float:
     cmd = [sys.executable, __file__, "--rss-only", which, "--size", a.size, "--threads", str(a.threads),
            "--checkpoint", str(a.checkpoint), "--onnx", str(a.onnx)]
@@ -96,7 +109,7 @@ def main(argv=None):
     if a.rss_only:
         runs, _, _ = _runners(a, [a.rss_only])
         runs[a.rss_only]()
-        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)  # KiB on Linux -> MiB
+        print(_peak_rss_mib())
         return 0
     runs, shape, padded = _runners(a, ["torch", "onnx"])
     mp = shape[0] * shape[1] / 1e6
