@@ -13,7 +13,8 @@ calibration; onnxruntime's graph optimiser fuses the QDQ pairs into ``QLinearCon
 integer kernels (VNNI / AMX-int8 where the CPU has them). The output head (the logit
 convolution and the sigmoid, :func:`output_head`) stays float32 except for the models in
 ``QUANTISE_HEAD``, so the confidence keeps its resolution (a uint8 sigmoid has 256 levels:
-ties in the AUC ranking). Dynamic quantisation is not used:
+ties in the AUC ranking), and so do the input convolutions with <= 4 input channels
+(:func:`thin_input_convs`: slow as QLinearConv, negligible work in float32). Dynamic quantisation is not used:
 it quantises only MatMul/Conv weights and computes activation ranges per call, which for
 these all-convolution networks is slower than fp32 on onnxruntime's CPU provider.
 
@@ -106,6 +107,24 @@ def output_head(model_path) -> list:
     return names
 
 
+def thin_input_convs(model_path, max_channels: int = 4) -> list:
+    """Names of the Conv nodes with at most ``max_channels`` input channels (the input
+    convolutions). They stay float32: onnxruntime's QLinearConv is slow there (profiled on
+    ccnn-int8: the 1-channel first layer took 28 % of the time for < 1 % of the MACs)."""
+    import onnx
+    from onnx import numpy_helper
+
+    g = onnx.load(str(model_path)).graph
+    inits = {i.name: i for i in g.initializer}
+    names = []
+    for n in g.node:
+        if n.op_type == "Conv" and len(n.input) > 1 and n.input[1] in inits:
+            w = numpy_helper.to_array(inits[n.input[1]])
+            if w.ndim == 4 and w.shape[1] <= max_channels:
+                names.append(n.name)
+    return names
+
+
 def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
     """Write ``NAME-int8.onnx`` + sidecar next to ``NAME.onnx``; returns the int8 path."""
     import onnxruntime
@@ -123,7 +142,7 @@ def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
     with tempfile.TemporaryDirectory() as td:
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(src), str(pre), skip_symbolic_shape=True)  # ONNX shape inference (symbolic fails on lgc)
-        keep_float = [] if name in QUANTISE_HEAD else output_head(pre)
+        keep_float = ([] if name in QUANTISE_HEAD else output_head(pre)) + thin_input_convs(pre)
         quantize_static(str(pre), str(dst), _Reader(feeds), quant_format=QuantFormat.QDQ,
                         activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                         per_channel=True, calibrate_method=CalibrationMethod.MinMax,

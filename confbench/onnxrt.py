@@ -6,7 +6,13 @@ Settings, the same for CNN baselines, SEDNet's head, stereo networks and monocul
 * no CPU memory arena: activations of a full-resolution CNN are returned after each call
   instead of being kept by onnxruntime's allocator (bounded peak RSS across frames of
   different sizes);
-* graph optimisation level: onnxruntime's default (``ORT_ENABLE_ALL``);
+* graph optimisation level: ``ORT_ENABLE_ALL`` (onnxruntime's default; set explicitly). Audited
+  with ``python benchmarks/baselines_speed.py --audit ccnn``: ALL (which adds the NCHWc layout
+  transformer on AVX-512 CPUs) needed ~30 % less CPU than EXTENDED / BASIC / DISABLE;
+* intra-op spinning off (``session.intra_op.allow_spinning = 0``): idle worker threads sleep
+  instead of busy-waiting between operators, which on a shared machine gives the CPU to useful
+  work (same audit: equal or lower CPU time and lower wall time under load with 2 threads; the
+  CNNs' large convolutions leave nothing to gain from spinning on a quiet one);
 * execution providers: :func:`resolve_providers` (a requested provider that is not available
   is an error, never a silent CPU fallback).
 
@@ -70,6 +76,8 @@ def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"
             so.intra_op_num_threads = int(threads or 0)
             so.inter_op_num_threads = 1
             so.enable_cpu_mem_arena = False
+            so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            so.add_session_config_entry("session.intra_op.allow_spinning", "0")
             so.log_severity_level = 3
             try:
                 sess = ort.InferenceSession(str(path), sess_options=so, providers=list(provs))

@@ -20,7 +20,8 @@ Conventions applied here, before the network sees the data:
   need H, W multiples of ``multiple`` = 16: the input is zero-padded at the
   bottom/right and the output cropped back;
 * **tiling** (``tile`` param, pixels; default ``"auto"``: images above 1.5 MP run in
-  1024-px tiles, smaller ones in one window; ``None`` never tiles): bounded memory; tiles overlap by
+  1024-px tiles (LGC: above 0.5 MP in 672-px tiles, for < 1 GB at 1 MP), smaller ones in one
+  window; ``None`` never tiles): bounded memory; tiles overlap by
   ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
   CCNN, 80 for LGC/OTB whose measured receptive-field extent is 63 px) and
   window offsets are multiples of ``multiple``, so the tiled output equals the
@@ -49,7 +50,10 @@ MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 #: conventions used when a model has no sidecar JSON (per confbench method)
 DEFAULT_SPECS = {
     "ccnn": dict(inputs=["disparity"], normalisation="raw", pad=4, multiple=1, radius=4),
-    "lgc": dict(inputs=["disparity", "left_image"], normalisation="raw", pad=0, multiple=16, radius=80),
+    "lgc": dict(inputs=["disparity", "left_image"], normalisation="raw", pad=0, multiple=16, radius=80,
+                # ~1.9 GB of activations per MP in one window: tile above 0.5 MP so that a 1 MP frame
+                # peaks below 1 GB (benchmarks/baselines_speed.py --memory lgc --size 1000x1000)
+                auto_tile_pixels=500_000, auto_tile=672),
     "otb": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=16, radius=80),
     "onnx": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=1, radius=0),
 }
@@ -172,7 +176,8 @@ def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int]
     if (Hm, Wm) != (H, W):
         x = np.pad(x, ((0, 0), (0, Hm - H), (0, Wm - W)))
     if tile == "auto":  # bounded memory on large images; normal frames run in one window (fastest)
-        tile = AUTO_TILE if Hm * Wm > AUTO_TILE_PIXELS else None
+        limit, size = spec.get("auto_tile_pixels", AUTO_TILE_PIXELS), spec.get("auto_tile", AUTO_TILE)
+        tile = size if Hm * Wm > limit else None
     if not tile or (tile >= Hm and tile >= Wm):
         return _run_window(sess, x, spec)[:H, :W]
     R = int(spec["radius"] if overlap is None else overlap)
