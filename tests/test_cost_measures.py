@@ -77,7 +77,7 @@ REFS = {
     "aml": lambda c, s: 1.0 / sum(math.exp(-(c[d] - s["c1"]) ** 2 / (2 * 0.2 ** 2)) for d in s["fin"]),
     "per": lambda c, s: -sum(math.exp(-(s["c1"] - c[d]) ** 2 / 0.1 ** 2) for d in s["fin"] if d != s["d1"]),
     "nem": lambda c, s: (lambda p: sum(q * math.log(q) for q in p if q > 0))(
-        [math.exp(-c[d]) / sum(math.exp(-c[e]) for e in s["fin"]) for d in s["fin"]]),
+        [math.exp(-c[d] / 0.18) / sum(math.exp(-c[e] / 0.18) for e in s["fin"]) for d in s["fin"]]),
     "noi": lambda c, s: -len(s["local"]),
     "dam": lambda c, s: None if s["c2"] is None else -abs(s["d1"] - s["d2"]),
 }

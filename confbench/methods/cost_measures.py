@@ -222,8 +222,11 @@ def perturbation(cv, s: float = 0.1):
     return (-v).astype(np.float32)
 
 
-def negative_entropy(cv, temperature: float = 1.0):
-    """NEM: sum_d p(d) log p(d) with p = softmax(-c / T) (minus the entropy, nats)."""
+def negative_entropy(cv, temperature: float = 0.18):
+    """NEM: sum_d p(d) log p(d) with p = softmax(-c / T) (minus the entropy, nats).
+
+    Default T = 0.18 = 2 * 0.3^2: the distribution MLM takes the peak of (costs in [0, 2]
+    give an almost flat softmax with T = 1)."""
     t = _pos(temperature, "nem: temperature")
     v, _ = _exp_measure(cv, 3, 1.0 / t)
     return v.astype(np.float32)
@@ -469,8 +472,8 @@ def _m_aml(inputs, sigma: float = 0.2):
 
 
 @_reg("nem", _CV, _HM)
-def _m_nem(inputs, temperature: float = 1.0):
-    """NEM negative entropy of softmax(-c / T) over the curve, nats (higher = more confident)."""
+def _m_nem(inputs, temperature: float = 0.18):
+    """NEM negative entropy of softmax(-c / T), T = 0.18 (MLM's distribution), nats (higher = more confident)."""
     return _call(inputs, negative_entropy, inputs.cost_volume, temperature)
 
 
