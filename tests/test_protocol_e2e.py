@@ -49,13 +49,30 @@ def _low(c):
     return c
 
 
+def _stored_rows(out, method):
+    """Per-frame result rows at full precision (task records; the CSVs keep 10 digits)."""
+    from confbench.run.results import iter_records
+
+    rows = {}
+    for t, fr, recs in iter_records(out):
+        rec = recs.get(method)
+        if rec and rec["row"].get("status") == "ok":
+            rows[t["frame"]] = rec["row"]
+    return [rows[k] for k in sorted(rows)]
+
+
 def _check_laf(tmp_path, raw, *args):
     out, sm = _run(tmp_path, "laf", "--protocol", "laf", *args)
     for n in METHODS:
         ref_auc, ref_opt = laf_reference([(gt, d, _low(c[n])) for _, gt, d, c in raw])
+        rows = _stored_rows(out, n)
+        assert len(rows) == len(raw)
+        assert np.mean([r["auc"] for r in rows]) == pytest.approx(ref_auc, abs=1e-9), n
+        assert np.mean([r["opt_auc"] for r in rows]) == pytest.approx(ref_opt, abs=1e-9), n
+        for r, (_, gt, d, c) in zip(rows, raw):          # and every frame on its own
+            assert r["auc"] == pytest.approx(laf_reference([(gt, d, _low(c[n]))])[0], abs=1e-9), n
         row = sm[sm.method == n].iloc[0]
-        assert row.auc == pytest.approx(ref_auc, abs=1e-9), n
-        assert row.opt_auc == pytest.approx(ref_opt, abs=1e-9), n
+        assert row.auc == pytest.approx(ref_auc, rel=1e-9), n   # summary.csv: 10 significant digits
 
 
 def _check_sednet_argsort(tmp_path, raw, *args):
