@@ -227,24 +227,27 @@ def _err(d, gt):
     return d[v] - gt[v]
 
 
-def test_align_corners_trap_bias(kitti_crop):
+@pytest.fixture(scope="module")
+def torch_disp(kitti_crop):
+    """The torch model's disparity on the crop with align_corners True (right) and False (wrong)."""
     from baselines.psmnet import load_psmnet, predict_torch
 
     ck, left, right, gt = kitti_crop
-    e_right = _err(predict_torch(load_psmnet(ck, align_corners=True), left, right), gt)
-    e_wrong = _err(predict_torch(load_psmnet(ck, align_corners=False), left, right), gt)
+    return {ac: predict_torch(load_psmnet(ck, align_corners=ac), left, right) for ac in (True, False)}
+
+
+def test_align_corners_trap_bias(kitti_crop, torch_disp):
+    gt = kitti_crop[3]
+    e_right, e_wrong = _err(torch_disp[True], gt), _err(torch_disp[False], gt)
     assert e_right.size > 10000
     assert abs(e_right.mean()) < 0.3 and np.abs(e_right).mean() < 0.6
     assert 0.7 < e_wrong.mean() < 1.6  # the whole map shifts by ~ +1.1 px
 
 
-def test_onnx_equals_torch(kitti_crop):
-    from baselines.psmnet import load_psmnet, predict_torch
-
-    ck, left, right, gt = kitti_crop
-    d_torch = predict_torch(load_psmnet(ck), left, right)
+def test_onnx_equals_torch(kitti_crop, torch_disp):
+    _, left, right, _ = kitti_crop
     res = ps.run_psmnet(make_input({"type": "psmnet", "threads": 2}).session(), left, right)
-    assert float(np.abs(res["disparity"] - d_torch).max()) <= 0.01
+    assert float(np.abs(res["disparity"] - torch_disp[True]).max()) <= 0.01
 
 
 def test_torch_stats_equal_numpy():
