@@ -163,6 +163,8 @@ def test_provide_crops_flips_and_caches(tmp_path, monkeypatch):
     # cost volume = -log p, on request, not cached
     m4 = src.provide(fr, cache_dir=tmp_path / "cache", needs={"cost_volume"})
     assert fake.calls == 5 and m4.cost_volume.shape == (192,) + fr.load_left().shape[:2]
+    src.provide(fr, cache_dir=tmp_path / "cache", needs={"disparity"})  # cached by the cost-volume call
+    assert fake.calls == 5
     # logits -d - L0: -log p(d) = d + log(sum_k exp(-k)), the same at every pixel
     lse = np.log(np.exp(-np.arange(192.0)).sum())
     np.testing.assert_allclose(m4.cost_volume[5], 5.0 + lse, rtol=1e-5)

@@ -14,7 +14,7 @@ frame it gives the left-view disparity and summaries of the network's softmax p(
 On request (a method's need, or ``cost_volume=True``) it also gives ``cost_volume`` =
 -log p(d), float32 (192, H, W), lower = better ([d, y, x] compares left (y, x) with right
 (y, x - d), as :class:`confbench.frame.Inputs` defines). It is not cached (368 MB for a KITTI
-frame): asking for it recomputes the network.
+frame): asking for it runs the network again (the disparity and aux maps it gives are cached).
 
 Right view (``right_disparity``, ``right_cost_volume``): computed only when asked for
 (``with_right=True`` or a method that needs it): the network runs again on the horizontally
@@ -247,21 +247,22 @@ class PSMNetSource(InputSource):
     def provide(self, frame: Frame, cache_dir: Optional[Path] = None, needs=None) -> InputMaps:
         """The frame's maps; ``needs`` (the methods' need names) decides right view / cost volume."""
         want_right, want_cv = self._wants(needs)
-        if cache_dir is None or want_cv:
+        if cache_dir is None:
             return self.compute(frame, with_right=want_right, cost_volume=want_cv)
         from ..io import atomic_write_bytes
         from .cache import cache_paths, load_cached, store_cached
 
         key = self.cache_key(frame)
         auxp = self.aux_path(cache_dir, self.name, frame)
-        maps = load_cached(cache_dir, self.name, frame, key, with_right=want_right, with_stack=False)
-        if maps is not None:
-            aux = self._load_aux(auxp, maps.disparity.shape)
-            if aux is not None:
-                maps.aux.update(aux)
-                maps.files["aux"] = str(auxp)
-                return maps
-        maps = self.compute(frame, with_right=want_right, cost_volume=False)
+        if not want_cv:  # cost volumes are not cached: asking for them always runs the network
+            maps = load_cached(cache_dir, self.name, frame, key, with_right=want_right, with_stack=False)
+            if maps is not None:
+                aux = self._load_aux(auxp, maps.disparity.shape)
+                if aux is not None:
+                    maps.aux.update(aux)
+                    maps.files["aux"] = str(auxp)
+                    return maps
+        maps = self.compute(frame, with_right=want_right, cost_volume=want_cv)
         keyp = Path(cache_paths(cache_dir, self.name, frame)["key"])
         if keyp.exists():
             keyp.unlink()  # the old key must not vouch for the new aux file
