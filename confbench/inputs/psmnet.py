@@ -25,10 +25,10 @@ Pre-processing, as the reference KITTI script: RGB / 255, ImageNet mean/std, zer
 network's 64x64 pyramid pool needs 256); every output is cropped back. Disparities <= 0 are
 NaN (none in practice: the expectation of p is > 0).
 
-Time and memory: about 15 s per 375x1242 KITTI frame on 2 cores (the 3-D convolutions over
-the 1/4-resolution cost volume), peak RSS about 3 GB for a KITTI frame and growing with the
-pixel count (see ``benchmarks/psmnet_speed.py``); a log line is printed for every frame
-computed. The network's search range is fixed at 192 px: larger disparities cannot be
+Time and memory (``benchmarks/psmnet_speed.py``, measured on a shared 2-core machine): 32
+CPU-seconds per 375x1242 KITTI frame (mostly the 3-D convolutions over the 1/4-resolution cost
+volume), peak RSS 3.3 GB, both growing linearly with the pixel count; twice the time with the
+right view. Every frame computed is logged (``logging``, INFO) with its time. The network's search range is fixed at 192 px: larger disparities cannot be
 predicted.
 
 Training caveat: the checkpoint was fine-tuned on KITTI 2015 training frames, so
