@@ -3,7 +3,7 @@
     python benchmarks/baselines_speed.py [--size 375x1242] [--threads 1] [--repeats 3]
     python benchmarks/baselines_speed.py --models ccnn,otb --threads 2
     python benchmarks/baselines_speed.py --audit ccnn        # optimisation levels x threads x spinning
-    python benchmarks/baselines_speed.py --memory lgc --size 1000x1000   # peak RSS, tiled / untiled
+    python benchmarks/baselines_speed.py --memory lgc --size 1000x1000   # peak RSS, auto / untiled
 
 Default: each fp32 model and its int8 variant (``NAME-int8``, made by ``baselines/quantize.py``)
 run **interleaved** (one call of each per repeat, after one warm-up) through the confbench
@@ -122,7 +122,8 @@ print(json.dumps(dict(before_kb=base, peak_kb=resource.getrusage(resource.RUSAGE
 def memory(a, h, w):
     bench = os.path.dirname(os.path.abspath(__file__))
     for name in (a.memory, a.memory + "-int8"):
-        for tile in ("auto", None, 1024, 512):
+        for tile in a.tiles.split(","):
+            tile = None if tile == "none" else (tile if tile == "auto" else int(tile))
             code = _MEM_CHILD.format(bench=bench, h=h, w=w, name=name, tile=tile, threads=a.threads)
             r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
             if r.returncode:
@@ -144,6 +145,7 @@ def main(argv=None):
     ap.add_argument("--models", default="ccnn,lgc,otb")
     ap.add_argument("--audit", default=None, metavar="MODEL")
     ap.add_argument("--memory", default=None, metavar="MODEL")
+    ap.add_argument("--tiles", default="auto,none", help="--memory: tile settings (auto, none, pixels)")
     a = ap.parse_args(argv)
     h, w = (int(v) for v in a.size.lower().split("x"))
     print(f"load avg at start: {os.getloadavg()[0]:.2f} (shared machine: wall times include waiting "
