@@ -44,7 +44,7 @@ def _pair(a):
 
 
 def _runners(a, which):
-    from baselines.psmnet import normalise, pad_for_psmnet
+    from confbench.inputs.psmnet import normalise, pad_for_psmnet  # no torch import for the onnx side
 
     left, right = _pair(a)
     L, _ = pad_for_psmnet(normalise(left))

@@ -27,7 +27,7 @@ NaN (none in practice: the expectation of p is > 0).
 
 Time and memory (``benchmarks/psmnet_speed.py``, measured on a shared 2-core machine): 32
 CPU-seconds per 375x1242 KITTI frame (mostly the 3-D convolutions over the 1/4-resolution cost
-volume), peak RSS 3.3 GB, both growing linearly with the pixel count; twice the time with the
+volume), peak RSS 3.2 GB, both growing linearly with the pixel count; twice the time with the
 right view. Every frame computed is logged (``logging``, INFO) with its time. The network's search range is fixed at 192 px: larger disparities cannot be
 predicted.
 
