@@ -104,11 +104,17 @@ def main(argv=None) -> int:
             print(f"dask: skipped ({exc})")
     n_tasks = args.frames * len(args.inputs.split(","))
     times, folders = {}, {}
+    from confbench.errors import ConfbenchError
+
     for name, ex in execs:
         out = work / name.replace(" ", "_")
         shutil.rmtree(out, ignore_errors=True)
         t0 = time.perf_counter()
-        runner.run(cfg(), out, executor=ex, progress=False, log=None)
+        try:
+            runner.run(cfg(), out, executor=ex, progress=False, log=None)
+        except ConfbenchError as exc:  # e.g. a method that cannot be sent to worker processes
+            print(f"{name}: not run: {exc}")
+            continue
         times[name] = time.perf_counter() - t0
         folders[name] = out
     base = pd.read_csv(folders["serial"] / "per_frame.csv").drop(columns=["time_ms", "cpu_ms", "ms_per_mp", "host"], errors="ignore")

@@ -571,8 +571,7 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
         den = _np_ref_den(D, R, w1, radius, dilation)
         out = _np_ref_conf(D, R, den, odi, odj, wq, scale, *th)
     if right is not None and lr_check:
-        out = np.where(lr_unconfident(D, right, lr_quantile, backend=backend), np.float32(0),
-                       out).astype(np.float32)
+        out[lr_unconfident(D, right, lr_quantile, backend=backend)] = np.float32(0)  # own array
     return (out, gamma) if return_gamma else out
 
 
