@@ -14,7 +14,11 @@ No ``fastmath`` anywhere: reassociating float sums would break the equality abov
 Invalid pixels are coded as NaN in both float32 maps by the ``prep_*`` kernels, so a pair is
 valid iff both differences are non-NaN (``x == x``).
 
-Kernels are compiled lazily on first use and cached on disk (``cache=True``).
+Kernels are compiled lazily on first use and cached on disk (``cache=True``). The paper
+variant's default path (uniform weights, windows reaching <= 8 px) runs on the explicit-SIMD
+LLVM IR kernels of the second half of this module (``ir_gamma``, ``ir_votes``, compiled per
+process with llvmlite); the auto-vectorised numba kernels above serve the other options and
+``backend="numba-auto"``.
 """
 from __future__ import annotations
 
