@@ -73,6 +73,7 @@ def main():
     ap.add_argument("--disparities", type=int, default=192)
     ap.add_argument("--measures", default="all", help="comma-separated measure names (default: all)")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--measures-only", action="store_true", help="skip the matcher timings (the volume is computed once)")
     ap.add_argument("--child", nargs=4, metavar=("KIND", "THREADS", "D", "WITH_RIGHT"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
@@ -101,7 +102,9 @@ def main():
     configs = [("adcensus", {}, False), ("adcensus", {}, True),
                ("adcensus-sgm", {"paths": 4}, False), ("adcensus-sgm", {"paths": 8}, False),
                ("adcensus-sgm", {"paths": 8}, True)]
-    vols = {}
+    if a.measures_only:
+        configs = []
+        vols = compute_adcensus(L, R, "adcensus", params=dict(threads=thr, num_disparities=D))
     for kind, extra, right in configs:
         params = dict(threads=thr, num_disparities=D, **extra)
         m, st = time_call(lambda: compute_adcensus(L, R, kind, params=params, with_right=right,
@@ -127,10 +130,18 @@ def main():
     names = [n for n in method_names() if METHODS.get(n).family == "cost-volume"]
     if a.measures != "all":
         names = [n for n in names if n in a.measures.split(",")]
+    print("(the self-matching memo of dts/dsm is cleared before every call: each timing includes its "
+          "self-matching volumes)")
+    from confbench.methods import cost_measures as cm
+
+    def fresh(meth):
+        cm._SELF_CACHE.clear()
+        return meth(inp)
+
     rows = []
     for n in tqdm(names, desc="measures", leave=False):
         meth = get_method(n)
-        _, st = time_call(lambda: meth(inp), warmup=1, repeats=rep)
+        _, st = time_call(lambda: fresh(meth), warmup=1, repeats=rep)
         rows.append((n, ms_per_megapixel(st["median_s"], L.shape), ms_per_megapixel(st["cpu_median_s"], L.shape)))
     for n, w, c in rows:
         print(f"{n:18s} {w:8.0f} {c:9.0f} {w / fl:8.1f}  {'ok' if w <= 100 else 'over'}")
