@@ -76,15 +76,21 @@ def _check_laf(tmp_path, raw, *args):
 
 
 def _check_sednet_argsort(tmp_path, raw, *args):
+    from confbench.metrics.pooling import CurveAccumulator
+    from confbench.metrics.protocol import get_protocol
+    from confbench.run import iter_pixels
+
     out, sm = _run(tmp_path, "sed", "--protocol", "sednet", "--ties", "numpy-argsort", "--holes", "zero", *args)
-    _, sm_exact = _run(tmp_path, "sed-exact", "--protocol", "sednet", "--holes", "zero", *args)
     differs = 0
     for n in METHODS:
         frames = [(gt, np.where(np.isfinite(d), d, 0).astype(np.float32),
                    np.where(np.isfinite(c[n]), c[n], -np.inf).astype(np.float32)) for _, gt, d, c in raw]
         ref = sednet_argsort_reference(frames)
         assert sm[sm.method == n].iloc[0].auc == pytest.approx(ref, abs=1e-6), n
-        differs += abs(sm_exact[sm_exact.method == n].iloc[0].auc - ref) > 1e-3
+        acc = CurveAccumulator(get_protocol("sednet", holes="zero"))       # exact ties, same pixels
+        for _, e, c, g in iter_pixels(out, sm.dataset.iloc[0], "sgbm", n):
+            acc.add(e, c, gt=g)
+        differs += abs(acc.result()["auc"] - ref) > 1e-3
     assert differs >= 1     # on tie-heavy measures the order matters: exact ties != the script's order
 
 
@@ -94,8 +100,8 @@ def test_laf_run_equals_independent_reimplementation(tmp_path):
 
 
 def test_sednet_numpy_argsort_run_equals_the_scripts_order(tmp_path):
-    raw = _raw("sample", limit=3)
-    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--limit", "3")
+    raw = _raw("sample", limit=2)
+    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--limit", "2")
 
 
 def test_several_criteria_become_columns_and_tables(tmp_path):

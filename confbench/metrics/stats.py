@@ -34,7 +34,7 @@ __all__ = ["frame_counts", "bootstrap_mean", "pooled_auc_weighted", "bootstrap_p
 DEFAULT_BOOT = 1000
 DEFAULT_SEED = 0
 #: resamples for pooled protocols whose tie rule needs a full re-sort per replicate
-SLOW_MAX_BOOT = 200
+SLOW_MAX_BOOT = 100
 
 
 def frame_counts(n_frames: int, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED) -> np.ndarray:
