@@ -68,7 +68,7 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
     pf = pd.DataFrame([[r.get(c, np.nan) for c in cols] for r in rows], columns=cols)
     pf["reason"] = [sanitize_paths(x, out) if isinstance(x, str) else x for x in pf["reason"]]
     pf = pf.sort_values(["dataset", "input", "frame", "method"], kind="mergesort")
-    atomic_write_text(out / "per_frame.csv", pf.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    atomic_write_text(out / "per_frame.csv", pf.to_csv(index=False, float_format="%.17g", lineterminator="\n"))
 
     order = meta.get("method_order", [])
     summary, curves = [], {}
@@ -134,7 +134,7 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
                 curves[f"{ds}|{inp}|{meth}|{name}"] = np.asarray(c, dtype=np.float64)
     sm_extra = sorted({k for r in summary for k in r} - set(SUMMARY_COLUMNS))
     sm = pd.DataFrame(summary, columns=SUMMARY_COLUMNS + sm_extra)
-    atomic_write_text(out / "summary.csv", sm.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+    atomic_write_text(out / "summary.csv", sm.to_csv(index=False, float_format="%.17g", lineterminator="\n"))
     curves["__densities__"] = np.asarray(density_grid(protocol.density_steps), dtype=np.float64)
     atomic_write_with(out / "curves.npz", lambda b: np.savez(b, **curves))
 
