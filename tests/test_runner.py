@@ -387,3 +387,16 @@ def test_results_files_honour_the_umask_and_name_no_absolute_path(dataset, tmp_p
         assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
     text = (out / "run.json").read_text()
     assert str(tmp_path) not in text and str(dataset) not in text
+
+
+def test_process_executor_runs_builtin_onnx_methods(dataset, tmp_path):
+    """Built-in methods travel to workers by name (ccnn's runner is a closure): not refused, and
+    the same numbers as a serial run."""
+    from confbench.executors import ProcessExecutor
+
+    cfg = make_cfg(dataset, methods=("ccnn", "_test_random"))
+    a = runner.run(cfg, tmp_path / "serial", progress=False, log=None)
+    b = runner.run(cfg, tmp_path / "procs", executor=ProcessExecutor(2), progress=False, log=None)
+    pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
+    assert set(pa[pa.method == "ccnn"].status) == {"ok"}
+    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))

@@ -68,6 +68,8 @@ class MethodRecord:
     distribution: str = ""
     accepts_any_param: bool = False
     annotations: Mapping[str, str] = field(default_factory=dict)
+    #: run by ``methods = "auto"`` (False for slow variants a user asks for by name)
+    auto: bool = True
 
     def resolve(self, overrides: Mapping[str, Any]) -> Dict[str, Any]:
         """All parameters (defaults + ``overrides``) after checking names and types against the
@@ -150,6 +152,12 @@ class ConfidenceMethod:
                              f"expected {inputs.shape}")
         return conf.astype(np.float32, copy=False)
 
+    def __reduce__(self):
+        # to a worker process: a built-in method by name (the worker's registry builds the same
+        # record, closures included); any other by its record, whose function must be importable
+        builtin = self.record.name in METHODS.builtin_names and METHODS.get(self.record.name) is self.record
+        return (_rebuild_method, (self.record.name, dict(self.overrides), None if builtin else self.record))
+
     def files(self, frame) -> Dict[str, Any]:
         """The files this method reads for ``frame`` (``{}`` for methods that read none)."""
         if self.record.files is None:
@@ -177,6 +185,12 @@ class ConfidenceMethod:
         return d
 
 
+def _rebuild_method(name: str, overrides: Dict[str, Any], record: Optional["MethodRecord"]) -> "ConfidenceMethod":
+    if record is None:
+        return get_method(name, **overrides)
+    return ConfidenceMethod(record=record, params=record.resolve(overrides), overrides=overrides)
+
+
 def _distribution_of(module: str) -> str:
     top = module.split(".")[0]
     if top == "confbench":
@@ -197,12 +211,13 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                     description: str = "", provenance: str = "",
                     defaults: Optional[Dict[str, Any]] = None, info: Optional[Callable[[], dict]] = None,
                     validate: Optional[Callable[..., None]] = None,
-                    files: Optional[Callable[..., Dict[str, Any]]] = None):
+                    files: Optional[Callable[..., Dict[str, Any]]] = None, auto: bool = True):
     """Decorator registering ``func(inputs, **params) -> conf`` as method ``name``.
 
     ``defaults`` are parameters bound at registration (so one function can be
     registered twice as two named variants). ``description`` defaults to the
-    function's docstring's first line. ``validate`` / ``files``: see :class:`MethodRecord`.
+    function's docstring's first line. ``validate`` / ``files``: see :class:`MethodRecord`;
+    ``auto=False`` leaves the method out of ``methods = "auto"`` (asked for by name only).
     """
     needs = frozenset(needs)
     optional_needs = frozenset(optional_needs)
@@ -232,7 +247,7 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                            higher_is_better=higher_is_better, description=doc, provenance=provenance,
                            defaults=params, info=info, validate=validate, files=files, module=module,
                            distribution=_distribution_of(module), accepts_any_param=accepts_kw,
-                           annotations=ann)
+                           annotations=ann, auto=auto)
         METHODS.register(name, rec, family=family)
         return func
 

@@ -259,7 +259,7 @@ for _name in ("ccnn", "lgc", "otb", "onnx"):
 for _name in ("ccnn", "lgc", "otb"):
     DEFAULT_SPECS[_name + "-int8"] = DEFAULT_SPECS[_name]
     _f, _i = _make(_name + "-int8")
-    register_method(_name + "-int8", family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True,
+    register_method(_name + "-int8", family="learned-onnx", needs=_NEEDS[_name], higher_is_better=True, auto=False,
                     description=_DOCS[_name] + ", int8-quantised (baselines/quantize.py)",
                     provenance="baselines/README.md (quantised variants)", info=_i)(_f)
 

@@ -92,7 +92,7 @@ def read_confidence(path, fmt: str = "auto", scale: Optional[float] = None, inva
     return out.astype(np.float32)
 
 
-def _check(root, orientation, fmt) -> None:
+def _check(root=None, orientation: str = "confidence", fmt: str = "auto") -> None:
     if root is None:
         raise ConfigError("method 'precomputed' needs root= (the folder of confidence maps)")
     if not Path(root).is_dir():
@@ -119,8 +119,7 @@ def _files(frame: Frame, root=None, fmt: str = "auto", pattern: Optional[str] = 
 
 @register_method("precomputed", family="precomputed", needs={"disparity"},
                  description="confidence maps read from files (declared orientation)",
-                 provenance="user-supplied files", validate=lambda root=None, orientation="confidence",
-                 fmt="auto": _check(root, orientation, fmt), files=_files)
+                 provenance="user-supplied files", validate=_check, files=_files)
 def precomputed(inputs: Inputs, root=None, fmt: str = "auto", scale: Optional[float] = None,
                 pattern: Optional[str] = None, orientation: str = "confidence", log: bool = False,
                 invalid=None) -> np.ndarray:

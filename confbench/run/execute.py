@@ -131,7 +131,7 @@ def run_task(task: Task) -> Dict[str, Any]:
     h, w = disp.shape
     n_eval = int(sel0.valid.sum())
     common = {**base, "height": h, "width": w, "n_gt": sel0.n_gt, "n_eval": n_eval,
-              "coverage": (n_eval / sel0.n_gt) if sel0.n_gt else 0.0,
+              "coverage": sel0.coverage if sel0.n_gt else 0.0,  # the raw input's share of the GT pixels
               "input_file": _short(maps.files.get("disparity"))}
     if n_eval == 0:
         return stop("no valid pixel to evaluate (empty mask)" if sel0.n_gt == 0 else

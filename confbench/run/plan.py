@@ -95,7 +95,7 @@ def resolve_methods(cfg: RunConfig) -> List[MethodSpec]:
         specs = []
         for name in method_names():
             rec = METHODS.get(name)
-            if rec.family in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS or name.startswith("_"):
+            if rec.family in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS or name.startswith("_") or not rec.auto:
                 continue
             specs.append((FAMILIES.index(rec.family) if rec.family in FAMILIES else 99, name))
         return [MethodSpec(name=n) for _, n in sorted(specs)]

@@ -102,9 +102,6 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
                 vals = scalar_results(res)
                 if meth == OPTIMAL:
                     vals["auc"] = vals.get("opt_auc", np.nan)
-                    for k in list(vals):
-                        if k.endswith("_opt_auc"):
-                            vals[k[: -len("_opt_auc")] + "_auc"] = vals[k]
                 crv = curve_results(res)
                 main = crv.pop("opt_curve" if meth == OPTIMAL else "curve", None)
                 if meth == OPTIMAL:
@@ -121,6 +118,16 @@ def summarize(out, memory_budget: Optional[int] = None) -> None:
                     for key, cl in per_frame_curves.items():
                         if key[:3] == (ds, inp, meth) and len(key) == 4 and key[3] not in ("curve", "opt_curve"):
                             crv[key[3]] = np.mean(cl, axis=0).tolist()
+            if meth == OPTIMAL:  # the optimum's AUC under every criterion is its optimal AUC
+                for k in list(vals):
+                    if k.endswith("_opt_auc"):       # d1_opt_auc -> d1_auc
+                        vals[k[: -len("_opt_auc")] + "_auc"] = vals[k]
+                    elif k.startswith("opt_auc_"):   # opt_auc_bad3 -> auc_bad3
+                        vals["auc_" + k[len("opt_auc_"):]] = vals[k]
+            for k in list(vals):  # ratios of the aggregated AUCs, not means of per-frame ratios
+                if k.startswith("ratio_") and f"auc_{k[6:]}" in vals and f"opt_auc_{k[6:]}" in vals:
+                    o = vals[f"opt_auc_{k[6:]}"]
+                    vals[k] = vals[f"auc_{k[6:]}"] / o if o and np.isfinite(o) else np.nan
             auc = vals.get("auc", np.nan)
             if meth == OPTIMAL:
                 opt_auc = auc
