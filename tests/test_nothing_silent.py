@@ -309,3 +309,26 @@ def test_pred_right_feeds_left_right_methods_and_optional_inputs_are_recorded(ds
     assert rc == 0 and set(pf[pf.method == "lrc"].status) == {"unavailable"}
     assert set(pf[pf.method == "ddcv-ref"].optional_used) == {""}
     assert "not run: lrc: needs 'right_disparity'" in err
+
+
+def test_table3_does_not_time_maps_read_from_files_or_from_the_input_network():
+    from confbench.report.tables import render_table3, table3_frame
+
+    meta = {"methods": {"psmnet-peak": {"family": "other", "needs": ["aux:psmnet_peak", "disparity"]},
+                        "sednet": {"family": "precomputed", "needs": ["disparity"]},
+                        "da": {"family": "hand-crafted", "needs": ["disparity"]}},
+            "method_order": ["psmnet-peak", "sednet", "da"], "machine": {}, "timing": {}}
+    pf = pd.DataFrame([{"dataset": "k", "input": "psmnet", "frame": "f", "method": m, "family": f, "status": "ok",
+                        "ms_per_mp": t, "height": 10, "width": 10}
+                       for m, f, t in (("psmnet-peak", "other", 0.05), ("sednet", "precomputed", 0.01),
+                                       ("da", "hand-crafted", 50.0))])
+    df = table3_frame(meta, None, pf).set_index("method")
+    assert df.loc["psmnet-peak", "untimed"] == "input network" and np.isnan(df.loc["psmnet-peak", "ms_per_mp"])
+    assert df.loc["sednet", "untimed"] == "precomputed" and df.loc["da", "ms_per_mp"] == 50.0
+    from confbench.metrics.protocol import get_protocol
+
+    meta.update(protocol=get_protocol("default").to_dict(), protocol_text="p", config={"datasets": []})
+    md = render_table3(meta, None, pf)["md"]
+    rows = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith("| ") and "---" not in line}
+    bold = [k for k, v in rows.items() if "**" in v]
+    assert len(bold) == 1 and "input network" in rows[[k for k in rows if "psmnet" in k.lower()][0]]

@@ -350,6 +350,17 @@ def paper_table2_markdown() -> str:
 # ----------------------------------------------------------------------------- Table III
 
 
+def untimed(meta: dict, method: str, fam: str) -> Optional[str]:
+    """Why a method has no time of its own: "precomputed" (reads files) or "input network" (reads
+    maps the input network computed, e.g. PSMNet's softmax peak: its cost is the network's)."""
+    if fam == "precomputed":
+        return "precomputed"
+    needs = (meta.get("methods", {}).get(method) or {}).get("needs") or []
+    if any(str(n).startswith("aux:") for n in needs):
+        return "input network"
+    return None
+
+
 def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
     """One row per method label: family, median ms/MP over its timed frames (NaN for the
     "precomputed" family, which reads files), frames timed, median megapixels, ms/MP per dataset."""
@@ -361,8 +372,9 @@ def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
     for m in methods:
         g = ok[ok.method == m]
         fam = family(meta, m) or (str(g.family.iloc[0]) if "family" in g and len(g) else "")
-        pre = fam == "precomputed"
-        row = {"method": m, "display": display_name(meta, m), "family": fam,
+        why = untimed(meta, m, fam)
+        pre = why is not None
+        row = {"method": m, "display": display_name(meta, m), "family": fam, "untimed": why or "",
                "ms_per_mp": np.nan if pre else float(g.ms_per_mp.median()), "frames_timed": 0 if pre else int(len(g)),
                "megapixels": float((g.height * g.width).median() / 1e6)}
         for ds, gd in g.groupby("dataset", sort=True):
@@ -380,10 +392,10 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *
     headers = ["method", "family", "time / MP (ms)", "frames timed"] + ds_cols
     body, bold = [], []
     for _, r in df.iterrows():
-        pre = r["family"] == "precomputed"
-        t = "precomputed" if pre else fmt_num(r["ms_per_mp"])
+        pre = bool(r.get("untimed"))
+        t = r["untimed"] if pre else fmt_num(r["ms_per_mp"])
         cells = [r["display"], r["family"], t, str(r["frames_timed"])] + \
-                ["precomputed" if pre else fmt_num(r[c]) for c in ds_cols]
+                [r["untimed"] if pre else fmt_num(r[c]) for c in ds_cols]
         if compare_paper:
             pm = paper.paper_method(code_name(meta, r["method"]))
             cells.append(fmt_num(paper.TABLE3[pm]) if pm in paper.TABLE3 and not pre else "-")
@@ -391,7 +403,7 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *
         bold.append(set())
     if compare_paper:
         headers = headers + ["paper (RTX 4090)"]
-    timed = df[df.family != "precomputed"] if len(df) else df
+    timed = df[df.untimed == ""] if len(df) else df
     if len(timed) and timed.ms_per_mp.notna().any():
         bold[int(timed.ms_per_mp.idxmin())] = {2}
     t = meta.get("timing", {})
@@ -401,7 +413,8 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *
     foot += [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
              f"onnxruntime providers available: {mach.get('onnxruntime_providers', [])}.",
              "'frames timed' counts the (dataset, input, frame) evaluations whose time enters the median. "
-             "Methods of family 'precomputed' read their maps from files: they are not timed, not compared."]
+             "Methods of family 'precomputed' read their maps from files, and methods marked 'input network' "
+             "read maps the input network computed (its time is the network's): they are not timed, not compared."]
     if compare_paper:
         foot.append("The 'paper (RTX 4090)' column is the PUBLISHED figure of the DDCV paper on a GPU, "
                     "not measured by confbench.")
