@@ -24,8 +24,6 @@ class Registry:
         #: modules that register the built-in entries when imported (loaded on first query)
         self.builtin_modules = tuple(builtin_modules)
         self._builtins_loaded = not self.builtin_modules
-        #: names registered by the built-in modules (every process registers them the same way)
-        self.builtin_names: set = set()
         self.entry_point_group = entry_point_group
         self._items: Dict[str, Any] = {}
         self._meta: Dict[str, dict] = {}
@@ -53,14 +51,12 @@ class Registry:
             self._builtins_loaded = True
             import importlib
 
-            before = set(self._items)
             for mod in self.builtin_modules:
                 try:
                     importlib.import_module(mod)
                 except ModuleNotFoundError as exc:
                     if exc.name != mod:  # a missing dependency of a built-in module is a real error
                         raise
-            self.builtin_names |= set(self._items) - before
         if self._plugins_loaded:
             return
         self._plugins_loaded = True

@@ -400,3 +400,16 @@ def test_process_executor_runs_builtin_onnx_methods(dataset, tmp_path):
     pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
     assert set(pa[pa.method == "ccnn"].status) == {"ok"}
     pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
+
+
+def test_builtin_closure_methods_pickle_whatever_the_import_order():
+    """Regression: with confbench.methods.onnx_models imported before the registry loaded its
+    built-ins, ccnn was sent by record (a closure) and the process executor refused it."""
+    import subprocess
+    import sys
+
+    code = ("import pickle, confbench.methods.onnx_models\n"
+            "from confbench.methods import get_method\n"
+            "print(pickle.loads(pickle.dumps(get_method('ccnn'))).name)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "ccnn", r.stderr

@@ -153,10 +153,18 @@ class ConfidenceMethod:
         return conf.astype(np.float32, copy=False)
 
     def __reduce__(self):
-        # to a worker process: a built-in method by name (the worker's registry builds the same
-        # record, closures included); any other by its record, whose function must be importable
-        builtin = self.record.name in METHODS.builtin_names and METHODS.get(self.record.name) is self.record
-        return (_rebuild_method, (self.record.name, dict(self.overrides), None if builtin else self.record))
+        # to a worker process: by its record, whose functions must be importable; a built-in
+        # method whose runner is a closure (the ONNX baselines) by name instead: the worker's
+        # registry builds the same record when it imports the built-in module
+        rec = self.record
+        if rec.module in METHODS.builtin_modules and METHODS.get(rec.name) is rec:
+            import pickle
+
+            try:
+                pickle.dumps(rec)
+            except Exception:
+                rec = None
+        return (_rebuild_method, (self.record.name, dict(self.overrides), rec))
 
     def files(self, frame) -> Dict[str, Any]:
         """The files this method reads for ``frame`` (``{}`` for methods that read none)."""
