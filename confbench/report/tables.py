@@ -34,7 +34,7 @@ DAGGER = "†"
 DDAGGER = "‡"
 
 #: display names of registry methods (tables and figures; CSVs keep the code names)
-DISPLAY_NAMES = {"ddcv": "DDCV", "ddcv-ref": "DDCV (NumPy ref.)", "ccnn": "CCNN", "lgc": "LGC-Net",
+DISPLAY_NAMES = {"ddcv": "DDCV", "ddcv-ref": "DDCV (authors' code)", "ccnn": "CCNN", "lgc": "LGC-Net",
                  "otb": "O(1)/OTB", "sednet-head": "SEDNet head (trained here)", "sednet": "SEDNet (files)",
                  "precomputed": "precomputed", "onnx": "ONNX model", "optimal": "optimal"}
 
