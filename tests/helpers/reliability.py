@@ -41,6 +41,7 @@ import json
 import os
 import platform
 import random
+import re
 import shutil
 import signal
 import struct
@@ -1275,7 +1276,9 @@ def main(argv=None) -> int:
     slim["fuzz_datasets"] = [c for c in dz if c["outcome"] != "error" or "run_rc" in c]  # the rest: fuzz_cases.csv.gz
     for r in slim["bad_inputs"]:
         r["argv"] = [x.replace(res["tmp"], "<tmp>") for x in r["argv"]]
-    (out / "outcomes.json").write_text(json.dumps(slim, indent=1, default=str).replace(res["tmp"], "<tmp>") + "\n")
+    text = json.dumps(slim, indent=1, default=str).replace(res["tmp"], "<tmp>")
+    text = re.sub(r"/tmp/confbench-reli[A-Za-z0-9_-]*", "<tmp>", text)  # also in truncated messages
+    (out / "outcomes.json").write_text(text + "\n")
     import gzip
 
     with gzip.GzipFile(out / "fuzz_cases.csv.gz", "wb", mtime=0) as gz, \
