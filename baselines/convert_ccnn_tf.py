@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-LAYERS = ["conv1", "conv2", "conv3", "conv4", "fully_connected_1", "fully_connected_2", "prediction"]
+# the layer list and the ONNX graph are confbench's own (the `ccnn-official` method builds the same model)
+from confbench.methods.ccnn_official import LAYERS, build_onnx  # noqa: E402,F401
 
 
 def read_checkpoint(path: str) -> dict:
@@ -41,32 +42,6 @@ def read_checkpoint(path: str) -> dict:
         w = np.asarray(r.get_tensor(wn), np.float32).transpose(3, 2, 0, 1)  # HWIO -> OIHW
         out[layer] = (np.ascontiguousarray(w), np.asarray(r.get_tensor(bn), np.float32))
     return out
-
-
-def build_onnx(weights: dict, opset: int = 17):
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
-
-    nodes, inits = [], []
-    x = "disparity"
-    for i, layer in enumerate(LAYERS):
-        w, b = weights[layer]
-        inits += [numpy_helper.from_array(w, f"{layer}.weight"), numpy_helper.from_array(b, f"{layer}.bias")]
-        y = f"{layer}.out"
-        nodes.append(helper.make_node("Conv", [x, f"{layer}.weight", f"{layer}.bias"], [y],
-                                      kernel_shape=list(w.shape[2:]), pads=[0, 0, 0, 0], strides=[1, 1]))
-        x = y
-        if layer != "prediction":
-            nodes.append(helper.make_node("Relu", [x], [x + ".relu"]))
-            x = x + ".relu"
-    nodes.append(helper.make_node("Sigmoid", [x], ["confidence"]))
-    g = helper.make_graph(
-        nodes, "ccnn_official", [helper.make_tensor_value_info("disparity", TensorProto.FLOAT, ["N", 1, "H", "W"])],
-        [helper.make_tensor_value_info("confidence", TensorProto.FLOAT, ["N", 1, "Hout", "Wout"])], inits)
-    m = helper.make_model(g, opset_imports=[helper.make_opsetid("", opset)], producer_name="confbench")
-    m.ir_version = 8
-    onnx.checker.check_model(m)
-    return m
 
 
 def main(argv=None):
