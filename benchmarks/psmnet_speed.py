@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -72,16 +71,9 @@ def _runners(a, which):
 
 
 def _peak_rss_mib() -> float:
-    """This process's peak RSS (MiB): VmHWM, which execve resets (getrusage's ru_maxrss keeps the
-    forking parent's RSS across fork + exec, so a child would report the parent's peak)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    from confbench.memory import peak_rss_mb
+
+    return peak_rss_mb()
 
 
 def _rss_child(a, which) -> float:

@@ -6,16 +6,28 @@ import threading
 from typing import Dict
 
 
-def vmrss_mb() -> float:
-    """Current resident set size of this process (MiB), from /proc/self/status (0 if unavailable)."""
+def _proc_status_mb(field: str) -> float:
+    """A ``/proc/self/status`` memory field (e.g. ``VmRSS``) in MiB, 0 if unavailable."""
     try:
         with open("/proc/self/status") as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
     return 0.0
+
+
+def vmrss_mb() -> float:
+    """Current resident set size of this process (MiB), from /proc/self/status (0 if unavailable)."""
+    return _proc_status_mb("VmRSS")
+
+
+def peak_rss_mb() -> float:
+    """This process's peak RSS (MiB): VmHWM, which execve resets (getrusage's ru_maxrss keeps the
+    forking parent's RSS across fork + exec, so a child would report the parent's peak); getrusage
+    where /proc is unavailable."""
+    return _proc_status_mb("VmHWM") or maxrss_mb()
 
 
 def maxrss_mb(who=resource.RUSAGE_SELF) -> float:
