@@ -50,7 +50,8 @@ def evaluate(checkpoint: Path, shared: Path, official=None, workdir=None):
     import torch
 
     from confbench.config import load_config
-    from confbench.run import read_results, run
+    from confbench.results import read_results
+    from confbench.run import run
 
     from .export import export_model, load_checkpoint, write_sidecar
 

@@ -194,7 +194,8 @@ class PhaseExecutor:
 
 
 def child_run(spec: dict) -> dict:
-    """One measured ``runner.run`` (or ``runner.summarize`` only) in this process; returns figures."""
+    """One measured ``runner.run`` (or ``results.summarize`` only) in this process; returns figures."""
+    import confbench.results as results
     import confbench.run as runner
     from confbench.config import DatasetSpec, MethodSpec, RunConfig
     from confbench.executors import ProcessExecutor, SerialExecutor
@@ -204,7 +205,7 @@ def child_run(spec: dict) -> dict:
         if spec.get("summarize_only"):
             sampler.set_phase("summarize")
             t0 = time.perf_counter()
-            runner.summarize(spec["out"], memory_budget=spec.get("budget"))
+            results.summarize(spec["out"], memory_budget=spec.get("budget"))
             res["summarize_s"] = time.perf_counter() - t0
         else:
             data = Path(spec["data"])
@@ -257,7 +258,7 @@ def measured(spec: dict, log=print) -> dict:
 # --------------------------------------------------------------------------- comparing folders
 
 
-from confbench.run.compare import compare_folders  # noqa: E402
+from confbench.results.compare import compare_folders  # noqa: E402
 
 
 # --------------------------------------------------------------------------- the benchmark

@@ -21,7 +21,7 @@ _LAZY = {
     "read_disparity": ("confbench.io.disparity", "read_disparity"),
     "write_disparity": ("confbench.io.disparity", "write_disparity"),
     "run": ("confbench.run", "run"),
-    "read_results": ("confbench.run", "read_results"),
+    "read_results": ("confbench.results", "read_results"),
     "load_config": ("confbench.config", "load_config"),
     "get_protocol": ("confbench.metrics.protocol", "get_protocol"),
 }

@@ -327,15 +327,16 @@ def _executor_from_args(args):
 
 
 def default_out(cfg) -> Path:
-    from .run import slug
+    from .naming import slug
 
     labels = "+".join(d.key for d in cfg.datasets)
     return Path("confbench-runs") / f"{slug(labels)}-{cfg.fingerprint()[:8]}"
 
 
 def cmd_run(args) -> int:
-    from .report.tables import SIM_NOTE, render_table2, render_table3, write_tables
-    from .run import read_results, run
+    from .report.tables import SIM_NOTE, write_tables
+    from .results import read_results
+    from .run.driver import run_benchmark
 
     cfg = config_from_args(args)
     out = Path(args.out or cfg.out or default_out(cfg))
@@ -357,34 +358,27 @@ def cmd_run(args) -> int:
         elif isinstance(plan.reldepth, dict) and plan.reldepth.get("why"):
             err(f"confbench: relative depth (auto): {plan.reldepth['why']}")
 
-    run(cfg, out, executor=executor, progress=not args.quiet, force=args.force, log=log, on_planned=planned)
-    meta, pf, sm, _ = read_results(out)
-    # a (frame, input) that could not be evaluated at all is an error unless --skip-missing accepted it
-    lost = pf[(pf.method == "optimal") & (pf.status == "skipped")]
-    accepted = cfg.skip_missing or any(d.skip_missing for d in cfg.datasets)
-    failures = meta.get("failures", [])
-    write_tables(out, compare_paper=args.compare_paper)
+    outcome = run_benchmark(cfg, out, executor=executor, progress=not args.quiet, force=args.force, log=log,
+                  on_planned=planned)
+    _, rendered = write_tables(out, compare_paper=args.compare_paper)
     if not args.no_plots:
         from .report.plots import write_plots
 
         write_plots(out)
-    if len(lost) and not accepted:
-        err(f"confbench: error: {len(lost)} (dataset, input, frame) task(s) could not be evaluated: "
-            f"{lost.reason.iloc[0]}; pass --skip-missing to accept a partial evaluation (other results: {out})")
+    problem = outcome.error(out)
+    if problem:
+        err(f"confbench: error: {problem}")
         return 1
-    if failures and not cfg.keep_going:
-        err(f"confbench: error: {len(failures)} method result(s) failed, e.g. {failures[0]}; fix the cause and rerun "
-            f"(finished results are kept), or pass --keep-going to accept the run without them (results: {out})")
-        return 1
-    print(render_table2(meta, sm, args.compare_paper, pf=pf, out=out)["md"])  # intervals: cached by write_tables
-    print(render_table3(meta, sm, pf, args.compare_paper)["md"])
+    meta, pf, _, _ = read_results(out)
+    print(rendered["table2"]["md"])
+    print(rendered["table3"]["md"])
     _print_skips(pf)
     for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
         for prob in probs:  # only non-empty with --skip-missing: discovery refuses incomplete frames otherwise
             err(f"skipped incomplete frame: {ds}: {prob}")
-    for w in meta.get("warnings", []):
+    for w in outcome.warnings:
         err(f"confbench: WARNING: {w}")
-    for f in failures:
+    for f in outcome.failures:
         err(f"confbench: WARNING: failed (accepted with --keep-going): {f}")
     print(f"results: {out}")
     return 0
@@ -406,16 +400,12 @@ def _print_skips(pf) -> None:
 
 
 def cmd_table(args) -> int:
-    from .report.tables import render_table2, render_table3, write_tables
-    from .run import read_results
+    from .report.tables import write_tables
 
-    paths = write_tables(args.run, compare_paper=args.compare_paper)
-    meta, pf, sm, _ = read_results(args.run)
-    t = {"2": render_table2(meta, sm, args.compare_paper, pf=pf, out=args.run),
-         "3": render_table3(meta, sm, pf, args.compare_paper)}
+    paths, rendered = write_tables(args.run, compare_paper=args.compare_paper)
     for which in ("2", "3"):
         if args.which in (which, "all"):
-            print(t[which][args.format])
+            print(rendered[f"table{which}"][args.format])
     print("written: " + ", ".join(str(p) for p in paths.values()), file=sys.stderr)
     return 0
 
@@ -431,9 +421,9 @@ def cmd_plot(args) -> int:
 
 
 def cmd_summarize(args) -> int:
-    from .run import summarize
+    from .results import summarize
 
-    summarize(args.run)
+    summarize(args.run, progress=True)
     return 0
 
 

@@ -81,6 +81,24 @@ class Registry:
                             f"failed to import: {broken}",)
             raise err from None
 
+    def build(self, kind: str, spec: dict, label: str) -> Any:
+        """The one spec -> object path of every registry: call entry ``kind`` with the spec's
+        parameters, given flat or under ``params`` (not both for one name); ``label`` names the
+        thing in errors. A factory's TypeError (unknown or missing parameter) is a ConfigError."""
+        from .errors import ConfigError
+
+        spec = dict(spec)
+        params = dict(spec.pop("params", None) or {})
+        overlap = set(params) & set(spec)
+        if overlap:
+            raise ConfigError(f"{self.kind} '{label}': parameter(s) {sorted(overlap)} given twice")
+        params.update(spec)
+        factory = self.get(kind)
+        try:
+            return factory(**params)
+        except TypeError as exc:
+            raise ConfigError(f"{self.kind} '{label}': bad parameters {sorted(params)}: {exc}") from None
+
     def meta(self, name: str) -> dict:
         self.get(name)
         return self._meta[name]

@@ -23,7 +23,8 @@ def prior_sweep(cfg: RunConfig, strengths: List[float], out, methods: Optional[L
     import pandas as pd
 
     from .methods import method_names
-    from .run import read_results, run
+    from .results import read_results
+    from .run import run
 
     out = Path(out)
     methods = list(methods or ["ddcv", "ddcv-ref"])

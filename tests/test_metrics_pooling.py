@@ -59,7 +59,7 @@ def test_streaming_pooled_equals_concatenated(kind, ties, prefix):
         assert r["n_frames"] == 5 and r["n_skipped"] == 2 and r["n_pixels"] == E.size
         for k in ("curve", "opt_curve", "d1_curve"):
             np.testing.assert_array_equal(r[k], ref[k])   # bit-for-bit
-        for k in ("auc", "opt_auc", "ratio", "d1_auc", "d1_opt_auc"):
+        for k in ("auc", "opt_auc", "ratio", "auc_d1", "opt_auc_d1"):
             assert r[k] == ref[k], k
         # and the in-memory reference itself against a plain stable argsort (sort mode)
         if ties == "sort" and prefix == "trunc":

@@ -38,7 +38,7 @@ def sednet_reference(frames, maxdisp=192):
         d1c.append(d1[order[:idx]].mean())
     b = d1.mean()
     return {"auc": np.trapezoid(cur, dx=1 / 20) * 100, "opt_auc": np.trapezoid(opt, dx=1 / 20) * 100,
-            "d1_auc": np.trapezoid(d1c, dx=1 / 20) * 100, "d1_opt_auc": (b + (1 - b) * np.log(1 - b)) * 100,
+            "auc_d1": np.trapezoid(d1c, dx=1 / 20) * 100, "opt_auc_d1": (b + (1 - b) * np.log(1 - b)) * 100,
             "curve": cur, "n": e.size}
 
 
@@ -97,7 +97,7 @@ def test_sednet_preset_matches_reference(counts):
     for budget in (10 ** 9, 4000):                                 # in memory, and spilled
         r = _run(frames, get_protocol("sednet"), memory_budget=budget)
         assert r["n_pixels"] == ref["n"]
-        for k in ("auc", "opt_auc", "d1_auc", "d1_opt_auc"):
+        for k in ("auc", "opt_auc", "auc_d1", "opt_auc_d1"):
             assert r[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), k
         np.testing.assert_allclose(r["curve"], ref["curve"], rtol=1e-9)
 

@@ -51,13 +51,13 @@ def _low(c):
 
 def _stored_rows(out, method):
     """Per-frame result rows at full precision (task records; the CSVs keep 10 digits)."""
-    from confbench.run.results import iter_records
+    from confbench.results import iter_tasks
 
     rows = {}
-    for t, fr, recs in iter_records(out):
+    for t, fr, recs in iter_tasks(out):
         rec = recs.get(method)
-        if rec and rec["row"].get("status") == "ok":
-            rows[t["frame"]] = rec["row"]
+        if rec and rec.status == "ok":
+            rows[t["frame"]] = rec.row
     return [rows[k] for k in sorted(rows)]
 
 
@@ -78,7 +78,7 @@ def _check_laf(tmp_path, raw, *args):
 def _check_sednet_argsort(tmp_path, raw, *args):
     from confbench.metrics.pooling import CurveAccumulator
     from confbench.metrics.protocol import get_protocol
-    from confbench.run import iter_pixels
+    from confbench.results import iter_pixels
 
     out, sm = _run(tmp_path, "sed", "--protocol", "sednet", "--ties", "numpy-argsort", "--holes", "zero", *args)
     differs = 0

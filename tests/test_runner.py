@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import confbench.results as results
 import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
 from confbench.methods import register_method
@@ -44,7 +45,7 @@ def strip_timing(df):
 
 def test_end_to_end_folder(dataset, tmp_path):
     out = runner.run(make_cfg(dataset), tmp_path / "run", progress=False, log=None)
-    meta, pf, sm, curves = runner.read_results(out)
+    meta, pf, sm, curves = results.read_results(out)
     assert meta["status"] == "complete" and meta["reldepth_simulated"] is True
     assert meta["protocol"]["name"] == "default" and "exact" in meta["protocol_text"]
     for key in ("machine", "versions", "git", "methods", "config"):
@@ -64,7 +65,7 @@ def test_end_to_end_folder(dataset, tmp_path):
     from confbench.metrics.roc import auc, density_grid, roc_curve
 
     errs, confs = [], []
-    for _, err, conf, _ in runner.iter_pixels(out, "synth", "sgbm", "ddcv"):
+    for _, err, conf, _ in results.iter_pixels(out, "synth", "sgbm", "ddcv"):
         errs.append(err), confs.append(conf)
     assert len(errs) == 3
     e, c = np.concatenate(errs).astype(np.float64), np.concatenate(confs).astype(np.float64)
@@ -128,7 +129,7 @@ def test_rerun_is_deterministic_and_a_smaller_config_reports_only_its_methods(da
     pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
     # the same folder with fewer methods: stored results are reused, the tables show only the plan
     runner.run(make_cfg(dataset, methods=("da",)), a, progress=False, log=None)
-    _, pf, sm, _ = runner.read_results(a)
+    _, pf, sm, _ = results.read_results(a)
     assert set(pf.method) == {"da", "optimal"} and set(sm.method) == {"da", "optimal"}
 
 
@@ -148,7 +149,7 @@ def test_process_executor_matches_serial(dataset, tmp_path):
 @pytest.mark.parametrize("preset", ["sednet", "poggi"])
 def test_presets_run(dataset, tmp_path, preset):
     out = runner.run(make_cfg(dataset, methods=("da",), protocol=preset), tmp_path / preset, progress=False, log=None)
-    meta, pf, sm, _ = runner.read_results(out)
+    meta, pf, sm, _ = results.read_results(out)
     assert meta["protocol"]["name"] == preset
     s = sm.set_index("method")
     if preset == "poggi":  # fraction, mean of per-image AUCs
@@ -156,7 +157,7 @@ def test_presets_run(dataset, tmp_path, preset):
         ok = pf[(pf.method == "da") & (pf.status == "ok")]
         assert np.isclose(s.loc["da", "auc"], ok.auc.mean())
     else:
-        assert "d1_auc" in sm.columns and np.isfinite(s.loc["da", "d1_auc"])
+        assert "auc_d1" in sm.columns and np.isfinite(s.loc["da", "auc_d1"])
 
 
 def test_empty_frame_is_skipped_and_counted(tmp_path):
@@ -165,7 +166,7 @@ def test_empty_frame_is_skipped_and_counted(tmp_path):
 
     write_pfm(root / "gt" / "f001.pfm", np.full((72, 104), np.inf, np.float32))
     out = runner.run(make_cfg(root, methods=("da",)), tmp_path / "run", progress=False, log=None)
-    _, pf, sm, _ = runner.read_results(out)
+    _, pf, sm, _ = results.read_results(out)
     empty = pf[pf.frame == "f001"]
     assert set(empty.status) == {"empty"} and empty.reason.str.contains("empty").all()
     s = sm.set_index("method")
@@ -178,7 +179,7 @@ def test_tables_and_plots_from_saved_folder(dataset, tmp_path):
 
     out = runner.run(make_cfg(dataset), tmp_path / "run", progress=False, log=None)
     shutil.rmtree(out / "cache")  # tables/plots need only the saved results
-    paths = write_tables(out, compare_paper=True)
+    paths, _ = write_tables(out, compare_paper=True)
     t2 = (out / "tables" / "table2_compare.md").read_text()
     assert "| synth | sgbm |" in t2 and "PUBLISHED" in t2 and "SIMULATED" in t2.upper()
     csv = pd.read_csv(paths["table2.csv"])
@@ -212,7 +213,7 @@ def test_missing_prediction_is_an_error_unless_skip_missing(dataset, tmp_path):
     assert not (tmp_path / "strict" / "tasks").exists()  # refused before any work
     cfg.skip_missing = True
     out = runner.run(cfg, tmp_path / "lenient", progress=False, log=None)
-    meta, pf, sm, _ = runner.read_results(out)
+    meta, pf, sm, _ = results.read_results(out)
     assert len(meta["missing_inputs"]) == 1
     f2 = pf[pf.frame == "f002"]
     assert set(f2.status) == {"skipped"} and f2.reason.str.contains("f002").all()
@@ -256,7 +257,7 @@ def test_replacing_a_prediction_recomputes_exactly_that_task(dataset, tmp_path, 
     cfg = make_cfg(dataset, methods=("da", "mdd"), inputs=())
     cfg.inputs = [{"name": "mine", "type": "files", "root": str(preds)}]
     out = runner.run(cfg, tmp_path / "run", progress=False, log=None)
-    before = runner.read_results(out)[1].set_index(["frame", "method"])
+    before = results.read_results(out)[1].set_index(["frame", "method"])
     assert np.allclose(before.xs("optimal", level="method").input_epe, 0.5, atol=1e-5)
     gt = read_pfm(dataset / "gt" / "f001.pfm")
     write_pfm(preds / "f001.pfm", gt + 2.0)  # a different prediction for one frame
@@ -265,13 +266,13 @@ def test_replacing_a_prediction_recomputes_exactly_that_task(dataset, tmp_path, 
     runner.run(cfg, out, progress=False, log=logs.append)
     assert calls == [("f001", ("da", "mdd"))]
     assert any("prediction file changed" in line for line in logs), logs
-    after = runner.read_results(out)[1].set_index(["frame", "method"])
+    after = results.read_results(out)[1].set_index(["frame", "method"])
     assert np.isclose(after.loc[("f001", "optimal"), "input_epe"], 2.0, atol=1e-5)
     assert np.isclose(after.loc[("f000", "optimal"), "input_epe"], 0.5, atol=1e-5)
     # a fresh folder gives the same numbers as the resumed one
-    fresh = runner.read_results(runner.run(cfg, tmp_path / "fresh", progress=False, log=None))[1]
+    fresh = results.read_results(runner.run(cfg, tmp_path / "fresh", progress=False, log=None))[1]
     pd.testing.assert_frame_equal(strip_timing(fresh).reset_index(drop=True),
-                                  strip_timing(runner.read_results(out)[1]).reset_index(drop=True))
+                                  strip_timing(results.read_results(out)[1]).reset_index(drop=True))
     # touching a file (same bytes, new mtime) keeps its results
     import os
 
@@ -284,13 +285,13 @@ def test_replacing_a_prediction_recomputes_exactly_that_task(dataset, tmp_path, 
 def test_adding_a_method_computes_only_that_method(dataset, tmp_path, monkeypatch):
     cfg = make_cfg(dataset, methods=("da",))
     out = runner.run(cfg, tmp_path / "run", progress=False, log=None)
-    first = runner.read_results(out)[1]
+    first = results.read_results(out)[1]
     calls = _counting(monkeypatch)
     logs = []
     runner.run(make_cfg(dataset, methods=("da", "mdd")), out, progress=False, log=logs.append)
     assert sorted(calls) == [("f000", ("mdd",)), ("f001", ("mdd",)), ("f002", ("mdd",))]
     assert any("3 method added" in line for line in logs), logs
-    pf = runner.read_results(out)[1]
+    pf = results.read_results(out)[1]
     da = lambda df: strip_timing(df[df.method == "da"]).reset_index(drop=True)  # noqa: E731
     pd.testing.assert_frame_equal(da(first), da(pf))
     # changing a parameter recomputes that method only, and says why
@@ -309,7 +310,7 @@ def test_run_json_records_every_resolved_parameter(dataset, tmp_path):
 
     cfg = make_cfg(dataset, methods=("da", "ddcv"))
     cfg.methods[1].params = {"sigma": 3.0}
-    meta = runner.read_results(runner.run(cfg, tmp_path / "run", progress=False, log=None))[0]
+    meta = results.read_results(runner.run(cfg, tmp_path / "run", progress=False, log=None))[0]
     rec = meta["methods"]["ddcv"]
     assert rec["params"] == {**get_method("ddcv").params, "sigma": 3.0} and rec["overrides"] == {"sigma": 3.0}
     assert len(rec["params"]) > 5 and rec["module"] == "confbench.methods.ddcv"
@@ -342,7 +343,7 @@ def _fails_on_f001(inputs):
 def test_a_method_failing_on_a_frame_is_recorded_and_retried(dataset, tmp_path, monkeypatch):
     out = runner.run(make_cfg(dataset, methods=("da", "_test_fails_on_f001")), tmp_path / "run",
                      progress=False, log=None)
-    meta, pf, _, _ = runner.read_results(out)
+    meta, pf, _, _ = results.read_results(out)
     bad = pf[(pf.method == "_test_fails_on_f001") & (pf.frame == "f001")]
     assert list(bad.status) == ["failed"] and "ValueError: boom on f001" in bad.reason.iloc[0]
     assert len(meta["failures"]) == 1 and "f001" in meta["failures"][0]

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import confbench.results as results
 import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
 from confbench.metrics import pooling
@@ -17,7 +18,7 @@ from synth import make_folder_dataset
 sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
 import stress_data as stress  # noqa: E402
 from confbench.memory import RSSSampler  # noqa: E402
-from confbench.run.compare import compare_folders  # noqa: E402
+from confbench.results.compare import compare_folders  # noqa: E402
 
 
 def test_right_view_disparity_matches_a_loop():
@@ -79,7 +80,7 @@ def test_small_summarize_budget_spills_and_gives_identical_files(run_folder, mon
         return orig(self, *arrays)
 
     monkeypatch.setattr(pooling.CurveAccumulator, "_spill", counting)
-    runner.summarize(run_folder, memory_budget=1024)            # 1 KiB: every frame's pixels spill
+    results.summarize(run_folder, memory_budget=1024)            # 1 KiB: every frame's pixels spill
     assert len(spills) == 3 * 3                                 # (da, db, optimal) x 3 frames
     assert _files(run_folder) == before
     with np.load(run_folder / "curves.npz") as z:

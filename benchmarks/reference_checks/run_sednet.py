@@ -70,7 +70,7 @@ for m in methods:
         r = acc.result()
         out[ties] = r["auc"]
         out["opt"] = r["opt_auc"]; out["ties_at_cuts"] = r["ties_at_cuts"]
-        out[ties + "_d1"] = r["d1_auc"]
+        out[ties + "_d1"] = r["auc_d1"]
         out["stats"] = {k: r[k] for k in ("pearson", "abs_epe_minus_s_mean", "abs_epe_minus_s_std", "inlier_share_soft")}
     res[m] = {"script": s_auc, "script_opt": s_opt, "script_d1": s_d1, "script_r": s_r, "script_match": s_match,
               "script_inliers_soft": s_inl, **out}

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import FrozenSet, Any, Dict, Optional
 
 import numpy as np
 
@@ -98,7 +98,11 @@ class InputSource:
     name: str = ""
     kind: str = ""
 
-    def provide(self, frame: Frame, cache_dir: Optional[Path] = None) -> InputMaps:
+    def provide(self, frame: Frame, cache_dir: Optional[Path] = None,
+                needs: Optional[FrozenSet[str]] = None) -> InputMaps:
+        """The frame's maps. ``needs``: the names the planned methods need (``cost_volume``,
+        ``right_disparity``, ``aux:NAME``, ...; None = everything the source can give), so a
+        source computes only what is used; every source must accept it."""
         raise NotImplementedError
 
     def describe(self) -> dict:
@@ -134,10 +138,4 @@ def make_input(spec: Any) -> InputSource:
             kind = "files"
         else:
             raise ConfigError(f"input spec {spec!r} needs a 'type' (one of {INPUTS.names()})")
-    params = dict(spec.pop("params", None) or {})
-    overlap = set(params) & set(spec)
-    if overlap:
-        raise ConfigError(f"input '{name or kind}': parameter(s) {sorted(overlap)} given twice")
-    params.update(spec)
-    factory = INPUTS.get(kind)
-    return factory(name=name or kind, **params)
+    return INPUTS.build(kind, {**spec, "name": name or kind}, name or kind)

@@ -292,7 +292,7 @@ class MatcherSource(InputSource):
                                params=self.params, with_right=self.with_right,
                                with_stack=self.with_stack, upsample=self.upsample)
 
-    def provide(self, frame: Frame, cache_dir: Optional[Path] = None) -> InputMaps:
+    def provide(self, frame: Frame, cache_dir: Optional[Path] = None, needs=None) -> InputMaps:
         if cache_dir is None:
             return self.compute(frame)
         from .cache import load_cached, store_cached

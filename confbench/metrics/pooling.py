@@ -163,6 +163,16 @@ def _uncertainty_stats(e: np.ndarray, c: Optional[np.ndarray], k: float,
     return out
 
 
+def _d1_columns(p: Protocol, d1c, eps: float) -> Dict[str, object]:
+    """SEDNet's density-D1 figure (``protocol.d1_auc``) under the criterion names of ``d1``:
+    ``auc_d1``, ``opt_auc_d1`` (closed form eps + (1 - eps) ln(1 - eps)), ``ratio_d1``, ``mean_d1``
+    (the D1 rate of all evaluated pixels), ``d1_curve``."""
+    a = curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale
+    o = optimal_bad_auc_closed_form(eps) * p.scale
+    return {"auc_d1": a, "opt_auc_d1": o, "ratio_d1": auc_ratio(a, o), "mean_d1": eps,
+            "d1_curve": np.asarray(d1c, dtype=np.float64)}
+
+
 def _frame_curves(p: Protocol, crits: List[Criterion], V: np.ndarray, e: np.ndarray,
                   c: Optional[np.ndarray]):
     """(method curves (C, S+1) or None, optimal curves (C, S+1)) of one frame."""
@@ -191,8 +201,8 @@ def frame_result(err, conf, protocol, gt=None) -> Dict[str, object]:
     ``n`` (pixels), ``mean`` (EPE px or bad rate over all of them), ``curve`` / ``opt_curve``
     (float64, ``density_steps + 1`` points, metric units), ``auc`` / ``opt_auc`` (× ``scale``),
     ``ratio`` (auc / opt_auc); with ``conf=None`` the curve is the optimal one. With
-    ``protocol.d1_auc`` and ``gt`` given, also ``d1_curve``, ``d1_auc`` and ``d1_opt_auc``
-    (closed form). No pixel: ``{"n": 0, "skipped": True, ...None}``.
+    ``protocol.d1_auc`` and ``gt`` given, also the D1 columns of :func:`_d1_columns`.
+    No pixel: ``{"n": 0, "skipped": True, ...None}``.
     """
     p = get_protocol(protocol)
     e, c, g = _check_inputs(err, conf, gt)
@@ -213,8 +223,7 @@ def frame_result(err, conf, protocol, gt=None) -> Dict[str, object]:
         d1c = (optimal_curve(d1v, dens, p.prefix) if c is None
                else roc_curve(d1v, c, dens, p.ties, p.prefix))
         eps = float(d1v.sum(dtype=np.float64) / d1v.size)
-        out.update(d1=eps, d1_curve=d1c, d1_auc=curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale,
-                   d1_opt_auc=optimal_bad_auc_closed_form(eps) * p.scale)
+        out.update(_d1_columns(p, d1c, eps))
     if p.uncertainty_stats:
         out.update(_uncertainty_stats(e, c, p.inliers))
     return out
@@ -573,9 +582,7 @@ class CurveAccumulator:
                     lambda ks: _stream_prefix_sums(lambda: self._iter(("optimal", -1)), n, ks, "exact"),
                     lengths, dens)[0]
             eps = d1_bad / n
-            base.update(d1=eps, d1_curve=d1c,
-                        d1_auc=curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale,
-                        d1_opt_auc=optimal_bad_auc_closed_form(eps) * p.scale)
+            base.update(_d1_columns(p, d1c, eps))
         if p.uncertainty_stats:
             base.update(self._pooled_stats())
         return base

@@ -121,7 +121,8 @@ class Protocol:
         "zero" (AUC.py / LAF: a hole reads as disparity 0 px, so it counts as
         an error of |GT|; every GT pixel evaluated).
       d1_auc: also compute the density-D1 curve, its AUC and the closed-form
-        optimal D1-AUC (SEDNet's extra figure; keys d1_auc, d1_opt_auc, d1_curve).
+        optimal D1-AUC (SEDNet's extra figure; the criterion keys of d1: auc_d1,
+        opt_auc_d1, ratio_d1, mean_d1, d1_curve). Refused together with an extra criterion d1.
       uncertainty_stats: SEDNet's uncertainty statistics, with S = -confidence
         (meaningful for methods whose confidence is a negated uncertainty in
         px, e.g. sednet's sigma): Pearson r of S and the error
@@ -192,6 +193,9 @@ class Protocol:
                               "['bad3', 'd1']")
         if not isinstance(self.extra_metrics, tuple):
             object.__setattr__(self, "extra_metrics", tuple(self.extra_metrics))
+        if self.d1_auc and ("d1" in [str(m).strip().lower() for m in self.extra_metrics] or self.metric == "d1"):
+            raise ConfigError(f"protocol '{self.name}': d1_auc adds SEDNet's D1 figure under the columns of a "
+                              "d1 criterion; drop d1 from the metrics or set d1_auc = false")
         names = [c.name for c in criteria(self)]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:

@@ -265,16 +265,7 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
         raise ConfigError(f"relative-depth spec {spec!r} needs a 'type' (one of {RELDEPTH.names()})")
     if str(kind).lower() == "none":
         return None
-    params = dict(spec.pop("params", None) or {})
-    overlap = set(params) & set(spec)
-    if overlap:
-        raise ConfigError(f"relative-depth '{kind}': parameter(s) {sorted(overlap)} given twice")
-    params.update(spec)
-    factory = RELDEPTH.get(kind)
-    try:
-        return factory(**params)
-    except TypeError as exc:
-        raise ConfigError(f"relative-depth '{kind}': bad parameters {sorted(params)}: {exc}") from None
+    return RELDEPTH.build(kind, spec, kind)
 
 
 def _model_factory(model, **params) -> RelDepthProvider:

@@ -25,12 +25,12 @@ import numpy as np
 from ..errors import ConfigError
 from ..metrics.protocol import Protocol
 from ..metrics.stats import DEFAULT_BOOT, DEFAULT_SEED, paired_bootstrap
-from .intervals import _frames, auc_intervals
+from ..results.statistics import auc_intervals, frames_of
 from .tables import _fmt_pm, display_name, fmt_num, reldepth_label
 
 
 def _load(run) -> dict:
-    from ..run import read_results
+    from ..results import read_results
 
     meta, pf, sm, _ = read_results(run)
     return {"path": Path(run), "name": Path(run).name, "meta": meta, "pf": pf, "sm": sm,
@@ -72,7 +72,7 @@ def _paired(ra: dict, rb: dict, ea: tuple, eb: tuple, n_boot: int, seed: int) ->
     if p.pooling == "per-image":
         r = paired_bootstrap(fb[common].to_numpy(float), fa[common].to_numpy(float), None, n_boot, seed)
     else:
-        pa, pb = dict(_frames(ra["path"], *ea)), dict(_frames(rb["path"], *eb))
+        pa, pb = dict(frames_of(ra["path"], *ea)), dict(frames_of(rb["path"], *eb))
         fr = [f for f in common if f in pa and f in pb]
         if len(fr) < 2:
             return None

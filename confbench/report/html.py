@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from ..atomic import atomic_write_text
-from .tables import (display_name, extra_criteria, footer, render_table2, render_table3, reldepth_label)
+from .tables import display_name, footer, reldepth_label, render_tables
 
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;max-width:1400px;
@@ -136,11 +136,12 @@ def _per_frame_table(meta: dict, pf) -> str:
 
 def build_report(out, plot_methods: Optional[Sequence[str]] = None, max_map_frames: int = 12) -> str:
     """The page's HTML text for results folder ``out``."""
-    from ..run import read_results
+    from ..results import read_results, read_statistics
     from .plots import _mpl, confmap_figure, figure_bytes, roc_figure
 
     out = Path(out)
     meta, pf, sm, curves = read_results(out)
+    tables = render_tables(meta, sm, pf, read_statistics(out))
     plt = _mpl()
     parts = [f"<h1>confbench report — {_e(out.name)}</h1>"]
     if meta.get("reldepth_simulated"):
@@ -148,10 +149,7 @@ def build_report(out, plot_methods: Optional[Sequence[str]] = None, max_map_fram
                      'prior-guided figures here do not measure a monocular network.</p>')
     parts.append("<h2>Provenance</h2>" + _provenance(meta))
     parts.append("<h2>Tables</h2>")
-    parts.append(md_to_html(render_table2(meta, sm, False, pf=pf, out=out, with_footer=False)["md"]))
-    for c in extra_criteria(meta):
-        parts.append(md_to_html(render_table2(meta, sm, False, pf=pf, out=out, criterion=c, with_footer=False)["md"]))
-    parts.append(md_to_html(render_table3(meta, sm, pf, False, with_footer=False)["md"]))
+    parts += [md_to_html(t["md_table"]) for name, t in tables.items() if name != "tables"]
     parts.append("".join(f'<p class="note">{_e(l)}</p>' for l in footer(meta)))
     parts.append("<h2>ROC curves</h2>")
     fig, _ = roc_figure(meta, curves, sm, plot_methods)

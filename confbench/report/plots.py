@@ -136,27 +136,20 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods:
 
 
 def per_frame_roc_figures(out: Path, meta: dict, dest: Path, methods=None) -> List[Path]:
-    """One ROC figure per (dataset, input, frame) from the task records (``tasks/**/m-*.json``)."""
-    import json
+    """One ROC figure per (dataset, input, frame) from the stored task records."""
+    from ..metrics.roc import density_grid
+    from ..results import OPTIMAL, iter_tasks
 
     plt = _mpl()
     written = []
-    from ..metrics.roc import density_grid
-
     dens = density_grid(meta["protocol"].get("density_steps", 20))
     by_frame: Dict[tuple, Dict[str, np.ndarray]] = {}
-    for t in meta.get("manifest", []):
-        d = out / "tasks" / t["dir"]
-        for f in sorted(d.glob("*.json")):
-            rec = json.loads(f.read_text())
-            row = rec.get("row", {})
-            if row.get("status") != "ok" or "curve" not in (rec.get("curves") or {}):
+    for t, frec, mrecs in iter_tasks(out, meta):
+        recs = [(OPTIMAL, frec)] + list(mrecs.items())
+        for label, rec in recs:
+            if rec is None or rec.status != "ok" or "curve" not in rec.curves:
                 continue
-            m = row.get("method") or rec.get("label") or "optimal"
-            if f.name == "frame.json":
-                m = "optimal"
-            key = (t["dataset"], t["input"], t["frame"])
-            by_frame.setdefault(key, {})[m] = np.asarray(rec["curves"]["curve"])
+            by_frame.setdefault((t["dataset"], t["input"], t["frame"]), {})[label] = np.asarray(rec.curves["curve"])
     for (ds, inp, fr), ms in sorted(by_frame.items()):
         curves = {f"{ds}|{inp}|{m}": v for m, v in ms.items()}
         curves["__densities__"] = dens
@@ -212,7 +205,7 @@ def confmap_figures(out: Path, meta: dict, dest: Path, methods=None) -> List[Pat
 
 def write_plots(out, dest=None, maps: bool = True, methods: Optional[Sequence[str]] = None,
                 per_frame: bool = False) -> Dict[str, object]:
-    from ..run import read_results
+    from ..results import read_results
 
     out = Path(out)
     meta, _, sm, curves = read_results(out)

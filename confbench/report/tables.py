@@ -25,7 +25,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..atomic import atomic_write_text
-from ..metrics.info import METRIC_INFO
+from ..results.folder import method_order
+from ..results.statistics import best_two, extra_criteria
 from . import paper
 
 SIM_NOTE = "relative depth simulated from ground truth"
@@ -58,11 +59,6 @@ def _fmt_pm(est, half) -> str:
         return s
     dec = len(s.split(".")[1]) if "." in s else 0
     return f"{s} ± {half:.{dec}f}"
-
-
-def method_order(meta: dict, present: List[str]) -> List[str]:
-    order = [m for m in meta.get("method_order", list(meta.get("methods", {}))) if m in present]
-    return order + [m for m in present if m not in order and m != "optimal"]
 
 
 def code_name(meta: dict, label: str) -> str:
@@ -167,15 +163,6 @@ def table2_frame(meta: dict, summary, criterion: Optional[str] = None, intervals
     return pd.DataFrame(rows, columns=cols)
 
 
-def _best_two(row, methods):
-    vals = {m: row[m] for m in methods if isinstance(row[m], (int, float)) and math.isfinite(row[m])}
-    if not vals:
-        return None, None
-    rev = METRIC_INFO["auc"]["higher_is_better"]
-    order = sorted(vals, key=vals.get, reverse=rev)
-    return order[0], (order[1] if len(order) > 1 else None)
-
-
 def _md(headers, body, bold) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     for cells, b in zip(body, bold):
@@ -240,101 +227,122 @@ def _ties_note(meta: dict, summary) -> List[str]:
             f"(SEDNet's unstable argsort) gets an order-dependent AUC for them; {how}."]
 
 
-def render_table2(meta: dict, summary, compare_paper: bool = False, *, pf=None, out=None,
-                  criterion: Optional[str] = None, intervals=None, with_footer: bool = True) -> Dict[str, str]:
-    """Table II as {"md", "tex", "csv"}. Pass ``out`` (the results folder) and ``pf`` (per_frame)
-    for intervals and the significance marker; ``criterion`` renders an extra criterion's AUCs."""
-    if intervals is None and out is not None and pf is not None:
-        from .intervals import auc_intervals
-
-        intervals = auc_intervals(out, meta, pf, summary, column=_auc_col(criterion))
-    df = table2_frame(meta, summary, criterion, intervals)
-    methods = [c for c in df.columns if c not in ("dataset", "input", "input EPE", "D1", "coverage", "frames", "optimal")
-               and not c.endswith(("_lo", "_hi"))]
-    proto = meta["protocol"]
+def _auc_title(proto: dict, criterion: Optional[str]) -> str:
     scale = proto.get("scale", 100.0)
     if criterion:
         what = "D1" if criterion == "d1" else ("EPE" if criterion == "epe" else criterion.replace("bad", "bad-"))
     else:
         what = {"epe": "EPE", "d1": "D1"}.get(proto.get("metric", "epe"), f"bad-{proto.get('tau', 3):g}")
-    auc_name = f"density-{what} AUC" + (f" x{scale:g}" if scale != 1 else " (fraction)")
+    return f"density-{what} AUC" + (f" x{scale:g}" if scale != 1 else " (fraction)")
+
+
+def _cell(r, m, intervals) -> str:
+    if intervals is None:
+        return fmt_num(r[m])
+    lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
+    half = (hi - lo) / 2 if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi) else None
+    return _fmt_pm(r[m], half)
+
+
+def _significance_mark(meta, r, methods, cells, sig, sig_notes, untested) -> None:
+    """Mark the row's best entry † when the stored test does not show it beats the runner-up."""
+    key = (str(r["dataset"]), str(r["input"]))
+    if sig is None or key not in sig:
+        return
+    t = sig[key]
+    if t.get("significant") or t["best"] not in methods:
+        return
+    cells[6 + methods.index(t["best"])] += f" {DAGGER}"
+    if t.get("untested"):
+        untested.append(f"{r['dataset']} / {r['input']}")
+        return
+    why = (f"paired bootstrap 95 % interval of the difference [{t['lo']:.3g}, {t['hi']:.3g}] "
+           f"{'includes' if t['hi'] >= 0 else 'excludes'} 0, p = {t['p_boot']:.2g}; "
+           f"Wilcoxon p = {t['p_wilcoxon']:.2g} (needs < 0.05); {t['n_frames']} frames")
+    sig_notes.append(f"{DAGGER} {r['dataset']} / {r['input']}: {display_name(meta, t['best'])} is not "
+                     f"significantly better than {display_name(meta, t['second'])} ({why}).")
+
+
+def _paper_row(meta, r, methods) -> Optional[List[str]]:
+    pd_ = paper.paper_dataset(str(r["dataset"]), dataset_adapter(meta, str(r["dataset"])))
+    pi = paper.paper_input(str(r["input"]))
+    if not (pd_ and pi and (pd_, pi) in paper.TABLE2):
+        return None
+    epe, aucs, opt = paper.TABLE2[(pd_, pi)]
+    return ([f"paper: {pd_}", f"paper: {pi}", fmt_num(epe), "-", "-", "-"]
+            + [fmt_num(aucs.get(paper.paper_method(code_name(meta, m)) or "", float("nan"))) for m in methods]
+            + [fmt_num(opt)])
+
+
+def _paper_notes(body) -> List[str]:
+    notes = ["Rows starting with 'paper:' are the figures PUBLISHED in the DDCV paper "
+             f"({paper.PAPER_CITATION}) on the full datasets with their networks and weights; "
+             "they were not computed by confbench. Paper entries are matched through "
+             "confbench/data/paper_mapping.csv (sednet-head and Middlebury 2001-2006 have none)."]
+    if not any(c[0].startswith("paper:") for c in body):
+        notes.append("No computed row matches a paper row (dataset KITTI/MiddEval3/ETH3D x input "
+                     "SEDNet/Un-ViTAStereo/IGEV-Stereo/CREStereo); the paper's table follows.")
+    return notes
+
+
+def render_table2(meta: dict, summary, stats=None, compare_paper: bool = False, *,
+                  criterion: Optional[str] = None) -> Dict[str, str]:
+    """Table II as {"md", "md_table" (without the run's common footer), "tex", "csv",
+    "intervals.csv"}: a pure function of the stored summary and statistics
+    (:class:`~confbench.results.statistics.Statistics`, None: no intervals or † marks);
+    ``criterion`` renders an extra criterion's AUCs."""
+    col = _auc_col(criterion)
+    intervals = stats.intervals.get(col) if stats is not None else None
+    sig = stats.significance if stats is not None and not criterion else None
+    paper_rows = compare_paper and not criterion
+    df = table2_frame(meta, summary, criterion, intervals)
+    methods = [c for c in df.columns if c not in ("dataset", "input", "input EPE", "D1", "coverage", "frames", "optimal")
+               and not c.endswith(("_lo", "_hi"))]
     headers = ["dataset", "input network", "input EPE", "D1 %", "coverage %", "frames"] + \
               [display_name(meta, m) for m in methods] + ["optimal"]
     body, bold, sig_notes, trained_notes, untested = [], [], [], {}, []
     for _, r in df.iterrows():
-        def cell(m):
-            if intervals is None:
-                return fmt_num(r[m])
-            lo, hi = r.get(f"{m}_lo"), r.get(f"{m}_hi")
-            half = (hi - lo) / 2 if lo is not None and hi is not None and np.isfinite(lo) and np.isfinite(hi) else None
-            return _fmt_pm(r[m], half)
         note = trained_on(meta, str(r["dataset"]), str(r["input"]))
-        inp_cell = str(r["input"]) + (f" {DDAGGER}" if note else "")
         if note:
             trained_notes[str(r["input"])] = note
-        cells = [str(r["dataset"]), inp_cell, fmt_num(r["input EPE"]),
+        cells = [str(r["dataset"]), str(r["input"]) + (f" {DDAGGER}" if note else ""), fmt_num(r["input EPE"]),
                  fmt_num(100 * r["D1"]), fmt_num(100 * r["coverage"]), str(r["frames"])]
-        cells += [cell(m) for m in methods] + [cell("optimal")]
-        b, second = _best_two(r, methods)
-        if b and second and out is not None and pf is not None and not criterion:
-            from .intervals import best_vs_runner_up
-
-            t = best_vs_runner_up(out, meta, pf, str(r["dataset"]), str(r["input"]), b, second)
-            if t is None or not t["significant"]:
-                i = 6 + methods.index(b)
-                cells[i] += f" {DAGGER}"
-                if t is None:
-                    untested.append(f"{r['dataset']} / {r['input']}")
-                else:
-                    why = (f"paired bootstrap 95 % interval of the difference [{t['lo']:.3g}, {t['hi']:.3g}] "
-                           f"{'includes' if t['hi'] >= 0 else 'excludes'} 0, p = {t['p_boot']:.2g}; "
-                           f"Wilcoxon p = {t['p_wilcoxon']:.2g} (needs < 0.05); {t['n_frames']} frames")
-                    sig_notes.append(f"{DAGGER} {r['dataset']} / {r['input']}: {display_name(meta, b)} is not "
-                                     f"significantly better than {display_name(meta, second)} ({why}).")
+        cells += [_cell(r, m, intervals) for m in methods] + [_cell(r, "optimal", intervals)]
+        b, _ = best_two({m: r[m] for m in methods if isinstance(r[m], (int, float))})
+        _significance_mark(meta, r, methods, cells, sig, sig_notes, untested)
         body.append(cells)
         bold.append({6 + methods.index(b)} if b else set())
-        if compare_paper:
-            pd_ = paper.paper_dataset(str(r["dataset"]), dataset_adapter(meta, str(r["dataset"])))
-            pi = paper.paper_input(str(r["input"]))
-            if pd_ and pi and (pd_, pi) in paper.TABLE2 and not criterion:
-                epe, aucs, opt = paper.TABLE2[(pd_, pi)]
-                pcells = [f"paper: {pd_}", f"paper: {pi}", fmt_num(epe), "-", "-", "-"]
-                pcells += [fmt_num(aucs.get(paper.paper_method(code_name(meta, m)) or "", float("nan")))
-                           for m in methods]
-                pcells += [fmt_num(opt)]
-                body.append(pcells)
-                bold.append(set())
-    title = f"Table II — {auc_name} of confidence methods per input disparity (lower is better; best per row in bold)"
-    foot = footer(meta) if with_footer else []
+        prow = _paper_row(meta, r, methods) if paper_rows else None
+        if prow:
+            body.append(prow)
+            bold.append(set())
+    title = (f"Table II — {_auc_title(meta['protocol'], criterion)} of confidence methods per input disparity "
+             f"(lower is better; best per row in bold)")
     if untested:
         sig_notes.append(f"{DAGGER} no significance test possible (fewer than 2 common frames), so the best "
                          f"entry is not shown to beat the runner-up: {'; '.join(untested)}.")
-    foot += _interval_note(meta, intervals, sig_notes)
-    foot += _ties_note(meta, summary)
-    for inp, note in trained_notes.items():
-        foot.append(f"{DDAGGER} {inp}: {TRAINED_NOTE} ({note}).")
-    if compare_paper and not criterion:
-        foot.append("Rows starting with 'paper:' are the figures PUBLISHED in the DDCV paper "
-                    f"({paper.PAPER_CITATION}) on the full datasets with their networks and weights; "
-                    "they were not computed by confbench. Paper entries are matched through "
-                    "confbench/data/paper_mapping.csv (sednet-head and Middlebury 2001-2006 have none).")
-        if not any(c[0].startswith("paper:") for c in body):
-            foot.append("No computed row matches a paper row (dataset KITTI/MiddEval3/ETH3D x input "
-                        "SEDNet/Un-ViTAStereo/IGEV-Stereo/CREStereo); the paper's table follows.")
-    md = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n" + "\n".join(f"> {l}" for l in foot) + "\n"
-    if compare_paper and not criterion:
-        md += "\n" + paper_table2_markdown()
-    tex = _tex(headers, body, bold, title, foot)
+    notes = _interval_note(meta, intervals, sig_notes) + _ties_note(meta, summary)
+    notes += [f"{DDAGGER} {inp}: {TRAINED_NOTE} ({note})." for inp, note in trained_notes.items()]
+    if paper_rows:
+        notes += _paper_notes(body)
+    table = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n"
+    tail = "\n" + paper_table2_markdown() if paper_rows else ""
     main = df[[c for c in df.columns if not c.endswith(("_lo", "_hi"))]]
-    csv = main.to_csv(index=False, float_format="%.10g", lineterminator="\n")
-    res = {"md": md, "tex": tex, "csv": csv}
+    res = {"md": table + "\n".join(f"> {l}" for l in footer(meta) + notes) + "\n" + tail,
+           "md_table": table + "\n".join(f"> {l}" for l in notes) + "\n" + tail,
+           "tex": _tex(headers, body, bold, title, footer(meta) + notes),
+           "csv": main.to_csv(index=False, float_format="%.10g", lineterminator="\n")}
     if intervals is not None:
-        import pandas as pd
-
-        iv = pd.DataFrame([{"dataset": k[0], "input": k[1], "method": k[2], **{f: v.get(f) for f in
-                            ("est", "se", "lo", "hi", "n_boot", "n_frames")}} for k, v in intervals.items()])
-        res["intervals.csv"] = iv.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+        res["intervals.csv"] = _intervals_csv(intervals)
     return res
+
+
+def _intervals_csv(intervals) -> str:
+    import pandas as pd
+
+    iv = pd.DataFrame([{"dataset": k[0], "input": k[1], "method": k[2], **{f: v.get(f) for f in
+                        ("est", "se", "lo", "hi", "n_boot", "n_frames")}} for k, v in intervals.items()])
+    return iv.to_csv(index=False, float_format="%.10g", lineterminator="\n")
 
 
 def paper_table2_markdown() -> str:
@@ -383,8 +391,8 @@ def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
     return pd.DataFrame(rows)
 
 
-def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *,
-                  with_footer: bool = True) -> Dict[str, str]:
+def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False) -> Dict[str, str]:
+    """Table III as {"md", "md_table" (without the run's common footer), "tex", "csv"}."""
     df = table3_frame(meta, summary, per_frame)
     mach = meta.get("machine", {})
     device = mach.get("cpu", "?")
@@ -409,8 +417,7 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *
     t = meta.get("timing", {})
     title = (f"Table III — time per megapixel of the confidence estimation alone (ms, median over frames; "
              f"{t.get('warmup', '?')} warm-up, {t.get('repeats', '?')} timed repeat(s) per frame) on {device}")
-    foot = footer(meta) if with_footer else []
-    foot += [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
+    foot = [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
              f"onnxruntime providers available: {mach.get('onnxruntime_providers', [])}.",
              "'frames timed' counts the (dataset, input, frame) evaluations whose time enters the median. "
              "Methods of family 'precomputed' read their maps from files, and methods marked 'input network' "
@@ -418,46 +425,42 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False, *
     if compare_paper:
         foot.append("The 'paper (RTX 4090)' column is the PUBLISHED figure of the DDCV paper on a GPU, "
                     "not measured by confbench.")
-    md = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n" + "\n".join(f"> {l}" for l in foot) + "\n"
-    tex = _tex(headers, body, bold, title, foot)
-    return {"md": md, "tex": tex, "csv": df.to_csv(index=False, float_format="%.10g", lineterminator="\n")}
+    table = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n"
+    return {"md": table + "\n".join(f"> {l}" for l in footer(meta) + foot) + "\n",
+            "md_table": table + "\n".join(f"> {l}" for l in foot) + "\n",
+            "tex": _tex(headers, body, bold, title, footer(meta) + foot),
+            "csv": df.to_csv(index=False, float_format="%.10g", lineterminator="\n")}
 
 
-def extra_criteria(meta: dict) -> List[str]:
-    from ..metrics.protocol import Protocol, criteria
-
-    return [c.name for c in criteria(Protocol.from_dict(meta["protocol"]))[1:]]
-
-
-def render_all(meta: dict, sm, pf, compare_paper: bool = False, out=None) -> str:
-    """Every table of the run in one Markdown document with ONE footer at the end."""
-    parts = [render_table2(meta, sm, compare_paper, pf=pf, out=out, with_footer=False)["md"]]
+def render_tables(meta: dict, sm, pf, stats=None, compare_paper: bool = False) -> Dict[str, Dict[str, str]]:
+    """Every table of a run, each rendered once: ``{"table2": {...}, "table2_<c>": {...}, "table3": {...},
+    "tables": {"md": all tables with ONE footer at the end}}``."""
+    rendered = {"table2": render_table2(meta, sm, stats, compare_paper)}
     for c in extra_criteria(meta):
-        parts.append(render_table2(meta, sm, False, pf=pf, out=out, criterion=c, with_footer=False)["md"])
-    parts.append(render_table3(meta, sm, pf, compare_paper, with_footer=False)["md"])
-    return "\n".join(parts) + "\n" + "\n".join(f"> {l}" for l in footer(meta)) + "\n"
+        rendered[f"table2_{c}"] = render_table2(meta, sm, stats, criterion=c)
+    rendered["table3"] = render_table3(meta, sm, pf, compare_paper)
+    parts = [r["md_table"] for r in rendered.values()]
+    rendered["tables"] = {"md": "\n".join(parts) + "\n" + "\n".join(f"> {l}" for l in footer(meta)) + "\n"}
+    return rendered
 
 
-def write_tables(out, compare_paper: bool = False, dest=None) -> Dict[str, Path]:
+def write_tables(out, compare_paper: bool = False, dest=None):
     """Write tables/table2.{md,tex,csv}, table2_<criterion>.* per extra criterion,
-    table3.{md,tex,csv} (each with one footer) and tables.md (all tables, one footer)."""
-    from ..run import read_results
+    table3.{md,tex,csv} (each with one footer) and tables.md (all tables, one footer), from the
+    stored results and statistics; returns ``(paths, rendered)``."""
+    from ..results import read_results, read_statistics
 
     out = Path(out)
     meta, pf, sm, _ = read_results(out)
+    rendered = render_tables(meta, sm, pf, read_statistics(out), compare_paper)
     dest = Path(dest) if dest else out / "tables"
     written = {}
     suffix = "_compare" if compare_paper else ""
-    rendered = [("table2", render_table2(meta, sm, compare_paper, pf=pf, out=out))]
-    for c in extra_criteria(meta):
-        rendered.append((f"table2_{c}", render_table2(meta, sm, False, pf=pf, out=out, criterion=c)))
-    rendered.append(("table3", render_table3(meta, sm, pf, compare_paper)))
-    for name, rend in rendered:
+    for name, rend in rendered.items():
         for ext, text in rend.items():
+            if ext == "md_table":
+                continue
             p = dest / (f"{name}{suffix}_{ext}" if ext == "intervals.csv" else f"{name}{suffix}.{ext}")
             atomic_write_text(p, text)
             written[f"{name}.{ext}"] = p
-    p = dest / f"tables{suffix}.md"
-    atomic_write_text(p, render_all(meta, sm, pf, compare_paper, out=out))
-    written["tables.md"] = p
-    return written
+    return written, rendered

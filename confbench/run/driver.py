@@ -1,20 +1,20 @@
 """``run``: plan, say what is recomputed and why, execute what is not current, store, summarize."""
 from __future__ import annotations
 
-import json
 import pickle
 import subprocess
 import time
-from collections import Counter
 from pathlib import Path
 from typing import Callable, Optional
 
 from .. import __version__
 from ..config import RunConfig
 from ..errors import ConfbenchError, ConfigError
-from .plan import OPTIMAL, RESULTS_FORMAT, Plan, make_plan
-from .results import (FRAME_FILE, is_current, method_file, remove_temp_files, stale_reason, stored, task_dir,
-                      write_run_json, write_task)
+from ..results.folder import read_task, remove_temp_files, write_run_json, write_task
+from ..results.outcome import OutcomeBuilder
+from ..results.records import RESULTS_FORMAT, RunOutcome
+from .plan import Plan, make_plan
+from .resume import mark_todo
 
 
 def git_revision() -> Optional[str]:
@@ -43,41 +43,6 @@ def _prepare_out(out: Path) -> None:
         raise ConfigError(f"cannot write the results folder {out}: {exc.strerror or exc}; choose another --out") from None
 
 
-def _mark_todo(plan: Plan, out: Path, force: bool):
-    """Set each task's ``todo`` (labels whose stored result is not current) and count why."""
-    reasons: Counter = Counter()
-    for t in plan.tasks:
-        if force:
-            t.todo = [m.label for m in t.methods]
-            continue
-        frec, mrecs = stored(out, t)
-        folder = task_dir(out, t)
-        frame_ok = is_current(frec, t.frame_key, folder)
-        t.todo = []
-        for m in t.methods:
-            rec = mrecs[m.label]
-            if frame_ok and is_current(rec, t.method_keys[m.label], folder):
-                continue
-            t.todo.append(m.label)
-            if rec is None and frec is None:
-                reasons["new"] += 1
-            elif rec is None:
-                reasons["method added"] += 1
-            elif rec.get("row", {}).get("status") in ("failed", "skipped"):
-                reasons[f"previous attempt {rec['row']['status']}"] += 1
-            elif not frame_ok and frec is not None and frec.get("key") != t.frame_key:
-                reasons[stale_reason({"frame": frec.get("parts")}, {"frame": t.key_parts["frame"]})] += 1
-            else:
-                reasons[stale_reason(rec.get("parts"), t.key_parts[m.label])] += 1
-        if not t.todo and not frame_ok:
-            t.todo = [m.label for m in t.methods]  # e.g. a task with no methods whose frame changed
-            reasons[stale_reason({"frame": (frec or {}).get("parts")}, {"frame": t.key_parts["frame"]})
-                    if frec else "new"] += 1
-        if not t.methods and not frame_ok:
-            reasons["new" if frec is None else "frame changed"] += 1
-    return reasons
-
-
 def check_picklable(plan: Plan, executor) -> None:
     """Methods must reach process / Dask workers: refuse a method defined where workers cannot
     import it (a local function, a lambda) before any work, naming it and the fix."""
@@ -93,17 +58,24 @@ def check_picklable(plan: Plan, executor) -> None:
                               f"confbench.methods), or use --executor serial") from None
 
 
-def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
-        on_planned: Optional[Callable] = None, log=print, memory_budget: Optional[int] = None) -> Path:
-    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``; returns ``out``.
+def run(cfg: RunConfig, out, **kwargs) -> Path:
+    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``; returns ``out``
+    (keyword arguments: :func:`run_benchmark`; the outcome is in run.json)."""
+    run_benchmark(cfg, out, **kwargs)
+    return Path(out)
+
+
+def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
+                  on_planned: Optional[Callable] = None, log=print, memory_budget: Optional[int] = None) -> RunOutcome:
+    """Run (or resume) the benchmark described by ``cfg`` into folder ``out``; returns its
+    :class:`~confbench.results.records.RunOutcome` (also stored in run.json).
 
     Results already stored under the same key are reused (resume, or adding a method to a
     finished run); everything else is computed, and ``log`` says how many and why."""
     from ..executors import SerialExecutor
     from ..metrics.protocol import get_protocol
-    from ..timing import machine_info
+    from ..results.summarize import summarize
     from .execute import run_task
-    from .summarize import summarize
 
     out = Path(out)
     protocol = get_protocol(cfg.protocol)
@@ -116,7 +88,7 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     _prepare_out(out)
     if remove_temp_files(out) and log:
         log("removed temporary files left by an interrupted write")
-    reasons = _mark_todo(plan, out, force)
+    reasons = mark_todo(plan, out, force)
     todo = [t for t in plan.tasks if t.todo]
     n_pairs = sum(len(t.todo) for t in todo)
     total = sum(len(t.methods) for t in plan.tasks)
@@ -127,7 +99,40 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
     if log and reasons and n_pairs < total:
         log(f"{len(todo)} task(s) to compute ({n_pairs} method results): " +
             ", ".join(f"{n} {why}" for why, n in reasons.most_common()))
-    meta = {
+    meta = _run_meta(cfg, plan, protocol, executor)
+    meta["input_sources"] = _input_sources(plan)
+    write_run_json(out, {**meta, "status": "running"})
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(plan.tasks), initial=len(plan.tasks) - len(todo), unit="task",
+                   desc="confbench run", dynamic_ncols=True)
+    computed = {}
+    try:
+        for task, result in executor.map_unordered(run_task, todo):
+            write_task(out, task.relpath(), result)
+            computed[task.relpath()] = result.without_arrays()
+            if bar:
+                bar.set_postfix_str(task.key[-40:])
+                bar.update(1)
+    finally:
+        if bar:
+            bar.close()
+    summarize(out, memory_budget=memory_budget, progress=progress)
+    outcome = _outcome(out, plan, cfg, computed)
+    meta.update(outcome.to_json())
+    meta["status"] = "complete"
+    meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    write_run_json(out, meta)
+    return outcome
+
+
+def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
+    """run.json's description of the run (everything but its outcome)."""
+    from ..timing import machine_info
+
+    return {
         "format": RESULTS_FORMAT, "tool": "confbench", "confbench_version": __version__,
         "fingerprint": cfg.fingerprint(), "config": cfg.to_dict(), "protocol": protocol.to_dict(),
         "protocol_text": protocol.describe(), "reldepth": plan.reldepth, "frames": plan.frames,
@@ -143,29 +148,6 @@ def run(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: boo
                    "excludes": "file I/O, input matching, relative-depth inference"},
         "reldepth_simulated": is_simulated(plan.reldepth),
     }
-    meta["input_sources"] = _input_sources(plan)
-    write_run_json(out, {**meta, "status": "running"})
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(plan.tasks), initial=len(plan.tasks) - len(todo), unit="task",
-                   desc="confbench run", dynamic_ncols=True)
-    try:
-        for task, result in executor.map_unordered(run_task, todo):
-            write_task(out, task, result)
-            if bar:
-                bar.set_postfix_str(task.key[-40:])
-                bar.update(1)
-    finally:
-        if bar:
-            bar.close()
-    summarize(out, memory_budget=memory_budget)
-    meta.update(_outcome(out, plan, cfg))
-    meta["status"] = "complete"
-    meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    write_run_json(out, meta)
-    return out
 
 
 def _input_sources(plan: Plan) -> dict:
@@ -181,44 +163,20 @@ def _input_sources(plan: Plan) -> dict:
     return out
 
 
-def _outcome(out: Path, plan: Plan, cfg: RunConfig) -> dict:
-    """Failures, prior warnings and scale warnings of the stored results, for run.json."""
-    import numpy as np
-
-    failures, neg, seen, scale = [], {}, Counter(), []
+def _outcome(out: Path, plan: Plan, cfg: RunConfig, computed: dict) -> RunOutcome:
+    """The run's outcome from the records of every planned task: those computed now, the others
+    as stored (reused results carry their warnings too)."""
+    builder = OutcomeBuilder()
     for t in plan.tasks:
-        d = task_dir(out, t)
-        try:
-            frec = json.loads((d / FRAME_FILE).read_text())
-        except (OSError, ValueError):
-            continue
-        meta = frec.get("meta", {})
-        if meta.get("scale_warning"):
-            scale.append(f"input '{t.input_name}' on {t.dataset}/{t.frame.frame_id}: {meta['scale_warning']} "
-                         f"(accepted: sanity check off)")
-        rho = meta.get("prior_spearman")
-        if rho is not None:
-            seen[(t.dataset, t.input_name)] += 1
-            if rho < 0:
-                neg.setdefault((t.dataset, t.input_name), []).append((t.frame.frame_id, rho))
-        for label in [m.label for m in t.methods]:
-            try:
-                row = json.loads((d / method_file(label)).read_text())["row"]
-            except (OSError, ValueError, KeyError):
-                continue
-            if row.get("status") == "failed":
-                failures.append(f"{label} on {t.dataset}/{t.input_name}/{t.frame.frame_id}: {row.get('reason', '')}")
-        if frec.get("row", {}).get("status") == "failed":
-            failures.append(f"input '{t.input_name}' on {t.dataset}/{t.frame.frame_id}: {frec['row'].get('reason', '')}")
-    warnings = []
-    for (ds, inp), items in sorted(neg.items()):
-        med = float(np.median([r for _, r in items]))
-        warnings.append(f"the relative-depth prior is anti-correlated with input '{inp}' on {len(items)} of "
-                        f"{seen[(ds, inp)]} frame(s) of {ds} (median Spearman {med:.2f}, e.g. frame {items[0][0]}): "
-                        f"it must be larger = closer; if the files hold depth, pass --reldepth-orientation "
-                        f"farther (or orientation = \"farther\" in the config)")
-    return {"failures": failures, "warnings": warnings, "overrides": plan.overrides + scale,
-            "keep_going": bool(cfg.keep_going)}
+        labels = [m.label for m in t.methods]
+        res = computed.get(t.relpath())
+        if res is not None and set(res.methods) >= set(labels):
+            frame, methods = res.frame, res.methods
+        else:
+            frame, methods = read_task(out, t.relpath(), labels)
+        builder.add(t.dataset, t.input_name, t.frame.frame_id, frame, methods)
+    skip = bool(cfg.skip_missing or any(d.skip_missing for d in cfg.datasets))
+    return builder.finish(plan.overrides, keep_going=bool(cfg.keep_going), skip_missing=skip)
 
 
 def is_simulated(spec) -> bool:
@@ -230,4 +188,4 @@ def is_simulated(spec) -> bool:
     return isinstance(spec, dict) and spec.get("type") == "simulated"
 
 
-__all__ = ["run", "git_revision", "OPTIMAL"]
+__all__ = ["run", "run_benchmark", "git_revision"]

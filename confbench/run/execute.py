@@ -10,7 +10,8 @@ The data flow of one frame (the only evaluation path, the one the protocol tests
     metrics.protocol.select_pixels(conf=...)    the confidence at the same pixels (non-finite lowest)
     metrics.pooling.frame_result                per-frame AUC, optimum, curves
 
-:func:`run_task` never raises on expected problems: a frame that cannot be evaluated gives rows
+:func:`run_task` returns a :class:`~confbench.results.records.TaskResult` and never raises on
+expected problems: a frame that cannot be evaluated gives rows
 with status ``skipped`` (or ``empty``), a method that raises gives status ``failed`` with the
 error (the run then exits non-zero unless ``--keep-going``), a method whose inputs are missing
 ``unavailable``.
@@ -26,32 +27,11 @@ import numpy as np
 
 from ..errors import ConfbenchError, InputError, MissingInputError
 from ..frame import Inputs
-from .plan import OPTIMAL, Task, get_prior, get_source
+from ..results.records import OPTIMAL, FrameResult, MethodResult, TaskResult, curve_results, scalar_results
+from .plan import Task, get_prior, get_source
 
 #: warm-up is paid once per (process, method label, parameters)
 _WARM: set = set()
-
-#: keys of frame_result / CurveAccumulator.result() that are not result columns
-_NOT_COLUMNS = {"n", "skipped"}
-
-
-def scalar_results(res: Dict[str, Any]) -> Dict[str, float]:
-    """The scalar entries of a frame_result / accumulator result (every one becomes a column)."""
-    out = {}
-    for k, v in res.items():
-        if k in _NOT_COLUMNS or isinstance(v, (bool, np.bool_)):
-            continue
-        if isinstance(v, (int, float, np.integer, np.floating)):
-            out[k] = float(v)
-        elif v is None and not k.endswith("curve"):
-            out[k] = float("nan")
-    return out
-
-
-def curve_results(res: Dict[str, Any]) -> Dict[str, list]:
-    """The curves of a result (``curve``, ``opt_curve``, any ``*_curve``) as float lists."""
-    return {k: np.asarray(v, dtype=np.float64).tolist() for k, v in res.items()
-            if k.endswith("curve") and v is not None}
 
 
 def prior_disparity_spearman(rel: np.ndarray, disp: np.ndarray, max_pixels: int = 200_000) -> Optional[float]:
@@ -73,60 +53,74 @@ def prior_disparity_spearman(rel: np.ndarray, disp: np.ndarray, max_pixels: int 
     return float((a * b).sum() / den) if den > 0 else None
 
 
-def _provide(source, frame, cache, needs):
-    import inspect
+class _Stop(Exception):
+    """A task that cannot be evaluated: every planned row gets ``status`` and ``reason``."""
 
-    if "needs" in inspect.signature(source.provide).parameters:
-        return source.provide(frame, cache, needs=frozenset(needs))
-    return source.provide(frame, cache)
+    def __init__(self, reason: str, status: str = "skipped"):
+        super().__init__(reason)
+        self.reason, self.status = reason, status
 
 
-def run_task(task: Task) -> Dict[str, Any]:
+def _stopped(task: Task, todo, base: dict, meta: dict, stop: _Stop) -> TaskResult:
+    row = {**base, "status": stop.status, "reason": stop.reason}
+    frame = FrameResult(key=task.frame_key, task=task.key, parts=task.key_parts["frame"], meta=meta,
+                        row={**row, "method": OPTIMAL, "family": "optimal"})
+    methods = {mp.label: MethodResult(label=mp.label, key=task.method_keys[mp.label], parts=task.key_parts.get(mp.label),
+                                      row={**row, "method": mp.label, "family": mp.method.family}) for mp in todo}
+    return TaskResult(frame, methods)
+
+
+def run_task(task: Task) -> TaskResult:
     """Evaluate the methods ``task.todo`` (and the optimum) on one (dataset, frame, input)."""
-    from ..metrics.pooling import frame_result
-    from ..metrics.protocol import Protocol, select_pixels
-    from ..timing import time_call
+    todo = [m for m in task.methods if m.label in task.todo]
+    base = {"dataset": task.dataset, "input": task.input_name, "frame": task.frame.frame_id}
+    meta = {"host": platform.node(), "pid": os.getpid()}
+    try:
+        return _evaluate(task, todo, base, meta)
+    except _Stop as stop:
+        return _stopped(task, todo, base, meta, stop)
+
+
+def _load_input(task: Task, needs: set, meta: dict):
+    """GT, masks and the input's maps of the task's frame; problems raise :class:`_Stop`."""
     from .sanity import scale_problem
 
-    protocol = Protocol.from_dict(task.protocol)
     frame = task.frame
-    todo = [m for m in task.methods if m.label in task.todo]
-    base = {"dataset": task.dataset, "input": task.input_name, "frame": frame.frame_id}
-    out: Dict[str, Any] = {"key": task.key, "frame_key": task.frame_key, "methods": {},
-                           "meta": {"host": platform.node(), "pid": os.getpid()}}
-
-    def stop(reason: str, status: str = "skipped"):
-        out["optimal"] = {"row": {**base, "method": OPTIMAL, "family": "optimal", "status": status, "reason": reason}}
-        for mp in todo:
-            out["methods"][mp.label] = {"key": task.method_keys[mp.label],
-                                        "row": {**base, "method": mp.label, "family": mp.method.family,
-                                                "status": status, "reason": reason}}
-        return out
-
     cache = Path(task.cache_dir) if task.cache_dir else None
-    needs = set().union(*(m.needs for m in todo)) if todo else set()
     try:
         gt = frame.load_gt()
         masks = frame.load_masks(gt)
         source = get_source(task.input_spec)
-        maps = _provide(source, frame, cache / "inputs" if cache else None, needs)
+        maps = source.provide(frame, cache / "inputs" if cache else None, needs=frozenset(needs))
     except ConfbenchError as exc:
-        return stop(f"{type(exc).__name__}: {exc}")
+        raise _Stop(f"{type(exc).__name__}: {exc}") from None
     disp = maps.disparity
-    out["meta"]["input"] = source.describe()
-    out["meta"]["input_files"] = dict(maps.files)
+    meta["input"] = source.describe()
+    meta["input_files"] = dict(maps.files)
     if disp.shape != gt.shape:
-        return stop(f"InputError: input '{task.input_name}' disparity is {disp.shape[0]}x{disp.shape[1]} "
+        raise _Stop(f"InputError: input '{task.input_name}' disparity is {disp.shape[0]}x{disp.shape[1]} "
                     f"but the GT of {frame.frame_id} is {gt.shape[0]}x{gt.shape[1]}")
-    if protocol.mask not in masks:
-        return stop(f"mask '{protocol.mask}' not available for this frame (has {sorted(masks)})")
+    if task.protocol_obj.mask not in masks:
+        raise _Stop(f"mask '{task.protocol_obj.mask}' not available for this frame (has {sorted(masks)})")
     problem = scale_problem(disp, gt, what=f"input '{task.input_name}' on {task.dataset}/{frame.frame_id}",
                             fmt=task.input_spec.get("fmt", "auto"), scale=task.input_spec.get("scale", 1.0),
                             path=maps.files.get("disparity"))
     if problem is not None:
         if task.sanity_check:
-            return stop(f"InputError: {problem}", status="failed")
-        out["meta"]["scale_warning"] = problem.split(": ", 1)[-1].split(";")[0]
+            raise _Stop(f"InputError: {problem}", status="failed")
+        meta["scale_warning"] = problem.split(": ", 1)[-1].split(";")[0]
+    return gt, masks, maps
+
+
+def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
+    from ..metrics.disparity import error_figures
+    from ..metrics.pooling import frame_result
+    from ..metrics.protocol import select_pixels
+
+    protocol = task.protocol_obj
+    needs = set().union(*(m.needs for m in todo)) if todo else set()
+    gt, masks, maps = _load_input(task, needs, meta)
+    disp = maps.disparity
     sel0 = select_pixels(gt, masks, disp, None, protocol)
     h, w = disp.shape
     n_eval = int(sel0.valid.sum())
@@ -134,63 +128,69 @@ def run_task(task: Task) -> Dict[str, Any]:
               "coverage": sel0.coverage if sel0.n_gt else 0.0,  # the raw input's share of the GT pixels
               "input_file": _short(maps.files.get("disparity"))}
     if n_eval == 0:
-        return stop("no valid pixel to evaluate (empty mask)" if sel0.n_gt == 0 else
+        raise _Stop("no valid pixel to evaluate (empty mask)" if sel0.n_gt == 0 else
                     "the input disparity covers none of the valid GT pixels", status="empty")
-    from ..metrics.disparity import error_figures
-
     errs = error_figures(sel0.err, sel0.gt)  # the input's quality on exactly the evaluated pixels
     common.update({"input_epe": errs["epe"], "input_bad3": errs["bad3"], "input_d1": errs["d1"]})
-    gt_vals = sel0.gt
-
     inputs = Inputs(disparity=disp, right_disparity=maps.right_disparity, stack=maps.stack,
                     cost_volume=maps.cost_volume, right_cost_volume=maps.right_cost_volume,
-                    aux=dict(maps.aux), frame_id=frame.frame_id, dataset=task.dataset,
-                    input_name=task.input_name, ndisp=frame.ndisp, frame=frame)
-    problems = _load_extras(task, inputs, needs, gt, out)
-
-    opt = frame_result(sel0.err, None, protocol, gt=gt_vals)
-    out["optimal"] = {"row": {**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
-                              **scalar_results(opt), "auc": opt.get("opt_auc")},
-                      "curves": {"curve": np.asarray(opt["opt_curve"], np.float64).tolist()}}
-    out["pixels"] = {"err": sel0.err, "gt": gt_vals.astype(np.float32)}
+                    aux=dict(maps.aux), frame_id=task.frame.frame_id, dataset=task.dataset,
+                    input_name=task.input_name, ndisp=task.frame.ndisp, frame=task.frame)
+    problems = _load_extras(task, inputs, needs, gt, meta)
+    opt = frame_result(sel0.err, None, protocol, gt=sel0.gt)
+    frame = FrameResult(key=task.frame_key, task=task.key, parts=task.key_parts["frame"], meta=meta,
+                        row={**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
+                             **scalar_results(opt), "auc": opt.get("opt_auc")},
+                        curves={"curve": np.asarray(opt["opt_curve"], np.float64).tolist()},
+                        pixels={"err": sel0.err, "gt": sel0.gt.astype(np.float32)})
+    result = TaskResult(frame)
     conf_maps = {}
-    mp_ = h * w / 1e6
     for mp in todo:
-        m = mp.method
-        row = {**common, "method": mp.label, "family": m.family,
-               "optional_used": ",".join(sorted(set(m.optional_needs) & inputs.available()))}
-        entry = {"key": task.method_keys[mp.label], "row": row}
-        out["methods"][mp.label] = entry
-        missing = sorted(set(m.needs) - inputs.available())
-        if missing:
-            why = problems.get(missing[0], "not provided by this input/dataset")
-            row.update(status="unavailable", reason=f"needs '{missing[0]}': {why}")
-            continue
-        wkey = (mp.label, repr(sorted(m.params.items())))
-        try:
-            conf, t = time_call(lambda: m(inputs), warmup=0 if wkey in _WARM else max(task.warmup, 0),
-                                repeats=max(task.repeats, 1))
-        except MissingInputError as exc:
-            row.update(status="unavailable", reason=str(exc))
-            continue
-        except Exception as exc:  # a method (or a plugin) that raises: counted, reported, never a traceback
-            row.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:400]}")
-            continue
-        _WARM.add(wkey)
-        oriented = conf if m.higher_is_better else -conf
-        sel = select_pixels(gt, masks, disp, oriented, protocol)
-        res = frame_result(sel.err, sel.conf, protocol, gt=gt_vals)
-        row.update(status="ok", reason="", **scalar_results(res), time_ms=t["median_s"] * 1e3,
-                   cpu_ms=t["cpu_median_s"] * 1e3, ms_per_mp=t["median_s"] * 1e3 / mp_)
-        entry["curves"] = curve_results(res)
-        entry["conf"] = sel.conf
-        if task.save_maps:
-            conf_maps[mp.label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
+        res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0.gt)
+        result.methods[mp.label] = res
+        if task.save_maps and conf is not None:
+            conf_maps["conf/" + mp.label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
     if task.save_maps:
-        out["maps"] = {"disparity": disp, "gt": gt, "valid": sel0.valid,
-                       **({"reldepth": inputs.reldepth} if inputs.reldepth is not None else {}),
-                       **{"conf/" + k: v for k, v in conf_maps.items()}}
-    return out
+        result.maps = {"disparity": disp, "gt": gt, "valid": sel0.valid,
+                       **({"reldepth": inputs.reldepth} if inputs.reldepth is not None else {}), **conf_maps}
+    return result
+
+
+def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt, masks, gt_vals):
+    """One method on the task's frame: its record and its raw confidence map (None if not run)."""
+    from ..metrics.pooling import frame_result
+    from ..metrics.protocol import select_pixels
+    from ..timing import time_call
+
+    m = mp.method
+    row = {**common, "method": mp.label, "family": m.family,
+           "optional_used": ",".join(sorted(set(m.optional_needs) & inputs.available()))}
+    res = MethodResult(label=mp.label, key=task.method_keys[mp.label], parts=task.key_parts.get(mp.label), row=row)
+    missing = sorted(set(m.needs) - inputs.available())
+    if missing:
+        why = problems.get(missing[0], "not provided by this input/dataset")
+        row.update(status="unavailable", reason=f"needs '{missing[0]}': {why}")
+        return res, None
+    wkey = (mp.label, repr(sorted(m.params.items())))
+    try:
+        conf, t = time_call(lambda: m(inputs), warmup=0 if wkey in _WARM else max(task.warmup, 0),
+                            repeats=max(task.repeats, 1))
+    except MissingInputError as exc:
+        row.update(status="unavailable", reason=str(exc))
+        return res, None
+    except Exception as exc:  # a method (or a plugin) that raises: counted, reported, never a traceback
+        row.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:400]}")
+        return res, None
+    _WARM.add(wkey)
+    oriented = conf if m.higher_is_better else -conf
+    sel = select_pixels(gt, masks, inputs.disparity, oriented, task.protocol_obj)
+    fr = frame_result(sel.err, sel.conf, task.protocol_obj, gt=gt_vals)
+    mpx = inputs.disparity.size / 1e6
+    row.update(status="ok", reason="", **scalar_results(fr), time_ms=t["median_s"] * 1e3,
+               cpu_ms=t["cpu_median_s"] * 1e3, ms_per_mp=t["median_s"] * 1e3 / mpx)
+    res.curves = curve_results(fr)
+    res.conf = sel.conf
+    return res, conf
 
 
 def _short(path) -> str:
@@ -200,7 +200,7 @@ def _short(path) -> str:
     return "/".join(Path(path).parts[-3:])
 
 
-def _load_extras(task: Task, inputs: Inputs, needs: set, gt, out) -> Dict[str, str]:
+def _load_extras(task: Task, inputs: Inputs, needs: set, gt, meta: dict) -> Dict[str, str]:
     """Images and the prior, loaded only when some method needs them; problems by need name."""
     frame = task.frame
     problems: Dict[str, str] = {}
@@ -222,9 +222,8 @@ def _load_extras(task: Task, inputs: Inputs, needs: set, gt, out) -> Dict[str, s
             if rel.shape != inputs.shape:
                 raise InputError(f"relative depth for {frame.frame_id} is {rel.shape}, disparity is {inputs.shape}")
             inputs.reldepth = rel
-            out["meta"]["reldepth"] = prior.describe()
-            rho = prior_disparity_spearman(rel, inputs.disparity)
-            out["meta"]["prior_spearman"] = rho
+            meta["reldepth"] = prior.describe()
+            meta["prior_spearman"] = prior_disparity_spearman(rel, inputs.disparity)
         except ConfbenchError as exc:
             problems["reldepth"] = str(exc)
     elif "reldepth" in needs and task.reldepth in (None, "none"):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Tuple
 
@@ -60,17 +59,3 @@ def files_identity(files: Mapping[str, Any]) -> Dict[str, Any]:
 def stable_hash(obj: Any, n: int = 20) -> str:
     """Hex digest of a JSON-able record (keys sorted; paths and numpy scalars as strings)."""
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:n]
-
-
-def changed_parts(old: Mapping[str, Any], new: Mapping[str, Any]) -> list:
-    """Names of the top-level components that differ between two key records."""
-    names = sorted(set(old) | set(new))
-    return [k for k in names if stable_hash(old.get(k)) != stable_hash(new.get(k))]
-
-
-def relative_path(path, base) -> str:
-    """``path`` relative to folder ``base`` (POSIX separators), for files written into results."""
-    try:
-        return Path(os.path.relpath(Path(path).resolve(), Path(base).resolve())).as_posix()
-    except ValueError:  # another drive (Windows)
-        return Path(path).name

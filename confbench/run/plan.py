@@ -23,11 +23,9 @@ from ..config import DatasetSpec, MethodSpec, RunConfig
 from ..errors import ConfbenchError, ConfigError, DatasetError, InputError
 from ..frame import Frame
 from ..naming import slug
+from ..results.records import RESULTS_FORMAT
 from .identity import files_identity, stable_hash
 
-#: bump when the meaning of a stored result changes (invalidates every earlier result)
-RESULTS_FORMAT = 2
-OPTIMAL = "optimal"
 
 #: methods not run when ``methods = "auto"``: they need parameters a user must give
 _NOT_AUTO_FAMILIES = {"precomputed"}
@@ -77,6 +75,13 @@ class Task:
     @property
     def key(self) -> str:
         return f"{self.dataset}|{self.input_name}|{self.frame.frame_id}"
+
+    @property
+    def protocol_obj(self):
+        """The task's protocol as a :class:`~confbench.metrics.protocol.Protocol`."""
+        from ..metrics.protocol import Protocol
+
+        return Protocol.from_dict(self.protocol)
 
     def relpath(self) -> str:
         return f"{slug(self.dataset)}/{slug(self.input_name)}/{slug(self.frame.frame_id)}"

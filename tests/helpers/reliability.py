@@ -725,9 +725,9 @@ def _env():
 
 
 def compare_folders(ref: Path, out: Path) -> dict:
-    """confbench.run.compare.compare_folders plus what the kill test also checks: the run's status,
+    """confbench.results.compare.compare_folders plus what the kill test also checks: the run's status,
     task files and temporary files left."""
-    from confbench.run.compare import compare_folders as compare
+    from confbench.results.compare import compare_folders as compare
 
     res = compare(ref, out)
     meta = json.loads((out / "run.json").read_text())

@@ -1,0 +1,241 @@
+"""The results folder: the interface between ``confbench run`` and table/plot/compare/report.
+
+::
+
+    run.json            configuration, protocol (+ its text), every method's full record, inputs'
+                        provenance, prior, versions, machine, git revision, overrides, failures,
+                        the manifest of planned (task, methods); no absolute path of this machine
+    tasks/<dataset>/<input>/<frame>/
+        frame.json      the frame's key and key parts, its 'optimal' row and curve, meta
+        frame.npz       the evaluated pixels: err (px), gt (px), row-major pixel order
+        m-<method>.json one method's key and key parts, row and curves
+        m-<method>.npz  its confidence at the same pixels (oriented: higher = more confident)
+    per_frame.csv       one row per (dataset, input, frame, method)
+    summary.csv         one row per (dataset, input, method), incl. "optimal"
+    curves.npz          aggregated curves, key "dataset|input|method" (+ "|<name>" for extra curves)
+    statistics.json     bootstrap intervals and best-vs-runner-up tests (:mod:`confbench.results.statistics`)
+    maps/               confidence maps of the first frame(s), for figures
+    tables/, plots/     written by ``confbench table`` / ``confbench plot``
+
+Every file is written atomically (npz before its json: a json marks its result complete), so a
+run killed at any moment resumes with nothing lost or half-read. A (task, method) result is
+reused only when its key equals the current one (:mod:`confbench.run.plan`). This module is the
+only code that reads or writes these files; its records are :mod:`confbench.results.records`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, NamedTuple, Optional, Tuple
+
+import numpy as np
+
+from ..atomic import atomic_write_json, atomic_write_with
+from ..errors import ConfigError
+from .records import OPTIMAL, RETRY, FrameResult, MethodResult, TaskResult
+
+FRAME_FILE = "frame.json"
+RUN_FILE = "run.json"
+
+
+def task_dir(out, relpath: str) -> Path:
+    """The folder of one task (``relpath``: ``<dataset>/<input>/<frame>`` slugs)."""
+    return Path(out) / "tasks" / relpath
+
+
+def method_file(label: str) -> str:
+    from ..naming import slug
+
+    return f"m-{slug(label)}.json"
+
+
+def _read_json(path: Path) -> Optional[dict]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # absent, or unreadable (cannot happen with atomic writes): recompute
+
+
+def read_task(out, relpath: str, labels) -> Tuple[Optional[FrameResult], Dict[str, Optional[MethodResult]]]:
+    """The stored frame record and method records of one task (None where absent)."""
+    d = task_dir(out, relpath)
+    fr = _read_json(d / FRAME_FILE)
+    mrecs = {}
+    for label in labels:
+        m = _read_json(d / method_file(label))
+        mrecs[label] = MethodResult.from_json(m) if m is not None else None
+    return (FrameResult.from_json(fr) if fr is not None else None), mrecs
+
+
+def is_current(rec, key: str, folder: Path) -> bool:
+    """Whether a stored record is a finished result under ``key`` (its pixels present when ok)."""
+    if rec is None or rec.key != key or rec.status in RETRY:
+        return False
+    return not rec.pixels_file or (folder / rec.pixels_file).exists()
+
+
+def write_task(out, relpath: str, result: TaskResult) -> None:
+    """Store one task's results (pixels first, then the json that marks each part complete)."""
+    d = task_dir(out, relpath)
+    frame = result.frame
+    if frame.pixels is not None:
+        atomic_write_with(d / "frame.npz", lambda b: np.savez(b, **frame.pixels))
+        frame.pixels_file = "frame.npz"
+    for label, m in result.methods.items():
+        if m.conf is not None:
+            name = method_file(label)[:-5] + ".npz"
+            atomic_write_with(d / name, lambda b, c=m.conf: np.savez(b, conf=c))
+            m.pixels_file = name
+        atomic_write_json(d / method_file(label), sanitize_paths(m.to_json(), out))
+    if result.maps:
+        atomic_write_with(Path(out) / "maps" / (relpath + ".npz"),
+                          lambda b: np.savez_compressed(b, **result.maps))
+    atomic_write_json(d / FRAME_FILE, sanitize_paths(frame.to_json(), out))
+
+
+def remove_temp_files(out) -> int:
+    """Delete ``.*.tmp`` files left by a kill in the middle of an atomic write (never read)."""
+    n = 0
+    tasks = Path(out) / "tasks"
+    for tmp in tasks.rglob(".*.tmp") if tasks.is_dir() else []:
+        tmp.unlink()
+        n += 1
+    return n
+
+
+# --------------------------------------------------------------------------- paths
+
+
+_PKG = Path(__file__).resolve().parents[1]
+_ABS_IN_TEXT = re.compile(r"(^|[\s(\[='\"])(/[^\s:;,'\"()\[\]]+)")
+
+
+def relative_path(path, base) -> str:
+    """``path`` relative to folder ``base`` (POSIX separators), for files written into results."""
+    try:
+        return Path(os.path.relpath(Path(path).resolve(), Path(base).resolve())).as_posix()
+    except ValueError:  # another drive (Windows)
+        return Path(path).name
+
+
+def _rel(path: str, out: Path) -> str:
+    p = Path(path)
+    try:
+        return "confbench/" + p.resolve().relative_to(_PKG).as_posix()
+    except ValueError:
+        return relative_path(p, out)
+
+
+def sanitize_paths(obj, out) -> Any:
+    """``obj`` with every absolute path rewritten: files of the confbench package as
+    ``confbench/...``, others relative to the results folder ``out`` (results name no absolute
+    path of the machine that made them)."""
+    if isinstance(obj, dict):
+        return {k: sanitize_paths(v, out) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [sanitize_paths(v, out) for v in obj]
+    if isinstance(obj, Path):
+        obj = str(obj)
+    if isinstance(obj, str):
+        if os.path.isabs(obj) and len(obj) > 1 and not obj.startswith("//") and "\n" not in obj and " " not in obj:
+            return _rel(obj, Path(out))
+        if "/" in obj:  # a message naming files: rewrite the absolute paths inside it
+            return _ABS_IN_TEXT.sub(lambda m: m.group(1) + _rel(m.group(2), Path(out)), obj)
+    return obj
+
+
+def write_run_json(out, meta: dict) -> None:
+    atomic_write_json(Path(out) / RUN_FILE, sanitize_paths(meta, out))
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_run_json(out) -> dict:
+    p = Path(out) / RUN_FILE
+    try:
+        meta = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{out}: not a confbench results folder (run.json missing)") from None
+    except ValueError:
+        raise ConfigError(f"{p} is not valid JSON; rerun 'confbench run --out {out}' to rebuild it") from None
+    if "manifest" not in meta:
+        raise ConfigError(f"{p} has no manifest of its results (not written by 'confbench run'); "
+                          f"rerun 'confbench run --out {out}' with its configuration")
+    return meta
+
+
+def manifest(meta: dict) -> List[dict]:
+    """The planned tasks of a run: ``{"dir", "dataset", "input", "frame", "methods": [labels]}``."""
+    return meta.get("manifest", [])
+
+
+def method_order(meta: dict, present) -> List[str]:
+    """``present`` method labels in the run's configured order (unknown ones last, optimal dropped)."""
+    order = [m for m in meta.get("method_order", list(meta.get("methods", {}))) if m in present]
+    return order + [m for m in present if m not in order and m != OPTIMAL]
+
+
+def iter_pixels(out, dataset: str, input: str, method: str, meta: Optional[dict] = None
+                ) -> Iterator[Tuple[str, np.ndarray, Optional[np.ndarray], np.ndarray]]:
+    """``(frame_id, err, conf, gt)`` per evaluated frame of (dataset, input), in sorted frame order:
+    1-D arrays at the evaluated pixels, ``err`` and ``gt`` in px, ``conf`` oriented (higher = more
+    confident, non-finite ranked lowest) or None for ``method == "optimal"``. Frames where the
+    method did not produce a result are left out."""
+    out = Path(out)
+    meta = meta or read_run_json(out)
+    items = sorted((t for t in manifest(meta) if t["dataset"] == dataset and t["input"] == input),
+                   key=lambda t: t["frame"])
+    for t in items:
+        d = task_dir(out, t["dir"])
+        fr, mrecs = read_task(out, t["dir"], [] if method == OPTIMAL else [method])
+        if fr is None or fr.status != "ok" or not fr.pixels_file:
+            continue
+        with np.load(d / fr.pixels_file) as z:
+            err, gt = z["err"], z["gt"]
+        conf = None
+        if method != OPTIMAL:
+            rec = mrecs[method]
+            if rec is None or rec.status != "ok" or not rec.pixels_file:
+                continue
+            with np.load(d / rec.pixels_file) as z:
+                conf = z["conf"]
+        yield t["frame"], err, conf, gt
+
+
+def iter_tasks(out, meta: Optional[dict] = None
+               ) -> Iterator[Tuple[dict, Optional[FrameResult], Dict[str, Optional[MethodResult]]]]:
+    """``(manifest entry, frame record, {label: method record})`` for every planned task."""
+    meta = meta or read_run_json(out)
+    for t in manifest(meta):
+        fr, mrecs = read_task(out, t["dir"], t["methods"])
+        yield t, fr, mrecs
+
+
+class Results(NamedTuple):
+    """A results folder read back: run.json, per_frame.csv, summary.csv, curves.npz (the stored
+    statistics: :func:`confbench.results.statistics.read_statistics`)."""
+
+    meta: dict
+    per_frame: Any
+    summary: Any
+    curves: Dict[str, np.ndarray]
+
+
+def read_results(out) -> Results:
+    """Load a results folder; errors name the missing file and the command that rebuilds it."""
+    import pandas as pd
+
+    out = Path(out)
+    for n in [RUN_FILE, "per_frame.csv", "summary.csv", "curves.npz"]:
+        if not (out / n).exists():
+            raise ConfigError(f"{out}: not a complete confbench results folder ({n} missing); "
+                              f"rerun 'confbench run --out {out}' to resume it")
+    meta = read_run_json(out)
+    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
+    sm = pd.read_csv(out / "summary.csv", keep_default_na=False, na_values=[""])
+    with np.load(out / "curves.npz") as z:
+        curves = {k: z[k] for k in z.files}
+    return Results(meta, pf, sm, curves)
