@@ -19,18 +19,8 @@ import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
 
+from .config import config_from_args, parse_pred, split_csv  # noqa: F401  (parse_pred: predict)
 from .errors import ConfbenchError, ConfigError
-
-
-def _csv(s: Optional[str]) -> List[str]:
-    return [x.strip() for x in s.split(",") if x.strip()] if s else []
-
-
-def _parse_value(v: str):
-    try:
-        return json.loads(v)
-    except ValueError:
-        return v
 
 
 # ----------------------------------------------------------------------------- run
@@ -100,218 +90,6 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _reldepth_spec(text: str, orientation: str):
-    if text in ("auto", "simulated", "none") or text.startswith("simulated:"):
-        if orientation:
-            raise ConfigError(f"--reldepth-orientation applies to files:/onnx:/tflite: priors, not --reldepth {text}")
-    if text in ("auto", "simulated", "none"):
-        return text
-    if ":" in text:
-        kind, path = text.split(":", 1)
-        if kind in ("files", "onnx", "tflite"):
-            key = "root" if kind == "files" else "model"
-            spec = {"type": kind, key: str(Path(path).expanduser().resolve()) if kind == "files" or Path(path).exists() else path}
-            if orientation:
-                spec["orientation"] = orientation
-            return spec
-        if kind == "simulated":
-            return {"type": "simulated", "strength": float(path)}
-    return {"type": "model", "model": text}
-
-
-def _protocol_from_args(args, base):
-    over = {}
-    for a, k in (("pooling", "pooling"), ("ties", "ties"), ("mask", "mask"), ("max_disp", "max_disp"),
-                 ("holes", "holes"), ("density_steps", "density_steps")):
-        v = getattr(args, a, None)
-        if v is not None:
-            over[k] = v
-    if getattr(args, "metric", None):
-        from .metrics.protocol import parse_metrics
-
-        over.update(parse_metrics(args.metric))
-    name = args.protocol or (base if isinstance(base, str) else None)
-    if isinstance(base, dict) and not args.protocol:
-        return {**base, **over}
-    if over:
-        return {"base": name or "default", **over}
-    return name or "default"
-
-
-_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str}
-
-
-def parse_pred(text: str, args=None) -> dict:
-    """``NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate][:pattern=P]`` -> a ``files`` input spec.
-    Options not given per prediction come from --pred-format / --pred-scale / --pred-invalid / --negate."""
-    if "=" not in text:
-        raise ConfigError(f"--pred expects NAME=DIR[:fmt=...][:scale=...][:negate], got '{text}'")
-    name, rest = text.split("=", 1)
-    parts = rest.split(":")
-    # a folder may contain ':' only where it is not followed by a known option
-    folder, opts = parts[0], {}
-    for i, part in enumerate(parts[1:], 1):
-        key, _, val = part.partition("=")
-        if key not in _PRED_OPTS or (key != "negate" and not _):
-            if not opts:
-                folder += ":" + part
-                continue
-            raise ConfigError(f"--pred {name}: unknown option '{part}' (known: {', '.join(_PRED_OPTS)})")
-        if key == "negate":
-            opts["negate"] = val.lower() not in ("0", "false", "no") if val else True
-        else:
-            try:
-                opts[key] = _PRED_OPTS[key](val)
-            except ValueError:
-                raise ConfigError(f"--pred {name}: {key}={val!r} is not a {_PRED_OPTS[key].__name__}") from None
-    spec = {"name": name, "type": "files", "root": str(Path(folder).expanduser().resolve())}
-    if args is not None:
-        for key, attr in (("fmt", "pred_format"), ("scale", "pred_scale"), ("invalid", "pred_invalid")):
-            if getattr(args, attr, None) is not None:
-                spec[key] = getattr(args, attr)
-        if getattr(args, "negate", False):
-            spec["negate"] = True
-    spec.update(opts)
-    return spec
-
-
-def _method_params(args) -> dict:
-    params = {}
-    for item in getattr(args, "param", []):
-        if "=" not in item or "." not in item.split("=", 1)[0]:
-            raise ConfigError(f"--param expects METHOD.KEY=VALUE, got '{item}'")
-        k, v = item.split("=", 1)
-        m, key = k.split(".", 1)
-        params.setdefault(m, {})[key] = _parse_value(v)
-    return params
-
-
-def _bindings(args) -> dict:
-    out = {}
-    for item in getattr(args, "bind", []):
-        if "=" not in item:
-            raise ConfigError(f"--bind expects METHOD=INPUT (or METHOD=*), got '{item}'")
-        m, inp = item.split("=", 1)
-        out[m.strip()] = inp.strip()
-    return out
-
-
-def _apply_bindings(methods, binds: dict) -> None:
-    known = {m.key for m in methods} | {m.name for m in methods}
-    unknown = sorted(set(binds) - known)
-    if unknown:
-        raise ConfigError(f"--bind names methods not in this run: {unknown}")
-    for m in methods:
-        b = binds.get(m.key, binds.get(m.name))
-        if b == "*":
-            m.all_inputs = True
-        elif b is not None:
-            m.input = b
-
-
-def config_from_args(args):
-    """A :class:`RunConfig` from the flags (and ``--config``); every flag is applied or refused."""
-    from .config import DatasetSpec, MethodSpec, RunConfig, load_config
-
-    notes = []
-    params = _method_params(args)
-    if args.config:
-        cfg = load_config(args.config)
-        refused = [f for f, v in (("--dataset", args.dataset), ("--root", args.root), ("--inputs", args.inputs),
-                                  ("--pred", args.pred), ("--pred-right", args.pred_right),
-                                  ("--pred-format", args.pred_format), ("--pred-scale", args.pred_scale),
-                                  ("--pred-invalid", args.pred_invalid), ("--negate", args.negate),
-                                  ("--methods", getattr(args, "methods", None))) if v]
-        if refused:
-            raise ConfigError(f"{', '.join(refused)} cannot be combined with --config (the config file says "
-                              f"which datasets, inputs and methods to run): edit {args.config} instead")
-        for flag, attr in (("--split", "split"), ("--frames", "frames"), ("--limit", "limit")):
-            v = getattr(args, attr)
-            if v is not None:
-                for d in cfg.datasets:
-                    setattr(d, attr, _csv(v) if attr == "frames" else v)
-                notes.append(f"{flag} {v} overrides the config for every dataset")
-        if args.skip_missing:
-            for d in cfg.datasets:
-                d.skip_missing = True
-        if getattr(args, "reldepth", None) is not None:
-            cfg.reldepth = _reldepth_spec(args.reldepth, args.reldepth_orientation)
-            notes.append(f"--reldepth {args.reldepth} overrides the config's prior")
-        elif args.reldepth_orientation:
-            if isinstance(cfg.reldepth, dict):
-                cfg.reldepth = {**cfg.reldepth, "orientation": args.reldepth_orientation}
-                notes.append(f"--reldepth-orientation {args.reldepth_orientation} overrides the config")
-            else:
-                raise ConfigError("--reldepth-orientation applies to a files:/onnx:/tflite: prior; the config's "
-                                  f"prior is {cfg.reldepth!r}")
-        if params:
-            if cfg.methods_auto:
-                raise ConfigError("--param needs the config to list its methods (it has methods = \"auto\")")
-            by = {}
-            for m in cfg.methods:
-                by.setdefault(m.key, m)
-                by.setdefault(m.name, m)
-            unknown = sorted(set(params) - set(by))
-            if unknown:
-                raise ConfigError(f"--param names methods not in {args.config}: {unknown}")
-            for k, p in params.items():
-                by[k].params.update(p)
-                notes.append(f"--param {k}.{', '.join(p)} overrides the config")
-        _apply_bindings(cfg.methods, _bindings(args))
-    else:
-        names = _csv(args.dataset) or ["sample"]
-        if args.root and len(names) > 1:
-            raise ConfigError("--root applies to one --dataset; use a --config file for several")
-        ds = [DatasetSpec(name=n, root=args.root, split=args.split, frames=_csv(args.frames) or None,
-                          limit=args.limit, skip_missing=args.skip_missing) for n in names]
-        if args.inputs is not None and args.inputs.strip().lower() == "none":
-            builtin = []
-        else:
-            builtin = _csv(args.inputs) if args.inputs is not None else (["sgbm", "bm"] if not args.pred else [])
-        inputs = [{"name": n} for n in builtin]
-        for p in args.pred:
-            inputs.append(parse_pred(p, args))
-        if not args.pred and any(v is not None for v in (args.pred_format, args.pred_scale, args.pred_invalid)) or \
-                (not args.pred and args.negate):
-            raise ConfigError("--pred-format / --pred-scale / --pred-invalid / --negate apply to --pred inputs, "
-                              "and none is given")
-        by_name = {i["name"]: i for i in inputs}
-        for item in args.pred_right:
-            if "=" not in item:
-                raise ConfigError(f"--pred-right expects NAME=DIR, got '{item}'")
-            name, folder = item.split("=", 1)
-            if by_name.get(name, {}).get("type") != "files":
-                raise ConfigError(f"--pred-right {name}: no --pred {name}=DIR to pair it with")
-            by_name[name]["right_root"] = str(Path(folder).expanduser().resolve())
-        if not inputs:
-            raise ConfigError("no input disparity: give --inputs and/or --pred")
-        mnames = _csv(getattr(args, "methods", None))
-        unknown_p = set(params) - set(mnames) if mnames else set()
-        if unknown_p:
-            raise ConfigError(f"--param names methods not in --methods: {sorted(unknown_p)}")
-        if params and not mnames:
-            raise ConfigError("--param needs --methods")
-        methods = [MethodSpec(name=n, params=params.get(n, {})) for n in mnames]
-        _apply_bindings(methods, _bindings(args))
-        cfg = RunConfig(datasets=ds, inputs=inputs, methods=methods, methods_auto=not mnames,
-                        reldepth=_reldepth_spec(getattr(args, "reldepth", None) or "auto", args.reldepth_orientation))
-    cfg.protocol = _protocol_from_args(args, cfg.protocol)
-    if args.repeats is not None:
-        cfg.repeats = args.repeats
-    if args.warmup is not None:
-        cfg.warmup = args.warmup
-    if args.cache_dir:
-        cfg.cache_dir = args.cache_dir
-    if args.skip_missing:
-        cfg.skip_missing = True
-    if getattr(args, "no_sanity_check", False):
-        cfg.sanity_check = False
-    if getattr(args, "keep_going", False):
-        cfg.keep_going = True
-    cfg.cli_notes = notes
-    return cfg
-
-
 def _executor_from_args(args):
     from .executors import make_executor
 
@@ -345,7 +123,9 @@ def cmd_run(args) -> int:
     executor = _executor_from_args(args)
 
     def planned(plan):
-        for n in getattr(cfg, "cli_notes", []) + plan.notes:
+        for o in cfg.overrides:
+            err(f"confbench: override: {o}")
+        for n in plan.notes:
             err(f"confbench: note: {n}")
         for o in plan.overrides:
             err(f"confbench: WARNING: {o}")
@@ -586,9 +366,9 @@ def cmd_prior_sweep(args) -> int:
     from .sweep import prior_sweep
 
     cfg = config_from_args(args)
-    strengths = [float(s) for s in _csv(args.strengths)]
+    strengths = [float(s) for s in split_csv(args.strengths)]
     out = Path(args.out or (default_out(cfg).parent / (default_out(cfg).name + "-prior-sweep")))
-    res = prior_sweep(cfg, strengths, out, methods=_csv(args.sweep_methods), progress=not args.quiet,
+    res = prior_sweep(cfg, strengths, out, methods=split_csv(args.sweep_methods), progress=not args.quiet,
                       executor=_executor_from_args(args))
     print(res["markdown"])
     print(f"results: {out}")

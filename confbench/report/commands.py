@@ -4,9 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-
-def _csv(s):
-    return [x.strip() for x in s.split(",") if x.strip()] if s else None
+from ..config import split_csv
 
 
 def cmd_compare(args) -> int:
@@ -26,7 +24,7 @@ def cmd_compare(args) -> int:
 def cmd_report(args) -> int:
     from .html import write_report
 
-    print(write_report(args.run, args.out, plot_methods=_csv(args.plot_methods)))
+    print(write_report(args.run, args.out, plot_methods=split_csv(args.plot_methods) or None))
     return 0
 
 

@@ -138,7 +138,7 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
         "protocol_text": protocol.describe(), "reldepth": plan.reldepth, "frames": plan.frames,
         "dataset_problems": plan.dataset_problems, "missing_inputs": plan.missing_inputs,
         "inputs": cfg.inputs, "executor": executor.describe(), "git": git_revision(),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "notes": plan.notes, "overrides": plan.overrides,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "notes": plan.notes, "overrides": cfg.overrides + plan.overrides,
         "methods": {m.label: {**m.record, "bound_input": m.bound_input} for m in plan.methods},
         "method_order": [m.label for m in plan.methods],
         "manifest": [{"dir": t.relpath(), "dataset": t.dataset, "input": t.input_name, "frame": t.frame.frame_id,
@@ -176,7 +176,7 @@ def _outcome(out: Path, plan: Plan, cfg: RunConfig, computed: dict) -> RunOutcom
             frame, methods = read_task(out, t.relpath(), labels)
         builder.add(t.dataset, t.input_name, t.frame.frame_id, frame, methods)
     skip = bool(cfg.skip_missing or any(d.skip_missing for d in cfg.datasets))
-    return builder.finish(plan.overrides, keep_going=bool(cfg.keep_going), skip_missing=skip)
+    return builder.finish(cfg.overrides + plan.overrides, keep_going=bool(cfg.keep_going), skip_missing=skip)
 
 
 def is_simulated(spec) -> bool:
