@@ -12,7 +12,7 @@ import os
 import tempfile
 import threading
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable, Optional
 
 _UMASK_LOCK = threading.Lock()
 
@@ -24,16 +24,21 @@ def _umask() -> int:
     return m
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
+def atomic_write_stream(path, chunks: Iterable[bytes], verify: Optional[Callable[[], None]] = None) -> None:
+    """Write the byte ``chunks`` to ``path`` atomically (the old file stays until the rename);
+    ``verify`` runs after the last chunk, and an exception there keeps the old file (downloads)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            for block in chunks:
+                fh.write(block)
             fh.flush()
             os.fchmod(fh.fileno(), 0o666 & ~_umask())
             os.fsync(fh.fileno())
+        if verify is not None:
+            verify()
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -41,6 +46,10 @@ def atomic_write_bytes(path, data: bytes) -> None:
         except OSError:
             pass
         raise
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    atomic_write_stream(path, [data])
 
 
 def atomic_write_text(path, text: str) -> None:

@@ -152,7 +152,7 @@ def cmd_run(args) -> int:
     meta, pf, _, _ = read_results(out)
     print(rendered["table2"]["md"])
     print(rendered["table3"]["md"])
-    _print_skips(pf)
+    _print_skips(pf, outcome)
     for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
         for prob in probs:  # only non-empty with --skip-missing: discovery refuses incomplete frames otherwise
             err(f"skipped incomplete frame: {ds}: {prob}")
@@ -164,16 +164,16 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _print_skips(pf) -> None:
+def _print_skips(pf, outcome) -> None:
     bad = pf[(pf.status != "ok") & (pf.status != "unavailable")]
     if len(bad):
         print(f"skipped or empty: {len(bad)} (dataset, input, frame, method) entries:", file=sys.stderr)
         for (ds, inp, fr, st, why), g in bad.groupby(["dataset", "input", "frame", "status", "reason"]):
             print(f"  {ds} / {inp} / {fr}: {st}: {why} [{', '.join(g.method)}]", file=sys.stderr)
-    un = pf[pf.status == "unavailable"]
-    if len(un):
-        for m, g in un.groupby("method"):
-            print(f"not run: {m}: {g.reason.iloc[0]} ({len(g)} frame(s))", file=sys.stderr)
+    if outcome.not_applicable:
+        print("did not apply to these inputs (methods = auto): " + "; ".join(outcome.not_applicable), file=sys.stderr)
+    for n in outcome.not_run:  # accepted with --keep-going
+        print(f"confbench: WARNING: not run (accepted with --keep-going): {n}", file=sys.stderr)
 
 
 # ----------------------------------------------------------------------------- table / plot
@@ -284,10 +284,10 @@ def cmd_datasets(args) -> int:
 
 
 def cmd_models(args) -> int:
-    from .reldepth import models
+    from . import models
 
     if args.action == "convert":
-        from .model_convert import cmd_convert
+        from .models.convert import cmd_convert
 
         return cmd_convert(args)
     if args.action == "fetch":

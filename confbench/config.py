@@ -188,7 +188,8 @@ def load_config(path) -> RunConfig:
             raise ConfigError(f"{where}: datasets[{i}] ('{d.get('label') or d['name']}') has unknown key(s) "
                               f"{bad or ['layout']}; known: {sorted(fields)} (+ 'layout' for name = \"folder\")")
         datasets.append(DatasetSpec(**{k: v for k, v in d.items() if k in fields}, options=opts))
-    inputs = raw.get("inputs", [{"name": "sgbm"}])
+    asked = [n for d in datasets for n in (d.inputs or [])]
+    inputs = raw.get("inputs", [{"name": n} for n in dict.fromkeys(asked)] or [{"name": "sgbm"}])
     for i, s in enumerate(inputs):
         if isinstance(s, str):
             inputs[i] = {"name": s}

@@ -34,7 +34,7 @@ def _capped_call(fn: Callable, task: Any, threads: int):
     import platform
 
     if _CAPPED["n"] != threads:
-        from .executors import cap_threads
+        from .threads import cap_threads
 
         cap_threads(threads)
         _CAPPED["n"] = threads

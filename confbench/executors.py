@@ -11,32 +11,10 @@ results folder, so every executor gives the same files (timings aside).
 """
 from __future__ import annotations
 
-import os
 from typing import Any, Callable, Iterable, Iterator, Tuple
 
 from .errors import ConfigError
-
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-
-
-def cap_threads(n: int) -> None:
-    """Limit this process's numeric libraries to ``n`` threads (call before heavy imports)."""
-    for v in THREAD_VARS:
-        os.environ[v] = str(n)
-    os.environ["CONFBENCH_ORT_THREADS"] = str(n)
-    try:
-        import cv2
-
-        cv2.setNumThreads(n)
-    except Exception:
-        pass
-    try:
-        import numba
-
-        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
-    except Exception:
-        pass
-
+from .threads import THREAD_VARS, cap_threads  # noqa: F401  (THREAD_VARS: public)
 
 class SerialExecutor:
     name = "serial"
@@ -54,52 +32,97 @@ def _init_worker(threads: int) -> None:
 
 
 class ProcessExecutor:
-    """A local process pool; results come back in completion order."""
+    """A local process pool; results come back in completion order.
+
+    A worker that dies (killed, out of memory) breaks the pool. The tasks that were running then
+    are *suspects*: each is run again alone on a fresh pool (so a task that kills its worker
+    cannot take others down with it), at most ``retries`` more times; the tasks not started yet
+    continue in parallel afterwards. Finished tasks are never recomputed."""
 
     name = "processes"
 
-    def __init__(self, workers: int = 2, threads_per_worker: int = 1):
+    def __init__(self, workers: int = 2, threads_per_worker: int = 1, retries: int = 2):
         if workers < 1:
             raise ConfigError("--workers must be >= 1")
-        self.workers, self.threads = workers, threads_per_worker
+        self.workers, self.threads, self.retries = workers, threads_per_worker, retries
+        #: number of fresh pools started after a worker died
+        self.restarts = 0
 
     def map_unordered(self, fn, tasks):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from collections import deque
 
-        tasks = list(tasks)
-        if not tasks:
-            return
+        from .errors import ConfbenchError
+
+        state = {"pending": deque(enumerate(tasks)), "suspects": deque(), "attempts": {}, "failures": []}
+        while state["pending"] or state["suspects"]:
+            yield from self._one_pool(fn, state)
+        if state["failures"]:
+            f = state["failures"]
+            raise ConfbenchError(f"{len(f)} task(s) failed (finished tasks are saved; rerun to resume): "
+                                 + "; ".join(f"{k}: {e}" for k, e in f[:5]))
+
+    def _next(self, state, in_flight: int):
+        """The next (index, task) to submit, or None: suspects one at a time and alone."""
+        if state["suspects"]:
+            return state["suspects"].popleft() if in_flight == 0 else None
+        if state["pending"] and in_flight < self.workers:
+            return state["pending"].popleft()
+        return None
+
+    def _one_pool(self, fn, state):
+        """Run tasks on one fresh pool until it breaks or nothing is left."""
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
         ctx = mp.get_context("spawn")
+        lost = []
         with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(self.threads,)) as pool:
-            futs = {pool.submit(fn, t): t for t in tasks}
-            failures = []
+            running = {}
             try:
-                for f in as_completed(futs):
-                    # drop the finished future at once: it holds its result (the task's pixel
-                    # arrays), and keeping all of them made the driver's memory grow with the tasks
-                    task = futs.pop(f)
-                    try:
-                        res = f.result()
-                    except Exception as exc:  # a crashed worker or a bug: report, keep the rest
-                        failures.append((getattr(task, "key", "?"), f"{type(exc).__name__}: {exc}"))
-                        continue
-                    del f
-                    yield task, res
-                    del res
+                while True:
+                    nxt = self._next(state, len(running))
+                    while nxt is not None:
+                        running[pool.submit(fn, nxt[1])] = nxt
+                        nxt = self._next(state, len(running))
+                    if not running:
+                        break
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        # drop the finished future at once: it holds the task's pixel arrays
+                        i, task = running.pop(f)
+                        try:
+                            res = f.result()
+                        except BrokenProcessPool:
+                            lost.append((i, task))
+                            continue
+                        except Exception as exc:  # a bug in the task function: report, keep the rest
+                            state["failures"].append((getattr(task, "key", "?"), f"{type(exc).__name__}: {exc}"))
+                            continue
+                        del f
+                        yield task, res
+                        del res
+                    if lost:
+                        lost += list(running.values())
+                        break
             except BaseException:
-                for f in futs:
+                for f in running:
                     f.cancel()
                 raise
-        if failures:
-            from .errors import ConfbenchError
-
-            raise ConfbenchError(f"{len(failures)} task(s) failed (finished tasks are saved; rerun to resume): "
-                                 + "; ".join(f"{k}: {e}" for k, e in failures[:5]))
+        if lost:
+            self.restarts += 1
+            for i, task in lost:
+                state["attempts"][i] = state["attempts"].get(i, 0) + 1
+                if state["attempts"][i] > self.retries:
+                    state["failures"].append((getattr(task, "key", "?"), f"its worker process died on each of "
+                                                                         f"{self.retries + 1} attempts"))
+                else:
+                    state["suspects"].append((i, task))
 
     def describe(self) -> dict:
-        return {"type": "processes", "workers": self.workers, "threads_per_worker": self.threads}
+        return {"type": "processes", "workers": self.workers, "threads_per_worker": self.threads,
+                "retries": self.retries}
 
 
 def make_executor(name: str = "serial", workers: int = 1, threads_per_worker: int = 1, scheduler: str = None):

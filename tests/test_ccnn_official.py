@@ -45,7 +45,7 @@ def model_cache(tmp_path, monkeypatch):
 
 
 def test_reader_equals_tensorflow(ckpt_dir, tmp_path):
-    from confbench.tfcheckpoint import read_checkpoint
+    from confbench.models.tfcheckpoint import read_checkpoint
 
     py = _tf_python()
     out = tmp_path / "tf.npz"
@@ -62,7 +62,7 @@ def test_reader_equals_tensorflow(ckpt_dir, tmp_path):
 
 
 def test_reader_errors(tmp_path):
-    from confbench.tfcheckpoint import read_checkpoint
+    from confbench.models.tfcheckpoint import read_checkpoint
 
     (tmp_path / "x.index").write_bytes(b"\0" * 64)
     with pytest.raises(FormatError, match="x.index.*magic"):

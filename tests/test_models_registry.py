@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 from confbench.errors import ConfigError, FormatError, UnknownNameError
-from confbench.reldepth import models as M
+from confbench.models import registry as M
+from confbench.reldepth.auto import best_offline_provider
 
 
 @pytest.fixture
@@ -34,7 +35,7 @@ def served(tmp_path):
 
 
 def test_registry_entries_are_complete():
-    doc = json.loads((Path(M.__file__).resolve().parents[1] / "data" / "models.json").read_text())
+    doc = json.loads((Path(M.__file__).resolve().parent / "registry.json").read_text())
     names = [e["name"] for e in doc["models"]]
     assert names == ["depth-anything-v2-small", "pydnet++", "pydnet++-onnx"]
     for e in doc["models"]:
@@ -116,18 +117,18 @@ def test_resolve_model_offline(isolated, tmp_path):
 
 
 def test_best_offline_provider(isolated, tmp_path, monkeypatch):
-    best = M.best_offline_provider()
+    best = best_offline_provider()
     assert best["type"] == "simulated" and "SIMULATED" in best["why"]
     (isolated / "depth-anything-v2-small.onnx").write_bytes(b"x")
-    best = M.best_offline_provider()
+    best = best_offline_provider()
     assert best == {"type": "onnx", "model": "depth-anything-v2-small", "why": best["why"]}
     f = tmp_path / "other.tflite"
     f.write_bytes(b"x")
     monkeypatch.setenv("CONFBENCH_RELDEPTH_MODEL", str(f))
-    assert M.best_offline_provider()["type"] == "tflite"
+    assert best_offline_provider()["type"] == "tflite"
     monkeypatch.setenv("CONFBENCH_RELDEPTH_MODEL", str(tmp_path / "missing.onnx"))
     with pytest.raises(ConfigError):  # an explicit setting never falls back silently
-        M.best_offline_provider()
+        best_offline_provider()
 
 
 def test_make_reldepth_auto_and_registry_defaults(isolated):

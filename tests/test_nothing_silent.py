@@ -305,10 +305,12 @@ def test_pred_right_feeds_left_right_methods_and_optional_inputs_are_recorded(ds
     assert set(pf[pf.method == "lrc"].status) == {"ok"}
     assert set(pf[pf.method == "ddcv-ref"].optional_used) == {"right_disparity"}
     rc, _, err = run_cli(args + ["--out", str(tmp_path / "b")], capsys)
+    assert rc == 1 and "asked for by name could not run: lrc" in err  # named, so not running is a failure
+    rc, _, err = run_cli(args + ["--out", str(tmp_path / "b"), "--keep-going"], capsys)
     pf = pd.read_csv(tmp_path / "b" / "per_frame.csv", keep_default_na=False)
     assert rc == 0 and set(pf[pf.method == "lrc"].status) == {"unavailable"}
     assert set(pf[pf.method == "ddcv-ref"].optional_used) == {""}
-    assert "not run: lrc: needs 'right_disparity'" in err
+    assert "not run (accepted with --keep-going): lrc" in err and "needs 'right_disparity'" in err
 
 
 def test_table3_does_not_time_maps_read_from_files_or_from_the_input_network():

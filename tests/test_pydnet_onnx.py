@@ -70,7 +70,7 @@ def _hybrid_conv_reference(x, w_int8, w_scale, bias, stride, pads):
 def test_emulation_equals_reference_hybrid_conv(stride, pads, integer_conv):
     import onnxruntime as ort
 
-    from confbench.reldepth.pydnet_convert import emulate_hybrid_convs
+    from confbench.models.pydnet_convert import emulate_hybrid_convs
 
     rng = np.random.default_rng(3)
     w = rng.integers(-127, 128, (6, 4, 3, 3)).astype(np.int8)
@@ -92,7 +92,7 @@ def test_emulation_equals_reference_hybrid_conv(stride, pads, integer_conv):
 
 
 def test_emulation_refuses_per_channel_scales():
-    from confbench.reldepth.pydnet_convert import emulate_hybrid_convs
+    from confbench.models.pydnet_convert import emulate_hybrid_convs
     from onnx import numpy_helper
 
     w = np.ones((2, 1, 3, 3), np.int8)
@@ -169,7 +169,7 @@ def converted(tmp_path_factory):
     if not TFLITE.is_file():
         pytest.skip(f"shared model not available: {TFLITE}")
     need_shared("kitti2015", "training")
-    from confbench.reldepth.pydnet_convert import convert_pydnet, run_tf2onnx
+    from confbench.models.pydnet_convert import convert_pydnet, run_tf2onnx
 
     d = tmp_path_factory.mktemp("pydnet")
     run_tf2onnx(TFLITE, d / "raw.onnx", _tf2onnx_python())
@@ -211,7 +211,7 @@ def test_whole_network_within_tflite_own_one_ulp_sensitivity(converted):
 
 def test_convert_command_errors(tmp_path):
     from confbench.errors import ConfigError
-    from confbench.model_convert import convert_model
+    from confbench.models.convert import convert_model
 
     with pytest.raises(ConfigError, match="--tflite FILE"):
         convert_model("pydnet++", out_dir=tmp_path)

@@ -11,32 +11,17 @@ report every problem of a layout at once.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional
 
 from ..errors import DatasetError
 from ..frame import Frame
 from ..registry import Registry
+from .check import CheckReport, deep_check
 
 DATASETS = Registry("dataset", entry_point_group="confbench.datasets",
                     builtin_modules=[f"confbench.datasets.{m}" for m in
                                      ("kitti", "middlebury", "eth3d", "sceneflow", "sample", "generic")])
-
-
-@dataclass
-class CheckReport:
-    """Outcome of validating a dataset layout: frames found and every problem seen."""
-
-    dataset: str
-    root: str
-    frames: List[Frame] = field(default_factory=list)
-    problems: List[str] = field(default_factory=list)
-    notes: List[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        return not self.problems
 
 
 class DatasetAdapter:
@@ -92,7 +77,6 @@ class DatasetAdapter:
         if not frames and not problems:
             rep.problems.append(f"no frames found; expected layout: {self.layout}")
         if deep:
-            from .check import deep_check
             deep_check(rep)
         return rep
 

@@ -1,6 +1,6 @@
 """Deep validation of a discovered dataset: load every GT, mask and image.
 
-:func:`deep_check` appends to a :class:`~confbench.datasets.base.CheckReport`:
+:func:`deep_check` appends to a :class:`CheckReport`:
 
 * problems: an unreadable file (images are decoded in full), left/right/GT/mask size mismatch, GT with no
   valid pixel (each names the frame and file; every frame is checked);
@@ -9,12 +9,28 @@
 """
 from __future__ import annotations
 
-from typing import Optional
+from dataclasses import dataclass, field
+from typing import List, Optional
 
 import numpy as np
 
 from ..errors import ConfbenchError
-from .base import CheckReport
+from ..frame import Frame
+
+
+@dataclass
+class CheckReport:
+    """Outcome of validating a dataset layout: frames found and every problem seen."""
+
+    dataset: str
+    root: str
+    frames: List[Frame] = field(default_factory=list)
+    problems: List[str] = field(default_factory=list)
+    notes: List[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
 
 
 def _size(path, what, fid, problems) -> Optional[tuple]:

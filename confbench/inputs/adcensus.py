@@ -51,7 +51,6 @@ cache), so a volume never travels with a disparity it did not produce.
 from __future__ import annotations
 
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Dict, Optional

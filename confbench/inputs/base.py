@@ -54,6 +54,8 @@ class InputMaps:
     better (conventions in :class:`confbench.frame.Inputs`), or None.
     ``aux``: named float32 (H, W) auxiliary maps (methods ask for ``"aux:<name>"``).
     ``files``: what was read or written, for provenance (name -> path string).
+    ``checks``: what reading saw that the run must judge (``negative_share``: the share of the
+    prediction's valid values that were negative, see :mod:`confbench.run.sanity`).
     """
 
     disparity: np.ndarray
@@ -63,6 +65,7 @@ class InputMaps:
     right_cost_volume: Optional[np.ndarray] = None
     aux: Dict[str, np.ndarray] = field(default_factory=dict)
     files: Dict[str, str] = field(default_factory=dict)
+    checks: Dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         self.disparity = np.asarray(self.disparity, dtype=np.float32)

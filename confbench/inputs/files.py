@@ -105,9 +105,11 @@ class FileSource(InputSource):
             out["cost_volume"] = self.cost_layout.find(frame)
         return out
 
-    def _read(self, layout, frame: Frame, shape) -> Tuple[np.ndarray, Path]:
+    def _read(self, layout, frame: Frame, shape, checks: Optional[dict] = None) -> Tuple[np.ndarray, Path]:
         path = layout.find(frame)
-        d = layout.read(path)
+        d, seen = layout.read_checked(path)
+        if checks is not None:
+            checks.update(seen)
         if shape is not None and tuple(d.shape) != tuple(shape):
             raise InputError(f"{path}: {layout.kind} is {_hw(d.shape)} but frame {frame.dataset}/{frame.frame_id} "
                              f"is {_hw(shape)} (its left image / GT); predictions must be at the frame's resolution")
@@ -123,7 +125,8 @@ class FileSource(InputSource):
         from .predictions import find_stack
 
         shape = frame_shape(frame)
-        disp, path = self._read(self.layout, frame, shape)
+        checks: dict = {}
+        disp, path = self._read(self.layout, frame, shape, checks)
         if shape is None:
             shape = disp.shape
         files = {"disparity": str(path)}
@@ -144,7 +147,8 @@ class FileSource(InputSource):
         if self.cost_layout is not None and needs is not None and "cost_volume" in needs:
             cost, cpath = self._read_cost(frame, shape)
             files["cost_volume"] = str(cpath)
-        return InputMaps(disparity=disp, right_disparity=right, stack=stack, cost_volume=cost, files=files)
+        return InputMaps(disparity=disp, right_disparity=right, stack=stack, cost_volume=cost, files=files,
+                         checks=checks)
 
     def _read_cost(self, frame: Frame, shape) -> Tuple[np.ndarray, Path]:
         from ..io.arrays import read_npy

@@ -111,7 +111,7 @@ from ..checksum import sha256_file  # noqa: E402
 
 
 def _session(model_path, providers=None, threads=None):
-    from ..onnxrt import get_session
+    from ..models.sessions import get_session
 
     if not Path(model_path).is_file():
         raise ConfigError(f"ONNX model {model_path} not found")

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..frame import Frame
-from ..io.disparity import FORMAT_SUFFIXES, decode_raw, read_disparity
+from ..io.disparity import FORMAT_SUFFIXES, decode_disparity, decode_raw, read_disparity
 
 SUFFIXES = (".pfm", ".png", ".npy", ".npz", ".tif", ".tiff")
 DISPARITY_KINDS = ("disparity", "right disparity")
@@ -128,8 +128,17 @@ class FileLayout:
     # -- loading ------------------------------------------------------------------------
     def read(self, path: Path) -> np.ndarray:
         """Decode one file with this layout's format options (float32 (H, W), NaN invalid)."""
+        return self.read_checked(path)[0]
+
+    def read_checked(self, path: Path):
+        """:meth:`read` and what decoding saw: ``{"negative_share": ...}`` for disparity kinds
+        (the share of valid values that were negative, now NaN; see :mod:`confbench.run.sanity`)."""
         if self.kind in DISPARITY_KINDS:
-            return read_disparity(path, fmt=self.fmt, scale=self.scale, invalid=self.invalid, negate=self.negate)
+            d, neg = decode_disparity(path, fmt=self.fmt, scale=self.scale, invalid=self.invalid, negate=self.negate)
+            return d, {"negative_share": neg}
+        return self._read_other(path), {}
+
+    def _read_other(self, path: Path) -> np.ndarray:
         d = decode_raw(path, self.fmt, self.scale, self.invalid, zero_invalid=False)
         if self.negate:
             np.negative(d, out=d)

@@ -170,7 +170,7 @@ class PSMNetSource(InputSource):
 
     # -- model ---------------------------------------------------------------------------
     def session(self):
-        from ..onnxrt import get_session
+        from ..models.sessions import get_session
 
         return get_session(self.model, threads=self.threads, providers=self.providers,
                            what="PSMNet ONNX model")
@@ -276,7 +276,7 @@ class PSMNetSource(InputSource):
     def describe(self) -> dict:
         side = {}
         try:
-            from ..methods.onnx_models import read_sidecar
+            from ..models.sidecar import read_sidecar
 
             side = read_sidecar(self.model)
         except FormatError as exc:

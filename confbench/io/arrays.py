@@ -13,7 +13,7 @@ import numpy as np
 from numpy.lib import format as npformat
 
 from ..errors import FormatError
-from . import read_bytes
+from .files import read_bytes
 
 #: npz keys tried in order when a file holds several arrays
 NPZ_KEYS = ("disparity", "disp")

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import positive_scale
+from .files import positive_scale
 from ..errors import ConfigError, FormatError
 
 FORMATS = ("auto", "pfm", "kitti", "png", "npy", "npz", "tiff")
@@ -93,19 +93,27 @@ def decode_raw(path, fmt: str, scale: float = 1.0, invalid=None, zero_invalid: b
 
 def read_disparity(path, fmt: str = "auto", scale: float = 1.0, invalid=None, negate: bool = False) -> np.ndarray:
     """Read a disparity map: float32 (H, W), positive pixels, NaN = invalid (rules in the module docstring)."""
+    return decode_disparity(path, fmt, scale, invalid, negate)[0]
+
+
+def decode_disparity(path, fmt: str = "auto", scale: float = 1.0, invalid=None, negate: bool = False):
+    """:func:`read_disparity` and the share of its finite non-zero values that were negative
+    (0.0 for a clean map; those pixels are NaN in the map): ``(disparity, negative_share)``."""
     d = decode_raw(path, fmt, scale, invalid)
     if negate:
         np.negative(d, out=d)
     fin = np.isfinite(d)
     nz = fin & (d != 0)
-    if nz.any() and not (d[nz] > 0).any():
+    n_nz = int(nz.sum())
+    n_neg = int((nz & (d < 0)).sum())
+    if n_nz and n_neg == n_nz:
         if negate:
             raise FormatError(path, "every valid disparity is negative after negation; "
                                     "the map already stores positive values, drop negate=True / --negate")
         raise FormatError(path, "every valid disparity is negative (a RAFT-style flow-x map?); "
                                 "read it with negate=True (--negate)")
     d[~fin | ~(d > 0)] = np.nan
-    return d
+    return d, (n_neg / n_nz if n_nz else 0.0)
 
 
 def write_disparity(path, disp) -> None:
@@ -117,7 +125,7 @@ def write_disparity(path, disp) -> None:
     """
     import io as _io
 
-    from . import atomic_write_bytes
+    from .files import atomic_write_bytes
     from .pfm import write_pfm
     from .png import write_kitti_png
 

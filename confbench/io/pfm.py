@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..errors import FormatError
-from . import atomic_write_bytes, read_bytes
+from .files import atomic_write_bytes, read_bytes
 
 _WS = b" \t\r\n\v\f"
 _MAX_HEADER = 1 << 16

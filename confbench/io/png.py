@@ -15,9 +15,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from . import positive_scale
+from .files import positive_scale
 from ..errors import FormatError
-from . import atomic_write_bytes, read_bytes
+from .files import atomic_write_bytes, read_bytes
 
 COLOURMAP_MSG = "looks like a colour-mapped visualisation ({c}-channel {b}-bit), not raw disparity"
 

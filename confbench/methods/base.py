@@ -31,8 +31,8 @@ from ..registry import Registry
 FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "cost-volume", "precomputed", "other")
 
 #: modules of confbench.methods that register the built-in methods
-BUILTIN_MODULES = ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "precomputed",
-                   "psmnet_conf", "sednet")
+BUILTIN_MODULES = ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "ccnn_official",
+                   "precomputed", "psmnet_conf", "sednet")
 
 METHODS = Registry("confidence method", entry_point_group="confbench.methods",
                    builtin_modules=[f"confbench.methods.{m}" for m in BUILTIN_MODULES])

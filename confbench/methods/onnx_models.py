@@ -34,7 +34,6 @@ by the protocol.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Optional
 
@@ -42,10 +41,11 @@ import numpy as np
 
 from ..errors import ConfbenchError, ConfigError, FormatError, InputError, MissingInputError
 from ..frame import Inputs
-from ..onnxrt import get_session, resolve_providers  # noqa: F401  (re-exported)
+from ..checksum import sha256_file
+from ..models.sessions import get_session, resolve_providers  # noqa: F401  (re-exported)
+from ..models.sidecar import default_model_path, read_sidecar
 from .base import register_method
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
 #: conventions used when a model has no sidecar JSON (per confbench method)
 DEFAULT_SPECS = {
@@ -57,27 +57,6 @@ DEFAULT_SPECS = {
     "otb": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=16, radius=80),
     "onnx": dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=1, radius=0),
 }
-
-def default_model_path(name: str) -> Path:
-    return MODELS_DIR / f"{name}.onnx"
-
-
-def _sha256(path: Path) -> str:
-    from ..checksum import sha256_file
-
-    return sha256_file(path)
-
-
-def read_sidecar(model_path: Path) -> dict:
-    """The model's JSON sidecar (same stem, ``.json``) or ``{}``."""
-    side = Path(model_path).with_suffix(".json")
-    if not side.exists():
-        return {}
-    try:
-        return json.loads(side.read_text())
-    except (OSError, ValueError) as exc:
-        raise FormatError(side, f"cannot be read as the model's JSON sidecar ({exc})") from None
-
 
 def _spec(method: str, model_path: Path, **over) -> dict:
     s = dict(DEFAULT_SPECS[method])
@@ -203,7 +182,7 @@ def model_info(method: str, model=None) -> dict:
     path = Path(model) if model else default_model_path(method)
     d = {"model_path": str(path)}
     if path.is_file():
-        d["model_sha256"] = _sha256(path)
+        d["model_sha256"] = sha256_file(path)
         side = read_sidecar(path)
         if side:
             d["model_provenance"] = side
@@ -263,4 +242,3 @@ for _name in ("ccnn", "lgc", "otb"):
                     description=_DOCS[_name] + ", int8-quantised (baselines/quantize.py)",
                     provenance="baselines/README.md (quantised variants)", info=_i)(_f)
 
-from . import ccnn_official  # noqa: E402,F401  (registers 'ccnn-official': the official weights, converted locally)

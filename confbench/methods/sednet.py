@@ -136,9 +136,9 @@ def sednet_features(stack: np.ndarray, maxdisp: float = DEFAULT_MAXDISP,
 # --------------------------------------------------------------------------- ONNX session
 
 def _session(model: Path, threads: int):
-    """The cached onnxruntime session for ``model`` (:func:`confbench.onnxrt.get_session`), checked
+    """The cached onnxruntime session for ``model`` (:func:`confbench.models.sessions.get_session`), checked
     for the head's input/output names."""
-    from ..onnxrt import get_session
+    from ..models.sessions import get_session
 
     model = Path(model)
     sess = get_session(model, threads, what="SEDNet head ONNX model (expected the file shipped in "

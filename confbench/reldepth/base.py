@@ -34,7 +34,8 @@ from ..frame import Frame
 from ..registry import Registry
 
 #: provider factories: ``RELDEPTH.get(type)(**params) -> RelDepthProvider``
-RELDEPTH = Registry("relative depth provider", entry_point_group="confbench.reldepth")
+RELDEPTH = Registry("relative depth provider", entry_point_group="confbench.reldepth",
+                    builtin_modules=[f"confbench.reldepth.{m}" for m in ("files", "onnx_model", "simulated", "tflite_model")])
 
 
 from ..naming import slug as slugify  # noqa: E402  (the one slug function)
@@ -158,7 +159,7 @@ class ModelFileMixin:
     _sha: Optional[str] = None
 
     def _resolve(self, model) -> None:
-        from .models import get_entry, registry_names, resolve_model
+        from ..models.registry import get_entry, registry_names, resolve_model
 
         self.model_ref = str(model)
         self.model_path = resolve_model(model)
@@ -177,7 +178,7 @@ class ModelFileMixin:
         return self._sha
 
     def model_info(self) -> dict:
-        from .models import where_found
+        from ..models.registry import where_found
 
         model = str(self.model_path) if self.registry_name is None or self.model_ref != self.registry_name \
             else f"{self.registry_name}: {self.model_path.name} {where_found(self.model_path)}"
@@ -209,20 +210,11 @@ def _expected_shape(left_image, gt):
     return None
 
 
-_BUILTINS_LOADED = False
 
-
-def _ensure_builtin_providers() -> None:
-    global _BUILTINS_LOADED
-    if _BUILTINS_LOADED:
-        return
-    _BUILTINS_LOADED = True
-    from . import files, onnx_model, simulated, tflite_model  # noqa: F401  (importing registers them)
 
 
 def provider_types() -> list:
     """Names of the registered provider types."""
-    _ensure_builtin_providers()
     return RELDEPTH.names()
 
 
@@ -233,7 +225,7 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
 
     * an existing :class:`RelDepthProvider` (returned as is);
     * ``"simulated"`` (strength 0.5, seed 0), ``"none"``, or ``"auto"``
-      (:func:`confbench.reldepth.models.best_offline_provider`: a real model
+      (:func:`confbench.reldepth.auto.best_offline_provider`: a real model
       if one is available offline, else simulated — the caller should print
       which one it got, ``provider.describe()`` says);
     * a models-registry name (``"depth-anything-v2-small"``, ``"pydnet++"``)
@@ -242,7 +234,6 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
       type's parameters (flat or under ``params``). A ``why`` key (as
       returned by ``best_offline_provider``) is ignored.
     """
-    _ensure_builtin_providers()
     if spec is None or isinstance(spec, RelDepthProvider):
         return spec
     if isinstance(spec, str):
@@ -250,7 +241,7 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
         if s.lower() in ("none", "off", ""):
             return None
         if s.lower() == "auto":
-            from .models import best_offline_provider
+            from .auto import best_offline_provider
 
             return make_reldepth(best_offline_provider())
         if s in RELDEPTH:
@@ -270,7 +261,7 @@ def make_reldepth(spec: Any) -> Optional[RelDepthProvider]:
 
 def _model_factory(model, **params) -> RelDepthProvider:
     """Type ``"model"``: a registry name or model path, dispatched to ``onnx`` / ``tflite``."""
-    from .models import MODEL_TYPES_BY_SUFFIX, get_entry, registry_names
+    from ..models.registry import MODEL_TYPES_BY_SUFFIX, get_entry, registry_names
 
     if str(model) in registry_names():
         kind = get_entry(str(model))["type"]
@@ -285,7 +276,7 @@ RELDEPTH.register("model", _model_factory, description="a registry name or model
 
 
 def _spec_from_string(s: str) -> dict:
-    from .models import MODEL_TYPES_BY_SUFFIX, get_entry, registry_names
+    from ..models.registry import MODEL_TYPES_BY_SUFFIX, get_entry, registry_names
 
     p = Path(s).expanduser()
     if s in registry_names():

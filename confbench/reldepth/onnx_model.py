@@ -104,7 +104,7 @@ class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
     @property
     def session(self):
         if self._session is None:
-            from ..onnxrt import get_session
+            from ..models.sessions import get_session
 
             self._session = get_session(self.model_path, self.threads or 0, self.providers,
                                         what="ONNX relative-depth model")

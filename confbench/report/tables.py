@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import TYPE_CHECKING, Dict, List, Optional
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from ..atomic import atomic_write_text
 from ..results.folder import method_order
 from ..results.statistics import best_two, extra_criteria
 from . import paper
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SIM_NOTE = "relative depth simulated from ground truth"
 TRAINED_NOTE = "input network possibly trained on these frames"
@@ -122,6 +125,8 @@ def footer(meta: dict) -> List[str]:
         lines.append(f"Override accepted: {o}")
     for f in meta.get("failures") or []:
         lines.append(f"Failure accepted (--keep-going): {f}")
+    for w in meta.get("warnings") or []:
+        lines.append(f"Warning: {w}")
     return lines
 
 

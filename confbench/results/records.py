@@ -130,24 +130,28 @@ class RunOutcome:
     lost: List[str] = field(default_factory=list)
     warnings: List[str] = field(default_factory=list)
     overrides: List[str] = field(default_factory=list)
+    #: methods the configuration named that could not run somewhere (a failure unless --keep-going)
+    not_run: List[str] = field(default_factory=list)
+    #: methods of ``methods = "auto"`` that did not apply to these inputs (said in one line)
+    not_applicable: List[str] = field(default_factory=list)
     keep_going: bool = False
     skip_missing: bool = False
 
     def to_json(self) -> dict:
-        return {"failures": self.failures, "lost": self.lost, "warnings": self.warnings,
-                "overrides": self.overrides, "keep_going": self.keep_going, "skip_missing": self.skip_missing}
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
     @classmethod
     def from_json(cls, d: dict) -> "RunOutcome":
-        return cls(**{k: d.get(k, cls.__dataclass_fields__[k].default_factory() if k in
-                                ("failures", "lost", "warnings", "overrides") else False)
-                      for k in cls.__dataclass_fields__})
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
 
     def error(self, out) -> Optional[str]:
         """The one-line error that makes the run exit non-zero, or None when it succeeded."""
         if self.lost and not self.skip_missing:
             return (f"{len(self.lost)} (dataset, input, frame) task(s) could not be evaluated: {self.lost[0]}; "
                     f"pass --skip-missing to accept a partial evaluation (other results: {out})")
+        if self.not_run and not self.keep_going:
+            return (f"{len(self.not_run)} method(s) asked for by name could not run: {self.not_run[0]}; fix the "
+                    f"cause, leave the method out, or pass --keep-going to accept the run without it (results: {out})")
         if self.failures and not self.keep_going:
             return (f"{len(self.failures)} method result(s) failed, e.g. {self.failures[0]}; fix the cause and "
                     f"rerun (finished results are kept), or pass --keep-going to accept the run without them "

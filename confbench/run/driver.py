@@ -151,7 +151,7 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
 
 
 def _input_sources(plan: Plan) -> dict:
-    from .plan import get_source
+    from .sources import get_source
 
     out = {}
     for t in plan.tasks:
@@ -166,7 +166,7 @@ def _input_sources(plan: Plan) -> dict:
 def _outcome(out: Path, plan: Plan, cfg: RunConfig, computed: dict) -> RunOutcome:
     """The run's outcome from the records of every planned task: those computed now, the others
     as stored (reused results carry their warnings too)."""
-    builder = OutcomeBuilder()
+    builder = OutcomeBuilder(explicit_methods=not cfg.methods_auto and bool(cfg.methods))
     for t in plan.tasks:
         labels = [m.label for m in t.methods]
         res = computed.get(t.relpath())

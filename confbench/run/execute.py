@@ -21,14 +21,15 @@ from __future__ import annotations
 import os
 import platform
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Dict, Optional
 
 import numpy as np
 
 from ..errors import ConfbenchError, InputError, MissingInputError
 from ..frame import Inputs
 from ..results.records import OPTIMAL, FrameResult, MethodResult, TaskResult, curve_results, scalar_results
-from .plan import Task, get_prior, get_source
+from .plan import Task
+from .sources import get_prior, get_source
 
 #: warm-up is paid once per (process, method label, parameters)
 _WARM: set = set()
@@ -83,7 +84,7 @@ def run_task(task: Task) -> TaskResult:
 
 def _load_input(task: Task, needs: set, meta: dict):
     """GT, masks and the input's maps of the task's frame; problems raise :class:`_Stop`."""
-    from .sanity import scale_problem
+    from .sanity import scale_problem, sign_problem
 
     frame = task.frame
     cache = Path(task.cache_dir) if task.cache_dir else None
@@ -102,9 +103,13 @@ def _load_input(task: Task, needs: set, meta: dict):
                     f"but the GT of {frame.frame_id} is {gt.shape[0]}x{gt.shape[1]}")
     if task.protocol_obj.mask not in masks:
         raise _Stop(f"mask '{task.protocol_obj.mask}' not available for this frame (has {sorted(masks)})")
-    problem = scale_problem(disp, gt, what=f"input '{task.input_name}' on {task.dataset}/{frame.frame_id}",
-                            fmt=task.input_spec.get("fmt", "auto"), scale=task.input_spec.get("scale", 1.0),
-                            path=maps.files.get("disparity"))
+    where = f"input '{task.input_name}' on {task.dataset}/{frame.frame_id}"
+    share = float(maps.checks.get("negative_share", 0.0))
+    problem = sign_problem(share, maps.files.get("disparity") or where) or \
+        scale_problem(disp, gt, what=where, fmt=task.input_spec.get("fmt", "auto"),
+                      scale=task.input_spec.get("scale", 1.0), path=maps.files.get("disparity"))
+    if share > 0:
+        meta["negative_share"] = share
     if problem is not None:
         if task.sanity_check:
             raise _Stop(f"InputError: {problem}", status="failed")

@@ -25,6 +25,7 @@ from ..frame import Frame
 from ..naming import slug
 from ..results.records import RESULTS_FORMAT
 from .identity import files_identity, stable_hash
+from .sources import get_prior, get_source
 
 
 #: methods not run when ``methods = "auto"``: they need parameters a user must give
@@ -216,29 +217,6 @@ def _relabel(frame: Frame, label: str) -> Frame:
 
 # --------------------------------------------------------------------------- priors and inputs
 
-_CACHES: Dict[str, Dict[str, Any]] = {"input": {}, "prior": {}}
-
-
-def get_source(spec: Dict[str, Any]):
-    """The input source of ``spec`` (built once per process)."""
-    from ..inputs.base import make_input
-
-    key = stable_hash(spec)
-    if key not in _CACHES["input"]:
-        _CACHES["input"][key] = make_input(spec)
-    return _CACHES["input"][key]
-
-
-def get_prior(spec):
-    """The relative-depth provider of ``spec`` (built once per process)."""
-    from ..reldepth import make_reldepth
-
-    key = stable_hash(spec)
-    if key not in _CACHES["prior"]:
-        _CACHES["prior"][key] = make_reldepth(spec)
-    return _CACHES["prior"][key]
-
-
 def resolve_reldepth(spec):
     """``auto`` -> the best provider available offline (a real model if one is found); else as given."""
     if spec == "auto":
@@ -249,9 +227,23 @@ def resolve_reldepth(spec):
 
 
 def _input_specs(cfg: RunConfig) -> List[Dict[str, Any]]:
+    """The run's inputs; a name a dataset asks for (``inputs = [...]``) that no input entry has is
+    the built-in input of that name (as on the command line), or an error listing the known ones."""
+    from ..inputs.base import INPUTS
+
     names = [s["name"] for s in cfg.inputs]
     if len(set(names)) != len(names):
         raise ConfigError(f"input names must be unique: {names}")
+    for d in cfg.datasets:
+        for n in d.inputs or []:
+            if n in names:
+                continue
+            if n not in INPUTS or n == "files":
+                raise ConfigError(f"dataset '{d.key}' asks for input '{n}', which is neither an input of this run "
+                                  f"({', '.join(names) or 'none'}) nor a built-in input "
+                                  f"({', '.join(k for k in INPUTS.names() if k != 'files')})")
+            cfg.inputs.append({"name": n})
+            names.append(n)
     return cfg.inputs
 
 
@@ -328,7 +320,7 @@ class Plan:
 def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
     """Resolve ``cfg`` into tasks (see the module docstring); raises before any work on every
     problem that can be known now."""
-    from .sanity import preflight_inputs
+    from .sanity import preflight_inputs, preflight_prior
 
     specs = resolve_methods(cfg)
     input_specs = _input_specs(cfg)
@@ -345,6 +337,9 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
         except ConfbenchError:
             prior = None  # a model that fails to load: each frame's prior methods say why
     frames, problems, notes = discover(cfg)
+    named = [m.label for m in methods if "reldepth" in m.method.needs] if not cfg.methods_auto else []
+    if prior is not None and getattr(prior, "kind", "") == "files" and named:
+        preflight_prior(prior, frames, named)
     checks = preflight_inputs(cfg, frames, _inputs_of)
     skip_ok = cfg.skip_missing or any(d.skip_missing for d in cfg.datasets)
     if checks.missing and not skip_ok:

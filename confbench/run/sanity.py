@@ -6,6 +6,15 @@ compared with the GT on the pixels where both are valid: when the median ratio p
 is outside [1/1.5, 1.5] the run refuses, with one line naming the file, the ratio and the scale
 that would fit. ``--no-sanity-check`` (config ``sanity_check = false``, also per input) accepts
 the input as it is; every accepted override is recorded in run.json and in the table footers.
+
+Sign: a disparity map has no negative values, and decoding turns negative ones into invalid
+pixels. A prediction with negative values on :data:`NEGATIVE_REFUSE` (1 %) or more of its valid
+pixels (a sign flipped on part of the frame, an offset or flow map) is refused like a wrong
+scale; below that share the run goes on and warns (console, run.json ``warnings``, table
+footers) with the share per input. All-negative maps are refused when read (``--negate``).
+
+Size: the first frames' predictions are read before any work, so one at another resolution than
+its frame (the common 352x1216 KITTI crop) is refused at once, naming the file and both sizes.
 """
 from __future__ import annotations
 
@@ -25,6 +34,35 @@ MIN_PIXELS = 100
 #: when it is evaluated)
 PREFLIGHT_FRAMES = 3
 _COMMON_SCALES = (1, 2, 4, 8, 16, 32, 64, 100, 128, 256, 512, 1000, 1024)
+#: a prediction with at least this share of negative valid values is refused (see above)
+NEGATIVE_REFUSE = 0.01
+
+
+def sign_problem(share: float, where: str) -> Optional[str]:
+    """The refusal line for a prediction whose valid values are ``share`` negative, else None."""
+    if share < NEGATIVE_REFUSE:
+        return None
+    return (f"{where}: {100 * share:.3g} % of the valid disparities are negative (a sign flipped on part of the "
+            f"map, or an offset / flow map?); they would silently count as invalid pixels. Fix the file (or "
+            f"--negate when every value is flipped); --no-sanity-check (or sanity_check = false) accepts it, "
+            f"counting them invalid")
+
+
+def sign_warning(share: float) -> Optional[str]:
+    """The warning for a small share of negative values (counted invalid), else None."""
+    if not 0 < share < NEGATIVE_REFUSE:
+        return None
+    return f"{100 * share:.2g} % of the valid disparities were negative and count as invalid pixels"
+
+
+def size_problem(pred_shape, gt_shape, where: str) -> Optional[str]:
+    if tuple(pred_shape) == tuple(gt_shape):
+        return None
+    (h, w), (gh, gw) = pred_shape, gt_shape
+    hint = (" (a crop, e.g. KITTI's 352x1216: pad it back to the frame's size, as the KITTI devkit does "
+            "with zeros = invalid)" if h <= gh and w <= gw else "")
+    return (f"{where}: prediction is {h}x{w} but the frame (its GT) is {gh}x{gw}{hint}; predictions must be at "
+            f"the frame's resolution")
 
 
 def median_ratio(pred: np.ndarray, gt: np.ndarray) -> Optional[tuple]:
@@ -81,7 +119,7 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
     """Before any work: every ``files`` input's file for every frame (missing ones listed,
     ambiguous ones refused at once) and the scale of the first :data:`PREFLIGHT_FRAMES` frames
     of each (dataset, files input)."""
-    from .plan import get_source
+    from .sources import get_source
 
     out = Checks()
     for spec in cfg.inputs:
@@ -109,11 +147,17 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                     continue
                 checked += 1
                 try:
-                    pred, gt = src.layout.read(path), fr.load_gt()
+                    (pred, seen), gt = src.layout.read_checked(path), fr.load_gt()
                 except ConfbenchError:
                     continue  # reported with its file when the frame is evaluated
-                msg = scale_problem(pred, gt, what=f"input '{spec['name']}'", fmt=src.layout.fmt,
-                                    scale=src.layout.scale, path=path)
+                problem = size_problem(pred.shape, gt.shape, str(path))
+                if problem and not (cfg.skip_missing or d.skip_missing):
+                    raise InputError(f"input '{spec['name']}': {problem} (--skip-missing skips such frames)")
+                if problem:
+                    continue  # --skip-missing: the frame is skipped, with this reason, when evaluated
+                msg = sign_problem(seen.get("negative_share", 0.0), str(path)) or \
+                    scale_problem(pred, gt, what=f"input '{spec['name']}'", fmt=src.layout.fmt,
+                                  scale=src.layout.scale, path=path)
                 if msg is None:
                     continue
                 if out.enabled[spec["name"]]:
@@ -121,3 +165,17 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                 out.overrides.append(f"input '{spec['name']}' accepted although {msg.split(': ', 1)[1].split(';')[0]} "
                                      f"({d.key}/{fr.frame_id})")
     return out
+
+
+def preflight_prior(prior, frames: Dict[str, list], methods: List[str]) -> None:
+    """Before any work: a prior read from files must decode for the first frame of every dataset
+    when methods asked for by name need it (else they could not run on any frame)."""
+    from ..errors import ConfigError
+
+    for ds, frs in frames.items():
+        fr = frs[0]
+        try:
+            prior.compute(fr, None, fr.load_gt() if fr.gt is not None else None)
+        except ConfbenchError as exc:
+            raise ConfigError(f"{', '.join(methods)} need the relative-depth prior, but it cannot be read for "
+                              f"{ds}/{fr.frame_id}: {exc}") from None

@@ -1,6 +1,7 @@
-"""The registry of monocular relative-depth models confbench knows how to run, and the local model cache.
+"""The registry of model files confbench knows (monocular relative-depth networks, converted
+weights), and the local model cache.
 
-Entries live in ``confbench/data/models.json`` (name, type ``onnx`` /
+Entries live in ``confbench/models/registry.json`` (name, type ``onnx`` /
 ``tflite``, source URL, expected SHA-256, licence, input/output
 conventions). Nothing is ever downloaded implicitly:
 
@@ -15,8 +16,6 @@ conventions). Nothing is ever downloaded implicitly:
 * :func:`resolve_model` — offline: a local path, or an entry found in the
   cache folders; otherwise a :class:`~confbench.errors.ConfigError` saying
   how to fetch it;
-* :func:`best_offline_provider` — the spec of the best relative-depth
-  provider available without network.
 
 Model cache: ``$CONFBENCH_MODELS`` (may list several folders separated by
 ``os.pathsep``; downloads go to the first) or else
@@ -30,27 +29,24 @@ import copy
 import hashlib
 import json
 import os
-import tempfile
 import urllib.request
 from pathlib import Path
 from typing import Dict, List, Optional
 
+from ..atomic import atomic_write_stream
 from ..errors import ConfigError, FormatError, UnknownNameError
+from .sidecar import PACKAGE_MODELS_DIR  # models shipped inside the package (searched after the cache)
 
 #: which provider type runs a model file, by suffix
 MODEL_TYPES_BY_SUFFIX = {".onnx": "onnx", ".tflite": "tflite"}
 
 _REGISTRY: Optional[Dict[str, dict]] = None
-#: preference order of best_offline_provider (better models first)
-_PREFERENCE = ("depth-anything-v2-small", "pydnet++-onnx", "pydnet++")
-#: models shipped inside the package (searched after the model cache folders)
-PACKAGE_MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
 
 def _registry() -> Dict[str, dict]:
     global _REGISTRY
     if _REGISTRY is None:
-        path = Path(__file__).resolve().parents[1] / "data" / "models.json"
+        path = Path(__file__).resolve().parent / "registry.json"
         try:
             doc = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
@@ -135,7 +131,7 @@ def list_models(cache_dir=None) -> List[dict]:
 
 
 def _sha256(path: Path) -> str:
-    from .base import sha256_file
+    from ..checksum import sha256_file
 
     return sha256_file(path)
 
@@ -170,28 +166,24 @@ def fetch_model(name: str, cache_dir=None, sha256: Optional[str] = None, force: 
         if _sha256(dest) == expected:
             return dest
     src = url or entry["url"]
-    fd, tmp = tempfile.mkstemp(prefix=dest.name + ".", suffix=".part", dir=dest_dir)
     h = hashlib.sha256()
-    try:
-        with os.fdopen(fd, "wb") as out:
-            try:
-                with urllib.request.urlopen(src, timeout=timeout) as resp:  # noqa: S310 (user-requested download)
-                    for block in iter(lambda: resp.read(1 << 20), b""):
-                        h.update(block)
-                        out.write(block)
-            except OSError as exc:  # URLError is an OSError
-                raise ConfigError(f"model '{name}': download from {src} failed: {exc}") from None
+
+    def chunks():
+        try:
+            with urllib.request.urlopen(src, timeout=timeout) as resp:  # noqa: S310 (user-requested download)
+                for block in iter(lambda: resp.read(1 << 20), b""):
+                    h.update(block)
+                    yield block
+        except OSError as exc:  # URLError is an OSError
+            raise ConfigError(f"model '{name}': download from {src} failed: {exc}") from None
+
+    def verify():
         got = h.hexdigest()
         if got != expected:
             raise FormatError(src, f"sha256 of the downloaded file is {got}, expected {expected}; the partial file "
                                    f"was removed (a wrong or changed file, or a broken download: retry, or check the source)")
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+
+    atomic_write_stream(dest, chunks(), verify)
     return dest
 
 
@@ -208,54 +200,9 @@ def resolve_model(name_or_path, cache_dir=None) -> Path:
             return found
         dirs = ", ".join(str(d) for d in model_dirs(cache_dir))
         how = (f"create it once with `{reg[name]['convert']}`" if reg[name].get("convert") and not reg[name].get("url")
-               else f"fetch it once with `confbench models fetch {name}` (or confbench.reldepth.fetch_model('{name}'))")
+               else f"fetch it once with `confbench models fetch {name}` (or confbench.models.fetch_model('{name}'))")
         raise ConfigError(f"model '{name}' is not in the local model cache (looked for {reg[name]['filename']} in {dirs}); "
                           f"{how}, or point CONFBENCH_MODELS at a folder holding it")
     if p.suffix.lower() in MODEL_TYPES_BY_SUFFIX or os.sep in name or "/" in name:
         raise ConfigError(f"model file {p} does not exist")
     raise UnknownNameError("relative-depth model", name, reg)
-
-
-def _runtime_available(kind: str) -> bool:
-    import importlib.util
-
-    mod = {"onnx": "onnxruntime", "tflite": "ai_edge_litert"}.get(kind)
-    return mod is not None and importlib.util.find_spec(mod) is not None
-
-
-def best_offline_provider() -> dict:
-    """The spec of the best relative-depth provider usable offline.
-
-    1. ``$CONFBENCH_RELDEPTH_MODEL`` (a registry name or a model path): used
-       if set; a value that does not resolve raises :class:`ConfigError`
-       (an explicit setting never falls back silently);
-    2. else the first registry entry (Depth Anything V2 Small, then
-       PyDNet++ as ONNX, then PyDNet++ as TFLite) present in the model cache
-       (or bundled in ``confbench/models/``) whose runtime is installed;
-    3. else ``{"type": "simulated"}`` — a prior derived from ground truth.
-
-    The dict carries a ``why`` key explaining the choice (ignored by
-    :func:`make_reldepth`); the caller should print it.
-    """
-    env = os.environ.get("CONFBENCH_RELDEPTH_MODEL")
-    if env:
-        path = resolve_model(env)
-        if env in _registry():
-            kind = _registry()[env]["type"]
-        else:
-            kind = MODEL_TYPES_BY_SUFFIX.get(path.suffix.lower())
-            if kind is None:
-                raise ConfigError(f"CONFBENCH_RELDEPTH_MODEL={env}: cannot tell the model type from the suffix "
-                                  f"'{path.suffix}' (expected {', '.join(MODEL_TYPES_BY_SUFFIX)})")
-        return {"type": kind, "model": env, "why": f"CONFBENCH_RELDEPTH_MODEL={env} ({path})"}
-    names = [n for n in _PREFERENCE if n in _registry()] + [n for n in registry_names() if n not in _PREFERENCE]
-    for name in names:
-        e = _registry()[name]
-        found = _find_local(e)
-        if found is not None and _runtime_available(e["type"]):
-            return {"type": e["type"], "model": name,
-                    "why": f"real monocular network '{name}' ({e['type']}, {found.name}) found {where_found(found)}"}
-    return {"type": "simulated",
-            "why": f"no relative-depth model found offline (looked in the model cache: $CONFBENCH_MODELS, else "
-                   f"$CONFBENCH_CACHE/models or ~/.cache/confbench/models; create PyDNet++ with `confbench models "
-                   f"convert pydnet++ --tflite FILE`); using a prior SIMULATED from ground truth"}

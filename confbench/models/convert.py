@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Optional
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 CONVERTIBLE = ("ccnn-official", "pydnet++")
 
@@ -26,14 +26,14 @@ CONVERTIBLE = ("ccnn-official", "pydnet++")
 def convert_model(name: str, checkpoint=None, tflite=None, tf2onnx_python: Optional[str] = None,
                   out_dir=None) -> Path:
     """Convert ``name`` (one of :data:`CONVERTIBLE`) into ``out_dir`` (default: the model cache); returns the file."""
-    from .reldepth.models import model_dirs
+    from .registry import model_dirs
 
     dest = Path(out_dir) if out_dir else model_dirs()[0]
     if name == "ccnn-official":
         if not checkpoint:
             raise ConfigError("models convert ccnn-official needs --checkpoint DIR (the folder holding "
                               "CCNN.model-595140.index and .data-00000-of-00001, or that prefix)")
-        from .methods.ccnn_official import convert
+        from .ccnn_official import convert
 
         return convert(checkpoint, dest)
     if name in ("pydnet++", "pydnet++-onnx"):
@@ -42,13 +42,13 @@ def convert_model(name: str, checkpoint=None, tflite=None, tf2onnx_python: Optio
                               "`confbench models fetch pydnet++` downloads it)")
         if not Path(tflite).is_file():
             raise ConfigError(f"{tflite}: TFLite file not found")
-        from .reldepth.models import get_entry
-        from .reldepth.pydnet_convert import convert_pydnet
+        from .registry import get_entry
+        from .pydnet_convert import convert_pydnet
 
         out = dest / get_entry("pydnet++-onnx")["filename"]
         n = convert_pydnet(tflite, out, tf2onnx_python or sys.executable)
-        from .atomic import atomic_write_json
-        from .checksum import sha256_file
+        from ..atomic import atomic_write_json
+        from ..checksum import sha256_file
 
         atomic_write_json(out.with_suffix(".json"), {
             "name": "pydnet++-onnx", "sha256": sha256_file(out),

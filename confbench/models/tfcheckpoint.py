@@ -22,7 +22,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from .errors import FormatError
+from ..errors import FormatError
 
 _MAGIC = 0xDB4775248B80FB57
 #: TensorFlow DataType enum -> numpy dtype

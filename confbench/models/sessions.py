@@ -25,7 +25,7 @@ import threading
 from pathlib import Path
 from typing import Dict, Tuple
 
-from .errors import ConfigError, FormatError
+from ..errors import ConfigError, FormatError
 
 _SESSIONS: Dict[Tuple, object] = {}
 _LOCK = threading.Lock()
