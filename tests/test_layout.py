@@ -16,9 +16,7 @@ KERNELS = {"confbench.methods.ddcv_kernel", "confbench.methods.handcrafted_kerne
            "confbench.methods.cost_measures_kernels", "confbench.inputs.adcensus_kernels"}
 KERNEL_PACKAGES = ("confbench.methods.ddcv.",)
 #: modules still over a limit (issue #21 open): each must still be over, so the list only shrinks
-OVER_LIMIT = {"confbench.methods.ddcv", "confbench.methods.handcrafted", "confbench.metrics.pooling",
-              "confbench.methods.cost_measures", "confbench.metrics.protocol",
-              "confbench.models.pydnet_convert"}
+OVER_LIMIT = {"confbench.methods.ddcv"}
 
 
 def _modules():

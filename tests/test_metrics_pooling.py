@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from confbench.errors import InputError
-from confbench.metrics.pooling import CurveAccumulator, _f32_keys, _keys_to_f32, frame_result
+from confbench.metrics.pooling import CurveAccumulator, frame_result
+from confbench.metrics.selection import _f32_keys, _keys_to_f32
 from confbench.metrics.protocol import get_protocol
 from confbench.metrics.roc import auc, density_grid, optimal_curve, roc_curve
 

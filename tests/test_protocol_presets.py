@@ -6,8 +6,8 @@ import pytest
 
 from confbench.errors import ConfigError, InputError
 from confbench.metrics.pooling import CurveAccumulator, frame_result
-from confbench.metrics.protocol import (Protocol, criteria, get_protocol, parse_metrics, prepare_confidence,
-                                        select_pixels)
+from confbench.metrics.criteria import criteria, parse_metrics
+from confbench.metrics.protocol import Protocol, get_protocol, prepare_confidence, select_pixels
 
 
 def laf_reference(frames, theta=3.0, intervals=20):

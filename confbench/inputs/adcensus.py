@@ -332,12 +332,12 @@ class ADCensusSource(InputSource):
 
     def cache_key(self, frame: Frame) -> dict:
         """Everything the disparity depends on (compared verbatim with the cached key)."""
-        from .cache import file_fingerprint
+        from ..identity import file_identity
 
         p = {k: v for k, v in self.params.items() if k != "threads"}  # threads do not change the result
         return {"kind": self.kind, "params": dict(sorted(p.items())), "ndisp": frame.ndisp,
                 "with_right": self.with_right, "version": 1,
-                "left": file_fingerprint(frame.left_path), "right": file_fingerprint(frame.right_path)}
+                "left": file_identity(frame.left_path), "right": file_identity(frame.right_path)}
 
     def compute(self, frame: Frame, left_volume: bool = True, right_volume: bool = True) -> InputMaps:
         return compute_adcensus(frame.load_left(), frame.load_right(), kind=self.kind, ndisp=frame.ndisp,

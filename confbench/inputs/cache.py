@@ -12,7 +12,7 @@ so ``<cache_dir>/<name>/<ds>`` can be handed back as a ``files`` input root.
 PFM maps store NaN-invalid float32 disparity in pixels.
 
 The key file records everything the result depends on (matcher parameters,
-OpenCV version, the input images' size and modification time, ...). A
+OpenCV version, the input images' content identity (:func:`confbench.identity.file_identity`), ...). A
 cached entry is used only when its key equals the current key *exactly*;
 otherwise the maps are recomputed and overwritten -- a changed parameter is
 never silently reused. Every file is written atomically by
@@ -58,18 +58,6 @@ def cache_paths(cache_dir, source_name: str, frame: Frame) -> Dict[str, object]:
             "right": parent / f"{stem}_right.pfm",
             "stack": [parent / f"{stem}_s{k}.pfm" for k in range(N_LEVELS)],
             "key": parent / f"{stem}.key.json"}
-
-
-def file_fingerprint(path) -> Optional[dict]:
-    """``{"path", "size", "mtime_ns"}`` of a file (None when ``path`` is None or missing)."""
-    if path is None:
-        return None
-    p = Path(path)
-    try:
-        st = p.stat()
-    except OSError:
-        return {"path": str(p), "missing": True}
-    return {"path": str(p.resolve()), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
 def _normalise(key: dict) -> dict:

@@ -280,12 +280,12 @@ class MatcherSource(InputSource):
 
     def cache_key(self, frame: Frame) -> dict:
         """Everything the result depends on (compared verbatim with the cached key)."""
-        from .cache import file_fingerprint
+        from ..identity import file_identity
 
         return {"kind": self.kind, "params": dict(sorted(self.params.items())), "ndisp": frame.ndisp,
                 "with_right": self.with_right, "with_stack": self.with_stack,
                 "upsample": self.upsample, "opencv": cv2.__version__,
-                "left": file_fingerprint(frame.left_path), "right": file_fingerprint(frame.right_path)}
+                "left": file_identity(frame.left_path), "right": file_identity(frame.right_path)}
 
     def compute(self, frame: Frame) -> InputMaps:
         return compute_matcher(self.kind, frame.load_left(), frame.load_right(), ndisp=frame.ndisp,

@@ -223,11 +223,11 @@ class PSMNetSource(InputSource):
         """Everything the cached maps depend on (compared verbatim with the stored key)."""
         import onnxruntime
 
-        from .cache import file_fingerprint
+        from ..identity import file_identity
 
         return {"kind": self.kind, "model_sha256": self.model_sha256(), "onnxruntime": onnxruntime.__version__,
                 "providers": str(self.providers or "cpu"), "processing": PROCESSING_VERSION,
-                "left": file_fingerprint(frame.left_path), "right": file_fingerprint(frame.right_path)}
+                "left": file_identity(frame.left_path), "right": file_identity(frame.right_path)}
 
     @staticmethod
     def aux_path(cache_dir, source_name: str, frame: Frame) -> Path:

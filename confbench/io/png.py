@@ -47,7 +47,11 @@ def single_channel(path, img: np.ndarray, what: str = "disparity") -> np.ndarray
         return np.ascontiguousarray(img[..., 0])
     bits = img.dtype.itemsize * 8
     if c in (3, 4) and img.dtype == np.uint8:
-        raise FormatError(path, COLOURMAP_MSG.format(c=c, b=bits).replace("raw disparity", f"raw {what}"))
+        msg = COLOURMAP_MSG.format(c=c, b=bits).replace("raw disparity", f"raw {what}")
+        if what == "relative depth":
+            msg += ("; if it is an OpenCV colour map of the prior (e.g. Depth Anything V2's PLASMA PNGs), name the "
+                    "map to decode it exactly: --reldepth files:DIR:colormap=plasma (config colormap = \"plasma\")")
+        raise FormatError(path, msg)
     raise FormatError(path, f"has {c} channels ({img.dtype}), expected a single-channel {what} image")
 
 

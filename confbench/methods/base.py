@@ -31,7 +31,7 @@ from ..registry import Registry
 FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "cost-volume", "precomputed", "other")
 
 #: modules of confbench.methods that register the built-in methods
-BUILTIN_MODULES = ("ddcv", "handcrafted", "cost_measures", "pandora_measures", "onnx_models", "ccnn_official",
+BUILTIN_MODULES = ("ddcv", "handcrafted_methods", "cost_measures_methods", "pandora_measures", "onnx_models", "ccnn_official",
                    "precomputed", "psmnet_conf", "sednet")
 
 METHODS = Registry("confidence method", entry_point_group="confbench.methods",

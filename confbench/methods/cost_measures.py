@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from . import cost_measures_kernels as _k
-from .base import register_method
+from .checks import grey_image, nonneg, positive
 
 FAMILY = "cost-volume"
 _HM = "Hu & Mordohai, PAMI 2012"
@@ -62,25 +62,6 @@ def _volume(cv, what: str = "cost volume") -> np.ndarray:
         raise InputError(f"{what}: expected a float32 (D, H, W) volume with D >= 2, got shape {a.shape}")
     return np.ascontiguousarray(a, dtype=np.float32)
 
-
-def _pos(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what} must be a number > 0, got {value!r}") from None
-    if not v > 0:
-        raise ConfigError(f"{what} must be > 0, got {value!r}")
-    return v
-
-
-def _nonneg(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what} must be a number >= 0, got {value!r}") from None
-    if not v >= 0:
-        raise ConfigError(f"{what} must be >= 0, got {value!r}")
-    return v
 
 
 def curve_statistics(cv, local: bool = False) -> Dict[str, np.ndarray]:
@@ -142,7 +123,7 @@ def curvature(cv):
 
 def local_curve(cv, gamma: float = 1.0):
     """LC: (max(c(d1-1), c(d1+1)) - c1) / gamma."""
-    gamma = _pos(gamma, "lc: gamma")
+    gamma = positive(gamma, "lc: gamma")
     cv = _volume(cv)
     st = curve_statistics(cv)
     lo, hi = _neighbour_costs(cv, st)
@@ -151,7 +132,7 @@ def local_curve(cv, gamma: float = 1.0):
 
 def peak_ratio(cv, eps: float = 1e-3, naive: bool = False):
     """PKR: (c2m + eps) / (c1 + eps); PKRN (``naive``): (c2 + eps) / (c1 + eps)."""
-    eps = _nonneg(eps, "pkr: eps")
+    eps = nonneg(eps, "pkr: eps")
     st = curve_statistics(cv, local=not naive)
     top = st["c2"] if naive else st["c2m"]
     out = ((top + np.float32(eps)) / (st["c1"] + np.float32(eps))).astype(np.float32)
@@ -203,21 +184,21 @@ def _exp_measure(cv, mode: int, scale: float):
 
 def maximum_likelihood(cv, sigma: float = 0.3):
     """MLM: exp(-c1 / 2s^2) / sum_d exp(-c(d) / 2s^2) (computed as 1 / sum_d exp(-(c(d) - c1) / 2s^2))."""
-    sigma = _pos(sigma, "mlm: sigma")
+    sigma = positive(sigma, "mlm: sigma")
     s, _ = _exp_measure(cv, 0, 1.0 / (2.0 * sigma * sigma))
     return (1.0 / s).astype(np.float32)
 
 
 def attainable_likelihood(cv, sigma: float = 0.2):
     """AML: 1 / sum_d exp(-(c(d) - c1)^2 / 2s^2)."""
-    sigma = _pos(sigma, "aml: sigma")
+    sigma = positive(sigma, "aml: sigma")
     s, _ = _exp_measure(cv, 1, 1.0 / (2.0 * sigma * sigma))
     return (1.0 / s).astype(np.float32)
 
 
 def perturbation(cv, s: float = 0.1):
     """PER: -sum_{d != d1} exp(-(c1 - c(d))^2 / s^2)."""
-    s = _pos(s, "per: s")
+    s = positive(s, "per: s")
     v, _ = _exp_measure(cv, 2, 1.0 / (s * s))
     return (-v).astype(np.float32)
 
@@ -227,7 +208,7 @@ def negative_entropy(cv, temperature: float = 0.18):
 
     Default T = 0.18 = 2 * 0.3^2: the distribution MLM takes the peak of (costs in [0, 2]
     give an almost flat softmax with T = 1)."""
-    t = _pos(temperature, "nem: temperature")
+    t = positive(temperature, "nem: temperature")
     v, _ = _exp_measure(cv, 3, 1.0 / t)
     return v.astype(np.float32)
 
@@ -248,7 +229,7 @@ def disparity_ambiguity(cv):
 
 def left_right_difference(cv, rcv, eps: float = 1e-3):
     """LRD: (c2 - c1 + eps) / (|c1 - min_d rcv(x - d1, d)| + eps)."""
-    eps = _nonneg(eps, "lrd: eps")
+    eps = nonneg(eps, "lrd: eps")
     cv, rcv = _volume(cv), _volume(rcv, "right cost volume")
     if rcv.shape[1:] != cv.shape[1:]:
         raise InputError(f"right cost volume shape {rcv.shape} does not match the left volume {cv.shape}")
@@ -270,20 +251,12 @@ def uniqueness_constraint(cv, asymmetric: bool = False):
     return out
 
 
-def _grey(img, what):
-    a = np.asarray(img)
-    if a.ndim == 3:
-        a = cv2.cvtColor(np.ascontiguousarray(a, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
-    if a.ndim != 2:
-        raise InputError(f"{what}: expected an (H, W, 3) RGB or (H, W) grey image, got shape {a.shape}")
-    return np.ascontiguousarray(a, dtype=np.float64)
-
 
 def zero_mean_sad(left, right, disparity, radius: int = 2):
     """ZSAD: minus the mean zero-mean absolute difference of the windows at d = round(disparity)."""
     if isinstance(radius, bool) or not isinstance(radius, (int, np.integer)) or radius < 0:
         raise ConfigError(f"zsad: radius must be an integer >= 0, got {radius!r}")
-    gl, gr = _grey(left, "left image"), _grey(right, "right image")
+    gl, gr = (grey_image(left, "left image").astype(np.float64), grey_image(right, "right image").astype(np.float64))
     disp = np.asarray(disparity, dtype=np.float64)
     if gl.shape != disp.shape or gr.shape != disp.shape:
         raise InputError(f"zsad: images {gl.shape}/{gr.shape} and disparity {disp.shape} differ in size")
@@ -338,7 +311,7 @@ def _offset(cv, max_offset):
 
 def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, cost_params=None):
     """DSM: (DTS_L(x) * DTS_R(x - d1) + eps) / (c1^2 + eps)."""
-    eps = _nonneg(eps, "dsm: eps")
+    eps = nonneg(eps, "dsm: eps")
     cv = _volume(cv)
     T = _offset(cv, max_offset)
     st = curve_statistics(cv)
@@ -370,172 +343,3 @@ def self_aware_matching(cv, left, max_offset=None, cost_params=None):
     out = np.empty(cv.shape[1:], np.float64)
     _k.samm(cv, pos, neg, st["d1"], out)
     return out.astype(np.float32)
-
-
-# --------------------------------------------------------------------------- registration
-
-def _ctx(inputs) -> str:
-    where = "/".join(s for s in (inputs.dataset, inputs.frame_id) if s) or "frame"
-    return where + (f" (input '{inputs.input_name}')" if inputs.input_name else "")
-
-
-def _call(inputs, fn, *args, **kw):
-    try:
-        return fn(*args, **kw)
-    except InputError as exc:
-        raise InputError(f"{_ctx(inputs)}: {exc}") from exc
-
-
-_CV = ("cost_volume",)
-
-
-def _reg(name, needs, provenance):
-    return register_method(name, family=FAMILY, needs=needs, higher_is_better=True, provenance=provenance)
-
-
-@_reg("msm", _CV, _HM)
-def _m_msm(inputs):
-    """MSM matching score: -c1, minus the minimum cost (higher = more confident)."""
-    return _call(inputs, msm, inputs.cost_volume)
-
-
-@_reg("cur", _CV, _HM)
-def _m_cur(inputs):
-    """CUR curvature: c(d1-1) + c(d1+1) - 2 c1 at the cost minimum (higher = more confident)."""
-    return _call(inputs, curvature, inputs.cost_volume)
-
-
-@_reg("lc", _CV, "Wedel et al. 2009; " + _UCM)
-def _m_lc(inputs, gamma: float = 1.0):
-    """LC local curve: (max(c(d1-1), c(d1+1)) - c1) / gamma (higher = more confident)."""
-    return _call(inputs, local_curve, inputs.cost_volume, gamma)
-
-
-@_reg("pkr", _CV, _HM)
-def _m_pkr(inputs, eps: float = 1e-3):
-    """PKR peak ratio: (c2m + eps) / (c1 + eps), c2m the second local minimum (higher = more confident)."""
-    return _call(inputs, peak_ratio, inputs.cost_volume, eps, False)
-
-
-@_reg("pkrn", _CV, _HM)
-def _m_pkrn(inputs, eps: float = 1e-3):
-    """PKRN naive peak ratio: (c2 + eps) / (c1 + eps), c2 the second minimum (higher = more confident)."""
-    return _call(inputs, peak_ratio, inputs.cost_volume, eps, True)
-
-
-@_reg("apkr", _CV, "Kim et al., TIP 2017; " + _UCM)
-def _m_apkr(inputs, radius: int = 12, eps: float = 1e-3):
-    """APKR: mean of PKR over a (2r+1)^2 window (r = 12) (higher = more confident)."""
-    return _call(inputs, lambda: window_mean(peak_ratio(inputs.cost_volume, eps, False), radius))
-
-
-@_reg("apkrn", _CV, "Kim et al., TIP 2017; " + _UCM)
-def _m_apkrn(inputs, radius: int = 12, eps: float = 1e-3):
-    """APKRN: mean of PKRN over a (2r+1)^2 window (r = 12) (higher = more confident)."""
-    return _call(inputs, lambda: window_mean(peak_ratio(inputs.cost_volume, eps, True), radius))
-
-
-@_reg("mm", _CV, _HM)
-def _m_mm(inputs):
-    """MM maximum margin: c2m - c1, second local minimum (higher = more confident)."""
-    return _call(inputs, margin, inputs.cost_volume, False)
-
-
-@_reg("mmn", _CV, _HM)
-def _m_mmn(inputs):
-    """MMN naive maximum margin: c2 - c1, second minimum (higher = more confident)."""
-    return _call(inputs, margin, inputs.cost_volume, True)
-
-
-@_reg("wmn", _CV, _HM)
-def _m_wmn(inputs):
-    """WMN winner margin: (c2m - c1) / sum of costs (higher = more confident)."""
-    return _call(inputs, winner_margin, inputs.cost_volume, False)
-
-
-@_reg("wmnn", _CV, _HM)
-def _m_wmnn(inputs):
-    """WMNN naive winner margin: (c2 - c1) / sum of costs (higher = more confident)."""
-    return _call(inputs, winner_margin, inputs.cost_volume, True)
-
-
-@_reg("mlm", _CV, _HM)
-def _m_mlm(inputs, sigma: float = 0.3):
-    """MLM maximum likelihood: softmax weight of c1 with exp(-c / 2 sigma^2) (higher = more confident)."""
-    return _call(inputs, maximum_likelihood, inputs.cost_volume, sigma)
-
-
-@_reg("aml", _CV, _HM)
-def _m_aml(inputs, sigma: float = 0.2):
-    """AML attainable max. likelihood: 1 / sum exp(-(c - c1)^2 / 2 sigma^2) (higher = more confident)."""
-    return _call(inputs, attainable_likelihood, inputs.cost_volume, sigma)
-
-
-@_reg("nem", _CV, _HM)
-def _m_nem(inputs, temperature: float = 0.18):
-    """NEM negative entropy of softmax(-c / T), T = 0.18 (MLM's distribution), nats (higher = more confident)."""
-    return _call(inputs, negative_entropy, inputs.cost_volume, temperature)
-
-
-@_reg("noi", _CV, _HM)
-def _m_noi(inputs):
-    """NOI: minus the number of local minima of the cost curve (higher = more confident)."""
-    return _call(inputs, number_of_minima, inputs.cost_volume)
-
-
-@_reg("per", _CV, _HM)
-def _m_per(inputs, s: float = 0.1):
-    """PER perturbation: -sum over d != d1 of exp(-(c1 - c)^2 / s^2) (higher = more confident)."""
-    return _call(inputs, perturbation, inputs.cost_volume, s)
-
-
-@_reg("dam", _CV, _UCM)
-def _m_dam(inputs):
-    """DAM disparity ambiguity: -|d1 - d2|, d2 the second minimum's index (higher = more confident)."""
-    return _call(inputs, disparity_ambiguity, inputs.cost_volume)
-
-
-@_reg("lrd", ("cost_volume", "right_cost_volume"), _HM)
-def _m_lrd(inputs, eps: float = 1e-3):
-    """LRD left-right difference: (c2 - c1 + eps) / (|c1 - c1 of the right match| + eps) (higher = more confident)."""
-    return _call(inputs, left_right_difference, inputs.cost_volume, inputs.right_cost_volume, eps)
-
-
-@_reg("uc", _CV, "Di Stefano et al. 2004; " + _HM)
-def _m_uc(inputs):
-    """UC uniqueness constraint (binary): 1 if lowest cost among the pixels sharing its right match."""
-    return _call(inputs, uniqueness_constraint, inputs.cost_volume, False)
-
-
-@_reg("acc", _CV, _HM + " (asymmetric consistency check)")
-def _m_acc(inputs):
-    """ACC asymmetric consistency (binary): 1 if largest disparity and lowest cost among pixels sharing its right match."""
-    return _call(inputs, uniqueness_constraint, inputs.cost_volume, True)
-
-
-@_reg("zsad", ("disparity", "left_image", "right_image"), "Haeusler et al., CVPR 2013; " + _UCM)
-def _m_zsad(inputs, radius: int = 2):
-    """ZSAD: minus the mean zero-mean absolute difference of 5x5 grey windows at the input disparity."""
-    return _call(inputs, zero_mean_sad, inputs.left_image, inputs.right_image, inputs.disparity, radius)
-
-
-@_reg("dts", ("cost_volume", "left_image"), "Manduchi & Tomasi 1999; " + _HM)
-def _m_dts(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
-    """DTS distinctiveness: minimum AD-Census self-matching cost over offsets 1..D/2 (higher = more confident)."""
-    def run():
-        T = _offset(inputs.cost_volume, max_offset)
-        return distinctiveness_map(inputs.left_image, T, cost_params)
-    return _call(inputs, run)
-
-
-@_reg("dsm", ("cost_volume", "left_image", "right_image"), "Yoon & Kweon 2007; " + _HM)
-def _m_dsm(inputs, max_offset: Optional[int] = None, eps: float = 1e-3, cost_params: Optional[dict] = None):
-    """DSM distinctive similarity: (DTS_L * DTS_R(match) + eps) / (c1^2 + eps) (higher = more confident)."""
-    return _call(inputs, distinctive_similarity, inputs.cost_volume, inputs.left_image, inputs.right_image,
-                 max_offset, eps, cost_params)
-
-
-@_reg("samm", ("cost_volume", "left_image"), "Mordohai 2009; " + _HM)
-def _m_samm(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
-    """SAMM self-aware matching: correlation of the cost curve with the self-matching curve (higher = more confident)."""
-    return _call(inputs, self_aware_matching, inputs.cost_volume, inputs.left_image, max_offset, cost_params)

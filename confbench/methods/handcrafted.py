@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from . import handcrafted_kernels as _k
-from .base import register_method
+from .checks import grey_image, nonneg
 
 FAMILY = "hand-crafted"
 _HM = "Hu & Mordohai, PAMI 2012"
@@ -73,15 +73,6 @@ def _radius(radius) -> int:
     return int(radius)
 
 
-def _nonneg(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what} must be a number >= 0, got {value!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise ConfigError(f"{what} must be a finite number >= 0, got {value!r}")
-    return v
-
 
 def _finish(conf: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """float32 output with NaN at invalid centres."""
@@ -105,20 +96,6 @@ def _window_moments(disp: np.ndarray, r: int):
     return valid, _box_sum(valid, r), _box_sum(v, r), _box_sum(v * v, r), shift
 
 
-def _gray(image, shape, name: str = "left_image") -> np.ndarray:
-    im = np.asarray(image)
-    if im.dtype != np.uint8:
-        raise InputError(f"{name}: expected a uint8 image (RGB (H, W, 3) or grey (H, W)), got dtype {im.dtype}")
-    if im.ndim == 3 and im.shape[2] == 3:
-        g = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2GRAY)
-    elif im.ndim == 2:
-        g = np.ascontiguousarray(im)
-    else:
-        raise InputError(f"{name}: expected shape (H, W, 3) RGB or (H, W) grey, got {im.shape}")
-    if g.shape != tuple(shape):
-        raise InputError(f"{name}: image size {g.shape} differs from the disparity size {tuple(shape)}")
-    return g
-
 
 def _distance_to(mask: np.ndarray) -> np.ndarray:
     """Euclidean distance (px, float32) of every pixel to the nearest True pixel of ``mask``.
@@ -140,7 +117,7 @@ def _distance_to(mask: np.ndarray) -> np.ndarray:
 def _saturate(a: np.ndarray, saturate) -> np.ndarray:
     if saturate is None:
         return a
-    return np.minimum(a, _nonneg(saturate, "saturate"))
+    return np.minimum(a, nonneg(saturate, "saturate"))
 
 
 # --------------------------------------------------------------------------- window statistics
@@ -155,7 +132,7 @@ def disparity_agreement(disp, radius: int = 5, tol: float = 1.0) -> np.ndarray:
     d = _as_disp(disp)
     r = _radius(radius)
     valid = np.isfinite(d)
-    agree = _k.agreement_counts(d, r, _nonneg(tol, "tol"))
+    agree = _k.agreement_counts(d, r, nonneg(tol, "tol"))
     n = np.rint(_box_sum(valid, r)) - 1  # valid neighbours, centre excluded
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.where(n > 0, agree / np.maximum(n, 1), 0.0)
@@ -215,7 +192,7 @@ def median_binary(disp, radius: int = 5, threshold: float = 3.0) -> np.ndarray:
     Same median as :func:`median_deviation`.  Source: Poggi et al. ICCV 2017.
     """
     d = _as_disp(disp)
-    t = _nonneg(threshold, "threshold")
+    t = nonneg(threshold, "threshold")
     med = _k.window_nanmedian(d, _radius(radius))
     with np.errstate(invalid="ignore"):
         ok = np.abs(d.astype(np.float64) - med) <= t
@@ -311,7 +288,7 @@ def discontinuity_mask(disp, threshold: float = 1.0) -> np.ndarray:
     discontinuities (a hole is not evidence of a depth edge).
     """
     d = _as_disp(disp).astype(np.float64)
-    t = _nonneg(threshold, "threshold")
+    t = nonneg(threshold, "threshold")
     H, W = d.shape
     m = np.zeros((H, W), bool)
     with np.errstate(invalid="ignore"):
@@ -366,7 +343,7 @@ def distance_to_left_border(disp, saturate: Optional[float] = None) -> np.ndarra
     if saturate is None:
         saturate = math.ceil(float(d[valid].max())) if valid.any() else W
     x = np.broadcast_to(np.arange(W, dtype=np.float32)[None, :], (H, W))
-    return _finish(np.minimum(x, _nonneg(saturate, "saturate")), valid)
+    return _finish(np.minimum(x, nonneg(saturate, "saturate")), valid)
 
 
 # --------------------------------------------------------------------------- left / right
@@ -455,8 +432,8 @@ def distance_to_edges(disp, image, low: float = 50.0, high: float = 150.0,
     al. CVPR 2013 ("distance to edge"), as listed by Poggi et al. ICCV 2017.
     """
     d = _as_disp(disp)
-    g = _gray(image, d.shape)
-    lo, hi = _nonneg(low, "low"), _nonneg(high, "high")
+    g = grey_image(image, shape=d.shape)
+    lo, hi = nonneg(low, "low"), nonneg(high, "high")
     edges = cv2.Canny(g, lo, hi) > 0
     return _finish(_saturate(_distance_to(edges), saturate), np.isfinite(d))
 
@@ -470,7 +447,7 @@ def image_texture(disp, image, radius: int = 5) -> np.ndarray:
     """
     d = _as_disp(disp)
     r = _radius(radius)
-    g = _gray(image, d.shape).astype(np.float32)
+    g = grey_image(image, shape=d.shape).astype(np.float32)
     sx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     sy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
     mag = np.hypot(sx.astype(np.float64), sy.astype(np.float64)) / 8.0
@@ -478,125 +455,5 @@ def image_texture(disp, image, radius: int = 5) -> np.ndarray:
     return _finish(tex, np.isfinite(d))
 
 
-# --------------------------------------------------------------------------- registration
-
-def _ctx(inputs) -> str:
-    where = "/".join(s for s in (inputs.dataset, inputs.frame_id) if s) or "frame"
-    return f"{where}" + (f" (input '{inputs.input_name}')" if inputs.input_name else "")
-
-
-def _call(inputs, fn, *args, **kw):
-    try:
-        return fn(*args, **kw)
-    except InputError as exc:
-        raise InputError(f"{_ctx(inputs)}: {exc}") from exc
-
-
-def _register(name, needs, provenance, adapter):
-    return register_method(name, family=FAMILY, needs=needs, higher_is_better=True,
-                           provenance=provenance)(adapter)
-
-
-_D = ("disparity",)
-
-
-def _m_da(inputs, radius: int = 5, tol: float = 1.0):
-    """Disparity agreement: share of window neighbours within tol (1 px) of the centre (higher = more confident)."""
-    return _call(inputs, disparity_agreement, inputs.disparity, radius, tol)
-
-
-def _m_ds(inputs, radius: int = 5):
-    """Disparity scattering: -log(distinct rounded disparities / valid window pixels) (higher = more confident)."""
-    return _call(inputs, disparity_scattering, inputs.disparity, radius)
-
-
-def _m_mdd(inputs, radius: int = 5):
-    """Median deviation: -|d - window median| in px (higher = more confident)."""
-    return _call(inputs, median_deviation, inputs.disparity, radius)
-
-
-def _m_med(inputs, radius: int = 5, threshold: float = 3.0):
-    """Median check: 1 if |d - window median| <= 3 px else 0 (higher = more confident)."""
-    return _call(inputs, median_binary, inputs.disparity, radius, threshold)
-
-
-def _m_var(inputs, radius: int = 5):
-    """Variance: minus the window variance of disparity, px^2 (higher = more confident)."""
-    return _call(inputs, disparity_variance, inputs.disparity, radius)
-
-
-def _m_dvar(inputs, radius: int = 5):
-    """Centre deviation: minus the mean squared difference of the window to the centre disparity, px^2."""
-    return _call(inputs, centre_deviation, inputs.disparity, radius)
-
-
-def _m_rng(inputs, radius: int = 5):
-    """Range: minus (max - min) of the window disparities, px (higher = more confident)."""
-    return _call(inputs, disparity_range, inputs.disparity, radius)
-
-
-def _m_dvm(inputs):
-    """Gradient magnitude: minus |grad d| in px/px (higher = smoother = more confident)."""
-    return _call(inputs, gradient_magnitude, inputs.disparity)
-
-
-def _m_dtd(inputs, threshold: float = 1.0, saturate: Optional[float] = None):
-    """Distance to disparity discontinuities (jumps > 1 px), px (higher = more confident)."""
-    return _call(inputs, distance_to_discontinuity, inputs.disparity, threshold, saturate)
-
-
-def _m_db(inputs, saturate: Optional[float] = None):
-    """Distance to the image border, px (higher = more confident)."""
-    return _call(inputs, distance_to_border, inputs.disparity, saturate)
-
-
-def _m_dlb(inputs, saturate: Optional[float] = None):
-    """Distance to the left border saturated at ndisp (or the max disparity), px (higher = more confident)."""
-    if saturate is None and inputs.ndisp:
-        saturate = inputs.ndisp
-    return _call(inputs, distance_to_left_border, inputs.disparity, saturate)
-
-
-def _m_lrc(inputs, interp: str = "nearest"):
-    """Left-right consistency: -|d_L(x) - d_R(x - d_L(x))| in px (higher = more confident)."""
-    return _call(inputs, left_right_consistency, inputs.disparity, inputs.right_disparity, interp)
-
-
-def _m_ucd(inputs):
-    """Uniqueness: minus the number of other row pixels mapping to the same right pixel (higher = more confident)."""
-    return _call(inputs, uniqueness_disparity, inputs.disparity)
-
-
-def _m_dte(inputs, low: float = 50.0, high: float = 150.0, saturate: Optional[float] = None):
-    """Distance to Canny edges of the left image, px (higher = more confident)."""
-    return _call(inputs, distance_to_edges, inputs.disparity, inputs.left_image, low, high, saturate)
-
-
-def _m_tex(inputs, radius: int = 5):
-    """Image texture: mean left-image Sobel magnitude in the window (higher = more confident)."""
-    return _call(inputs, image_texture, inputs.disparity, inputs.left_image, radius)
-
-
-for _name, _needs, _prov, _fn in [
-    ("da", _D, _PTM, _m_da),
-    ("ds", _D, _PTM, _m_ds),
-    ("mdd", _D, "Spyropoulos et al. CVPR 2014; " + _PTM, _m_mdd),
-    ("med", _D, _PTM, _m_med),
-    ("var", _D, "Haeusler et al. CVPR 2013; " + _PTM, _m_var),
-    ("dvar", _D, "confbench variant of VAR (deviation from the centre)", _m_dvar),
-    ("rng", _D, "confbench extra (window disparity range)", _m_rng),
-    ("dvm", _D, "disparity gradient magnitude (confbench definition)", _m_dvm),
-    ("dtd", _D, _HM, _m_dtd),
-    ("db", _D, "Spyropoulos et al. CVPR 2014; " + _PTM, _m_db),
-    ("dlb", _D, _PTM, _m_dlb),
-    ("lrc", ("disparity", "right_disparity"), _HM, _m_lrc),
-    ("ucd", _D, _HM, _m_ucd),
-    ("dte", ("disparity", "left_image"), "Haeusler et al. CVPR 2013; " + _PTM, _m_dte),
-    ("tex", ("disparity", "left_image"), "confbench extra (left-image texture)", _m_tex),
-]:
-    _register(_name, _needs, _prov, _fn)
-del _name, _needs, _prov, _fn
-
-#: the registered names, all family "hand-crafted" and ``higher_is_better=True``
 HANDCRAFTED_METHODS = ("da", "ds", "mdd", "med", "var", "dvar", "rng", "dvm", "dtd", "db", "dlb",
                        "lrc", "ucd", "dte", "tex")

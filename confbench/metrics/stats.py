@@ -26,7 +26,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..errors import InputError
-from .protocol import Protocol, criteria, get_protocol
+from .criteria import criteria
+from .protocol import Protocol, get_protocol
 
 __all__ = ["frame_counts", "bootstrap_mean", "pooled_auc_weighted", "bootstrap_pooled", "paired_bootstrap",
            "wilcoxon_p", "interval", "DEFAULT_BOOT", "DEFAULT_SEED"]

@@ -41,6 +41,30 @@ import numpy as np
 from ..errors import ConfigError
 
 
+def _quantize_input_nodes(p: str, x: str, c127: str, c_half: str, c_one: str, c_zero: str, c_m127: str) -> list:
+    """TFLite's dynamic per-tensor input quantisation of ``x`` as ONNX nodes (names prefixed ``p``):
+    range = max |x| (1 where 0), q = clip(round_half_away(x * 127 / range), -127, 127) in ``p/qf``."""
+    from onnx import TensorProto, helper
+
+    return [
+        helper.make_node("Abs", [x], [p + "/abs"]),
+        helper.make_node("ReduceMax", [p + "/abs"], [p + "/range"], axes=[1, 2, 3], keepdims=1),  # opset 17
+        helper.make_node("Equal", [p + "/range", c_zero], [p + "/is0"]),
+        helper.make_node("Where", [p + "/is0", c_one, p + "/range"], [p + "/range1"]),
+        helper.make_node("Div", [c127, p + "/range1"], [p + "/inv"]),          # 127 / range
+        helper.make_node("Mul", [x, p + "/inv"], [p + "/a"]),
+        helper.make_node("Abs", [p + "/a"], [p + "/aa"]),
+        helper.make_node("Floor", [p + "/aa"], [p + "/fl"]),
+        helper.make_node("Sub", [p + "/aa", p + "/fl"], [p + "/frac"]),        # exact
+        helper.make_node("GreaterOrEqual", [p + "/frac", c_half], [p + "/up_b"]),
+        helper.make_node("Cast", [p + "/up_b"], [p + "/up"], to=TensorProto.FLOAT),
+        helper.make_node("Add", [p + "/fl", p + "/up"], [p + "/r"]),          # round half away from 0
+        helper.make_node("Sign", [p + "/a"], [p + "/sg"]),
+        helper.make_node("Mul", [p + "/r", p + "/sg"], [p + "/rs"]),
+        helper.make_node("Clip", [p + "/rs", c_m127, c127], [p + "/qf"]),
+    ]
+
+
 def emulate_hybrid_convs(model, integer_conv: bool = False):
     """Rewrite every ``DequantizeLinear(int8 W) -> Conv`` of a tf2onnx graph into TFLite's hybrid arithmetic.
 
@@ -87,23 +111,7 @@ def emulate_hybrid_convs(model, integer_conv: bool = False):
         x, out = node.input[0], node.output[0]
         attrs = {a.name: helper.get_attribute_value(a) for a in node.attribute}
         has_bias = len(node.input) > 2 and bool(node.input[2])
-        nn = [
-            helper.make_node("Abs", [x], [p + "/abs"]),
-            helper.make_node("ReduceMax", [p + "/abs"], [p + "/range"], axes=[1, 2, 3], keepdims=1),  # opset 17
-            helper.make_node("Equal", [p + "/range", c_zero], [p + "/is0"]),
-            helper.make_node("Where", [p + "/is0", c_one, p + "/range"], [p + "/range1"]),
-            helper.make_node("Div", [c127, p + "/range1"], [p + "/inv"]),          # 127 / range
-            helper.make_node("Mul", [x, p + "/inv"], [p + "/a"]),
-            helper.make_node("Abs", [p + "/a"], [p + "/aa"]),
-            helper.make_node("Floor", [p + "/aa"], [p + "/fl"]),
-            helper.make_node("Sub", [p + "/aa", p + "/fl"], [p + "/frac"]),        # exact
-            helper.make_node("GreaterOrEqual", [p + "/frac", c_half], [p + "/up_b"]),
-            helper.make_node("Cast", [p + "/up_b"], [p + "/up"], to=TensorProto.FLOAT),
-            helper.make_node("Add", [p + "/fl", p + "/up"], [p + "/r"]),          # round half away from 0
-            helper.make_node("Sign", [p + "/a"], [p + "/sg"]),
-            helper.make_node("Mul", [p + "/r", p + "/sg"], [p + "/rs"]),
-            helper.make_node("Clip", [p + "/rs", c_m127, c127], [p + "/qf"]),
-        ]
+        nn = _quantize_input_nodes(p, x, c127, c_half, c_one, c_zero, c_m127)
         conv_attrs = {k: v for k, v in attrs.items() if k in ("strides", "pads", "dilations", "group",
                                                               "kernel_shape", "auto_pad")}
         if integer_conv:

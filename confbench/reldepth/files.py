@@ -39,11 +39,18 @@ ORIENTATIONS = ("closer", "farther")
 CONVERSIONS = ("negate", "inverse")
 
 
-def read_reldepth_file(path, invalid: Optional[float] = None) -> np.ndarray:
-    """Read one relative-depth file as raw float32 (H, W) values (NaN where ``invalid`` or non-finite)."""
+def read_reldepth_file(path, invalid: Optional[float] = None, colormap: Optional[str] = None) -> np.ndarray:
+    """Read one relative-depth file as raw float32 (H, W) values (NaN where ``invalid`` or non-finite);
+    ``colormap``: the file is an OpenCV colour map of uint8 values, decoded exactly to 0..255
+    (:mod:`confbench.reldepth.colormap`)."""
     path = Path(path)
     suf = path.suffix.lower()
-    if suf in (".npy", ".npz"):
+    if colormap:
+        from ..io.png import imdecode_unchanged
+        from .colormap import decode
+
+        a = decode(imdecode_unchanged(path), colormap, path)
+    elif suf in (".npy", ".npz"):
         from ..io.arrays import as_2d, read_array
 
         a = as_2d(path, read_array(path, keys=("depth", "reldepth", "disparity", "disp")))
@@ -86,7 +93,8 @@ class FilesRelDepth(RelDepthProvider):
     cacheable = False  # reading is as cheap as the cache
 
     def __init__(self, root, orientation: str = "closer", convert: str = "negate", fmt: str = "auto",
-                 pattern: Optional[str] = None, invalid: Optional[float] = None, name: Optional[str] = None):
+                 pattern: Optional[str] = None, invalid: Optional[float] = None, name: Optional[str] = None,
+                 colormap: Optional[str] = None):
         if orientation not in ORIENTATIONS:
             raise ConfigError(f"relative-depth files: orientation must be one of {ORIENTATIONS}, got {orientation!r}")
         if convert not in CONVERSIONS:
@@ -99,11 +107,19 @@ class FilesRelDepth(RelDepthProvider):
             raise ConfigError(f"relative-depth files: root {self.root} does not exist or is not a folder")
         self.orientation, self.convert, self.fmt = orientation, convert, fmt
         self.pattern, self.invalid = pattern, invalid
+        self.colormap = None
+        if colormap:
+            from .colormap import colormap_code
+
+            colormap_code(colormap)  # an unknown name fails here, with the list
+            self.colormap = str(colormap).strip().lower()
+            if self.fmt == "auto":
+                self.fmt = "png"
         self.name = name or f"files({self.root.name})"
 
     def params(self) -> dict:
         return {"root": str(self.root), "orientation": self.orientation, "convert": self.convert,
-                "fmt": self.fmt, "pattern": self.pattern, "invalid": self.invalid}
+                "fmt": self.fmt, "pattern": self.pattern, "invalid": self.invalid, "colormap": self.colormap}
 
     def _candidates(self, frame: Frame):
         sufs = SUFFIXES if self.fmt == "auto" else ("." + self.fmt,)
@@ -124,7 +140,7 @@ class FilesRelDepth(RelDepthProvider):
 
     def compute(self, frame, left_image, gt):
         path = self.find(frame)
-        raw = read_reldepth_file(path, self.invalid)
+        raw = read_reldepth_file(path, self.invalid, self.colormap)
         shape = tuple(np.shape(left_image)[:2]) if left_image is not None else (
             tuple(np.shape(gt)) if gt is not None else None)
         if shape is not None and raw.shape != shape:
@@ -135,4 +151,11 @@ class FilesRelDepth(RelDepthProvider):
     def describe(self) -> dict:
         d = super().describe()
         d["root"] = str(self.root)
+        if self.colormap:
+            from .colormap import ambiguity
+
+            groups = ambiguity(self.colormap)
+            d["decoding"] = (f"OpenCV colour map '{self.colormap}' inverted exactly to 0..255" + (
+                f"; values {', '.join('/'.join(map(str, g)) for g in groups)} share a colour and decode to their "
+                f"mean (error <= 0.5 / 255)" if groups else ""))
         return d

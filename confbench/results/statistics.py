@@ -119,7 +119,7 @@ def best_two(values: Dict[str, float]) -> Tuple[Optional[str], Optional[str]]:
 
 def extra_criteria(meta: dict) -> List[str]:
     """The protocol's extra criteria (each gets its own Table II); SEDNet's D1 figure counts as d1."""
-    from ..metrics.protocol import criteria
+    from ..metrics.criteria import criteria
 
     p = Protocol.from_dict(meta["protocol"])
     return [c.name for c in criteria(p)[1:]] + (["d1"] if p.d1_auc else [])

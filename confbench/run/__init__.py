@@ -3,7 +3,7 @@
 One job per module:
 
 * :mod:`~confbench.run.plan` — configuration -> tasks, resolved and validated once, with keys
-  built from the data each task reads (:mod:`~confbench.run.identity`) and inputs checked
+  built from the data each task reads (:mod:`~confbench.identity`) and inputs checked
   (:mod:`~confbench.run.sanity`);
 * :mod:`~confbench.run.resume` — which stored results are current, and why the others are not;
 * :mod:`~confbench.run.execute` — one task: load frame, input maps, methods (timed), evaluate;

@@ -11,7 +11,7 @@ second instead of after minutes of compute:
   (``kitti`` / ``middlebury`` resolve to the layout found at the root);
 * prediction files (missing, ambiguous) and their scale (:mod:`confbench.run.sanity`);
 * the key of every task and (task, method): content identities of the files read, fully resolved
-  parameters, model checksums, the protocol and confbench's version (:mod:`confbench.run.identity`).
+  parameters, model checksums, the protocol and confbench's version (:mod:`confbench.identity`).
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from ..errors import ConfbenchError, ConfigError, DatasetError, InputError
 from ..frame import Frame
 from ..naming import slug
 from ..results.records import RESULTS_FORMAT
-from .identity import files_identity, stable_hash
+from ..identity import files_identity, stable_hash
 from .sources import get_prior, get_source
 
 

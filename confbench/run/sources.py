@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any, Dict
 
-from .identity import stable_hash
+from ..identity import stable_hash
 
 _CACHES: Dict[str, Dict[str, Any]] = {"input": {}, "prior": {}}
 
