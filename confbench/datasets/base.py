@@ -91,6 +91,14 @@ class DatasetAdapter:
         return root
 
 
+def report_missing(checks, problems: List[str]) -> bool:
+    """Append the message of every ``(path, message)`` whose file is missing to ``problems``;
+    True when one was (the frame is then left out, and the problem reported)."""
+    missing = [msg for path, msg in checks if not Path(path).is_file()]
+    problems.extend(missing)
+    return bool(missing)
+
+
 def register_dataset(cls):
     """Class decorator: instantiate the adapter and register it under ``cls.name``."""
     DATASETS.register(cls.name, cls(), description=cls.description)

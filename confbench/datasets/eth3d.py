@@ -17,7 +17,7 @@ from typing import Optional
 
 from ..errors import DatasetError
 from ..frame import DispFile, Frame, MaskFile
-from .base import DatasetAdapter, register_dataset
+from .base import DatasetAdapter, register_dataset, report_missing
 from .middlebury import calib_meta
 
 
@@ -40,11 +40,8 @@ class ETH3D(DatasetAdapter):
             problems.append("two_view_training_gt/ missing (training split needs ground truth)")
         for sd in sorted(p for p in img_dir.iterdir() if p.is_dir()):
             rel = f"two_view_{split}/{sd.name}"
-            bad = False
-            for need, what in (("im0.png", "left image"), ("im1.png", "right image")):
-                if not (sd / need).is_file():
-                    problems.append(f"{rel}/{need} missing (scene {sd.name} has no {what})")
-                    bad = True
+            bad = report_missing([(sd / n, f"{rel}/{n} missing (scene {sd.name} has no {what})")
+                                  for n, what in (("im0.png", "left image"), ("im1.png", "right image"))], problems)
             gt, masks = None, {}
             if split == "training":
                 g = gt_dir / sd.name / "disp0GT.pfm"

@@ -35,7 +35,7 @@ from typing import Dict, List, Optional, Tuple
 
 from ..errors import ConfigError, DatasetError
 from ..frame import DispFile, Frame, MaskFile
-from .base import DatasetAdapter, register_dataset
+from .base import DatasetAdapter, register_dataset, report_missing
 
 LAYOUT_FILES = ("confbench-dataset.toml", "confbench-dataset.json")
 
@@ -54,14 +54,9 @@ class TartanAir(DatasetAdapter):
             rel = d.relative_to(root).as_posix()
             pre = "" if rel == "." else rel + "/"
             right, disp = d / f"{stem}_right.png", d / f"{stem}_left_disp.npy"
-            bad = False
-            if not right.is_file():
-                problems.append(f"{pre}{stem}_right.png missing (left image {pre}{left.name} has no right image)")
-                bad = True
-            if not disp.is_file():
-                problems.append(f"{pre}{stem}_left_disp.npy missing (left image {pre}{left.name} has no ground truth)")
-                bad = True
-            if not bad:
+            if not report_missing([(right, f"{pre}{stem}_right.png missing (left image {pre}{left.name} has no right image)"),
+                                   (disp, f"{pre}{stem}_left_disp.npy missing (left image {pre}{left.name} has no ground truth)")],
+                                  problems):
                 frames.append(Frame(self.name, pre + stem, left, right, gt=DispFile(disp, fmt="npy"),
                                     meta={"sequence": rel}))
         return sorted(frames, key=lambda f: f.frame_id), problems

@@ -40,7 +40,7 @@ from typing import Dict, List, Optional, Tuple
 
 from ..errors import DatasetError
 from ..frame import DispFile, Frame, MaskFile
-from .base import DatasetAdapter, register_dataset
+from .base import DatasetAdapter, register_dataset, report_missing
 
 RESOLUTIONS = ("Q", "H", "F")
 #: GT scale of the classic scenes, used when info.txt is absent
@@ -132,12 +132,9 @@ class MiddEval3(DatasetAdapter):
         frames, problems = [], []
         for res, sd in scenes:
             rel = _rel(sd, root)
-            bad = False
-            for need, what in (("im0.png", "left image"), ("im1.png", "right image"), ("disp0GT.pfm", "ground truth")):
-                if not (sd / need).is_file():
-                    problems.append(f"{rel}/{need} missing (scene {rel} has no {what})")
-                    bad = True
-            if bad:
+            if report_missing([(sd / n, f"{rel}/{n} missing (scene {rel} has no {what})") for n, what in
+                               (("im0.png", "left image"), ("im1.png", "right image"), ("disp0GT.pfm", "ground truth"))],
+                              problems):
                 continue
             masks = {}
             if (sd / "mask0nocc.png").is_file():
@@ -239,12 +236,9 @@ class MiddleburyLegacy(DatasetAdapter):
                      meta={"layout": "2001-2003", "scale": scale, "scale_source": src, "scene": sd.name})
 
     def _y2005(self, sd: Path, fid: str, rel: str, problems: List[str]) -> Optional[Frame]:
-        bad = False
-        for need, what in (("view1.png", "left image"), ("view5.png", "right image"), ("disp1.png", "ground truth")):
-            if not (sd / need).is_file():
-                problems.append(f"{rel}/{need} missing (scene {rel} has no {what})")
-                bad = True
-        if bad:
+        if report_missing([(sd / n, f"{rel}/{n} missing (scene {rel} has no {what})") for n, what in
+                           (("view1.png", "left image"), ("view5.png", "right image"), ("disp1.png", "ground truth"))],
+                          problems):
             return None
         scale = _scale_2005(sd / "view1.png")
         if scale is None:

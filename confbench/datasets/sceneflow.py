@@ -22,7 +22,7 @@ from typing import Optional
 
 from ..errors import DatasetError
 from ..frame import DispFile, Frame, MaskFile
-from .base import DatasetAdapter, register_dataset
+from .base import DatasetAdapter, register_dataset, report_missing
 
 
 def _first(root: Path, names):
@@ -57,14 +57,9 @@ class SceneFlow(DatasetAdapter):
         for left in sorted((root / ldir).glob("*.png")):
             i = left.stem
             right, gt = root / rdir / f"{i}.png", root / gdir / f"{i}.pfm"
-            bad = False
-            if not right.is_file():
-                problems.append(f"{rel_prefix}{rdir}/{i}.png missing (left image {rel_prefix}{ldir}/{left.name} has no right image)")
-                bad = True
-            if not gt.is_file():
-                problems.append(f"{rel_prefix}{gdir}/{i}.pfm missing (left image {rel_prefix}{ldir}/{left.name} has no ground truth)")
-                bad = True
-            if bad:
+            where = f"left image {rel_prefix}{ldir}/{left.name}"
+            if report_missing([(right, f"{rel_prefix}{rdir}/{i}.png missing ({where} has no right image)"),
+                               (gt, f"{rel_prefix}{gdir}/{i}.pfm missing ({where} has no ground truth)")], problems):
                 continue
             masks = {}
             if occdir and (root / occdir / f"{i}.png").is_file():

@@ -157,6 +157,11 @@ class ModelFileMixin:
     model_path: Path
     registry_name: Optional[str] = None
     _sha: Optional[str] = None
+    #: attributes holding a runtime (a session, an interpreter): not pickled, rebuilt lazily in a worker
+    _runtime_attrs: tuple = ()
+
+    def __getstate__(self):
+        return {k: (None if k in self._runtime_attrs else v) for k, v in self.__dict__.items()}
 
     def _resolve(self, model) -> None:
         from ..models.registry import get_entry, registry_names, resolve_model

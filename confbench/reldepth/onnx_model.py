@@ -61,6 +61,7 @@ def normalise_image(img: np.ndarray, scale: float, mean: Sequence[float], std: S
 @RELDEPTH.register("onnx", description="an ONNX monocular network (Depth Anything V2 conventions) via onnxruntime")
 class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
     kind = "onnx"
+    _runtime_attrs = ("_session",)
 
     def __init__(self, model, size=None, keep_aspect: bool = True, multiple: int = 14,
                  normalize: Optional[str] = None, mean=None, std=None, scale: Optional[float] = None,
@@ -96,10 +97,6 @@ class OnnxRelDepth(ModelFileMixin, RelDepthProvider):
         self.name = name or f"{self.registry_name or self.model_path.stem} (onnx)"
         self._session = None
 
-    def __getstate__(self):  # sessions do not pickle; rebuilt lazily in the worker
-        d = dict(self.__dict__)
-        d["_session"] = None
-        return d
 
     @property
     def session(self):

@@ -41,6 +41,7 @@ def _interpreter_class():
 @RELDEPTH.register("tflite", description="a TFLite monocular network (PyDNet++) via ai_edge_litert")
 class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
     kind = "tflite"
+    _runtime_attrs = ("_interp",)
 
     def __init__(self, model="pydnet++", orientation: Optional[str] = None, output: Optional[int] = None,
                  mean=None, std=None, scale: Optional[float] = None, interpolation: Optional[str] = None,
@@ -62,10 +63,6 @@ class TfliteRelDepth(ModelFileMixin, RelDepthProvider):
         self.name = name or f"{self.registry_name or self.model_path.stem} (tflite)"
         self._interp = None
 
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["_interp"] = None
-        return d
 
     @property
     def interpreter(self):
