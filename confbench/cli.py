@@ -125,6 +125,8 @@ def cmd_run(args) -> int:
     def planned(plan):
         for o in cfg.overrides:
             err(f"confbench: override: {o}")
+        for n in cfg.notes:
+            err(f"confbench: {n}")
         for n in plan.notes:
             err(f"confbench: note: {n}")
         for o in plan.overrides:
@@ -140,7 +142,7 @@ def cmd_run(args) -> int:
 
     outcome = run_benchmark(cfg, out, executor=executor, progress=not args.quiet, force=args.force, log=log,
                   on_planned=planned)
-    _, rendered = write_tables(out, compare_paper=args.compare_paper)
+    write_tables(out, compare_paper=args.compare_paper)
     if not args.no_plots:
         from .report.plots import write_plots
 
@@ -149,9 +151,13 @@ def cmd_run(args) -> int:
     if problem:
         err(f"confbench: error: {problem}")
         return 1
-    meta, pf, _, _ = read_results(out)
-    print(rendered["table2"]["md"])
-    print(rendered["table3"]["md"])
+    from .report.console import closing_line, console_summary
+    from .results import read_statistics
+
+    meta, pf, sm, _ = read_results(out)
+    blocks = console_summary(meta, sm, pf, read_statistics(out))
+    print(blocks["table2"])
+    print(blocks["table3"])
     _print_skips(pf, outcome)
     for ds, probs in sorted((meta.get("dataset_problems") or {}).items()):
         for prob in probs:  # only non-empty with --skip-missing: discovery refuses incomplete frames otherwise
@@ -160,7 +166,7 @@ def cmd_run(args) -> int:
         err(f"confbench: WARNING: {w}")
     for f in outcome.failures:
         err(f"confbench: WARNING: failed (accepted with --keep-going): {f}")
-    print(f"results: {out}")
+    print(closing_line(out))
     return 0
 
 

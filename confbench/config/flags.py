@@ -248,15 +248,34 @@ def _inputs_from_flags(args) -> List[dict]:
     return inputs
 
 
+#: ``confbench run`` with no dataset and no method given: every family that runs on the bundled
+#: sample, with one or more methods each, chosen to finish in about a minute on 2 cores
+DEFAULT_RUN_METHODS = ("ddcv", "ddcv-ref", "ccnn", "lgc", "otb", "sednet-head", "da", "dvm", "lrc", "dtd", "var",
+                       "zsad")
+DEFAULT_RUN_NOTE = ("default run: the bundled sample (4 scenes, 2 built-in matchers as input networks), methods "
+                    f"{', '.join(DEFAULT_RUN_METHODS)} (prior-guided, learned ONNX, SEDNet head, hand-crafted, "
+                    "cost-volume), 200 bootstrap resamples; --methods auto runs every method")
+
+
 def _config_from_flags(args, params) -> RunConfig:
     """The run the flags alone describe (no config file)."""
+    if not args.dataset and not getattr(args, "methods", None) and not args.pred and args.inputs is None:
+        cfg = _config_from_flags_given(args, params, methods=DEFAULT_RUN_METHODS)
+        cfg.n_boot, cfg.notes = 200, [DEFAULT_RUN_NOTE]
+        return cfg
+    return _config_from_flags_given(args, params)
+
+
+def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     names = split_csv(args.dataset) or ["sample"]
     if args.root and len(names) > 1:
         raise ConfigError("--root applies to one --dataset; use a --config file for several")
     ds = [DatasetSpec(name=n, root=args.root, split=args.split, frames=split_csv(args.frames) or None,
                       limit=args.limit, skip_missing=bool(args.skip_missing)) for n in names]
     inputs = _inputs_from_flags(args)
-    mnames = split_csv(getattr(args, "methods", None))
+    mnames = split_csv(getattr(args, "methods", None)) or list(methods)
+    if mnames == ["auto"]:
+        mnames = []  # every method whose inputs the run has
     unknown_p = set(params) - set(mnames) if mnames else set()
     if unknown_p:
         raise ConfigError(f"--param names methods not in --methods: {sorted(unknown_p)}")

@@ -33,6 +33,9 @@ TOML layout::
     [timing]
     warmup = 1
     repeats = 1
+
+    [statistics]
+    n_boot = 1000                     # bootstrap resamples for intervals and significance
 """
 from __future__ import annotations
 
@@ -108,8 +111,12 @@ class RunConfig:
     methods_auto: bool = False
     sanity_check: bool = True
     keep_going: bool = False
+    #: bootstrap resamples of the statistics step (intervals, significance; statistics.json)
+    n_boot: int = 1000
     #: what the command line replaced of a config file, in words (run.json "overrides")
     overrides: List[str] = field(default_factory=list)
+    #: what was chosen for the user, in words (run.json "notes"; e.g. the default run's set)
+    notes: List[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -117,7 +124,7 @@ class RunConfig:
     def fingerprint(self) -> str:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
-        for k in ("out", "cache_dir", "warmup", "repeats", "save_maps", "keep_going", "overrides"):
+        for k in ("out", "cache_dir", "warmup", "repeats", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -170,7 +177,7 @@ def load_config(path) -> RunConfig:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
-             "skip_missing", "save_maps", "description", "sanity_check", "keep_going"}
+             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -198,6 +205,9 @@ def load_config(path) -> RunConfig:
     methods_raw = raw.get("methods", "auto")
     methods_auto = methods_raw == "auto"
     methods = [] if methods_auto else [_method_spec(m, where) for m in methods_raw]
+    stats = raw.get("statistics", {})
+    if not isinstance(stats, dict) or set(stats) - {"n_boot"}:
+        raise ConfigError(f"{where}: [statistics] takes n_boot only (bootstrap resamples), got {stats!r}")
     timing = raw.get("timing", {})
     extra = sorted(set(timing) - {"warmup", "repeats"}) if isinstance(timing, dict) else ["(not a table)"]
     if extra:
@@ -208,7 +218,8 @@ def load_config(path) -> RunConfig:
                      warmup=int(timing.get("warmup", 1)), repeats=int(timing.get("repeats", 1)),
                      save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
-                     keep_going=_bool(raw.get("keep_going", False), "keep_going", where))
+                     keep_going=_bool(raw.get("keep_going", False), "keep_going", where),
+                     n_boot=int(stats.get("n_boot", 1000)))
 
 
 def _bool(v, key: str, where: str) -> bool:

@@ -26,12 +26,14 @@ SUMMARY_COLUMNS = ["dataset", "input", "method", "family", "n_frames", "n_skippe
                    "input_epe", "input_bad3", "input_d1", "auc", "opt_auc", "ratio", "ms_per_mp"]
 
 
-def summarize(out, memory_budget: Optional[int] = None, statistics: bool = True, progress: bool = False) -> None:
+def summarize(out, memory_budget: Optional[int] = None, statistics: bool = True, progress: bool = False,
+              n_boot: Optional[int] = None) -> None:
     """(Re)build per_frame.csv, summary.csv and curves.npz from the stored results of the manifest,
     then (``statistics``) the bootstrap intervals and significance tests (statistics.json).
 
     ``memory_budget``: bytes of pooled pixels kept in memory per curve before spilling to disk
-    (None: ``pooling.DEFAULT_MEMORY_BUDGET``)."""
+    (None: ``pooling.DEFAULT_MEMORY_BUDGET``); ``n_boot``: bootstrap resamples (None: the run's
+    configured number, else 1000)."""
     from ..metrics.protocol import Protocol
     from ..metrics.roc import density_grid
 
@@ -52,7 +54,8 @@ def summarize(out, memory_budget: Optional[int] = None, statistics: bool = True,
     if statistics:
         from .statistics import compute_statistics
 
-        compute_statistics(out, progress=progress)
+        n = n_boot or int((meta.get("config") or {}).get("n_boot") or 1000)
+        compute_statistics(out, n_boot=n, progress=progress)
 
 
 def _collect_rows(out: Path, meta: dict, pooled: bool):

@@ -119,7 +119,7 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
     finally:
         if bar:
             bar.close()
-    summarize(out, memory_budget=memory_budget, progress=progress)
+    summarize(out, memory_budget=memory_budget, progress=progress, n_boot=cfg.n_boot)
     outcome = _outcome(out, plan, cfg, computed)
     meta.update(outcome.to_json())
     meta["status"] = "complete"
@@ -138,7 +138,7 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
         "protocol_text": protocol.describe(), "reldepth": plan.reldepth, "frames": plan.frames,
         "dataset_problems": plan.dataset_problems, "missing_inputs": plan.missing_inputs,
         "inputs": cfg.inputs, "executor": executor.describe(), "git": git_revision(),
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "notes": plan.notes, "overrides": cfg.overrides + plan.overrides,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "notes": cfg.notes + plan.notes, "overrides": cfg.overrides + plan.overrides,
         "methods": {m.label: {**m.record, "bound_input": m.bound_input} for m in plan.methods},
         "method_order": [m.label for m in plan.methods],
         "manifest": [{"dir": t.relpath(), "dataset": t.dataset, "input": t.input_name, "frame": t.frame.frame_id,
