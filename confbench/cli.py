@@ -220,6 +220,12 @@ def cmd_methods(args) -> int:
     from .methods import METHODS, get_method, method_names
     from .methods.base import FAMILIES
 
+    if getattr(args, "markdown", False):
+        from .report.methods_page import methods_markdown
+
+        sys.stdout.write(methods_markdown())
+        return 0
+
     rows = []
     for n in method_names():
         try:
@@ -413,6 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_summarize)
     m = sub.add_parser("methods", help="list confidence methods by family")
     m.add_argument("--json", action="store_true")
+    m.add_argument("--markdown", action="store_true", help="the docs/methods.md page, generated from the registry")
     m.set_defaults(func=cmd_methods)
     d = sub.add_parser("datasets", help="list datasets, or check a layout")
     d.add_argument("action", nargs="?", choices=["list", "check"], default="list")

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import InputError
 from .base import register_method
+from .checks import call_in_context
 
 FAMILY = "cost-volume"
 PANDORA_MEASURES = ("pandora-ambiguity", "pandora-risk-max", "pandora-risk-min")
@@ -111,24 +112,18 @@ def pandora_risk(cv, which: str = "max", eta_max: float = 0.7, eta_step: float =
 
 
 if HAVE_PANDORA:
-    def _ctx_call(inputs, fn, *a, **k):
-        try:
-            return fn(*a, **k)
-        except InputError as exc:
-            where = "/".join(s for s in (inputs.dataset, inputs.frame_id) if s) or "frame"
-            raise InputError(f"{where}: {exc}") from exc
 
     @register_method("pandora-ambiguity", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
     def _m_amb(inputs, eta_max: float = 0.7, eta_step: float = 0.01, normalization: bool = True):
         """Pandora ambiguity (CNES): 1 - integrated count of near-minimum disparities, per-image normalised."""
-        return _ctx_call(inputs, pandora_ambiguity, inputs.cost_volume, eta_max, eta_step, normalization)
+        return call_in_context(inputs, pandora_ambiguity, inputs.cost_volume, eta_max, eta_step, normalization)
 
     @register_method("pandora-risk-max", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
     def _m_rmax(inputs, eta_max: float = 0.7, eta_step: float = 0.01):
         """Pandora risk_max (CNES), negated: spread of near-minimum disparities (higher = more confident)."""
-        return _ctx_call(inputs, pandora_risk, inputs.cost_volume, "max", eta_max, eta_step)
+        return call_in_context(inputs, pandora_risk, inputs.cost_volume, "max", eta_max, eta_step)
 
     @register_method("pandora-risk-min", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
     def _m_rmin(inputs, eta_max: float = 0.7, eta_step: float = 0.01):
         """Pandora risk_min (CNES), negated (higher = more confident)."""
-        return _ctx_call(inputs, pandora_risk, inputs.cost_volume, "min", eta_max, eta_step)
+        return call_in_context(inputs, pandora_risk, inputs.cost_volume, "min", eta_max, eta_step)
