@@ -259,6 +259,14 @@ DEFAULT_RUN_NOTE = ("default run: the bundled sample (4 scenes, 2 built-in match
 
 def _config_from_flags(args, params) -> RunConfig:
     """The run the flags alone describe (no config file)."""
+    if not args.dataset and args.root:
+        from ..datasets.detect import detect_dataset
+
+        name, note = detect_dataset(args.root)
+        args.dataset = name
+        cfg = _config_from_flags_given(args, params)
+        cfg.notes = [note]
+        return cfg
     if not args.dataset and not getattr(args, "methods", None) and not args.pred and args.inputs is None:
         cfg = _config_from_flags_given(args, params, methods=DEFAULT_RUN_METHODS)
         cfg.n_boot, cfg.notes = 200, [DEFAULT_RUN_NOTE]

@@ -41,6 +41,23 @@ def _hw(shape) -> str:
     return f"{shape[0]}x{shape[1]}"
 
 
+def _raw_beside_colour_image(hits: List[Path]) -> Optional[Path]:
+    """Of two candidates, the raw map when the other is a colour-mapped 8-bit PNG (IGEV's demo
+    writes a jet PNG beside the .npy); None otherwise (the candidates stay ambiguous)."""
+    if len(hits) != 2:
+        return None
+    png = [p for p in hits if p.suffix.lower() == ".png"]
+    raw = [p for p in hits if p.suffix.lower() in (".npy", ".npz", ".pfm")]
+    if len(png) != 1 or len(raw) != 1:
+        return None
+    import cv2
+
+    img = cv2.imread(str(png[0]), cv2.IMREAD_UNCHANGED)
+    colour = img is not None and img.ndim == 3 and img.dtype == np.uint8 and \
+        not ((img[..., 0] == img[..., 1]).all() and (img[..., 1] == img[..., 2]).all())
+    return raw[0] if colour else None
+
+
 class FileLayout:
     """Finds per-frame maps a user brought under a root folder (see the module docstring)."""
 
@@ -50,6 +67,8 @@ class FileLayout:
         self.root = Path(root)
         self.fmt, self.scale, self.invalid, self.negate = fmt, scale, invalid, negate
         self.pattern, self.kind, self.name, self.sparse = pattern, kind, name, sparse
+        #: what :meth:`find` decided for the user, in words (said once per run)
+        self.notes: set = set()
         self._suffixes = FORMAT_SUFFIXES.get(fmt, SUFFIXES)
 
     # -- naming -------------------------------------------------------------------------
@@ -115,6 +134,11 @@ class FileLayout:
         if not hits:
             tried = ", ".join(str(p) for p in cands)
             raise InputError(f"no {self.kind} file for frame {frame.frame_id} under {self.root} (tried: {tried})")
+        raw = _raw_beside_colour_image(hits)
+        if raw is not None:
+            self.notes.add(f"{self.kind} files under {self.root}: the raw {raw.suffix} maps are read, not the "
+                           f"colour-mapped visualisations beside them (e.g. {frame.frame_id})")
+            return raw
         if len(hits) > 1:
             # never pick one silently (a folder with <id>.npy and a colour-mapped <id>.png, two
             # MiddEval3 results, two Un-ViTAStereo runs): the user says which

@@ -145,6 +145,7 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                     continue
                 if checked >= PREFLIGHT_FRAMES or fr.gt is None:
                     continue
+                out.notes += sorted(n for n in src.layout.notes if n not in out.notes)
                 checked += 1
                 try:
                     (pred, seen), gt = src.layout.read_checked(path), fr.load_gt()
