@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 # the layer list and the ONNX graph are confbench's own (the `ccnn-official` method builds the same model)
-from confbench.methods.ccnn_official import LAYERS, build_onnx  # noqa: E402,F401
+from confbench.models.ccnn_official import LAYERS, build_onnx  # noqa: E402,F401
 
 
 def read_checkpoint(path: str) -> dict:

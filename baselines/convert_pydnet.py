@@ -55,7 +55,7 @@ VERIFY_FRAMES = (
 )
 
 
-from confbench.reldepth.pydnet_convert import convert_pydnet, emulate_hybrid_convs  # noqa: E402,F401
+from confbench.models.pydnet_convert import convert_pydnet, emulate_hybrid_convs  # noqa: E402,F401
 
 
 def load_rgb_input(path: Path) -> np.ndarray:

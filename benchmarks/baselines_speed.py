@@ -7,7 +7,7 @@
 
 Default: each fp32 model and its int8 variant (``NAME-int8``, made by ``baselines/quantize.py``)
 run **interleaved** (one call of each per repeat, after one warm-up) through the confbench
-method (so padding, tiling and the session factory ``confbench/onnxrt.py`` are included).
+method (so padding, tiling and the session factory ``confbench/models/sessions.py`` are included).
 Printed: median wall time and median process CPU time (``time.process_time``, all threads;
 on a shared machine the wall time includes waiting for a core) in ms/MP, and the int8 speed-up
 (wall and CPU). Input: random disparities (5-60 px, 5 % NaN) and a random RGB image.

@@ -63,7 +63,7 @@ def _runners(a, which):
                 return net(tl, tr).numpy()
         out["torch"] = run_torch
     if "onnx" in which:
-        from confbench.onnxrt import get_session
+        from confbench.models.sessions import get_session
 
         sess = get_session(a.onnx, threads=a.threads, what="PSMNet ONNX model")
         out["onnx"] = lambda: sess.run(STATS, {"left": L, "right": R})[0]
