@@ -7,8 +7,9 @@ import pytest
 from confbench.errors import ConfigError, InputError
 from confbench.frame import Inputs
 from confbench.methods import get_method
-from confbench.methods.ddcv import (ddcv_confidence, ddcv_ref_confidence, lr_unconfident,
-                                    warp_right_to_left)
+from confbench.methods.ddcv.paper import ddcv_confidence
+from confbench.methods.ddcv.reference import warp_right_to_left
+from confbench.methods.ddcv.refvariant import ddcv_ref_confidence, lr_unconfident
 
 
 def quantised_maps(H, W, seed, nan_frac=0.0, step=1 / 8):

@@ -1,23 +1,33 @@
-"""DDCV fast paths: explicit-SIMD kernels, the auto-vectorised numba kernels and the fused
-left-right step, each bitwise equal to the NumPy reference (no timing here: benchmarks/)."""
+"""DDCV fast paths: the explicit-SIMD kernels (AVX-512 and AVX2 designs), the portable
+numba kernels and the fused left-right step, each bitwise equal to the NumPy reference
+(no timing here: benchmarks/)."""
 import numpy as np
 import pytest
 
-from confbench.methods import ddcv_kernel as K
-from confbench.methods.ddcv import (ddcv_confidence, ddcv_ref_confidence, lr_unconfident,
-                                    quantile_nonneg)
+from confbench.errors import ConfigError
+from confbench.methods.ddcv import jit, runtime
+from confbench.methods.ddcv.irgen import AVX2, AVX512
+from confbench.methods.ddcv.paper import ddcv_confidence
+from confbench.methods.ddcv.params import paper_spec, window_offsets
+from confbench.methods.ddcv.refvariant import ddcv_ref_confidence, lr_unconfident, quantile_nonneg
 
 from test_ddcv import quantised_maps, smooth_maps
 
+#: the explicit-SIMD designs this host can run (an AVX-512 host runs both)
+SIMD = [f"simd-{i.name}" for i in (AVX512, AVX2) if not jit.isa_missing(i)]
+
 
 def _equal3(D, R, **kw):
-    """numba (SIMD where applicable), numba-auto and numpy give the same bits and gamma."""
-    outs = [ddcv_confidence(D, R, backend=b, return_gamma=True, **kw)
-            for b in ("numba", "numba-auto", "numpy")]
-    for c, g in outs[:2]:
-        np.testing.assert_array_equal(c, outs[2][0])
-        assert g == outs[2][1]
-    return outs[0][0]
+    """Every backend (the dispatched "numba", each runnable explicit-SIMD design where the
+    options allow it, numba-auto) gives the NumPy reference's bits and gamma."""
+    spec_kw = {k: v for k, v in kw.items()}
+    simd = SIMD if runtime.simd_ok(paper_spec(**spec_kw)) else []
+    ref = ddcv_confidence(D, R, backend="numpy", return_gamma=True, **kw)
+    for b in ["numba", *simd, "numba-auto"]:
+        c, g = ddcv_confidence(D, R, backend=b, return_gamma=True, **kw)
+        np.testing.assert_array_equal(c, ref[0], err_msg=b)
+        assert g == ref[1], b
+    return ref[0]
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (1, 17), (5, 16), (6, 33), (23, 47), (40, 129)])
@@ -39,9 +49,9 @@ def test_simd_options(kw):
 
 def test_wide_windows_use_auto_kernels():
     """Windows beyond the SIMD kernels' reach (radius·dilation > 8) take the numba-auto path."""
-    from confbench.methods.ddcv import _simd_ok
-
-    assert _simd_ok(8, 16) and not _simd_ok(9, 9) and not _simd_ok(5, 17)
+    ok = lambda **kw: runtime.simd_ok(paper_spec(**kw))
+    assert ok(radius=8, gamma_radius=16) and not ok(radius=3, dilation=3) and not ok(gamma_radius=17)
+    assert not ok(weights="gaussian")
     D, R = smooth_maps(30, 50, seed=6)
     _equal3(D, R, radius=3, dilation=3)
 
@@ -59,15 +69,6 @@ def test_simd_special_values():
     R[rng.random((H, W)) < 0.05] = np.nan
     _equal3(D, R)
     _equal3(D, R, gamma=1e-38)
-
-
-def test_simd_kernel_isa_reported():
-    """The compiled kernels' assembly is available (benchmarks report the vector ISA)."""
-    from confbench.methods.ddcv import window_offsets
-
-    odi, odj = window_offsets(5, 1, forward=True)
-    _, asm = K.simd_kernel("votes", tuple(zip(odi.tolist(), odj.tolist())))
-    assert "vsubps" in asm or "subps" in asm
 
 
 def test_quantile_nonneg_equals_numpy():
@@ -109,22 +110,3 @@ def test_lr_fused_equals_numpy(right_dtype):
                                   ddcv_ref_confidence(DL, R, DR, backend="numpy"))
     no_valid = np.full(D.shape, np.nan, np.float32)
     assert not lr_unconfident(no_valid, DR, backend="numba").any()
-
-
-@pytest.mark.parametrize("printed", [False, True])
-def test_portable_votes_kernel_equals_masked_one(printed):
-    """The portable IR (CPUs without AVX-512) counts the same votes as the masked-instruction
-    IR used on AVX-512 hosts (on such a host both run here)."""
-    from confbench.methods.ddcv import window_offsets
-
-    D, R = smooth_maps(29, 70, seed=12)
-    H, W = D.shape
-    Dp, Rp = K.simd_prep(D, R, False, 5, 1, 2)
-    odi, odj = window_offsets(5, 1, forward=True)
-    offs = tuple(zip(odi.tolist(), odj.tolist()))
-    f32 = np.float32
-    th = (f32(0.3), f32(0.6), f32(2.0), f32(1.0))
-    a, _ = K.simd_votes(Dp, Rp, H, offs, th, printed, 1, 3, "votes")
-    b, _ = K.simd_votes(Dp, Rp, H, offs, th, printed, 1, 3, "votes-portable")
-    np.testing.assert_array_equal(a, b)
-    assert a.sum() > 0

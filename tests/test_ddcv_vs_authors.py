@@ -70,7 +70,7 @@ def authors_score(torch, lrl, df, dl, depth):
 
 def test_ref_matches_authors_vote_function():
     torch, lrl, df = authors_modules()
-    from confbench.methods.ddcv import ddcv_ref_confidence
+    from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
 
     dl, dr, prior = kitti_inputs()
     score, thr = authors_score(torch, lrl, df, dl, prior)
@@ -86,7 +86,8 @@ def test_ref_matches_authors_vote_function():
 
 def test_lr_step_matches_authors_warp():
     torch, lrl, df = authors_modules()
-    from confbench.methods.ddcv import lr_unconfident, warp_right_to_left
+    from confbench.methods.ddcv.reference import warp_right_to_left
+    from confbench.methods.ddcv.refvariant import lr_unconfident
 
     dl, dr, _ = kitti_inputs()
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None, None]

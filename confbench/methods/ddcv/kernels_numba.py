@@ -1,4 +1,4 @@
-"""Compiled (numba) kernels for DDCV; the plain NumPy reference lives in :mod:`confbench.methods.ddcv`.
+"""Compiled (numba) kernels for DDCV; the plain NumPy reference is :mod:`.reference`.
 
 Every kernel here computes *exactly* what its NumPy counterpart computes:
 
@@ -14,11 +14,12 @@ No ``fastmath`` anywhere: reassociating float sums would break the equality abov
 Invalid pixels are coded as NaN in both float32 maps by the ``prep_*`` kernels, so a pair is
 valid iff both differences are non-NaN (``x == x``).
 
-Kernels are compiled lazily on first use and cached on disk (``cache=True``). The paper
-variant's default path (uniform weights, windows reaching <= 8 px) runs on the explicit-SIMD
-LLVM IR kernels of the second half of this module (``ir_gamma``, ``ir_votes``, compiled per
-process with llvmlite); the auto-vectorised numba kernels above serve the other options and
-``backend="numba-auto"``.
+Kernels are compiled lazily on first use and cached on disk (``cache=True``). The
+auto-vectorised kernels (``gamma_rows_pairs``, ``paper_conf_sym``) are the portable backend
+``numba-auto`` (any CPU numba supports, ARM included) and serve the options outside the
+explicit-SIMD kernels' envelope (:mod:`.irgen`); ``prep_paper_padded_rows`` and
+``merge_votes_rows`` are the SIMD pipeline's first and last passes (:mod:`.runtime`).
+Units: disparities in pixels, R relative inverse depth, as in :mod:`confbench.methods.ddcv`.
 """
 from __future__ import annotations
 
@@ -616,7 +617,7 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
     """Reference-variant confidence ``1 − num / den``, float32 (H, W).
 
     ``num(p) = Σ_q wq·against(p, q)`` over the forward offsets (odi, odj) with integer weights
-    ``wq`` (int32, weight · 2**shift rounded, see ``ddcv.ref_weights_int``); against-votes are
+    ``wq`` (int32, weight · 2**shift rounded, see ``params.ref_weights_int``); against-votes are
     symmetric, so each unordered pair is evaluated once and added to both ends (row blocks
     with private int32 buffers, as
     in ``paper_conf_sym``). Integer sums make the result independent of summation order.
@@ -692,30 +693,10 @@ def ref_conf_sym(D, R, den, odi, odj, wq, scale, t_dir, t_jump, t_stable, flat_p
     return out
 
 
-# ============================================================================================
-# Explicit-SIMD kernels (paper variant, uniform weights): LLVM IR with 16-lane vectors
-# ============================================================================================
-# numba/LLVM auto-vectorises the kernels above with 256-bit vectors on AVX-512 CPUs (LLVM's
-# "prefer-256-bit" tuning) and cannot keep per-pixel accumulators in registers across all 60
-# window offsets (its runtime alias checks explode). The kernels below are written directly as
-# LLVM IR over <16 x float> vectors (one vector = 16 consecutive pixels of a row), compiled with
-# llvmlite (numba's own LLVM binding) for the host CPU with ``"min-legal-vector-width"="512"``:
-# zmm registers where the CPU has AVX-512, two ymm / four xmm halves elsewhere (same results).
-# Only IEEE-exact operations are used (fsub, fmul, fabs, ordered compares, fadd in a fixed
-# order, integer adds; no fast-math flags, no FMA contraction), so they compute bitwise what
-# the NumPy reference computes. Inputs are NaN-padded copies (``simd_prep``): a window
-# offset that falls outside the image meets a NaN, which adds +0 to a gamma sum (identical to
-# skipping it, as every term is >= +0) and never votes, so no border code is needed.
-#
-# Threads: every pass of this pipeline runs in row blocks on one thread pool of
-# ``numba.get_num_threads()`` workers: the IR kernels through ctypes (which releases the GIL),
-# the numba ones (prep, merge) compiled ``nogil``. Workers block instead of spinning at the end of
-# a pass, which keeps a shared, oversubscribed machine's cores for useful work.
-
-SIMD_LANES = 16
-SIMD_PAD = 16  # left/right padding in pixels (>= radius * dilation); rows: radius*dilation below
-
-
+# --------------------------------------------------------------------------------------------
+# helpers of the explicit-SIMD pipeline (``runtime``): NaN-padded prep and the vote merge, one
+# row range per call (``nogil``: the runtime's thread pool runs them in parallel)
+# --------------------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def prep_paper_padded_rows(D, R, negate, Dp, Rp, r0, r1, pad_left):
     """Rows [r0, r1) of the NaN-padded float32 copies ``Dp``/``Rp`` ((H + pad rows, Wp)): the
@@ -754,7 +735,7 @@ def prep_paper_padded_rows(D, R, negate, Dp, Rp, r0, r1, pad_left):
 
 @njit(cache=True, nogil=True)
 def merge_votes_rows(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_centre, out, r0, r1):
-    """Rows [r0, r1) of ``C``: sum the row blocks' uint16 vote buffers (see ``ir_votes``), count
+    """Rows [r0, r1) of ``C``: sum the row blocks' uint16 vote buffers (see ``irgen.ir_votes``), count
     the valid neighbours ``m`` (separable: valid pixels (i + a·dil, j) summed over a, then over
     b) and write ``C = votes / m`` exactly as ``paper_conf_sym`` does (float32 division of exact
     integers; ``(votes + 1) / (m + 1)`` with ``count_centre``; 0 for an invalid centre or no
@@ -816,422 +797,6 @@ def merge_votes_rows(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_
                 orow[j] = np.float32(votes[j]) / np.float32(mm)
 
 
-_VF = "<16 x float>"
-_VH = "<16 x i16>"
-_ATTRS = ('attributes #0 = { nounwind "min-legal-vector-width"="512" "prefer-vector-width"="512" }\n'
-          "declare <16 x float> @llvm.fabs.v16f32(<16 x float>)\n")
-
-
-class _IR:
-    """Tiny helper for writing SSA text: ``e(expr)`` returns a fresh register holding it."""
-
-    def __init__(self):
-        self.lines = []
-        self.n = 0
-
-    def e(self, expr):
-        self.n += 1
-        r = f"%v{self.n}"
-        self.lines.append(f"  {r} = {expr}")
-        return r
-
-    def raw(self, line):
-        self.lines.append(line)
-
-
-def _splat(ir, scalar):
-    v = ir.e(f"insertelement {_VF} poison, float {scalar}, i32 0")
-    return ir.e(f"shufflevector {_VF} {v}, {_VF} poison, <16 x i32> zeroinitializer")
-
-
-def _row_loops_head(ir, args):
-    """Common prologue: loops i in [r0, r1) (block 'row') and t in [0, ntiles) (block 'tile')."""
-    ir.raw(f"define void @kernel({args}) #0 {{")
-    ir.raw("entry:")
-
-
-def ir_gamma(offsets):
-    """LLVM IR of ``kernel(R, D, Wp, r0, r1, nt, rowsR, rowsD)``: for each row i in [r0, r1)
-    and each pixel p of its ``nt`` 16-pixel tiles, the float32 sum over ``offsets`` (forward
-    (di, dj) list, in this order) of ``x if x > 0 else 0``, x = |R(p) - R(p + o)| (the same for
-    D), then the float64 sum of these per-pixel sums in column order, written to
-    ``rowsR[i]`` / ``rowsD[i]``. ``R``/``D``: NaN-padded (``simd_prep``); the padding
-    pixels of the last tile add +0. The row sum is a sequential scalar chain that runs in the
-    shadow of the vector work (out-of-order execution)."""
-    L = SIMD_PAD
-    rows = sorted({a for a, _ in offsets} | {0})
-    ir = _IR()
-    _row_loops_head(ir, "ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
-                        "ptr noalias %rowsR, ptr noalias %rowsD")
-    ir.raw("  br label %row")
-    ir.raw("row:")
-    ir.raw("  %i = phi i64 [%r0, %entry], [%inext, %rowend]")
-    ir.raw("  %ic = icmp slt i64 %i, %r1")
-    ir.raw("  br i1 %ic, label %rowbody, label %exit")
-    ir.raw("rowbody:")
-    base = {}
-    for a in rows:
-        ia = ir.e(f"add i64 %i, {a}")
-        m = ir.e(f"mul i64 {ia}, %Wp")
-        k = ir.e(f"add i64 {m}, {L}")
-        base[a] = (ir.e(f"getelementptr float, ptr %R, i64 {k}"), ir.e(f"getelementptr float, ptr %D, i64 {k}"))
-    ir.raw("  br label %tile")
-    ir.raw("tile:")
-    ir.raw("  %t = phi i64 [0, %rowbody], [%tnext, %tilebody]")
-    ir.raw("  %sumR = phi double [0.0, %rowbody], [%sumR2, %tilebody]")
-    ir.raw("  %sumD = phi double [0.0, %rowbody], [%sumD2, %tilebody]")
-    ir.raw("  %tc = icmp slt i64 %t, %nt")
-    ir.raw("  br i1 %tc, label %tilebody, label %rowend")
-    ir.raw("tilebody:")
-    j = ir.e("shl i64 %t, 4")
-    pr = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[0][0]}, i64 {j}')}, align 4")
-    pd = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[0][1]}, i64 {j}')}, align 4")
-    sR = "zeroinitializer"
-    sD = "zeroinitializer"
-    for a, b in offsets:
-        jb = ir.e(f"add i64 {j}, {b}")
-        qr = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[a][0]}, i64 {jb}')}, align 4")
-        qd = ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {base[a][1]}, i64 {jb}')}, align 4")
-        for p, q, which in ((pr, qr, "R"), (pd, qd, "D")):
-            x = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {ir.e(f'fsub {_VF} {p}, {q}')})")
-            c = ir.e(f"fcmp ogt {_VF} {x}, zeroinitializer")
-            y = ir.e(f"select <16 x i1> {c}, {_VF} {x}, {_VF} zeroinitializer")
-            if which == "R":
-                sR = ir.e(f"fadd {_VF} {sR}, {y}")
-            else:
-                sD = ir.e(f"fadd {_VF} {sD}, {y}")
-    tot = {}
-    for name, vec in (("R", sR), ("D", sD)):
-        acc = f"%sum{name}"
-        for lane in range(SIMD_LANES):
-            x = ir.e(f"fpext float {ir.e(f'extractelement {_VF} {vec}, i32 {lane}')} to double")
-            acc = ir.e(f"fadd double {acc}, {x}")
-        tot[name] = acc
-    ir.raw("  %tnext = add i64 %t, 1")
-    ir.raw("  br label %tile")
-    ir.raw("rowend:")
-    ir.raw(f"  %pRi = getelementptr double, ptr %rowsR, i64 %i")
-    ir.raw(f"  %pDi = getelementptr double, ptr %rowsD, i64 %i")
-    ir.raw("  store double %sumR, ptr %pRi, align 8")
-    ir.raw("  store double %sumD, ptr %pDi, align 8")
-    ir.raw("  %inext = add i64 %i, 1")
-    ir.raw("  br label %row")
-    ir.raw("exit:")
-    ir.raw("  ret void")
-    ir.raw("}")
-    text = "\n".join(ir.lines).replace("%sumR2", tot["R"]).replace("%sumD2", tot["D"])
-    return text + "\n" + _ATTRS
-
-
-def _ir_vote(ir, pr, pd, qr, qd, th, printed):
-    """<16 x i1> vote of the pairs (p, q): ``_paper_vote`` on 16 lanes, written as
-    ``rc & ~(bad1 | bad2)`` (for non-NaN values ``a > t | b <= u`` is ``~(a <= t & b > u)``;
-    a NaN difference makes ``rc`` false in both forms), which maps to masked compares."""
-    glo, ghi, mild, jump = th
-    dr = ir.e(f"fsub {_VF} {pr}, {qr}")
-    dd = ir.e(f"fsub {_VF} {pd}, {qd}")
-    rc = ir.e(f"fcmp oge {_VF} {ir.e(f'fmul {_VF} {dr}, {dd}')}, zeroinitializer")
-    adr = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dr})")
-    add = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dd})")
-    if printed:  # rc & (|dR| < g_hi | |dD| <= jump) & (|dR| > g_lo | |dD| >= mild)
-        c = (("oge", ghi, "ogt", jump), ("ole", glo, "olt", mild))
-    else:  # rc & (|dR| > g_lo | |dD| <= mild) & (|dR| < g_hi | |dD| >= jump)
-        c = (("ole", glo, "ogt", mild), ("oge", ghi, "olt", jump))
-    bad = []
-    for ca, ta, cb, tb in c:
-        x = ir.e(f"fcmp {ca} {_VF} {adr}, {ta}")
-        y = ir.e(f"fcmp {cb} {_VF} {add}, {tb}")
-        bad.append(ir.e(f"and <16 x i1> {x}, {y}"))
-    nb = ir.e(f"xor <16 x i1> {ir.e(f'or <16 x i1> {bad[0]}, {bad[1]}')}, "
-              "<i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, "
-              "i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true, i1 true>")
-    return ir.e(f"and <16 x i1> {rc}, {nb}")
-
-
-_CMP = {"ole": 18, "olt": 17, "oge": 29, "ogt": 30}  # _CMP_*_OQ predicates of vcmpps
-_ALL16 = "<" + ", ".join(["i1 true"] * 16) + ">"
-
-
-def _ir_vote_avx512(ir, pr, pd, qr, qd, th, printed):
-    """As :func:`_ir_vote`, with AVX-512 masked compares spelled out
-    (``llvm.x86.avx512.mask.cmp.ps.512``: the mask input ANDs for free):
-    ``bad1 = cmp(|dD|){cmp(|dR|)}``, ``bad2`` likewise, ``v = cmp(dR·dD >= 0) & ~(bad1 | bad2)``."""
-    glo, ghi, mild, jump = th
-    dr = ir.e(f"fsub {_VF} {pr}, {qr}")
-    dd = ir.e(f"fsub {_VF} {pd}, {qd}")
-    prod = ir.e(f"fmul {_VF} {dr}, {dd}")
-    adr = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dr})")
-    add = ir.e(f"call {_VF} @llvm.fabs.v16f32({_VF} {dd})")
-    if printed:
-        c = (("oge", ghi, "ogt", jump), ("ole", glo, "olt", mild))
-    else:
-        c = (("ole", glo, "ogt", mild), ("oge", ghi, "olt", jump))
-
-    def cmp(x, t, pred, mask):
-        return ir.e(f"call <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512({_VF} {x}, {_VF} {t}, "
-                    f"i32 {_CMP[pred]}, <16 x i1> {mask}, i32 4)")
-
-    bad = [cmp(add, tb, cb, cmp(adr, ta, ca, _ALL16)) for ca, ta, cb, tb in c]
-    good = ir.e(f"xor <16 x i1> {ir.e(f'or <16 x i1> {bad[0]}, {bad[1]}')}, {_ALL16}")
-    return cmp(prod, "zeroinitializer", "oge", good)
-
-
-def _ir_masked_inc(ir, acc, mask, ty, nl):
-    """``acc + 1`` where ``mask`` (``<nl x i1>``), as one masked ``vpsubw acc, -1`` (inline asm:
-    LLVM would otherwise materialise the mask as a vector and subtract, two operations)."""
-    return ir.e(f'call {ty} asm "vpsubw $2, $1, $0 {{$3}}", "=v,v,v,^Yk,0"'
-                f"({ty} {acc}, {ty} <{', '.join(['i16 -1'] * nl)}>, <{nl} x i1> {mask}, {ty} {acc})")
-
-
-def _ir_count(ir, acc, v):
-    """``acc + v`` for a <16 x i1> vote (a masked add)."""
-    inc = ir.e(f"add {_VH} {acc}, <i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, "
-               "i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1, i16 1>")
-    return ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
-
-
-_VW = "<32 x i16>"
-#: horizontal reach the vote kernel's 32-lane windows allow (tile of 16 + 8 lanes each side)
-SIMD_VOTE_REACH = 8
-
-
-def ir_votes(offsets, printed, avx512=None):
-    """LLVM IR of ``kernel(R, D, Wp, r0, r1, nt, buf, Wb, g_lo, g_hi, mild, jump)``: votes of
-    the paper variant (uniform weights) for rows [r0, r1) into the block's private uint16
-    buffer ``buf`` (row ``i - r0`` at ``buf + (i - r0) * Wb``, column ``SIMD_PAD + j``).
-
-    Each forward pair (p, p + (a, b)) is evaluated once (votes are symmetric) for a tile of 16
-    pixels p; its 16-bit vote mask is added to p's counts (a register) and, shifted by
-    ``8 + b`` lanes, to a 32-lane uint16 window of row i + a covering columns
-    [j - 8, j + 24) (a register per a; masked adds). After the tile, each window is added to
-    the buffer once (read-modify-write of 64 bytes per row; consecutive tiles' windows overlap
-    by 16 lanes, far apart in time). Integer counts: the same numbers as the NumPy reference.
-    Needs |dj| <= ``SIMD_VOTE_REACH``. ``avx512`` (default: the host has AVX-512 F/BW/VL):
-    spell the compares and counts with AVX-512 masked instructions (fewer operations than LLVM
-    picks); otherwise portable IR (same results)."""
-    if avx512 is None:
-        avx512 = host_has_avx512()
-    vote = _ir_vote_avx512 if avx512 else _ir_vote
-    L = SIMD_PAD
-    ir = _IR()
-    _row_loops_head(ir, "ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
-                        "ptr noalias %buf, i64 %Wb, float %glo, float %ghi, float %mild, float %jump")
-    th = (_splat(ir, "%glo"), _splat(ir, "%ghi"), _splat(ir, "%mild"), _splat(ir, "%jump"))
-    ir.raw("  br label %row")
-    ir.raw("row:")
-    ir.raw("  %i = phi i64 [%r0, %entry], [%inext, %rowend]")
-    ir.raw("  %ic = icmp slt i64 %i, %r1")
-    ir.raw("  br i1 %ic, label %rowbody, label %exit")
-    ir.raw("rowbody:")
-    rows = sorted({a for a, _ in offsets} | {0})
-    base, bbase = {}, {}
-    li = ir.e("sub i64 %i, %r0")
-    for a in rows:
-        ia = ir.e(f"add i64 %i, {a}")
-        k = ir.e(f"add i64 {ir.e(f'mul i64 {ia}, %Wp')}, {L}")
-        base[a] = (ir.e(f"getelementptr float, ptr %R, i64 {k}"), ir.e(f"getelementptr float, ptr %D, i64 {k}"))
-        la = ir.e(f"add i64 {li}, {a}")
-        kb = ir.e(f"add i64 {ir.e(f'mul i64 {la}, %Wb')}, {L - 8}")
-        bbase[a] = ir.e(f"getelementptr i16, ptr %buf, i64 {kb}")
-    ir.raw("  br label %tile")
-    ir.raw("tile:")
-    ir.raw("  %t = phi i64 [0, %rowbody], [%tnext, %tilebody]")
-    ir.raw("  %tc = icmp slt i64 %t, %nt")
-    ir.raw("  br i1 %tc, label %tilebody, label %rowend")
-    ir.raw("tilebody:")
-    j = ir.e("shl i64 %t, 4")
-
-    def ld(ptr, off):
-        jj = ir.e(f"add i64 {j}, {off}") if off else j
-        return ir.e(f"load {_VF}, ptr {ir.e(f'getelementptr float, ptr {ptr}, i64 {jj}')}, align 4")
-
-    ones16 = "<" + ", ".join(["i16 1"] * 16) + ">"
-    ones32 = "<" + ", ".join(["i16 1"] * 32) + ">"
-    pr, pd = ld(base[0][0], 0), ld(base[0][1], 0)
-    acc = "zeroinitializer"
-    win = {a: "zeroinitializer" for a in rows}
-    for a, b in offsets:
-        v = vote(ir, pr, pd, ld(base[a][0], b), ld(base[a][1], b), th, printed)
-        m = ir.e(f"zext i16 {ir.e(f'bitcast <16 x i1> {v} to i16')} to i32")
-        mk = ir.e(f"bitcast i32 {ir.e(f'shl i32 {m}, {8 + b}')} to <32 x i1>")
-        w = win[a]
-        if avx512:
-            acc = _ir_masked_inc(ir, acc, v, _VH, 16)
-            win[a] = _ir_masked_inc(ir, w, mk, _VW, 32)
-            continue
-        inc = ir.e(f"add {_VH} {acc}, {ones16}")
-        acc = ir.e(f"select <16 x i1> {v}, {_VH} {inc}, {_VH} {acc}")
-        winc = ir.e(f"add {_VW} {w}, {ones32}")
-        win[a] = ir.e(f"select <32 x i1> {mk}, {_VW} {winc}, {_VW} {w}")
-    lanes = ", ".join(f"i32 {16 + (k - 8) if 8 <= k < 24 else 0}" for k in range(32))
-    pw = ir.e(f"shufflevector {_VH} zeroinitializer, {_VH} {acc}, <32 x i32> <{lanes}>")
-    win[0] = ir.e(f"add {_VW} {win[0]}, {pw}")
-    for a in rows:
-        qp = ir.e(f"getelementptr i16, ptr {bbase[a]}, i64 {j}")
-        old = ir.e(f"load {_VW}, ptr {qp}, align 2")
-        ir.raw(f"  store {_VW} {ir.e(f'add {_VW} {old}, {win[a]}')}, ptr {qp}, align 2")
-    ir.raw("  %tnext = add i64 %t, 1")
-    ir.raw("  br label %tile")
-    ir.raw("rowend:")
-    ir.raw("  %inext = add i64 %i, 1")
-    ir.raw("  br label %row")
-    ir.raw("exit:")
-    ir.raw("  ret void")
-    ir.raw("}")
-    decl = ("declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, <16 x float>, i32, "
-            "<16 x i1>, i32)\n") if avx512 else ""
-    return "\n".join(ir.lines) + "\n" + _ATTRS + decl
-
-
-def host_has_avx512() -> bool:
-    """True when LLVM reports AVX-512 F, BW and VL for this CPU (the masked-instruction path)."""
-    import llvmlite.binding as llvm
-
-    f = llvm.get_host_cpu_features()
-    return all(f.get(k, False) for k in ("avx512f", "avx512bw", "avx512vl"))
-
-
-_SIMD_CACHE = {}
-_SIMD_LOCK = __import__("threading").Lock()
-
-
-def _target_machine():
-    import llvmlite.binding as llvm
-
-    llvm.initialize_native_target()
-    llvm.initialize_native_asmprinter()
-    llvm.initialize_native_asmparser()  # inline asm (masked vpsubw)
-    target = llvm.Target.from_triple(llvm.get_process_triple())
-    return target.create_target_machine(cpu=llvm.get_host_cpu_name(),
-                                        features=llvm.get_host_cpu_features().flatten(),
-                                        opt=3, codemodel="jitdefault")
-
-
-def simd_kernel(kind, offsets, printed=False):
-    """(ctypes function, assembly text) of the compiled ``ir_gamma`` / ``ir_votes`` kernel for
-    these offsets (tuples), compiled once per process (a few hundred ms) and cached."""
-    key = (kind, tuple(offsets), bool(printed))
-    with _SIMD_LOCK:
-        hit = _SIMD_CACHE.get(key)
-        if hit is not None:
-            return hit[0], hit[1]
-        import ctypes
-
-        import llvmlite.binding as llvm
-
-        if kind == "gamma":
-            text = ir_gamma(list(offsets))
-        else:
-            text = ir_votes(list(offsets), printed, avx512=False if kind == "votes-portable" else None)
-        tm = _target_machine()
-        mod = llvm.parse_assembly(text)
-        mod.triple = tm.triple
-        mod.data_layout = str(tm.target_data)
-        mod.verify()
-        pto = llvm.create_pipeline_tuning_options(speed_level=3)
-        pb = llvm.create_pass_builder(tm, pto)
-        pb.getModulePassManager().run(mod, pb)
-        asm = tm.emit_assembly(mod)
-        ee = llvm.create_mcjit_compiler(mod, tm)
-        ee.finalize_object()
-        addr = ee.get_function_address("kernel")
-        P, I, F = ctypes.c_void_p, ctypes.c_int64, ctypes.c_float
-        if kind == "gamma":
-            proto = ctypes.CFUNCTYPE(None, P, P, I, I, I, I, P, P)
-        else:
-            proto = ctypes.CFUNCTYPE(None, P, P, I, I, I, I, P, I, F, F, F, F)
-        fn = proto(addr)
-        hit = (fn, asm, ee, mod)  # keep the engine alive
-        _SIMD_CACHE[key] = hit
-        return hit[0], hit[1]
-
-
-_POOL = {}
-
-
-def _pool(n):
-    from concurrent.futures import ThreadPoolExecutor
-
-    p = _POOL.get(n)
-    if p is None:
-        p = _POOL[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="ddcv-simd")
-    return p
-
-
-def _run_blocks(jobs, nthreads):
-    if nthreads <= 1 or len(jobs) <= 1:
-        for j in jobs:
-            j()
-        return
-    for f in [_pool(nthreads).submit(j) for j in jobs]:
-        f.result()
-
-
-def simd_layout(H, W):
-    """(ntiles, Wp): 16-pixel tiles per row and the padded row length of the NaN-padded maps."""
-    nt = -(-W // SIMD_LANES)
-    return nt, SIMD_PAD + nt * SIMD_LANES + SIMD_PAD
-
-
-def simd_prep(D, R, negate, pad_rows, nthreads, nblocks):
-    """NaN-padded float32 copies (Dp, Rp) of D and R (``prep_paper_padded_rows``) in row blocks
-    on the thread pool."""
-    H, W = D.shape
-    _, Wp = simd_layout(H, W)
-    Dp = np.empty((H + pad_rows, Wp), np.float32)
-    Rp = np.empty((H + pad_rows, Wp), np.float32)
-    n = H + pad_rows
-    rows_per = -(-n // nblocks)
-    jobs = [lambda r0=r0: prep_paper_padded_rows(D, R, negate, Dp, Rp, r0, min(n, r0 + rows_per), SIMD_PAD)
-            for r0 in range(0, n, rows_per)]
-    _run_blocks(jobs, nthreads)
-    return Dp, Rp
-
-
-def simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, nthreads, nblocks):
-    """C (float32 (H, W)) from the vote buffers (``merge_votes_rows``) on the thread pool."""
-    out = np.empty((H, W), np.float32)
-    rp = -(-H // nblocks)
-    jobs = [lambda r0=r0: merge_votes_rows(buf, rows_per, SIMD_PAD, Dp, H, W, radius, dilation,
-                                           count_centre, out, r0, min(H, r0 + rp))
-            for r0 in range(0, H, rp)]
-    _run_blocks(jobs, nthreads)
-    return out
-
-
-def simd_gamma(Dp, Rp, H, offsets, nthreads, nblocks):
-    """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
-    fn, _ = simd_kernel("gamma", offsets)
-    Wp = Dp.shape[1]
-    nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
-    rowsR = np.zeros(H, np.float64)
-    rowsD = np.zeros(H, np.float64)
-    rows_per = -(-H // nblocks)
-    pR, pD, po, qo = Rp.ctypes.data, Dp.ctypes.data, rowsR.ctypes.data, rowsD.ctypes.data
-    jobs = [lambda r0=r0: fn(pR, pD, Wp, r0, min(H, r0 + rows_per), nt, po, qo)
-            for r0 in range(0, H, rows_per)]
-    _run_blocks(jobs, nthreads)
-    return rowsR, rowsD
-
-
-def simd_votes(Dp, Rp, H, offsets, th, printed, nthreads, nblocks, kind="votes"):
-    """Vote buffers (nb, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``); merged by
-    ``simd_merge``."""
-    fn, _ = simd_kernel(kind, offsets, printed)
-    Wp = Dp.shape[1]
-    nt = (Wp - 2 * SIMD_PAD) // SIMD_LANES
-    maxdi = max(a for a, _ in offsets)
-    rows_per = -(-H // nblocks)
-    nb = -(-H // rows_per)
-    buf = np.zeros((nb, rows_per + maxdi, Wp), np.uint16)
-    pR, pD = Rp.ctypes.data, Dp.ctypes.data
-    g_lo, g_hi, mild, jump = (float(x) for x in th)
-    jobs = [lambda b=b: fn(pR, pD, Wp, b * rows_per, min(H, (b + 1) * rows_per), nt,
-                           buf[b].ctypes.data, Wp, g_lo, g_hi, mild, jump) for b in range(nb)]
-    _run_blocks(jobs, nthreads)
-    return buf, rows_per
-
-
 # --------------------------------------------------------------------------------------------
 # reference variant: left-right step (fused warp + difference)
 # --------------------------------------------------------------------------------------------
@@ -1247,7 +812,7 @@ def _lr_clean(x):
 def lr_warp_diff(DLw, DR, DL32):
     """``|warp(D_R) - D_L|`` (float32 (H, W)) and the valid-left mask, fused: the authors'
     bilinear warp ``x - D_L·(W-1)/W`` (zero outside) in float64 exactly as
-    ``ddcv.warp_right_to_left`` computes it (same operations in the same order), cast to
+    ``reference.warp_right_to_left`` computes it (same operations in the same order), cast to
     float32, minus D_L (float32; 0 where not valid = finite and > 0). ``DLw``/``DR`` float32
     or float64 (converted to float64 per pixel, as NumPy's ``asarray(.., float64)``)."""
     H, W = DLw.shape

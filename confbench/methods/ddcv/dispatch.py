@@ -1,0 +1,179 @@
+"""Which compiled DDCV backend runs on this host (``backend="numba"``, the default).
+
+All compiled backends are bitwise equal to the NumPy reference, so the choice changes speed
+only. Candidates: the explicit-SIMD designs the CPU can run (``simd-avx512`` needs AVX-512
+F/BW/VL, ``simd-avx2`` needs AVX2; x86-64 only) and the portable ``numba-auto`` (any CPU numba
+supports, ARM included). The choice is, in this order:
+
+1. ``$CONFBENCH_DDCV_BACKEND`` (any name of ``params.BACKENDS`` but "numba"): used as given;
+   a backend the host cannot run is a one-line ConfigError naming it and what is missing;
+2. a one-time measured choice per host, cached as JSON under
+   ``$CONFBENCH_CACHE/ddcv-dispatch/`` (default ``~/.cache/confbench``), keyed by the LLVM CPU
+   name, its feature set and the confbench / numba / llvmlite versions: each candidate runs
+   the default paper variant on a seeded synthetic 375×1242 frame (KITTI size; interleaved,
+   best of 3 wall times, ms per megapixel); the outputs must be bitwise equal; the fastest wins.
+
+:func:`selected_backend` returns the :class:`Choice` (backend, ISA, how it was chosen, the
+measured times) for the run records.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import ConfigError
+from . import jit, runtime
+from .irgen import AVX2, AVX512
+from .params import BACKENDS, paper_spec
+
+ENV = "CONFBENCH_DDCV_BACKEND"
+SIMD_ISA = {"simd-avx512": AVX512, "simd-avx2": AVX2}
+COMPILED = ("simd-avx512", "simd-avx2", "numba-auto")
+_LOCK = threading.Lock()
+_MEMO = {}
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The backend ``backend="numba"`` runs on this host and why.
+
+    ``isa``: the instruction set its kernels are compiled for; ``how``: "env" (the override),
+    "measured" (timed now and cached at ``cache``) or "cached" (read from ``cache``);
+    ``ms_per_mp``: the measured candidates (wall ms per megapixel, best of 3)."""
+    backend: str
+    isa: str
+    cpu: str
+    how: str
+    cache: str = ""
+    ms_per_mp: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def isa_of(backend: str) -> str:
+    """The instruction set a backend's kernels use on this host (a short description)."""
+    if backend in SIMD_ISA:
+        return SIMD_ISA[backend].describe()
+    if backend == "numba-auto":
+        return f"numba auto-vectorised for {jit.host_cpu()[0]} (LLVM picks the vector width)"
+    if backend == "numpy":
+        return "NumPy (no compiled DDCV kernel)"
+    raise ConfigError(f"ddcv: unknown backend {backend!r}")
+
+
+def check_runnable(backend: str) -> None:
+    """ConfigError (one line) when ``backend`` cannot run on this host."""
+    if backend not in BACKENDS or backend == "numba":
+        raise ConfigError(f"ddcv: {ENV}={backend!r} is not one of {BACKENDS[1:]}")
+    if backend in SIMD_ISA:
+        jit.require(SIMD_ISA[backend], backend)
+
+
+def candidates():
+    """The compiled backends this host can run, fastest-designed first."""
+    return [b for b in COMPILED if b not in SIMD_ISA or not jit.isa_missing(SIMD_ISA[b])]
+
+
+def host_key() -> str:
+    """Cache key of this host: CPU name + features + confbench/numba/llvmlite versions."""
+    import llvmlite
+    import numba
+
+    from ... import __version__
+
+    cpu, feats = jit.host_cpu()
+    text = json.dumps([cpu, feats, __version__, numba.__version__, llvmlite.__version__])
+    return f"{cpu}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+
+
+def cache_path() -> Path:
+    root = os.environ.get("CONFBENCH_CACHE")
+    base = Path(root).expanduser() if root else Path.home() / ".cache" / "confbench"
+    return base / "ddcv-dispatch" / f"{host_key()}.json"
+
+
+def synthetic_maps(H=375, W=1242, seed=0):
+    """A smooth prior and a disparity following it with noise, outliers and 5 % NaN."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:H, 0:W].astype(np.float32)
+    R = (np.sin(x / 37.0) + np.cos(y / 23.0)).astype(np.float32)
+    D = (20.0 * R + 40.0 + rng.normal(scale=0.7, size=(H, W))).astype(np.float32)
+    D[rng.random((H, W)) < 0.05] = np.nan
+    return D, R
+
+
+def run_backend(backend, D, R, spec):
+    """(conf, gamma) of the paper variant on one compiled backend (``D``/``R`` float32, C)."""
+    if backend in SIMD_ISA:
+        return runtime.paper_simd(D, R, spec, SIMD_ISA[backend])
+    return runtime.paper_auto(D, R, spec)
+
+
+def measure(backends, repeats=3):
+    """{backend: best wall ms per megapixel} on :func:`synthetic_maps` (interleaved runs after a
+    warm-up); raises RuntimeError if two backends' outputs differ in any bit."""
+    D, R = synthetic_maps()
+    spec = paper_spec()
+    ref = None
+    for b in backends:
+        out = run_backend(b, D, R, spec)[0]  # warm-up: compile / load
+        if ref is not None and not np.array_equal(out, ref):
+            raise RuntimeError(f"ddcv dispatch: backend {b} differs from {backends[0]}")
+        ref = out
+    best = {b: float("inf") for b in backends}
+    for _ in range(repeats):
+        for b in backends:
+            t0 = time.perf_counter()
+            run_backend(b, D, R, spec)
+            best[b] = min(best[b], time.perf_counter() - t0)
+    return {b: round(1e3 * s / (D.size / 1e6), 3) for b, s in best.items()}
+
+
+def _measured_choice() -> Choice:
+    from ...atomic import atomic_write_json
+
+    path = cache_path()
+    cpu = jit.host_cpu()[0]
+    try:
+        rec = json.loads(path.read_text())
+        if rec.get("backend") in candidates():
+            return Choice(rec["backend"], isa_of(rec["backend"]), cpu, "cached", str(path), rec["ms_per_mp"])
+    except (OSError, ValueError, KeyError):
+        pass
+    ms = measure(candidates())
+    best = min(ms, key=ms.get)
+    rec = {"backend": best, "ms_per_mp": ms, "cpu": cpu, "features": list(jit.host_cpu()[1]),
+           "frame": "375x1242 synthetic, default paper variant",
+           "measured_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    try:
+        atomic_write_json(path, rec)
+    except OSError as e:  # still the measured choice, only not remembered
+        return Choice(best, isa_of(best), cpu, f"measured (not cached: {e})", "", ms)
+    return Choice(best, isa_of(best), cpu, "measured", str(path), ms)
+
+
+def selected_backend(refresh: bool = False) -> Choice:
+    """The backend ``backend="numba"`` runs on this host (see the module docstring);
+    ``refresh`` re-measures and rewrites the cache."""
+    env = os.environ.get(ENV, "").strip()
+    if env:
+        check_runnable(env)
+        return Choice(env, isa_of(env), jit.host_cpu()[0], "env")
+    with _LOCK:
+        if refresh:
+            _MEMO.clear()
+            try:
+                cache_path().unlink()
+            except OSError:
+                pass
+        if "choice" not in _MEMO:
+            _MEMO["choice"] = _measured_choice()
+        return _MEMO["choice"]

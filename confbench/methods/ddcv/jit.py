@@ -1,0 +1,107 @@
+"""Compile the explicit-SIMD DDCV kernels (:mod:`.irgen`) with llvmlite (numba's own LLVM
+binding) for one instruction set, once per process, and report what the host supports.
+
+The target machine is the host CPU (``llvm.get_host_cpu_name()``, its scheduling model) with
+the host's features, minus every AVX-512 feature for the AVX2 design: the AVX2 kernels of an
+AVX-512 host are therefore the code an AVX2-only CPU of the same family would run.
+"""
+from __future__ import annotations
+
+import ctypes
+import threading
+from dataclasses import dataclass
+
+from ...errors import ConfigError
+from . import irgen
+from .irgen import Isa
+
+_CACHE = {}
+_LOCK = threading.Lock()
+
+
+def host_cpu():
+    """(LLVM CPU name, sorted tuple of the host's enabled LLVM CPU features)."""
+    import llvmlite.binding as llvm
+
+    feats = llvm.get_host_cpu_features()
+    return llvm.get_host_cpu_name(), tuple(sorted(k for k, v in feats.items() if v))
+
+
+def isa_missing(isa: Isa):
+    """The CPU features ``isa`` needs that this host lacks (empty tuple: it can run here)."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return ("x86-64 CPU (host is " + platform.machine() + ")",)
+    have = set(host_cpu()[1])
+    return tuple(f for f in isa.need if f not in have)
+
+
+def require(isa: Isa, backend: str):
+    """ConfigError (one line naming the backend and what is missing) unless ``isa`` runs here."""
+    miss = isa_missing(isa)
+    if miss:
+        raise ConfigError(f"ddcv: backend {backend!r} cannot run on this host "
+                          f"({host_cpu()[0]}): missing {', '.join(miss)}")
+
+
+def _target_machine(isa: Isa):
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    llvm.initialize_native_asmparser()  # inline asm (masked vpsubw)
+    feats = llvm.get_host_cpu_features()
+    if not isa.masked:
+        for k in list(feats):
+            if k.startswith("avx512") or k.startswith("amx") or k in ("avx10.1-256", "avx10.1-512", "evex512"):
+                feats[k] = False
+    target = llvm.Target.from_triple(llvm.get_process_triple())
+    return target.create_target_machine(cpu=llvm.get_host_cpu_name(), features=feats.flatten(),
+                                        opt=3, codemodel="jitdefault")
+
+
+@dataclass
+class Kernel:
+    """A compiled kernel: ``fn`` (ctypes, releases the GIL), its assembly and IR text."""
+    fn: object
+    asm: str
+    ir: str
+    isa: Isa
+    engine: object  # keeps the machine code alive
+
+
+_PROTO = {
+    "gamma": (None, "P", "P", "I", "I", "I", "I", "P", "P"),
+    "votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F"),
+}
+
+
+def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
+    """The compiled ``kind`` ("gamma" | "votes") kernel for these forward offsets (tuple of
+    (di, dj)) and ``isa``, compiled at first use in the process (a few hundred ms) and cached.
+    Raises ConfigError when the host cannot run ``isa``."""
+    key = (kind, tuple(offsets), isa.name, bool(printed))
+    with _LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            return hit
+        require(isa, "simd-" + isa.name)
+        import llvmlite.binding as llvm
+
+        text = irgen.ir_gamma(list(offsets), isa) if kind == "gamma" else \
+            irgen.ir_votes(list(offsets), printed, isa)
+        tm = _target_machine(isa)
+        mod = llvm.parse_assembly(text)
+        mod.triple = tm.triple
+        mod.data_layout = str(tm.target_data)
+        mod.verify()
+        pb = llvm.create_pass_builder(tm, llvm.create_pipeline_tuning_options(speed_level=3))
+        pb.getModulePassManager().run(mod, pb)
+        asm = tm.emit_assembly(mod)
+        ee = llvm.create_mcjit_compiler(mod, tm)
+        ee.finalize_object()
+        types = {"P": ctypes.c_void_p, "I": ctypes.c_int64, "F": ctypes.c_float, None: None}
+        proto = ctypes.CFUNCTYPE(*[types[t] for t in _PROTO[kind]])
+        hit = _CACHE[key] = Kernel(proto(ee.get_function_address("kernel")), asm, text, isa, (ee, mod))
+        return hit

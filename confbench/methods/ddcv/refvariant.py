@@ -1,0 +1,175 @@
+"""DDCV variant *reference* (the authors' code): the public plain-array function, the
+left-right step and its exact quantile.
+
+Definition, units and conventions: :mod:`confbench.methods.ddcv` (package docstring). The
+compiled path uses :mod:`.kernels_numba` (symmetric against-votes with exact integer weights,
+a separable float64 weight sum, a fused warp + difference and a radix-selection quantile);
+``backend="numpy"`` the plain :mod:`.reference`. Both give bitwise-identical output.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from ...errors import ConfigError, InputError
+from . import kernels_numba as K
+from . import reference
+from .params import (ORIENT, WEIGHTS, as_maps, check_choice, check_int, check_pos, gamma_from_sums,
+                     kernel_ready, ref_weights_1d, ref_weights_int, window_offsets)
+from .runtime import nblocks, threads
+
+#: ``backend=`` values of the reference variant ("numba" and "numba-auto": the same kernels)
+REF_BACKENDS = ("numba", "numba-auto", "numpy")
+
+def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int = 4,
+                        direction_factor: float = 0.67, jump_factor: float = 2.0,
+                        stable_factor: float = 1.0, flat_px: float = 1.0, jump_px: float = 2.0,
+                        weights: str = "gaussian", spatial_sigma: float = 10.0,
+                        gamma: Optional[float] = None, gamma_radius: int = 1,
+                        lr_check: bool = True, lr_quantile: float = 0.85,
+                        prior_orientation: str = "closer", backend: str = "numba",
+                        return_gamma: bool = False):
+    """DDCV, variant *reference* (the authors' code; see the package docstring).
+
+    disp: (H, W) left disparity in pixels (valid where finite and > 0); rel: (H, W) relative
+    depth (larger = closer unless ``prior_orientation="farther"``); right: optional right-view
+    disparity (H, W), used when ``lr_check``. radius / dilation: 6 / 4 (13×13 taps over 49×49
+    px). A neighbour votes against when ``|dR| > direction_factor·γ`` with opposite signs,
+    ``|dR| > jump_factor·γ`` and ``|dD| < flat_px``, or ``|dR| < stable_factor·γ`` and
+    ``|dD| > jump_px``. weights: "gaussian" (σs = ``spatial_sigma`` taps) | "uniform".
+    gamma: fix instead of estimating; gamma_radius: window of the gamma means (1 → 3×3).
+    lr_quantile: left-right threshold quantile. backend: "numba" (= "numba-auto", the compiled
+    kernels of ``kernels_numba``) | "numpy" (:mod:`.reference`); the explicit-SIMD backends
+    have no reference-variant kernels (ConfigError). Returns float32 (H, W) in [0, 1].
+    """
+    check_choice("backend", backend, REF_BACKENDS)
+    check_choice("prior_orientation", prior_orientation, ORIENT)
+    check_choice("weights", weights, WEIGHTS)
+    radius = check_int("radius", radius, 1)
+    dilation = check_int("dilation", dilation, 1)
+    gamma_radius = check_int("gamma_radius", gamma_radius, 1)
+    vals = {n: check_pos(n, v, allow_zero=True) for n, v in
+            dict(direction_factor=direction_factor, jump_factor=jump_factor,
+                 stable_factor=stable_factor, flat_px=flat_px, jump_px=jump_px).items()}
+    if weights == "gaussian":
+        spatial_sigma = check_pos("spatial_sigma", spatial_sigma)
+    if gamma is not None:
+        gamma = check_pos("gamma", gamma, allow_zero=True)
+    lr_quantile = float(lr_quantile)
+    if not 0.0 <= lr_quantile <= 1.0:
+        raise ConfigError(f"ddcv-ref: lr_quantile must be in [0, 1], got {lr_quantile}")
+
+    D, R = as_maps(disp, rel, "ddcv-ref")
+    if right is not None and lr_check:
+        right = np.asarray(right)
+        if right.shape != D.shape:
+            raise InputError(f"ddcv-ref: right disparity shape {right.shape} differs from "
+                             f"left disparity shape {D.shape}")
+    H, W = D.shape
+    if H == 0 or W == 0:
+        out = np.zeros((H, W), np.float32)
+        return (out, float("nan")) if return_gamma else out
+    out, gamma, Dq = _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius,
+                               vals, prior_orientation == "farther", backend)
+    if right is not None and lr_check:  # Dq: the prepared float32 left disparity
+        out[lr_unconfident(Dq, right, lr_quantile, backend=backend)] = np.float32(0)  # own array
+    return (out, gamma) if return_gamma else out
+
+
+def _stages(backend):
+    """The stage functions of the reference variant for ``backend``."""
+    if backend == "numpy":
+        return dict(prep=reference.prep_ref, gamma=reference.gamma_rows_clamped,
+                    den=reference.ref_den, conf=reference.ref_conf)
+
+    def conf(D, R, den, odi, odj, wq, scale, *th):
+        return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
+
+    return dict(prep=lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg)),
+                gamma=K.gamma_rows_clamped, den=K.ref_den, conf=conf)
+
+
+def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius, vals, negate,
+              backend):
+    """(conf, gamma, prepared D) of the reference variant (before the left-right step)."""
+    f = _stages(backend)
+    D, R = f["prep"](D, R, negate)
+    if gamma is None:
+        odi, odj = window_offsets(gamma_radius, 1)
+        odi, odj = np.concatenate([odi, [0]]), np.concatenate([odj, [0]])  # all 9 taps, as the code
+        D0 = np.where(D == D, D, np.float32(0))
+        rR, rD, nR, nD = f["gamma"](D0, R, odi, odj)
+        sR, sD, cR, cD = (float(np.sum(x)) for x in (rR, rD, nR, nD))
+        gamma = gamma_from_sums(sR / cR if cR > 0 else 0.0, sD / cD if cD > 0 else 0.0)
+    f32 = np.float32
+    w1 = ref_weights_1d(radius, weights, spatial_sigma)
+    odi, odj, wq, shift = ref_weights_int(radius, dilation, weights, spatial_sigma)
+    th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
+          f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
+    den = f["den"](D, R, w1, radius, dilation)
+    return f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, *th), gamma, D
+
+
+def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str = "numba") -> np.ndarray:
+    """bool (H, W): valid left pixels whose |D_L − warp(D_R)| exceeds the ``quantile`` of it.
+
+    The quantile (linear interpolation, as ``torch.quantile``) is taken over the valid left
+    pixels (the authors' maps are dense, where this is the whole map) with ``np.quantile``
+    (a selection, ``np.partition``, not a sort). ``backend="numba"`` fuses the warp and the
+    difference in one compiled pass (``kernels_numba.lr_warp_diff``, the same float64
+    operations as :func:`warp_right_to_left`, so the same mask); ``"numpy"`` is the plain
+    reference.
+    """
+    check_choice("backend", backend, REF_BACKENDS)
+    if backend != "numpy":
+        DL = np.asarray(disp_left)
+        DL = np.ascontiguousarray(DL, np.float32)  # the reference warps the float32 map too
+        DR = np.asarray(disp_right)
+        DR = DR if DR.dtype in (np.float32, np.float64) else DR.astype(np.float64)
+        diff, valid = K.lr_warp_diff(DL, np.ascontiguousarray(DR), DL)
+    else:
+        DL = np.asarray(disp_left, np.float32)
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(DL) & (DL > 0)
+        diff = None
+    if not valid.any():
+        return np.zeros(valid.shape, bool)
+    if diff is None:
+        diff = np.abs(reference.warp_right_to_left(DL, disp_right) - np.where(valid, DL, np.float32(0)))
+        thr = np.quantile(diff[valid], quantile)
+    else:
+        thr = quantile_nonneg(diff, valid, quantile)
+    return valid & (diff > thr)
+
+
+def quantile_nonneg(x: np.ndarray, valid: np.ndarray, q: float):
+    """``np.quantile(x[valid], q)`` (method "linear", scalar q) of a non-negative float32 map,
+    bitwise as NumPy computes it, by an exact two-pass radix selection
+    (``kernels_numba.nonneg_hist`` / ``nonneg_select``) instead of a partition of a copy: the
+    two order statistics NumPy's partition finds, then NumPy's own interpolation arithmetic
+    (``numpy.lib._function_base_impl._lerp`` on float32 scalars with a Python-float weight)."""
+    x = np.ascontiguousarray(x, np.float32)
+    bits = x.view(np.uint32)
+    hist, n, has_nan = K.nonneg_hist(bits, np.ascontiguousarray(valid))
+    if n == 0:
+        raise InputError("quantile of no values")
+    if has_nan:
+        return np.float32(np.nan)
+    virtual = (n - 1) * np.asanyarray(float(q))  # as numpy: 0-d float64
+    if virtual >= n - 1:
+        prev = nxt = n - 1
+        prev_idx = -1
+    elif virtual < 0:
+        prev = nxt = prev_idx = 0
+    else:
+        prev_idx = int(np.floor(virtual))
+        prev, nxt = prev_idx, prev_idx + 1
+    gamma = float(virtual - prev_idx)
+    bl, bh = K.nonneg_select(bits, np.ascontiguousarray(valid), hist, prev, nxt)
+    a = np.array([bl], np.uint32).view(np.float32)[0]
+    b = np.array([bh], np.uint32).view(np.float32)[0]
+    with np.errstate(invalid="ignore"):  # inf - inf, as NumPy's own _lerp meets it
+        d = b - a
+        return (b - d * (1 - gamma)) if gamma >= 0.5 else (a + d * gamma)
+

@@ -1,0 +1,161 @@
+"""Runs the compiled DDCV backends: the explicit-SIMD pipeline on a thread pool, and the
+portable auto-vectorised numba pipeline (``numba-auto``).
+
+Explicit-SIMD pipeline (paper variant, uniform weights, windows inside the kernels' reach),
+four passes, each in row blocks (``4 × threads`` of them) on one pool of
+``numba.get_num_threads()`` workers: the IR kernels through ctypes (which releases the GIL),
+the numba ones compiled ``nogil``; idle workers block instead of spinning at a pass's end.
+
+1. prep: NaN-coded float32 copies of D and R padded with NaN (:data:`irgen.PAD` columns
+   left and right, ``reach`` rows below; ``kernels_numba.prep_paper_padded_rows``);
+2. gamma: per-row float64 sums of the float32 per-pixel sums (``irgen.ir_gamma``);
+3. votes: each forward pair once per tile into per-block uint16 buffers (``irgen.ir_votes``);
+4. merge: buffers summed, valid neighbours ``m`` counted, ``C = votes / m``
+   (``kernels_numba.merge_votes_rows``).
+
+The result is bitwise the NumPy reference's (:mod:`.reference`): integer counts, float sums
+in the reference's per-pixel order, the same float32 thresholds.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import irgen, jit
+from . import kernels_numba as K
+from .irgen import PAD, VOTE_REACH, Isa
+from .params import PaperSpec, gamma_from_sums, kernel_ready, tap_weights, window_offsets
+
+_POOL = {}
+
+
+def threads() -> int:
+    """Worker threads of every compiled pass: ``numba.get_num_threads()``."""
+    import numba
+
+    return numba.get_num_threads()
+
+
+def nblocks(H: int, nthreads: int) -> int:
+    """Row blocks per pass: 4 per thread (load balance), at most one per row."""
+    return max(1, min(H, 4 * nthreads))
+
+
+def _pool(n):
+    from concurrent.futures import ThreadPoolExecutor
+
+    p = _POOL.get(n)
+    if p is None:
+        p = _POOL[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="ddcv-simd")
+    return p
+
+
+def run_blocks(jobs, nthreads):
+    """Run the callables ``jobs`` on ``nthreads`` pool workers (in this thread if 1)."""
+    if nthreads <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            j()
+        return
+    for f in [_pool(nthreads).submit(j) for j in jobs]:
+        f.result()
+
+
+def _ranges(n, nb):
+    step = -(-n // nb)
+    return [(r0, min(n, r0 + step)) for r0 in range(0, n, step)], step
+
+
+def simd_ok(spec: PaperSpec) -> bool:
+    """The explicit-SIMD kernels handle uniform weights, vote windows reaching at most
+    VOTE_REACH pixels and gamma windows reaching at most PAD pixels."""
+    return spec.weights == "uniform" and spec.reach <= VOTE_REACH and spec.gamma_reach <= PAD
+
+
+def simd_prep(D, R, negate, pad_rows, isa: Isa, nthreads, nb):
+    """NaN-padded float32 copies (Dp, Rp), shape (H + pad_rows, Wp) for ``isa``'s tiles."""
+    H, W = D.shape
+    _, Wp = irgen.layout(W, isa)
+    n = H + pad_rows
+    Dp = np.empty((n, Wp), np.float32)
+    Rp = np.empty((n, Wp), np.float32)
+    rng, _ = _ranges(n, nb)
+    run_blocks([lambda a=a, b=b: K.prep_paper_padded_rows(D, R, negate, Dp, Rp, a, b, PAD)
+                for a, b in rng], nthreads)
+    return Dp, Rp
+
+
+def simd_gamma(Dp, Rp, H, offsets, isa: Isa, nthreads, nb):
+    """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
+    fn = jit.kernel("gamma", offsets, isa).fn
+    Wp = Dp.shape[1]
+    nt = (Wp - 2 * PAD) // isa.lanes
+    rowsR = np.zeros(H, np.float64)
+    rowsD = np.zeros(H, np.float64)
+    pR, pD, po, qo = Rp.ctypes.data, Dp.ctypes.data, rowsR.ctypes.data, rowsD.ctypes.data
+    rng, _ = _ranges(H, nb)
+    run_blocks([lambda a=a, b=b: fn(pR, pD, Wp, a, b, nt, po, qo) for a, b in rng], nthreads)
+    return rowsR, rowsD
+
+
+def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb):
+    """Vote buffers (blocks, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``)."""
+    fn = jit.kernel("votes", offsets, isa, printed).fn
+    Wp = Dp.shape[1]
+    nt = (Wp - 2 * PAD) // isa.lanes
+    rng, rows_per = _ranges(H, nb)
+    buf = np.zeros((len(rng), rows_per + max(a for a, _ in offsets), Wp), np.uint16)
+    pR, pD = Rp.ctypes.data, Dp.ctypes.data
+    g_lo, g_hi, mild, jump = (float(x) for x in th)
+    run_blocks([lambda k=k, a=a, b=b: fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi,
+                                         mild, jump) for k, (a, b) in enumerate(rng)], nthreads)
+    return buf, rows_per
+
+
+def simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, nthreads, nb):
+    """C (float32 (H, W)) from the vote buffers (``merge_votes_rows``)."""
+    out = np.empty((H, W), np.float32)
+    rng, _ = _ranges(H, nb)
+    run_blocks([lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, radius, dilation,
+                                                    count_centre, out, a, b) for a, b in rng], nthreads)
+    return out
+
+
+def paper_simd(D, R, spec: PaperSpec, isa: Isa, nthreads=None):
+    """Paper variant on the explicit-SIMD kernels for ``isa``: (conf, gamma). ``D``/``R``
+    C-contiguous float32 (``kernel_ready``); ``simd_ok(spec)`` must hold."""
+    jit.require(isa, "simd-" + isa.name)
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = D.shape
+    nb = nblocks(H, nthreads)
+    reach = max(spec.reach, int(spec.godi.max(initial=0)))
+    Dp, Rp = simd_prep(D, R, spec.negate, reach, isa, nthreads, nb)
+    gamma = spec.gamma
+    if gamma is None:
+        rowsR, rowsD = simd_gamma(Dp, Rp, H, spec.forward_pairs(gamma_window=True), isa, nthreads, nb)
+        gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    buf, rows_per = simd_votes(Dp, Rp, H, spec.forward_pairs(), spec.thresholds(gamma), spec.printed,
+                               isa, nthreads, nb)
+    out = simd_merge(buf, rows_per, Dp, H, W, spec.radius, spec.dilation, spec.count_centre,
+                     nthreads, nb)
+    return out, gamma
+
+
+def paper_auto(D, R, spec: PaperSpec, nthreads=None):
+    """Paper variant on the portable auto-vectorised numba kernels (any window, Gaussian
+    weights too): prep, gamma sums + column counts, votes or weighted gather. (conf, gamma)."""
+    D, R = K.prep_paper(kernel_ready(D), kernel_ready(R), bool(spec.negate))
+    H = D.shape[0]
+    rowsR, rowsD, col = K.gamma_rows_pairs(D, R, spec.godi, spec.godj, spec.radius, spec.dilation,
+                                           spec.gamma is None)
+    gamma = spec.gamma
+    if gamma is None:
+        gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    g_lo, g_hi, mild, jump = spec.thresholds(gamma)
+    if spec.weights == "uniform":
+        nb = nblocks(H, threads() if nthreads is None else nthreads)
+        out = K.paper_conf_sym(D, R, col, spec.odi, spec.odj, spec.radius, spec.dilation, g_lo,
+                               g_hi, mild, jump, spec.printed, spec.count_centre, nb)
+        return out, gamma
+    tdi, tdj = window_offsets(spec.radius, spec.dilation)
+    tw = tap_weights(spec.radius, spec.weights, spec.spatial_sigma)
+    wc = 1.0 if spec.count_centre else 0.0
+    return K.gather_weighted(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, spec.printed), gamma
