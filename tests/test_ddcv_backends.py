@@ -1,0 +1,161 @@
+"""DDCV backends and per-host dispatch: every backend bitwise equal to the NumPy reference on
+random and edge-case inputs, the AVX2 design compiled without AVX-512 on any x86 host, and the
+backend choice (env override, measured choice cached per host, clear errors). No timing."""
+import json
+import re
+
+import numpy as np
+import pytest
+
+from confbench.errors import ConfigError
+from confbench.methods.ddcv import dispatch, jit
+from confbench.methods.ddcv.irgen import AVX2, AVX512
+from confbench.methods.ddcv.paper import ddcv_confidence
+from confbench.methods.ddcv.params import paper_spec
+from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
+
+SIMD = [f"simd-{i.name}" for i in (AVX512, AVX2) if not jit.isa_missing(i)]
+ALL = ["numba", *SIMD, "numba-auto"]
+
+
+def _check_all(D, R, **kw):
+    ref, g = ddcv_confidence(D, R, backend="numpy", return_gamma=True, **kw)
+    for b in ALL:
+        c, gb = ddcv_confidence(D, R, backend=b, return_gamma=True, **kw)
+        np.testing.assert_array_equal(c, ref, err_msg=f"{b} {D.shape} {kw}")
+        assert gb == g or (np.isnan(g) and np.isnan(gb)), b
+    return ref
+
+
+def _random(H, W, seed, nan=0.1, inf=0.02, zero=0.05):
+    rng = np.random.default_rng(seed)
+    R = rng.normal(size=(H, W)).astype(np.float32)
+    D = (3 * R + 20 + rng.normal(scale=1.0, size=(H, W))).astype(np.float32)
+    D[rng.random((H, W)) < zero] = 0.0
+    D[rng.random((H, W)) < nan] = np.nan
+    D[rng.random((H, W)) < inf] = np.inf
+    R[rng.random((H, W)) < inf] = -np.inf
+    R[rng.random((H, W)) < nan / 2] = np.nan
+    return D, R
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 2), (1, 7), (1, 9), (1, 31), (2, 3), (3, 1),
+                                   (4, 8), (5, 15), (7, 17), (9, 23), (13, 49), (17, 255), (33, 65)])
+def test_every_backend_equals_reference_random(shape):
+    for seed in range(3):
+        _check_all(*_random(*shape, seed))
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(vc="as-printed"), dict(count_centre=True),
+                                dict(radius=1), dict(radius=8), dict(radius=2, dilation=4),
+                                dict(gamma_radius=16), dict(gamma=0.0), dict(gamma=1e30),
+                                dict(prior_orientation="farther")], ids=str)
+def test_every_backend_equals_reference_options(kw):
+    _check_all(*_random(21, 77, 4), **kw)
+
+
+def test_edge_values():
+    """All-NaN, all-zero, constant, +-inf-only maps, zero disparity, huge and tiny values."""
+    H, W = 6, 37
+    z = np.zeros((H, W), np.float32)
+    for D, R in [(np.full((H, W), np.nan, np.float32), z), (z, z), (z + 5, z + 1),
+                 (np.full((H, W), np.inf, np.float32), z), (z, np.full((H, W), -np.inf, np.float32))]:
+        out = _check_all(D, R)
+        assert np.isfinite(out).all()
+    rng = np.random.default_rng(9)
+    D = (rng.integers(-3, 3, (H, W)) * np.float32(3e38)).astype(np.float32)  # overflowing differences
+    R = (rng.integers(-3, 3, (H, W)) * np.float32(1e-45)).astype(np.float32)  # denormal
+    _check_all(D, R)
+    _check_all(R, D)
+
+
+def test_one_row_and_one_column_frames():
+    for shape in [(1, 1242), (375, 1), (1, 16), (16, 1), (2, 2)]:
+        _check_all(*_random(*shape, seed=2))
+
+
+def test_float64_and_strided_inputs():
+    D, R = _random(19, 60, 5)
+    _check_all(D.astype(np.float64), R.astype(np.float64))
+    _check_all(D[:, ::2], R[:, ::2])
+    _check_all(D.T, R.T)
+
+
+@pytest.mark.parametrize("isa", [AVX512, AVX2], ids=lambda i: i.name)
+def test_kernels_use_their_instruction_set(isa):
+    """The AVX2 design is compiled without any AVX-512 register or instruction (on an AVX-512
+    host too: that is how its code for AVX2-only CPUs is tested here); AVX-512 uses zmm."""
+    if jit.isa_missing(isa):
+        pytest.skip(f"host lacks {jit.isa_missing(isa)}")
+    s = paper_spec()
+    for kind in ("gamma", "votes"):
+        asm = jit.kernel(kind, s.forward_pairs(kind == "gamma"), isa).asm
+        zmm, ymm = len(re.findall(r"%zmm\d+", asm)), len(re.findall(r"%ymm\d+", asm))
+        kreg = len(re.findall(r"%k[1-7]\b", asm))
+        if isa is AVX2:
+            assert zmm == 0 and kreg == 0 and ymm > 100, (kind, zmm, kreg, ymm)
+        else:
+            assert zmm > 100, (kind, zmm)
+
+
+def test_forced_backend_errors():
+    D, R = _random(8, 20, 0)
+    for b in SIMD:
+        with pytest.raises(ConfigError, match=f"backend '{b}' handles uniform weights"):
+            ddcv_confidence(D, R, backend=b, weights="gaussian")
+        with pytest.raises(ConfigError, match="reach 9"):
+            ddcv_confidence(D, R, backend=b, radius=3, dilation=3)
+    with pytest.raises(ConfigError, match="backend"):
+        ddcv_ref_confidence(D, R, backend="simd-avx512")
+    with pytest.raises(ConfigError, match="backend"):
+        ddcv_confidence(D, R, backend="avx9")
+
+
+def test_unrunnable_backend_is_one_line_error(monkeypatch):
+    monkeypatch.setattr(jit, "host_cpu", lambda: ("fakecpu", ("avx", "sse2")))
+    monkeypatch.setattr(jit, "isa_missing", lambda isa: tuple(f for f in isa.need if f not in ("avx", "sse2")))
+    with pytest.raises(ConfigError) as e:
+        dispatch.check_runnable("simd-avx512")
+    msg = str(e.value)
+    assert "\n" not in msg and "simd-avx512" in msg and "avx512f" in msg and "fakecpu" in msg
+    assert dispatch.candidates() == ["numba-auto"]
+
+
+def test_env_override(monkeypatch):
+    monkeypatch.setenv(dispatch.ENV, "numba-auto")
+    c = dispatch.selected_backend()
+    assert (c.backend, c.how) == ("numba-auto", "env") and "numba" in c.isa
+    monkeypatch.setenv(dispatch.ENV, "simd-avx9")
+    with pytest.raises(ConfigError, match="CONFBENCH_DDCV_BACKEND='simd-avx9'"):
+        dispatch.selected_backend()
+    monkeypatch.setenv(dispatch.ENV, "numpy")
+    D, R = _random(7, 19, 1)
+    np.testing.assert_array_equal(ddcv_confidence(D, R), ddcv_confidence(D, R, backend="numpy"))
+
+
+def test_measured_choice_is_cached_per_host(monkeypatch, tmp_path):
+    monkeypatch.delenv(dispatch.ENV, raising=False)
+    monkeypatch.setenv("CONFBENCH_CACHE", str(tmp_path))
+    calls = []
+    monkeypatch.setattr(dispatch, "measure", lambda b: calls.append(list(b)) or {x: float(i + 1) for i, x in enumerate(b)})
+    monkeypatch.setattr(dispatch, "_MEMO", {})
+    c = dispatch.selected_backend()
+    assert c.how == "measured" and c.backend == dispatch.candidates()[0] and len(calls) == 1
+    rec = json.loads(dispatch.cache_path().read_text())
+    assert rec["backend"] == c.backend and rec["cpu"] == jit.host_cpu()[0]
+    assert dispatch.cache_path().parent == tmp_path / "ddcv-dispatch"
+    assert jit.host_cpu()[0] in dispatch.cache_path().name
+    monkeypatch.setattr(dispatch, "_MEMO", {})
+    c2 = dispatch.selected_backend()
+    assert c2.how == "cached" and c2.backend == c.backend and len(calls) == 1
+    d = c2.as_dict()
+    assert set(d) >= {"backend", "isa", "cpu", "how", "ms_per_mp"}
+
+
+def test_dispatch_candidates_agree_bitwise():
+    spec = paper_spec()
+    D, R = dispatch.synthetic_maps(40, 90)
+    outs = [dispatch.run_backend(b, D, R, spec) for b in dispatch.candidates()]
+    for o, g in outs[1:]:
+        np.testing.assert_array_equal(o, outs[0][0])
+        assert g == outs[0][1]
