@@ -1,38 +1,54 @@
-"""Speed of DDCV (both variants): ms per megapixel, against baselines run in the same process.
+"""Speed of DDCV on every backend, side by side, against the host's arithmetic bound.
 
-    python benchmarks/ddcv_speed.py            # 375×1242 and 1000×1000, 15 interleaved repeats
-    python benchmarks/ddcv_speed.py --quick    # 5 repeats, 375×1242, NumPy reference once
-    python benchmarks/ddcv_speed.py --sizes 375x1242 --repeats 31
+    python benchmarks/ddcv_speed.py                  # 375x1242, 1 and 2 threads, 9 repeats
+    python benchmarks/ddcv_speed.py --repeats 15 --threads 1,2 --size 375x1242
 
-Inputs are synthetic but realistic (a smooth random prior, a disparity that follows it with
-noise, outliers and 5 % invalid pixels). Every kernel is warmed up (JIT / cache load) first.
+Inputs: a seeded synthetic frame (a smooth random prior, a disparity that follows it with
+noise, 5 % outliers, 5 % NaN; ``make_inputs``). Every backend is warmed up (JIT / cache load)
+and checked bitwise against the NumPy reference before timing. Printed:
 
-Printed, per size:
-
-* ``ddcv`` (explicit-SIMD kernels, the default ``backend="numba"``) and ``ddcv auto`` (the
-  previous auto-vectorised numba kernels, ``backend="numba-auto"``), **interleaved** (one call
-  of each per repeat, so that load changes hit both alike): median and minimum wall time, the
-  median process CPU time (``time.process_time``: all threads; on a loaded machine the wall
-  time includes waiting for a core, the CPU time does not), and the ratio;
-* ``ddcv-ref`` without and with the left-right step (a right disparity given), interleaved,
-  and their ratio;
-* the NumPy reference (bitwise equal, checked) and the speed-up over it;
-* the per-stage profile of the SIMD pipeline (wall and CPU, ms/MP), the vector ISA that each
-  compiled kernel uses (registers counted in its assembly: zmm = 512-bit AVX-512, ymm = 256-bit
-  AVX2, xmm only = SSE), and the distance to the 9.13 ms/MP target (the paper's RTX 4090
-  figure) with what remains where.
+* host: CPU model, LLVM CPU name and vector features, the core clock measured with a scalar
+  dependent-add chain (``measure_ghz``), load average (``os.getloadavg``) at start and end;
+* the backend ``backend="numba"`` runs here (``dispatch.selected_backend``) and why;
+* per thread count, interleaved (one call of each per repeat): median and min wall time and
+  median process CPU time (all threads) in ms per megapixel, and the ISA each backend ran;
+  the 2-thread scaling (median 1 thread / median N threads);
+* the per-stage profile of each explicit-SIMD backend (prep, gamma, votes, merge);
+* the arithmetic bound of each explicit-SIMD kernel: vector instructions of its tile loop
+  (counted in its assembly) per pixel, divided by the vector ports of that width on this
+  core (``PORTS``, a model of the microarchitecture, printed) and the measured clock; the
+  measured kernel time over the bound; whether each target can be met under the bound.
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import re
 import statistics
 import time
+from collections import Counter
 
 import numpy as np
 
-TARGET_MS_PER_MP = 9.13
+TARGET_DDCV = 9.13   # ms/MP, the paper's RTX 4090 figure
+TARGET_SCALING = 1.8
+TARGET_REF = 15.0    # ms/MP
+
+#: vector ALU ports per register width (bits) by LLVM CPU name: the microarchitecture model
+#: behind the bound (Intel server cores with AVX-512: 512-bit uops on ports 0+5, 256/128-bit
+#: on 0+1+5; Zen 2/3: four 256-bit FP/vector pipes; Zen 4: 256-bit pipes, 512-bit double-pumped)
+PORTS = {
+    **{c: {512: 2, 256: 3, 128: 3} for c in ("skylake-avx512", "cascadelake", "cooperlake",
+                                              "icelake-server", "icelake-client", "tigerlake",
+                                              "rocketlake", "sapphirerapids", "emeraldrapids",
+                                              "graniterapids")},
+    **{c: {256: 3, 128: 3} for c in ("haswell", "broadwell", "skylake", "alderlake", "raptorlake")},
+    "znver1": {256: 2, 128: 4},
+    **{c: {256: 4, 128: 4} for c in ("znver2", "znver3")},
+    "znver4": {512: 2, 256: 4, 128: 4},
+    "znver5": {512: 4, 256: 4, 128: 4},
+}
 
 
 def make_inputs(H, W, seed=0):
@@ -59,146 +75,238 @@ def interleaved(fns, repeats):
     return {k: (statistics.median(w), min(w), statistics.median(c)) for k, (w, c) in res.items()}
 
 
-def isa_of(asm: str) -> str:
-    """Vector ISA used by an assembly listing: the widest vector registers it names."""
-    z = len(re.findall(r"%zmm\d+", asm))
-    y = len(re.findall(r"%ymm\d+", asm))
-    x = len(re.findall(r"%xmm\d+", asm))
+def measure_ghz(repeats=7):
+    """Core clock in GHz: a loop of 100 dependent 1-cycle integer adds, best of ``repeats``."""
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    llvm.initialize_native_asmparser()
+    body = "\\0A".join(["addq $$1, %rax"] * 100)
+    ir = ("define void @spin(i64 %n) {\nentry:\n"
+          f'  call void asm sideeffect "movq $0, %rcx\\0Axorq %rax, %rax\\0A1:\\0A{body}\\0A'
+          'decq %rcx\\0Ajnz 1b", "r,~{rax},~{rcx},~{cc}"(i64 %n)\n  ret void\n}\n')
+    tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
+        cpu=llvm.get_host_cpu_name(), opt=2, codemodel="jitdefault")
+    mod = llvm.parse_assembly(ir)
+    mod.triple = tm.triple
+    ee = llvm.create_mcjit_compiler(mod, tm)
+    ee.finalize_object()
+    spin = ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin"))
+    n, best = 2_000_000, 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        spin(n)
+        best = max(best, 100 * n / (time.perf_counter() - t0) / 1e9)
+    return best
+
+
+def tile_loop_ops(asm: str):
+    """Instructions of the kernel's tile loop (its largest basic block) by class: vector ALU
+    (names a zmm/ymm/xmm/k register and is not a plain vector load/store), vector loads and
+    stores, scalar (general-purpose) instructions."""
+    blocks = re.split(r"\n(?=\.LBB\d+_\d+:)", asm)
+    big = max(blocks, key=lambda b: b.count("\n"))
+    c = Counter()
+    for line in big.split("\n")[1:]:
+        ins = line.strip()
+        if not ins or ins.startswith(("#", ".")):
+            continue
+        op = ins.split()[0]
+        vec = re.search(r"%[xyz]mm\d+|%k[0-7]\b", ins)
+        mem = "(" in ins
+        if vec and op.startswith(("vmovup", "vmovap", "vmovdq", "vbroadcast")) and mem:
+            c["vector store" if ins.rstrip().endswith(")") else "vector load"] += 1
+        elif vec:
+            c["vector ALU"] += 1
+            c["of which with a memory operand"] += mem
+        else:
+            c["scalar"] += 1
+    return c
+
+
+def isa_of_asm(asm: str) -> str:
+    z, y = len(re.findall(r"%zmm\d+", asm)), len(re.findall(r"%ymm\d+", asm))
     k = len(re.findall(r"%k[1-7]\b", asm))
-    if z:
-        kind = "AVX-512 (512-bit zmm)"
-    elif y:
-        kind = "AVX2 (256-bit ymm)"
-    elif x:
-        kind = "SSE (128-bit xmm)"
-    else:
-        kind = "scalar"
-    return f"{kind}; register mentions zmm {z}, ymm {y}, xmm {x}, mask k1-k7 {k}"
+    kind = "zmm (512-bit)" if z else "ymm (256-bit)" if y else "xmm/scalar"
+    return f"{kind}; zmm {z}, ymm {y}, mask-register mentions {k}"
 
 
-def numba_asm(fn) -> str:
-    """Assembly of a numba kernel's compiled signatures. Kernels loaded from numba's disk cache
-    cannot be inspected, so an uncached copy is compiled for the same signatures (seconds)."""
+def uptime():
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _table(title, rows):
+    print(f"\n{title}")
+    print(f"  {'variant':11s} {'backend':12s} {'thr':>3s} {'median':>8s} {'min':>8s} {'cpu':>8s}   ISA")
+    for r in rows:
+        print(f"  {r[0]:11s} {r[1]:12s} {r[2]:3d} {r[3]:8.2f} {r[4]:8.2f} {r[5]:8.2f}   {r[6]}")
+
+
+def host_header(ghz):
+    import llvmlite
     import numba
 
-    opts = {k: v for k, v in fn.targetoptions.items() if k in ("parallel", "nogil", "fastmath")}
-    fresh = numba.njit(**opts)(fn.py_func)
-    for sig in fn.signatures:
-        fresh.compile(sig)
-    return "\n".join(fresh.inspect_asm(sig) for sig in fresh.signatures)
+    from confbench.methods.ddcv import jit
+    from confbench.timing import cpu_model
+
+    cpu, feats = jit.host_cpu()
+    vec = [f for f in feats if f.startswith(("avx", "sse4", "fma", "neon", "sve"))]
+    print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu {cpu}; "
+          f"{os.cpu_count()} cpus; numba {numba.__version__}, llvmlite {llvmlite.__version__}")
+    print(f"vector features: {' '.join(vec)}")
+    print(f"core clock (scalar dependent-add chain, best of 7): {ghz:.2f} GHz; at start: {uptime()}")
+    return cpu
+
+
+def time_backends(D, R, DR, nthreads, reps, backends):
+    """Interleaved timing of every paper backend and of ddcv-ref (+ left-right step)."""
+    import numba
+
+    from confbench.methods.ddcv.paper import ddcv_confidence
+    from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
+
+    numba.set_num_threads(nthreads)
+    fns = {("ddcv", b): (lambda b=b: ddcv_confidence(D, R, backend=b)) for b in backends}
+    fns[("ddcv-ref", "numba")] = lambda: ddcv_ref_confidence(D, R)
+    fns[("ddcv-ref+LR", "numba")] = lambda: ddcv_ref_confidence(D, R, DR)
+    for f in fns.values():
+        f()
+    return interleaved(fns, reps)
+
+
+def stage_profile(D, R, isa, nthreads, reps):
+    """{stage: (median, min, cpu)} seconds of the explicit-SIMD pipeline's four passes."""
+    from confbench.methods.ddcv import runtime
+    from confbench.methods.ddcv.params import gamma_from_sums, paper_spec
+
+    s = paper_spec()
+    H, W = D.shape
+    nb = runtime.nblocks(H, nthreads)
+    Dp, Rp = runtime.simd_prep(D, R, False, s.reach, isa, nthreads, nb)
+    rR, rD = runtime.simd_gamma(Dp, Rp, H, s.forward_pairs(True), isa, nthreads, nb)
+    th = s.thresholds(gamma_from_sums(float(rR.sum()), float(rD.sum())))
+    buf, rp = runtime.simd_votes(Dp, Rp, H, s.forward_pairs(), th, False, isa, nthreads, nb)
+    st = {
+        "prep": lambda: runtime.simd_prep(D, R, False, s.reach, isa, nthreads, nb),
+        "gamma": lambda: runtime.simd_gamma(Dp, Rp, H, s.forward_pairs(True), isa, nthreads, nb),
+        "votes": lambda: runtime.simd_votes(Dp, Rp, H, s.forward_pairs(), th, False, isa, nthreads, nb),
+        "merge": lambda: runtime.simd_merge(buf, rp, Dp, H, W, 5, 1, False, nthreads, nb),
+    }
+    for f in st.values():
+        f()
+    return interleaved(st, reps)
+
+
+def kernel_bound(isa, cpu, ghz):
+    """{kernel: (vector ALU ops / px, loads / px, ports, bound ms/MP on one core)}."""
+    from confbench.methods.ddcv import jit
+    from confbench.methods.ddcv.params import paper_spec
+
+    s = paper_spec()
+    ports = PORTS.get(cpu, {}).get(isa.bits)
+    out = {}
+    for kind in ("gamma", "votes"):
+        c = tile_loop_ops(jit.kernel(kind, s.forward_pairs(kind == "gamma"), isa).asm)
+        alu, ld = c["vector ALU"] / isa.lanes, (c["vector load"] + c["of which with a memory operand"]) / isa.lanes
+        cyc = max(alu / (ports or 2), ld / 2)
+        out[kind] = (alu, ld, ports, cyc / ghz, c)
+    return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="5 repeats, 375x1242, NumPy reference once")
-    ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--sizes", default=None, help="HxW,... (default 375x1242,1000x1000)")
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--threads", default="1,2", help="thread counts, e.g. 1,2")
+    ap.add_argument("--size", default="375x1242", help="HxW")
     args = ap.parse_args(argv)
 
-    import llvmlite
-    import numba
+    from confbench.methods.ddcv import dispatch, jit
+    from confbench.methods.ddcv.paper import ddcv_confidence
+    from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
 
-    from confbench.methods.ddcv import ddcv_confidence, ddcv_ref_confidence
-    from confbench.timing import cpu_model
-
-    reps = args.repeats or (5 if args.quick else 15)
-    sizes = args.sizes or ("375x1242" if args.quick else "375x1242,1000x1000")
-    np_reps = 1 if args.quick else 3
-    print(f"{cpu_model()}; numba {numba.__version__}, llvmlite {llvmlite.__version__}, threads used: "
-          f"{numba.get_num_threads()}, cpus: {os.cpu_count()}, load avg at start: {os.getloadavg()[0]:.2f}")
-    print("(shared machine: wall times include waiting for a core when others' jobs run; "
-          "the CPU column and the interleaved ratios are the steadier figures)")
-    first = None
-    for size in sizes.split(","):
-        H, W = (int(s) for s in size.lower().split("x"))
-        D, R = make_inputs(H, W)
-        DR = (D + np.random.default_rng(1).normal(scale=0.5, size=D.shape)).astype(np.float32)
-        mp = H * W / 1e6
-        ms = lambda s: 1e3 * s / mp
-        fns = {
-            "ddcv": lambda: ddcv_confidence(D, R),
-            "ddcv auto": lambda: ddcv_confidence(D, R, backend="numba-auto"),
-            "ddcv-ref": lambda: ddcv_ref_confidence(D, R),
-            "ddcv-ref+LR": lambda: ddcv_ref_confidence(D, R, DR),
-        }
-        for f in fns.values():
-            f()  # warm-up (JIT / cache load)
-        a = fns["ddcv"]()
-        b = ddcv_confidence(D, R, backend="numpy")
-        assert np.array_equal(a, b) and np.array_equal(a, fns["ddcv auto"]()), "backends disagree"
-        assert np.array_equal(fns["ddcv-ref+LR"](), ddcv_ref_confidence(D, R, DR, backend="numpy"))
-        st = interleaved(fns, reps)
-        npy = interleaved({"ddcv": lambda: ddcv_confidence(D, R, backend="numpy"),
-                           "ddcv-ref": lambda: ddcv_ref_confidence(D, R, backend="numpy")}, np_reps)
-        print(f"\n{size}: {reps} interleaved repeats, ms per megapixel")
-        print(f"  {'variant':12s} {'median':>8s} {'min':>8s} {'cpu':>8s}   notes")
-        for k, (med, mn, cpu) in st.items():
-            note = ""
-            if k == "ddcv":
-                note = (f"{st['ddcv auto'][0] / med:.2f}x ddcv auto (median), "
-                        f"{st['ddcv auto'][2] / cpu:.2f}x (cpu); NumPy ref {ms(npy['ddcv'][0]):.0f} ms/MP "
-                        f"= {npy['ddcv'][0] / med:.0f}x")
-            elif k == "ddcv-ref":
-                note = f"NumPy ref {ms(npy['ddcv-ref'][0]):.0f} ms/MP = {npy['ddcv-ref'][0] / med:.0f}x"
-            elif k == "ddcv-ref+LR":
-                note = (f"left-right step: {med / st['ddcv-ref'][0]:.2f}x ddcv-ref without it (median), "
-                        f"{cpu / st['ddcv-ref'][2]:.2f}x (cpu); target <= 1.30x")
-            print(f"  {k:12s} {ms(med):8.2f} {ms(mn):8.2f} {ms(cpu):8.2f}   {note}")
-        if first is None:
-            first = (size, D, R, st)
-    size, D, R, st = first
-    profile(D, R, reps, size)
-    med = 1e3 * st["ddcv"][0] / (D.size / 1e6)
-    verdict = "REACHED" if med <= TARGET_MS_PER_MP else f"NOT reached ({med / TARGET_MS_PER_MP:.2f}x the target)"
-    print(f"\ntarget: ddcv <= {TARGET_MS_PER_MP} ms/MP median at {size} on this machine: {verdict}")
-    print(f"load avg after: {os.getloadavg()[0]:.2f}")
-
-
-def profile(D, R, reps, size):
-    """Per-stage wall / CPU time of the SIMD pipeline, the ISA of each kernel, what remains."""
-    import numba
-
-    from confbench.methods import ddcv_kernel as K
-    from confbench.methods.ddcv import _nblocks, window_offsets
-
-    f32 = np.float32
-    H, W = D.shape
+    ghz = measure_ghz()
+    cpu = host_header(ghz)
+    choice = dispatch.selected_backend()
+    print(f"dispatch (backend='numba'): {choice.backend} [{choice.isa}], {choice.how}"
+          f"{' ' + choice.cache if choice.cache else ''}; measured ms/MP {choice.ms_per_mp}")
+    H, W = (int(x) for x in args.size.lower().split("x"))
+    D, R = make_inputs(H, W)
+    DR = (D + np.random.default_rng(1).normal(scale=0.5, size=D.shape)).astype(np.float32)
     mp = D.size / 1e6
-    threads, nb = numba.get_num_threads(), _nblocks(H)
-    odi, odj = window_offsets(5, 1, forward=True)
-    offs = tuple(zip(odi.tolist(), odj.tolist()))
-    Dp, Rp = K.simd_prep(D, R, False, 5, threads, nb)
-    rR, rD = K.simd_gamma(Dp, Rp, H, offs, threads, nb)
-    g = float(rR.sum() / rD.sum())
-    th = (f32(g), f32(2 * g), f32(2), f32(1))
-    buf, rows_per = K.simd_votes(Dp, Rp, H, offs, th, False, threads, nb)
-    stages = {
-        "prep (NaN-padded copies)": lambda: K.simd_prep(D, R, False, 5, threads, nb),
-        "gamma sums + row sums": lambda: K.simd_gamma(Dp, Rp, H, offs, threads, nb),
-        "votes (60 symmetric pairs)": lambda: K.simd_votes(Dp, Rp, H, offs, th, False, threads, nb),
-        "merge + m + C": lambda: K.simd_merge(buf, rows_per, Dp, H, W, 5, 1, False, threads, nb),
-    }
-    for f in stages.values():
-        f()
-    st = interleaved(stages, reps)
-    tot_cpu = sum(v[2] for v in st.values())
-    print(f"\nper-stage profile of ddcv ({size}, {threads} threads, {reps} interleaved repeats), ms/MP:")
-    print(f"  {'stage':28s} {'median':>8s} {'min':>8s} {'cpu':>8s} {'cpu share':>9s}")
-    for k, (med, mn, cpu) in st.items():
-        print(f"  {k:28s} {1e3 * med / mp:8.2f} {1e3 * mn / mp:8.2f} {1e3 * cpu / mp:8.2f} {100 * cpu / tot_cpu:8.0f}%")
-    print(f"  {'sum of stages':28s} {1e3 * sum(v[0] for v in st.values()) / mp:8.2f} "
-          f"{1e3 * sum(v[1] for v in st.values()) / mp:8.2f} {1e3 * tot_cpu / mp:8.2f}")
-    print("vector ISA of the compiled kernels (from their assembly):")
-    print(f"  host has AVX-512 F/BW/VL: {K.host_has_avx512()}")
-    print(f"  gamma (LLVM IR, llvmlite): {isa_of(K.simd_kernel('gamma', offs)[1])}")
-    print(f"  votes (LLVM IR, llvmlite): {isa_of(K.simd_kernel('votes', offs)[1])}")
-    for name in ("prep_paper_padded_rows", "merge_votes_rows", "gamma_rows_pairs", "paper_conf_sym"):
-        print(f"  {name} (numba): {isa_of(numba_asm(getattr(K, name)))}")
-    cpu_ms = 1e3 * tot_cpu / mp
-    print(f"what remains: the stages use {cpu_ms:.1f} ms of CPU per MP; {TARGET_MS_PER_MP} ms/MP on "
-          f"{threads} cores allows {TARGET_MS_PER_MP * threads:.1f} ms of CPU per MP with perfect scaling, "
-          f"so the work itself is {cpu_ms / (TARGET_MS_PER_MP * threads):.2f}x the budget; the rest of the "
-          "gap between the wall median and CPU/threads is waiting for a core (load) and thread hand-offs.")
+    ms = lambda s: 1e3 * s / mp
+    backends = dispatch.candidates()
+    ref = ddcv_confidence(D, R, backend="numpy")
+    for b in backends:
+        assert np.array_equal(ddcv_confidence(D, R, backend=b), ref), f"{b} differs from numpy"
+    assert np.array_equal(ddcv_ref_confidence(D, R, DR), ddcv_ref_confidence(D, R, DR, backend="numpy"))
+    print(f"bitwise equal to the NumPy reference at {args.size}: {', '.join(backends)}, ddcv-ref(+LR)")
+    npy = interleaved({"ddcv": lambda: ddcv_confidence(D, R, backend="numpy"),
+                       "ddcv-ref": lambda: ddcv_ref_confidence(D, R, backend="numpy")}, 1)
+    threads = [int(t) for t in args.threads.split(",")]
+    res = {n: time_backends(D, R, DR, n, args.repeats, backends) for n in threads}
+    rows = []
+    for n in threads:
+        for (v, b), (med, mn, cpu_s) in res[n].items():
+            isa = dispatch.isa_of(b) if v == "ddcv" else "numba kernels (kernels_numba)"
+            mark = " *" if v == "ddcv" and b == choice.backend else ""
+            rows.append((v, b + mark, n, ms(med), ms(mn), ms(cpu_s), isa))
+    for v, key in (("ddcv", "ddcv"), ("ddcv-ref", "ddcv-ref")):
+        rows.append((v, "numpy", 1, ms(npy[key][0]), ms(npy[key][1]), ms(npy[key][2]), "NumPy reference"))
+    _table(f"{args.size}, {args.repeats} interleaved repeats, ms per megapixel (* = dispatch's choice)", rows)
+    if len(threads) > 1:
+        n0, n1 = threads[0], threads[-1]
+        print(f"\nscaling {n0} -> {n1} threads (median wall): " + ", ".join(
+            f"{v}[{b}] {res[n0][(v, b)][0] / res[n1][(v, b)][0]:.2f}x" for (v, b) in res[n0]))
+    report_bounds(D, R, cpu, ghz, threads, args.repeats, res, choice, ms)
+    print(f"\nat end: {uptime()}")
+
+
+def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ms):
+    from confbench.methods.ddcv import dispatch
+
+    nmax = threads[-1]
+    bounds = {}
+    for b, isa in dispatch.SIMD_ISA.items():
+        if b not in dispatch.candidates():
+            continue
+        kb = kernel_bound(isa, cpu, ghz)
+        bounds[b] = kb
+        ports = kb["gamma"][2]
+        print(f"\n{b} [{isa.describe()}]: arithmetic bound, {ports or 'UNKNOWN (assumed 2)'} vector ports "
+              f"of {isa.bits} bits ({cpu}), {ghz:.2f} GHz")
+        for n in threads:
+            st = stage_profile(D, R, isa, n, reps)
+            print(f"  {n} thread(s), stage median / min / cpu ms/MP: " + "; ".join(
+                f"{k} {ms(v[0]):.2f} / {ms(v[1]):.2f} / {ms(v[2]):.2f}" for k, v in st.items()))
+            for kind in ("gamma", "votes"):
+                alu, ld, _, one, c = kb[kind]
+                print(f"    {kind}: {alu:.1f} vector ALU ops/px, {ld:.1f} vector loads/px "
+                      f"(tile loop: {dict(c)}) -> bound {one / n:.2f} ms/MP on {n} core(s); "
+                      f"measured median {ms(st[kind][0]):.2f} = {ms(st[kind][0]) / (one / n):.2f}x the bound")
+        tot = (kb["gamma"][3] + kb["votes"][3]) / nmax
+        med = ms(res[nmax][("ddcv", b)][0])
+        print(f"  whole ddcv on {nmax} cores: bound of gamma + votes alone {tot:.2f} ms/MP (prep and merge "
+              f"excluded); measured median {med:.2f} = {med / tot:.2f}x that bound")
+    print("\ntargets:")
+    b = choice.backend
+    med = ms(res[nmax][("ddcv", b)][0])
+    line = f"  ddcv <= {TARGET_DDCV} ms/MP median, {nmax} threads: measured {med:.2f} ({b}): "
+    if b in bounds:
+        tot = (bounds[b]["gamma"][3] + bounds[b]["votes"][3]) / nmax
+        line += ("MET" if med <= TARGET_DDCV else
+                 f"NOT met; the arithmetic bound of gamma + votes alone is {tot:.2f} ms/MP = "
+                 f"{tot / TARGET_DDCV:.2f}x the target" + (" (impossible on this host)" if tot > TARGET_DDCV else ""))
+    else:
+        line += "MET" if med <= TARGET_DDCV else "NOT met (no bound computed for a numba backend)"
+    print(line)
+    if len(threads) > 1:
+        sc = res[threads[0]][("ddcv", b)][0] / res[nmax][("ddcv", b)][0]
+        print(f"  scaling {threads[0]}->{nmax} threads >= {TARGET_SCALING}x ({b}): {sc:.2f}x: "
+              f"{'MET' if sc >= TARGET_SCALING else 'NOT met'}")
+    rm = ms(res[nmax][("ddcv-ref", "numba")][0])
+    print(f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f}: "
+          f"{'MET' if rm <= TARGET_REF else 'NOT met'}")
 
 
 if __name__ == "__main__":

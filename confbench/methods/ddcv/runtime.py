@@ -18,6 +18,8 @@ in the reference's per-pixel order, the same float32 thresholds.
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from . import irgen, jit
@@ -50,12 +52,27 @@ def _pool(n):
 
 
 def run_blocks(jobs, nthreads):
-    """Run the callables ``jobs`` on ``nthreads`` pool workers (in this thread if 1)."""
+    """Run the callables ``jobs`` on ``nthreads`` threads: this one and ``nthreads - 1`` pool
+    workers take the next job from a shared queue until none is left (dynamic balance; the
+    calling thread works instead of waiting)."""
     if nthreads <= 1 or len(jobs) <= 1:
         for j in jobs:
             j()
         return
-    for f in [_pool(nthreads).submit(j) for j in jobs]:
+    queue = iter(jobs)
+    lock = threading.Lock()
+
+    def work():
+        while True:
+            with lock:
+                job = next(queue, None)
+            if job is None:
+                return
+            job()
+
+    futures = [_pool(nthreads - 1).submit(work) for _ in range(min(nthreads, len(jobs)) - 1)]
+    work()
+    for f in futures:
         f.result()
 
 
