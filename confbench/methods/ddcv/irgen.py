@@ -121,13 +121,16 @@ def _tile_head(ir, tile_phis):
 
 
 def _row_head(ir):
-    ir.raw("  br label %row", "row:", "  %i = phi i64 [%r0, %entry], [%inext, %rowend]",
+    ir.raw("  br label %row", "row:", "  %i = phi i64 [%r0, %entry], [%inext, %rowlatch]",
            "  %ic = icmp slt i64 %i, %r1", "  br i1 %ic, label %rowbody, label %exit", "rowbody:")
 
 
 def _close_loops(ir, rowend_lines=()):
+    """Close the tile loop; ``rowend_lines`` (may hold blocks of their own) run after each
+    row's tiles, then the row loop's latch."""
     ir.raw("  %tnext = add i64 %t, 1", "  br label %tile", "rowend:", *rowend_lines,
-           "  %inext = add i64 %i, 1", "  br label %row", "exit:", "  ret void", "}")
+           "  br label %rowlatch", "rowlatch:", "  %inext = add i64 %i, 1", "  br label %row",
+           "exit:", "  ret void", "}")
 
 
 def _map_rows(ir, rows):
@@ -221,12 +224,80 @@ def _vote(ir, pr, pd, qr, qd, th, printed):
 
 _VOTE_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
               "ptr noalias %buf, i64 %Wb, float %glo, float %ghi, float %mild, float %jump")
+#: extra arguments of the fused vote kernels (``fuse=True``, dilation 1): column-count scratch,
+#: output C (H, W) float32, image width, leading rows of the block not to finalise, centre
+#: vote (0 or 1), an all-NaN padding row of D
+_FUSE_ARGS = ", ptr noalias %cs, ptr noalias %out, i64 %W, i64 %skip, float %cc, i64 %nanrow"
 
 
-def _vote_prologue(ir, offsets):
+def _finalize_row(ir, radius, n0):
+    """IR lines run after row i's votes are complete (``fuse``): slide the column counts of
+    valid pixels ``cs`` (rows i - radius .. i + radius, all padded columns) down one row, then
+    for each tile ``m = Σ_b cs[j + b] - 1`` (valid neighbours of a valid centre) and
+    ``C = (votes + cc) / (m + cc)`` (float32 of exact integers), 0 where the centre is invalid
+    or m <= 0, stored with a lane mask inside the image width. Rows ``i - r0 < skip`` (the
+    first rows of a block, which also get votes from the previous block) are left to the
+    separate merge. Bitwise ``kernels_numba.merge_votes_rows``."""
+    N, VF = ir.isa.lanes, ir.VF
+    VI = _vec(N, "i32")
+    f = _IR(ir.isa)
+    f.n = n0
+    ib = f.e(f"add i64 %i, {radius}")
+    ia = f.e(f"sub i64 %i, {radius + 1}")
+    iae = f.e(f"select i1 {f.e(f'icmp sge i64 {ia}, 0')}, i64 {ia}, i64 %nanrow")
+    pb, pa = f.row_ptr("%D", "float", ib, "%Wp", 0), f.row_ptr("%D", "float", iae, "%Wp", 0)
+    nct = f.e(f"udiv i64 %Wp, {N}")
+    f.raw("  br label %cloop", "cloop:", "  %ct = phi i64 [0, %rowend], [%ctn, %cbody]",
+          f"  %cc1 = icmp slt i64 %ct, {nct}", "  br i1 %cc1, label %cbody, label %fin", "cbody:")
+    jc = f.e(f"mul i64 %ct, {N}")
+
+    def valid(p, j):
+        x = f.load(p, j, 0)
+        return f.e(f"zext <{N} x i1> {f.e(f'fcmp ord {VF} {x}, {x}')} to {VI}")
+
+    vb, va = valid(pb, jc), valid(pa, jc)
+    pc = f.e(f"getelementptr i32, ptr %cs, i64 {jc}")
+    c = f.e(f"load {VI}, ptr {pc}, align 4")
+    c2 = f.e(f"sub {VI} {f.e(f'add {VI} {c}, {vb}')}, {va}")
+    f.raw(f"  store {VI} {c2}, ptr {pc}, align 4",
+          "  %ctn = add i64 %ct, 1", "  br label %cloop", "fin:")
+    li = f.e("sub i64 %i, %r0")
+    f.raw(f"  br i1 {f.e(f'icmp slt i64 {li}, %skip')}, label %rowlatch, label %fhead", "fhead:")
+    bufrow = f.row_ptr("%buf", "i16", li, "%Wb", PAD)
+    drow = f.row_ptr("%D", "float", "%i", "%Wp", PAD)
+    orow = f.row_ptr("%out", "float", "%i", "%W", 0)
+    cc = f.splat("%cc")
+    f.raw("  br label %floop", "floop:", "  %ft = phi i64 [0, %fhead], [%ftn, %fbody]",
+          "  %fc = icmp slt i64 %ft, %nt", "  br i1 %fc, label %fbody, label %rowlatch", "fbody:")
+    j = f.e(f"mul i64 %ft, {N}")
+    m = _const(N, "i32", -1)
+    for b in range(-radius, radius + 1):
+        pcb = f.e(f"getelementptr i32, ptr %cs, i64 {f.e(f'add i64 {j}, {PAD + b}')}")
+        m = f.e(f"add {VI} {m}, {f.e(f'load {VI}, ptr {pcb}, align 4')}")
+    pv = f.e(f"getelementptr i16, ptr {bufrow}, i64 {j}")
+    VH = _vec(N, "i16")
+    votes = f.e(f"uitofp {VH} {f.e(f'load {VH}, ptr {pv}, align 2')} to {VF}")
+    num, den = f.e(f"fadd {VF} {votes}, {cc}"), f.e(f"fadd {VF} {f.e(f'sitofp {VI} {m} to {VF}')}, {cc}")
+    d = f.load(drow, j, 0)
+    ok = f.e(f"and <{N} x i1> {f.e(f'fcmp ord {VF} {d}, {d}')}, {f.e(f'icmp sgt {VI} {m}, zeroinitializer')}")
+    res = f.e(f"select <{N} x i1> {ok}, {VF} {f.e(f'fdiv {VF} {num}, {den}')}, {VF} zeroinitializer")
+    lanes = "<" + ", ".join(f"i64 {k}" for k in range(N)) + ">"
+    jv = f.e(f"shufflevector <{N} x i64> {f.e(f'insertelement <{N} x i64> poison, i64 {j}, i32 0')}, "
+             f"<{N} x i64> poison, <{N} x i32> zeroinitializer")
+    wv = f.e(f"shufflevector <{N} x i64> {f.e(f'insertelement <{N} x i64> poison, i64 %W, i32 0')}, "
+             f"<{N} x i64> poison, <{N} x i32> zeroinitializer")
+    inside = f.e(f"icmp slt <{N} x i64> {f.e(f'add <{N} x i64> {jv}, {lanes}')}, {wv}")
+    po = f.e(f"getelementptr float, ptr {orow}, i64 {j}")
+    f.raw(f"  call void @llvm.masked.store.v{N}f32.p0({VF} {res}, ptr {po}, i32 4, <{N} x i1> {inside})",
+          "  %ftn = add i64 %ft, 1", "  br label %floop", "fdone:")  # (unreachable)
+    decl = f"declare void @llvm.masked.store.v{N}f32.p0({VF}, ptr, i32, <{N} x i1>)\n"
+    return f.lines, decl
+
+
+def _vote_prologue(ir, offsets, fuse=False):
     """Function head, thresholds, row loop, per-row map and buffer pointers (buffer row
     ``i - r0 + a`` at column PAD + ``boff``). Returns (th, base, bbase, rows)."""
-    ir.raw(f"define void @kernel({_VOTE_ARGS}) #0 {{", "entry:")
+    ir.raw(f"define void @kernel({_VOTE_ARGS}{_FUSE_ARGS if fuse else ''}) #0 {{", "entry:")
     th = tuple(ir.splat(x) for x in ("%glo", "%ghi", "%mild", "%jump"))
     _row_head(ir)
     rows = sorted({a for a, _ in offsets} | {0})
@@ -249,7 +320,7 @@ def _rmw(ir, ptr, ty, value, align):
     ir.raw(f"  store {ty} {ir.e(f'add {ty} {old}, {value}')}, ptr {ptr}, align {align}")
 
 
-def ir_votes_avx512(offsets, printed) -> str:
+def ir_votes_avx512(offsets, printed, fuse=False) -> str:
     """IR of ``kernel(R, D, Wp, r0, r1, nt, buf, Wb, g_lo, g_hi, mild, jump)`` (16 lanes,
     mask registers): votes of rows [r0, r1) into the block's private uint16 buffer (row
     ``i - r0`` at ``buf + (i - r0)·Wb``, column ``PAD + j``). Each forward pair (p, p + (a, b))
@@ -257,7 +328,7 @@ def ir_votes_avx512(offsets, printed) -> str:
     lanes, for q in a 32-lane window of row i + a covering columns [j - 8, j + 24) (a register
     per a); after the tile each window is added to the buffer once. Needs |b| <= VOTE_REACH."""
     ir = _IR(AVX512)
-    th, base, bbase, rows = _vote_prologue(ir, offsets)
+    th, base, bbase, rows = _vote_prologue(ir, offsets, fuse)
     _tile_head(ir, ())
     j = ir.e("mul i64 %t, 16")
     pr, pd = ir.load(base[0][0], j, 0), ir.load(base[0][1], j, 0)
@@ -275,9 +346,10 @@ def ir_votes_avx512(offsets, printed) -> str:
     for a in rows:
         jj = ir.e(f"sub i64 {j}, 8")
         _rmw(ir, ir.e(f"getelementptr i16, ptr {bbase[a]}, i64 {jj}"), "<32 x i16>", win[a], 2)
-    _close_loops(ir)
+    fin, decl = _finalize_row(ir, max(a for a, _ in offsets), ir.n + 10_000) if fuse else ((), "")
+    _close_loops(ir, fin)
     return ir.text(decls="declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, "
-                         "<16 x float>, i32, <16 x i1>, i32)\n")
+                         "<16 x float>, i32, <16 x i1>, i32)\n" + decl)
 
 
 def _place(ir, v, shift):
@@ -298,7 +370,7 @@ def _add_to_buf(ir, row_ptr, j, off, v32):
          ir.e(f"trunc <8 x i32> {v32} to <8 x i16>"), 2)
 
 
-def ir_votes_avx2(offsets, printed) -> str:
+def ir_votes_avx2(offsets, printed, fuse=False) -> str:
     """IR of the same ``kernel(...)`` as :func:`ir_votes_avx512`, designed for 8-lane
     registers without masks: for each 8-pixel tile of q columns [j, j + 8) and each forward
     offset (a, b), the pairs (p = q - (a, b), q) with p in row i. q's counts are one
@@ -308,7 +380,7 @@ def ir_votes_avx2(offsets, printed) -> str:
     8 columns [j - 8, j) and the q accumulators are added to the buffer. Same pairs, same
     integer counts as the reference. Needs |b| <= VOTE_REACH."""
     ir = _IR(AVX2)
-    th, base, bbase, rows = _vote_prologue(ir, offsets)
+    th, base, bbase, rows = _vote_prologue(ir, offsets, fuse)
     _tile_head(ir, (("c0", "<8 x i32>", "zeroinitializer"), ("c1", "<8 x i32>", "zeroinitializer")))
     j = ir.e("mul i64 %t, 8")
     qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
@@ -335,10 +407,12 @@ def ir_votes_avx2(offsets, printed) -> str:
     jn = tail.e("mul i64 %nt, 8")
     _add_to_buf(tail, bbase[0], jn, -8, "%c0")
     _add_to_buf(tail, bbase[0], jn, 0, "%c1")
-    _close_loops(ir, tail.lines)
-    return ir.text(nxt)
+    fin, decl = _finalize_row(ir, max(a for a, _ in offsets), tail.n + 10_000) if fuse else ((), "")
+    _close_loops(ir, tail.lines + list(fin))
+    return ir.text(nxt, decls=decl)
 
 
-def ir_votes(offsets, printed, isa: Isa) -> str:
-    """The vote kernel's IR for ``isa`` (see :func:`ir_votes_avx512`, :func:`ir_votes_avx2`)."""
-    return (ir_votes_avx512 if isa.masked else ir_votes_avx2)(offsets, printed)
+def ir_votes(offsets, printed, isa: Isa, fuse=False) -> str:
+    """The vote kernel's IR for ``isa`` (see :func:`ir_votes_avx512`, :func:`ir_votes_avx2`);
+    ``fuse`` (dilation-1 windows): rows also finalised in the kernel (:func:`_finalize_row`)."""
+    return (ir_votes_avx512 if isa.masked else ir_votes_avx2)(offsets, printed, fuse)

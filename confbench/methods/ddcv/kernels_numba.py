@@ -797,6 +797,23 @@ def merge_votes_rows(buf, rows_per, pad_left, Dp, H, W, radius, dilation, count_
                 orow[j] = np.float32(votes[j]) / np.float32(mm)
 
 
+@njit(cache=True, nogil=True)
+def col_counts(Dp, centre, radius, c):
+    """``c[col]`` (int32, one per padded column) = number of valid pixels (D not NaN) in rows
+    ``centre - radius .. centre + radius`` of the NaN-padded ``Dp`` that exist (rows < 0
+    count as none): the vertical count the fused vote kernel slides down (``irgen``)."""
+    n, Wp = Dp.shape
+    for j in range(Wp):
+        c[j] = 0
+    for a in range(-radius, radius + 1):
+        iv = centre + a
+        if iv < 0 or iv >= n:
+            continue
+        row = Dp[iv]
+        for j in range(Wp):
+            c[j] += np.int32(row[j] == row[j])
+
+
 # --------------------------------------------------------------------------------------------
 # reference variant: left-right step (fused warp + difference)
 # --------------------------------------------------------------------------------------------

@@ -127,6 +127,35 @@ def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb):
     return buf, rows_per
 
 
+def simd_votes_fused(Dp, Rp, H, W, spec: PaperSpec, th, isa: Isa, nthreads, nb):
+    """C (float32 (H, W)) from the fused vote kernel (dilation 1: each row finalised in the
+    kernel as soon as its votes are complete); the first ``reach`` rows of each block after
+    the first, which also get votes from the previous block, by ``merge_votes_rows``."""
+    offsets = spec.forward_pairs()
+    fn = jit.kernel("votes-fused", offsets, isa, spec.printed).fn
+    Wp = Dp.shape[1]
+    nt = (Wp - 2 * PAD) // isa.lanes
+    rng, rows_per = _ranges(H, nb)
+    maxdi = max(a for a, _ in offsets)
+    buf = np.zeros((len(rng), rows_per + maxdi, Wp), np.uint16)
+    cs = np.empty((len(rng), Wp), np.int32)
+    out = np.empty((H, W), np.float32)
+    pR, pD, po = Rp.ctypes.data, Dp.ctypes.data, out.ctypes.data
+    g_lo, g_hi, mild, jump = (float(x) for x in th)
+    cc = 1.0 if spec.count_centre else 0.0
+
+    def job(k, a, b):
+        K.col_counts(Dp, a - 1, spec.radius, cs[k])
+        fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi, mild, jump, cs[k].ctypes.data,
+           po, W, maxdi if k else 0, cc, H)
+
+    run_blocks([lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
+    run_blocks([lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, spec.radius, 1,
+                                                    spec.count_centre, out, a, min(b, a + maxdi))
+                for a, b in rng[1:]], nthreads)
+    return out
+
+
 def simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, nthreads, nb):
     """C (float32 (H, W)) from the vote buffers (``merge_votes_rows``)."""
     out = np.empty((H, W), np.float32)
@@ -149,6 +178,8 @@ def paper_simd(D, R, spec: PaperSpec, isa: Isa, nthreads=None):
     if gamma is None:
         rowsR, rowsD = simd_gamma(Dp, Rp, H, spec.forward_pairs(gamma_window=True), isa, nthreads, nb)
         gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    if spec.dilation == 1:
+        return simd_votes_fused(Dp, Rp, H, W, spec, spec.thresholds(gamma), isa, nthreads, nb), gamma
     buf, rows_per = simd_votes(Dp, Rp, H, spec.forward_pairs(), spec.thresholds(gamma), spec.printed,
                                isa, nthreads, nb)
     out = simd_merge(buf, rows_per, Dp, H, W, spec.radius, spec.dilation, spec.count_centre,
