@@ -13,7 +13,7 @@ and checked bitwise against the NumPy reference before timing. Printed:
 * per thread count, interleaved (one call of each per repeat): median and min wall time and
   median process CPU time (all threads) in ms per megapixel, and the ISA each backend ran;
   the 2-thread scaling (median 1 thread / median N threads);
-* the per-stage profile of each explicit-SIMD backend (prep, gamma, votes, merge);
+* the per-stage profile of each explicit-SIMD backend (prep, gamma, votes alone, votes + C);
 * the arithmetic bound of each explicit-SIMD kernel: vector instructions of its tile loop
   (counted in its assembly) per pixel, divided by the vector ports of that width on this
   core (``PORTS``, a model of the microarchitecture, printed) and the measured clock; the
@@ -176,7 +176,9 @@ def time_backends(D, R, DR, nthreads, reps, backends):
 
 
 def stage_profile(D, R, isa, nthreads, reps):
-    """{stage: (median, min, cpu)} seconds of the explicit-SIMD pipeline's four passes."""
+    """{stage: (median, min, cpu)} seconds of the explicit-SIMD pipeline's passes: prep, gamma,
+    votes alone (the unfused kernel, for its bound) and votes+C (the fused kernel the pipeline
+    runs: votes, in-kernel C, the merge of each block's first rows)."""
     from confbench.methods.ddcv import runtime
     from confbench.methods.ddcv.params import gamma_from_sums, paper_spec
 
@@ -186,12 +188,11 @@ def stage_profile(D, R, isa, nthreads, reps):
     Dp, Rp = runtime.simd_prep(D, R, False, s.reach, isa, nthreads, nb)
     rR, rD = runtime.simd_gamma(Dp, Rp, H, s.forward_pairs(True), isa, nthreads, nb)
     th = s.thresholds(gamma_from_sums(float(rR.sum()), float(rD.sum())))
-    buf, rp = runtime.simd_votes(Dp, Rp, H, s.forward_pairs(), th, False, isa, nthreads, nb)
     st = {
         "prep": lambda: runtime.simd_prep(D, R, False, s.reach, isa, nthreads, nb),
         "gamma": lambda: runtime.simd_gamma(Dp, Rp, H, s.forward_pairs(True), isa, nthreads, nb),
         "votes": lambda: runtime.simd_votes(Dp, Rp, H, s.forward_pairs(), th, False, isa, nthreads, nb),
-        "merge": lambda: runtime.simd_merge(buf, rp, Dp, H, W, 5, 1, False, nthreads, nb),
+        "votes+C": lambda: runtime.simd_votes_fused(Dp, Rp, H, W, s, th, isa, nthreads, nb),
     }
     for f in st.values():
         f()

@@ -106,7 +106,7 @@ def test_forced_backend_errors():
         with pytest.raises(ConfigError, match="reach 9"):
             ddcv_confidence(D, R, backend=b, radius=3, dilation=3)
     with pytest.raises(ConfigError, match="backend"):
-        ddcv_ref_confidence(D, R, backend="simd-avx512")
+        ddcv_ref_confidence(D, R, backend="simd-avx2")
     with pytest.raises(ConfigError, match="backend"):
         ddcv_confidence(D, R, backend="avx9")
 
@@ -159,3 +159,50 @@ def test_dispatch_candidates_agree_bitwise():
     for o, g in outs[1:]:
         np.testing.assert_array_equal(o, outs[0][0])
         assert g == outs[0][1]
+
+
+REF = ["numba", *(["simd-avx512"] if "simd-avx512" in SIMD else []), "numba-auto"]
+
+
+def _check_ref(D, R, right=None, **kw):
+    ref, g = ddcv_ref_confidence(D, R, right, backend="numpy", return_gamma=True, **kw)
+    for b in REF:
+        c, gb = ddcv_ref_confidence(D, R, right, backend=b, return_gamma=True, **kw)
+        np.testing.assert_array_equal(c, ref, err_msg=f"ddcv-ref {b} {D.shape} {kw}")
+        assert gb == g or (np.isnan(g) and np.isnan(gb)), b
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (2, 3), (5, 15), (9, 23), (26, 49), (50, 131)])
+def test_ref_every_backend_equals_reference_random(shape):
+    for seed in range(2):
+        D, R = _random(*shape, seed)
+        _check_ref(np.abs(D), R)
+        _check_ref(D, R)  # zero and negative disparities: invalid taps
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(weights="uniform"), dict(radius=3, dilation=1),
+                                dict(radius=8, dilation=2), dict(radius=2, dilation=3),
+                                dict(gamma=0.0), dict(prior_orientation="farther"),
+                                dict(direction_factor=0.0, flat_px=0.0)], ids=str)
+def test_ref_every_backend_equals_reference_options(kw):
+    D, R = _random(33, 70, 6)
+    _check_ref(np.abs(D), R, **kw)
+
+
+def test_ref_left_right_step_every_backend():
+    D, R = _random(24, 61, 7)
+    D = np.abs(D)
+    right = (D + np.random.default_rng(0).normal(scale=0.5, size=D.shape)).astype(np.float32)
+    _check_ref(D, R, right)
+
+
+def test_ref_simd_window_limit():
+    D, R = _random(12, 40, 1)
+    if "simd-avx512" not in SIMD:
+        with pytest.raises(ConfigError, match="simd-avx512"):
+            ddcv_ref_confidence(D, R, backend="simd-avx512")
+        return
+    with pytest.raises(ConfigError, match="radius <= 8"):
+        ddcv_ref_confidence(D, R, backend="simd-avx512", radius=9)
+    np.testing.assert_array_equal(ddcv_ref_confidence(D, R, radius=9),
+                                  ddcv_ref_confidence(D, R, radius=9, backend="numpy"))

@@ -74,13 +74,14 @@ class Kernel:
 _PROTO = {
     "gamma": (None, "P", "P", "I", "I", "I", "I", "P", "P"),
     "votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F"),
+    "ref-votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "F"),
     "votes-fused": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "P", "P", "I",
                     "I", "F", "I"),
 }
 
 
 def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
-    """The compiled ``kind`` ("gamma" | "votes" | "votes-fused") kernel for these forward offsets (tuple of
+    """The compiled ``kind`` ("gamma" | "votes" | "votes-fused" | "ref-votes") kernel for these forward offsets (tuple of
     (di, dj)) and ``isa``, compiled at first use in the process (a few hundred ms) and cached.
     Raises ConfigError when the host cannot run ``isa``."""
     key = (kind, tuple(offsets), isa.name, bool(printed))
@@ -91,8 +92,12 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
         require(isa, "simd-" + isa.name)
         import llvmlite.binding as llvm
 
-        text = irgen.ir_gamma(list(offsets), isa) if kind == "gamma" else \
-            irgen.ir_votes(list(offsets), printed, isa, fuse=kind == "votes-fused")
+        if kind == "gamma":
+            text = irgen.ir_gamma(list(offsets), isa)
+        elif kind == "ref-votes":  # offsets: (di, dj permuted, integer weight); AVX-512 only
+            text = irgen.ir_ref_votes_avx512(list(offsets))
+        else:
+            text = irgen.ir_votes(list(offsets), printed, isa, fuse=kind == "votes-fused")
         tm = _target_machine(isa)
         mod = llvm.parse_assembly(text)
         mod.triple = tm.triple

@@ -814,6 +814,64 @@ def col_counts(Dp, centre, radius, c):
             c[j] += np.int32(row[j] == row[j])
 
 
+@njit(cache=True, nogil=True)
+def ref_permute_rows(Dq, Rq, Dp, Rp, r0, r1, pad_left, dil, seg):
+    """Rows [r0, r1) of the column-permuted NaN-padded copies ``Dp``/``Rp`` of the prepared
+    reference-variant maps (``prep_ref``): image column j at ``pad_left + (j % dil)·seg +
+    j // dil`` (each residue class modulo the dilation contiguous), NaN elsewhere and in the
+    rows >= H (the explicit-SIMD reference kernel's input, ``irgen.ir_ref_votes_avx512``)."""
+    H, W = Dq.shape
+    Wp = Dp.shape[1]
+    nan = np.float32(np.nan)
+    for i in range(r0, r1):
+        dr = Dp[i]
+        rr = Rp[i]
+        for j in range(Wp):
+            dr[j] = nan
+            rr[j] = nan
+        if i >= H:
+            continue
+        dq = Dq[i]
+        rq = Rq[i]
+        for r in range(dil):
+            k0 = pad_left + r * seg
+            for q in range((W - r + dil - 1) // dil):
+                dr[k0 + q] = dq[q * dil + r]
+                rr[k0 + q] = rq[q * dil + r]
+
+
+@njit(cache=True, nogil=True)
+def ref_merge_rows(buf, rows_per, pad_left, dil, seg, D, R, den, scale, out, r0, r1):
+    """Rows [r0, r1) of the reference variant's ``C = 1 − num·scale / den`` from the int32
+    against-weight buffers of the column-permuted kernel (blocks summed as in
+    ``ref_conf_sym``, exact integers), float32; invalid centre (D or R NaN) or den <= 0 → 0.
+    ``D``/``R``/``den``: the prepared maps and the weight sums in image layout."""
+    nb, BR, Wb = buf.shape
+    H, W = D.shape
+    zero = np.float32(0.0)
+    num = np.empty(Wb, np.int32)
+    for i in range(r0, r1):
+        b = i // rows_per
+        own = buf[b, i - b * rows_per]
+        for k in range(Wb):
+            num[k] = own[k]
+        bb = b - 1
+        while bb >= 0 and i - bb * rows_per < BR:
+            prev = buf[bb, i - bb * rows_per]
+            for k in range(Wb):
+                num[k] += prev[k]
+            bb -= 1
+        drow, rrow, dn, orow = D[i], R[i], den[i], out[i]
+        for r in range(dil):
+            k0 = pad_left + r * seg
+            for q in range((W - r + dil - 1) // dil):
+                j = q * dil + r
+                if drow[j] != drow[j] or rrow[j] != rrow[j] or dn[j] <= 0.0:
+                    orow[j] = zero
+                else:
+                    orow[j] = np.float32(1.0 - (np.float64(num[k0 + q]) * scale) / dn[j])
+
+
 # --------------------------------------------------------------------------------------------
 # reference variant: left-right step (fused warp + difference)
 # --------------------------------------------------------------------------------------------

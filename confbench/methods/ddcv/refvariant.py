@@ -13,14 +13,17 @@ from typing import Optional
 import numpy as np
 
 from ...errors import ConfigError, InputError
+from . import dispatch, reference, runtime
 from . import kernels_numba as K
-from . import reference
 from .params import (ORIENT, WEIGHTS, as_maps, check_choice, check_int, check_pos, gamma_from_sums,
                      kernel_ready, ref_weights_1d, ref_weights_int, window_offsets)
 from .runtime import nblocks, threads
 
-#: ``backend=`` values of the reference variant ("numba" and "numba-auto": the same kernels)
-REF_BACKENDS = ("numba", "numba-auto", "numpy")
+#: ``backend=`` values of the reference variant: "numba" = the host's choice (the paper
+#: variant's, :mod:`.dispatch`: "simd-avx512" where chosen, "numpy" where forced, else
+#: "numba-auto", as the reference variant has no AVX2 kernel), "simd-avx512" (its
+#: against-votes on the explicit-SIMD kernel), "numba-auto" (numba kernels), "numpy"
+REF_BACKENDS = ("numba", "simd-avx512", "numba-auto", "numpy")
 
 def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int = 4,
                         direction_factor: float = 0.67, jump_factor: float = 2.0,
@@ -77,13 +80,31 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
     return (out, gamma) if return_gamma else out
 
 
-def _stages(backend):
-    """The stage functions of the reference variant for ``backend``."""
-    if backend == "numpy":
-        return dict(prep=reference.prep_ref, gamma=reference.gamma_rows_clamped,
-                    den=reference.ref_den, conf=reference.ref_conf)
+def resolve_ref_backend(backend, radius):
+    """The concrete backend ("simd-avx512" | "numba-auto" | "numpy") ``backend`` means here."""
+    if backend == "numba":
+        chosen = dispatch.selected_backend().backend
+        if chosen == "simd-avx512" and runtime.ref_simd_ok(radius):
+            return chosen
+        return "numpy" if chosen == "numpy" else "numba-auto"
+    if backend == "simd-avx512":
+        dispatch.check_runnable(backend)
+        if not runtime.ref_simd_ok(radius):
+            raise ConfigError(f"ddcv-ref: backend 'simd-avx512' handles radius <= 8 taps (got {radius}); "
+                              "use 'numba' or 'numba-auto'")
+    return backend
 
-    def conf(D, R, den, odi, odj, wq, scale, *th):
+
+def _stages(backend):
+    """The stage functions of the reference variant for a concrete ``backend``."""
+    if backend == "numpy":
+        return dict(prep=reference.prep_ref, gamma=reference.gamma_rows_clamped, den=reference.ref_den,
+                    conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation:
+                    reference.ref_conf(D, R, den, odi, odj, wq, scale, *th))
+
+    def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation):
+        if backend == "simd-avx512":
+            return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation)
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
     return dict(prep=lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg)),
@@ -93,7 +114,7 @@ def _stages(backend):
 def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius, vals, negate,
               backend):
     """(conf, gamma, prepared D) of the reference variant (before the left-right step)."""
-    f = _stages(backend)
+    f = _stages(resolve_ref_backend(backend, radius))
     D, R = f["prep"](D, R, negate)
     if gamma is None:
         odi, odj = window_offsets(gamma_radius, 1)
@@ -108,7 +129,7 @@ def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radiu
     th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
           f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
     den = f["den"](D, R, w1, radius, dilation)
-    return f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, *th), gamma, D
+    return f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, th, radius, dilation), gamma, D
 
 
 def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str = "numba") -> np.ndarray:

@@ -207,3 +207,48 @@ def paper_auto(D, R, spec: PaperSpec, nthreads=None):
     tw = tap_weights(spec.radius, spec.weights, spec.spatial_sigma)
     wc = 1.0 if spec.count_centre else 0.0
     return K.gather_weighted(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, spec.printed), gamma
+
+
+def ref_layout(W, dilation, radius):
+    """(seg, Wq, ntiles) of the reference kernel's column-permuted rows: each residue class of
+    the columns modulo ``dilation`` in a segment of ``seg`` columns (>= its columns + radius
+    NaN, a multiple of 16), PAD NaN columns on both sides, 16-pixel tiles over the segments."""
+    nq = -(-W // dilation)
+    seg = -(-(nq + radius) // 16) * 16
+    return seg, 2 * PAD + dilation * seg, dilation * seg // 16
+
+
+def ref_simd_ok(radius) -> bool:
+    """The explicit-SIMD reference kernel handles windows of at most VOTE_REACH taps each side."""
+    return radius <= VOTE_REACH
+
+
+def ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation, nthreads=None):
+    """Reference-variant confidence (before the left-right step) on the AVX-512 kernel:
+    column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image layout, NaN =
+    invalid), symmetric integer against-weights, merge. Bitwise ``kernels_numba.ref_conf_sym``."""
+    isa = irgen.AVX512
+    jit.require(isa, "simd-avx512")
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = D.shape
+    seg, Wq, nt = ref_layout(W, dilation, radius)
+    maxdi = int(odi.max(initial=0))
+    n = H + maxdi
+    Dp = np.empty((n, Wq), np.float32)
+    Rp = np.empty((n, Wq), np.float32)
+    nb = nblocks(H, nthreads)
+    rng, _ = _ranges(n, nb)
+    run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
+                for a, b in rng], nthreads)
+    pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
+    fn = jit.kernel("ref-votes", pairs, isa).fn
+    rng, rows_per = _ranges(H, nb)
+    buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
+    pR, pD = Rp.ctypes.data, Dp.ctypes.data
+    t = [float(x) for x in th]
+    run_blocks([lambda k=k, a=a, b=b: fn(pR, pD, Wq, a, b, nt, buf[k].ctypes.data, Wq, *t)
+                for k, (a, b) in enumerate(rng)], nthreads)
+    out = np.empty((H, W), np.float32)
+    run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
+                                                  out, a, b) for a, b in rng], nthreads)
+    return out
