@@ -75,30 +75,46 @@ def interleaved(fns, repeats):
     return {k: (statistics.median(w), min(w), statistics.median(c)) for k, (w, c) in res.items()}
 
 
-def measure_ghz(repeats=7):
-    """Core clock in GHz: a loop of 100 dependent 1-cycle integer adds, best of ``repeats``."""
+def measure_ghz(repeats=9):
+    """Core clock in GHz per register width: a loop of 100 dependent 1-cycle adds (scalar
+    ``add``, and ``vpaddd`` on xmm / ymm / zmm registers, whose clock the CPU may lower for
+    wide vectors), best of ``repeats``. Returns {0: scalar, 128, 256, 512: GHz} (the widths
+    the host can run)."""
     import llvmlite.binding as llvm
+
+    from confbench.methods.ddcv import jit
 
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
     llvm.initialize_native_asmparser()
-    body = "\\0A".join(["addq $$1, %rax"] * 100)
-    ir = ("define void @spin(i64 %n) {\nentry:\n"
-          f'  call void asm sideeffect "movq $0, %rcx\\0Axorq %rax, %rax\\0A1:\\0A{body}\\0A'
-          'decq %rcx\\0Ajnz 1b", "r,~{rax},~{rcx},~{cc}"(i64 %n)\n  ret void\n}\n')
-    tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
-        cpu=llvm.get_host_cpu_name(), opt=2, codemodel="jitdefault")
-    mod = llvm.parse_assembly(ir)
-    mod.triple = tm.triple
-    ee = llvm.create_mcjit_compiler(mod, tm)
-    ee.finalize_object()
-    spin = ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin"))
-    n, best = 2_000_000, 0.0
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        spin(n)
-        best = max(best, 100 * n / (time.perf_counter() - t0) / 1e9)
-    return best
+    feats = set(jit.host_cpu()[1])
+    chains = {0: ("addq $$1, %rax", "~{rax}"), 128: ("vpaddd %xmm1, %xmm0, %xmm0", "~{xmm0},~{xmm1}")}
+    if "avx2" in feats:
+        chains[256] = ("vpaddd %ymm1, %ymm0, %ymm0", "~{ymm0},~{ymm1}")
+    if "avx512f" in feats:
+        chains[512] = ("vpaddd %zmm1, %zmm0, %zmm0", "~{zmm0},~{zmm1}")
+    out, keep = {}, []
+    for width, (op, clob) in chains.items():
+        tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
+            cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=2,
+            codemodel="jitdefault")  # one per engine (the engine owns it)
+        body = "\\0A".join([op] * 100)
+        ir = ("define void @spin(i64 %n) {\nentry:\n"
+              f'  call void asm sideeffect "movq $0, %rcx\\0A1:\\0A{body}\\0Adecq %rcx\\0Ajnz 1b", '
+              f'"r,~{{rcx}},{clob},~{{cc}}"(i64 %n)\n  ret void\n}}\n')
+        mod = llvm.parse_assembly(ir)
+        mod.triple = tm.triple
+        ee = llvm.create_mcjit_compiler(mod, tm)
+        ee.finalize_object()
+        keep.append(ee)
+        spin = ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin"))
+        n, best = 1_000_000, 0.0
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            spin(n)
+            best = max(best, 100 * n / (time.perf_counter() - t0) / 1e9)
+        out[width] = best
+    return out
 
 
 def tile_loop_ops(asm: str):
@@ -155,7 +171,8 @@ def host_header(ghz):
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu {cpu}; "
           f"{os.cpu_count()} cpus; numba {numba.__version__}, llvmlite {llvmlite.__version__}")
     print(f"vector features: {' '.join(vec)}")
-    print(f"core clock (scalar dependent-add chain, best of 7): {ghz:.2f} GHz; at start: {uptime()}")
+    print("core clock (dependent-add chains, best of 9): " + ", ".join(
+        f"{'scalar' if w == 0 else f'{w}-bit vpaddd'} {g:.2f} GHz" for w, g in ghz.items()) + f"; at start: {uptime()}")
     return cpu
 
 
@@ -168,8 +185,9 @@ def time_backends(D, R, DR, nthreads, reps, backends):
 
     numba.set_num_threads(nthreads)
     fns = {("ddcv", b): (lambda b=b: ddcv_confidence(D, R, backend=b)) for b in backends}
-    fns[("ddcv-ref", "numba")] = lambda: ddcv_ref_confidence(D, R)
-    fns[("ddcv-ref+LR", "numba")] = lambda: ddcv_ref_confidence(D, R, DR)
+    for b in [b for b in ("simd-avx512", "numba-auto") if b in backends]:
+        fns[("ddcv-ref", b)] = lambda b=b: ddcv_ref_confidence(D, R, backend=b)
+        fns[("ddcv-ref+LR", b)] = lambda b=b: ddcv_ref_confidence(D, R, DR, backend=b)
     for f in fns.values():
         f()
     return interleaved(fns, reps)
@@ -211,8 +229,26 @@ def kernel_bound(isa, cpu, ghz):
         c = tile_loop_ops(jit.kernel(kind, s.forward_pairs(kind == "gamma"), isa).asm)
         alu, ld = c["vector ALU"] / isa.lanes, (c["vector load"] + c["of which with a memory operand"]) / isa.lanes
         cyc = max(alu / (ports or 2), ld / 2)
-        out[kind] = (alu, ld, ports, cyc / ghz, c)
+        out[kind] = (alu, ld, ports, cyc / ghz[isa.bits], c)
     return out
+
+
+def ref_kernel_bound(cpu, ghz):
+    """Bound (ms/MP, one core) of ddcv-ref's AVX-512 against-vote kernel at the defaults, and
+    its tile-loop counts printed: vector ALU ops per pixel over the 512-bit ports."""
+    from confbench.methods.ddcv import jit
+    from confbench.methods.ddcv.irgen import AVX512
+    from confbench.methods.ddcv.params import ref_weights_int
+
+    odi, odj, wq, _ = ref_weights_int(6, 4, "gaussian", 10.0)
+    pairs = tuple((int(a), int(b) // 4, int(w)) for a, b, w in zip(odi, odj, wq))
+    c = tile_loop_ops(jit.kernel("ref-votes", pairs, AVX512).asm)
+    ports = PORTS.get(cpu, {}).get(512) or 2
+    alu = c["vector ALU"] / 16
+    one = alu / ports / ghz[512]
+    print(f"\nddcv-ref against-vote kernel (simd-avx512, 84 pairs on column-permuted maps): {alu:.1f} vector "
+          f"ALU ops/px (tile loop: {dict(c)}) / {ports} ports / {ghz[512]:.2f} GHz -> bound {one:.2f} ms/MP on 1 core")
+    return one
 
 
 def main(argv=None):
@@ -226,9 +262,12 @@ def main(argv=None):
     from confbench.methods.ddcv.paper import ddcv_confidence
     from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
 
+    from confbench.methods.ddcv.refvariant import resolve_ref_backend
+
     ghz = measure_ghz()
     cpu = host_header(ghz)
     choice = dispatch.selected_backend()
+    ref_choice = resolve_ref_backend("numba", 6)
     print(f"dispatch (backend='numba'): {choice.backend} [{choice.isa}], {choice.how}"
           f"{' ' + choice.cache if choice.cache else ''}; measured ms/MP {choice.ms_per_mp}")
     H, W = (int(x) for x in args.size.lower().split("x"))
@@ -240,8 +279,11 @@ def main(argv=None):
     ref = ddcv_confidence(D, R, backend="numpy")
     for b in backends:
         assert np.array_equal(ddcv_confidence(D, R, backend=b), ref), f"{b} differs from numpy"
-    assert np.array_equal(ddcv_ref_confidence(D, R, DR), ddcv_ref_confidence(D, R, DR, backend="numpy"))
-    print(f"bitwise equal to the NumPy reference at {args.size}: {', '.join(backends)}, ddcv-ref(+LR)")
+    ref_lr = ddcv_ref_confidence(D, R, DR, backend="numpy")
+    for b in [b for b in ("simd-avx512", "numba-auto") if b in backends]:
+        assert np.array_equal(ddcv_ref_confidence(D, R, DR, backend=b), ref_lr), f"ddcv-ref {b} differs"
+    print(f"bitwise equal to the NumPy reference at {args.size}: ddcv on {', '.join(backends)}; "
+          "ddcv-ref (+ left-right step) on its compiled backends")
     npy = interleaved({"ddcv": lambda: ddcv_confidence(D, R, backend="numpy"),
                        "ddcv-ref": lambda: ddcv_ref_confidence(D, R, backend="numpy")}, 1)
     threads = [int(t) for t in args.threads.split(",")]
@@ -249,8 +291,8 @@ def main(argv=None):
     rows = []
     for n in threads:
         for (v, b), (med, mn, cpu_s) in res[n].items():
-            isa = dispatch.isa_of(b) if v == "ddcv" else "numba kernels (kernels_numba)"
-            mark = " *" if v == "ddcv" and b == choice.backend else ""
+            isa = dispatch.isa_of(b)
+            mark = " *" if b == (choice.backend if v == "ddcv" else ref_choice) else ""
             rows.append((v, b + mark, n, ms(med), ms(mn), ms(cpu_s), isa))
     for v, key in (("ddcv", "ddcv"), ("ddcv-ref", "ddcv-ref")):
         rows.append((v, "numpy", 1, ms(npy[key][0]), ms(npy[key][1]), ms(npy[key][2]), "NumPy reference"))
@@ -259,11 +301,11 @@ def main(argv=None):
         n0, n1 = threads[0], threads[-1]
         print(f"\nscaling {n0} -> {n1} threads (median wall): " + ", ".join(
             f"{v}[{b}] {res[n0][(v, b)][0] / res[n1][(v, b)][0]:.2f}x" for (v, b) in res[n0]))
-    report_bounds(D, R, cpu, ghz, threads, args.repeats, res, choice, ms)
+    report_bounds(D, R, cpu, ghz, threads, args.repeats, res, choice, ref_choice, ms)
     print(f"\nat end: {uptime()}")
 
 
-def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ms):
+def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
     from confbench.methods.ddcv import dispatch
 
     nmax = threads[-1]
@@ -275,7 +317,7 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ms):
         bounds[b] = kb
         ports = kb["gamma"][2]
         print(f"\n{b} [{isa.describe()}]: arithmetic bound, {ports or 'UNKNOWN (assumed 2)'} vector ports "
-              f"of {isa.bits} bits ({cpu}), {ghz:.2f} GHz")
+              f"of {isa.bits} bits ({cpu}), {ghz[isa.bits]:.2f} GHz ({isa.bits}-bit chain)")
         for n in threads:
             st = stage_profile(D, R, isa, n, reps)
             print(f"  {n} thread(s), stage median / min / cpu ms/MP: " + "; ".join(
@@ -305,9 +347,14 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ms):
         sc = res[threads[0]][("ddcv", b)][0] / res[nmax][("ddcv", b)][0]
         print(f"  scaling {threads[0]}->{nmax} threads >= {TARGET_SCALING}x ({b}): {sc:.2f}x: "
               f"{'MET' if sc >= TARGET_SCALING else 'NOT met'}")
-    rm = ms(res[nmax][("ddcv-ref", "numba")][0])
-    print(f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f}: "
-          f"{'MET' if rm <= TARGET_REF else 'NOT met'}")
+    rm = ms(res[nmax][("ddcv-ref", ref_choice)][0])
+    line = f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f} ({ref_choice}): "
+    line += "MET" if rm <= TARGET_REF else "NOT met"
+    if ref_choice == "simd-avx512":
+        rb = ref_kernel_bound(cpu, ghz) / nmax
+        line += (f"; the arithmetic bound of its against-vote kernel alone is {rb:.2f} ms/MP on {nmax} cores"
+                 + (" (impossible on this host)" if rb > TARGET_REF else ""))
+    print(line)
 
 
 if __name__ == "__main__":
