@@ -75,7 +75,7 @@ def interleaved(fns, repeats):
     return {k: (statistics.median(w), min(w), statistics.median(c)) for k, (w, c) in res.items()}
 
 
-def measure_ghz(repeats=9):
+def measure_ghz(repeats=21):
     """Core clock in GHz per register width: a loop of 100 dependent 1-cycle adds (scalar
     ``add``, and ``vpaddd`` on xmm / ymm / zmm registers, whose clock the CPU may lower for
     wide vectors), best of ``repeats``. Returns {0: scalar, 128, 256, 512: GHz} (the widths
@@ -108,7 +108,7 @@ def measure_ghz(repeats=9):
         ee.finalize_object()
         keep.append(ee)
         spin = ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin"))
-        n, best = 1_000_000, 0.0
+        n, best = 500_000, 0.0
         for _ in range(repeats):
             t0 = time.perf_counter()
             spin(n)
@@ -117,14 +117,15 @@ def measure_ghz(repeats=9):
     return out
 
 
-def tile_loop_ops(asm: str):
-    """Instructions of the kernel's tile loop (its largest basic block) by class: vector ALU
-    (names a zmm/ymm/xmm/k register and is not a plain vector load/store), vector loads and
-    stores, scalar (general-purpose) instructions."""
-    blocks = re.split(r"\n(?=\.LBB\d+_\d+:)", asm)
-    big = max(blocks, key=lambda b: b.count("\n"))
+def tile_loop_ops(asm: str, loops: int = 1):
+    """Instructions per tile of the kernel's ``loops`` largest basic blocks (its tile loop;
+    with 3, also the fused vote kernel's per-tile finalising loops, which follow in size) by
+    class: vector ALU (names a zmm/ymm/xmm/k register and is not a plain vector load/store),
+    vector loads and stores, scalar (general-purpose) instructions."""
+    blocks = [b for b in re.split(r"\n(?=\.LBB\d+_\d+:)", asm) if b.startswith(".LBB")]
+    blocks.sort(key=lambda b: -b.count("\n"))
     c = Counter()
-    for line in big.split("\n")[1:]:
+    for line in "\n".join(b.split("\n", 1)[-1] for b in blocks[:loops]).split("\n"):
         ins = line.strip()
         if not ins or ins.startswith(("#", ".")):
             continue
@@ -171,7 +172,7 @@ def host_header(ghz):
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu {cpu}; "
           f"{os.cpu_count()} cpus; numba {numba.__version__}, llvmlite {llvmlite.__version__}")
     print(f"vector features: {' '.join(vec)}")
-    print("core clock (dependent-add chains, best of 9): " + ", ".join(
+    print("core clock (dependent-add chains, best of 21): " + ", ".join(
         f"{'scalar' if w == 0 else f'{w}-bit vpaddd'} {g:.2f} GHz" for w, g in ghz.items()) + f"; at start: {uptime()}")
     return cpu
 
@@ -225,8 +226,9 @@ def kernel_bound(isa, cpu, ghz):
     s = paper_spec()
     ports = PORTS.get(cpu, {}).get(isa.bits)
     out = {}
-    for kind in ("gamma", "votes"):
-        c = tile_loop_ops(jit.kernel(kind, s.forward_pairs(kind == "gamma"), isa).asm)
+    for kind in ("gamma", "votes", "votes+C"):
+        k = jit.kernel("votes-fused" if kind == "votes+C" else kind, s.forward_pairs(kind == "gamma"), isa)
+        c = tile_loop_ops(k.asm, 3 if kind == "votes+C" else 1)
         alu, ld = c["vector ALU"] / isa.lanes, (c["vector load"] + c["of which with a memory operand"]) / isa.lanes
         cyc = max(alu / (ports or 2), ld / 2)
         out[kind] = (alu, ld, ports, cyc / ghz[isa.bits], c)
@@ -322,23 +324,23 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
             st = stage_profile(D, R, isa, n, reps)
             print(f"  {n} thread(s), stage median / min / cpu ms/MP: " + "; ".join(
                 f"{k} {ms(v[0]):.2f} / {ms(v[1]):.2f} / {ms(v[2]):.2f}" for k, v in st.items()))
-            for kind in ("gamma", "votes"):
+            for kind in ("gamma", "votes", "votes+C"):
                 alu, ld, _, one, c = kb[kind]
                 print(f"    {kind}: {alu:.1f} vector ALU ops/px, {ld:.1f} vector loads/px "
                       f"(tile loop: {dict(c)}) -> bound {one / n:.2f} ms/MP on {n} core(s); "
                       f"measured median {ms(st[kind][0]):.2f} = {ms(st[kind][0]) / (one / n):.2f}x the bound")
-        tot = (kb["gamma"][3] + kb["votes"][3]) / nmax
+        tot = (kb["gamma"][3] + kb["votes+C"][3]) / nmax
         med = ms(res[nmax][("ddcv", b)][0])
-        print(f"  whole ddcv on {nmax} cores: bound of gamma + votes alone {tot:.2f} ms/MP (prep and merge "
-              f"excluded); measured median {med:.2f} = {med / tot:.2f}x that bound")
+        print(f"  whole ddcv on {nmax} cores: bound of gamma + votes+C {tot:.2f} ms/MP (the prep pass and the "
+              f"numba merge of each block's first rows excluded); measured median {med:.2f} = {med / tot:.2f}x that bound")
     print("\ntargets:")
     b = choice.backend
     med = ms(res[nmax][("ddcv", b)][0])
     line = f"  ddcv <= {TARGET_DDCV} ms/MP median, {nmax} threads: measured {med:.2f} ({b}): "
     if b in bounds:
-        tot = (bounds[b]["gamma"][3] + bounds[b]["votes"][3]) / nmax
+        tot = (bounds[b]["gamma"][3] + bounds[b]["votes+C"][3]) / nmax
         line += ("MET" if med <= TARGET_DDCV else
-                 f"NOT met; the arithmetic bound of gamma + votes alone is {tot:.2f} ms/MP = "
+                 f"NOT met; the arithmetic bound of gamma + votes+C alone is {tot:.2f} ms/MP = "
                  f"{tot / TARGET_DDCV:.2f}x the target" + (" (impossible on this host)" if tot > TARGET_DDCV else ""))
     else:
         line += "MET" if med <= TARGET_DDCV else "NOT met (no bound computed for a numba backend)"
