@@ -8,6 +8,7 @@ AVX-512 host are therefore the code an AVX2-only CPU of the same family would ru
 from __future__ import annotations
 
 import ctypes
+import functools
 import threading
 from dataclasses import dataclass
 
@@ -19,8 +20,9 @@ _CACHE = {}
 _LOCK = threading.Lock()
 
 
+@functools.lru_cache(maxsize=1)
 def host_cpu():
-    """(LLVM CPU name, sorted tuple of the host's enabled LLVM CPU features)."""
+    """(LLVM CPU name, sorted tuple of the host's enabled LLVM CPU features); read once."""
     import llvmlite.binding as llvm
 
     feats = llvm.get_host_cpu_features()
