@@ -182,7 +182,7 @@ def test_ref_every_backend_equals_reference_random(shape):
 
 @pytest.mark.parametrize("kw", [dict(), dict(weights="uniform"), dict(radius=3, dilation=1),
                                 dict(radius=8, dilation=2), dict(radius=2, dilation=3),
-                                dict(gamma=0.0), dict(prior_orientation="farther"),
+                                dict(gamma=0.0), dict(gamma_radius=2), dict(prior_orientation="farther"),
                                 dict(direction_factor=0.0, flat_px=0.0)], ids=str)
 def test_ref_every_backend_equals_reference_options(kw):
     D, R = _random(33, 70, 6)

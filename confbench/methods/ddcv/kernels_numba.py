@@ -321,6 +321,73 @@ def gamma_rows_clamped(D, R, odi, odj):
     return rowsR, rowsD, rowsNR, rowsND
 
 
+@njit(inline="always")
+def _gamma_tap(qr, qd, pr, pd, sR, sD, n):
+    """One tap of ``gamma_rows_clamped``: |dR| (unless NaN) and |dD| added in float64."""
+    dr = qr - pr
+    ok = dr == dr
+    sR += np.float64(abs(dr)) if ok else 0.0
+    n += 1 if ok else 0
+    sD += np.float64(abs(qd - pd))
+    return sR, sD, n
+
+
+@njit(inline="always")
+def _gamma_px9(rm, r0, rp, dm, d0, dp, jm, j, jp, accR, accD, cntR):
+    """The 9 taps of ``gamma_rows_clamped`` for the 3×3 window plus the centre, in its offset
+    order ((-1,-1), (-1,0), (-1,1), (0,-1), (0,1), (1,-1), (1,0), (1,1), (0,0)); rows
+    ``rm/r0/rp`` (and ``dm/d0/dp``) and columns ``jm/j/jp`` already clamped."""
+    pr = r0[j]
+    pd = d0[j]
+    sR, sD, n = _gamma_tap(rm[jm], dm[jm], pr, pd, 0.0, 0.0, 0)
+    sR, sD, n = _gamma_tap(rm[j], dm[j], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(rm[jp], dm[jp], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(r0[jm], d0[jm], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(r0[jp], d0[jp], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(rp[jm], dp[jm], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(rp[j], dp[j], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(rp[jp], dp[jp], pr, pd, sR, sD, n)
+    sR, sD, n = _gamma_tap(r0[j], d0[j], pr, pd, sR, sD, n)
+    accR[j] = sR
+    accD[j] = sD
+    cntR[j] = n
+
+
+@njit(parallel=True, cache=True)
+def gamma_rows_clamped3(D, R):
+    """``gamma_rows_clamped`` for its default offsets (the 3×3 window and the centre,
+    ``refvariant``'s gamma_radius = 1), the same numbers: per-pixel float64 sums in the same
+    tap order, the taps unrolled so that the interior columns vectorise."""
+    H, W = D.shape
+    rowsR = np.zeros(H, np.float64)
+    rowsD = np.zeros(H, np.float64)
+    rowsNR = np.zeros(H, np.float64)
+    rowsND = np.zeros(H, np.float64)
+    for i in prange(H):
+        accR = np.empty(W, np.float64)
+        accD = np.empty(W, np.float64)
+        cntR = np.empty(W, np.int64)
+        im, ip = max(i - 1, 0), min(i + 1, H - 1)
+        rm, r0, rp, dm, d0, dp = R[im], R[i], R[ip], D[im], D[i], D[ip]
+        for j in range(1, W - 1):
+            _gamma_px9(rm, r0, rp, dm, d0, dp, j - 1, j, j + 1, accR, accD, cntR)
+        _gamma_px9(rm, r0, rp, dm, d0, dp, 0, 0, min(1, W - 1), accR, accD, cntR)
+        if W > 1:
+            _gamma_px9(rm, r0, rp, dm, d0, dp, W - 2, W - 1, W - 1, accR, accD, cntR)
+        sR = 0.0
+        sD = 0.0
+        nR = 0
+        for j in range(W):
+            sR += accR[j]
+            sD += accD[j]
+            nR += cntR[j]
+        rowsR[i] = sR
+        rowsD[i] = sD
+        rowsNR[i] = nR
+        rowsND[i] = 9 * W
+    return rowsR, rowsD, rowsNR, rowsND
+
+
 # --------------------------------------------------------------------------------------------
 # votes
 # --------------------------------------------------------------------------------------------

@@ -107,8 +107,13 @@ def _stages(backend):
             return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation)
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
+    def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel
+        if len(odi) == 9:
+            return K.gamma_rows_clamped3(D0, R)
+        return K.gamma_rows_clamped(D0, R, odi, odj)
+
     return dict(prep=lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg)),
-                gamma=K.gamma_rows_clamped, den=K.ref_den, conf=conf)
+                gamma=gamma, den=K.ref_den, conf=conf)
 
 
 def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius, vals, negate,
