@@ -206,3 +206,15 @@ def test_ref_simd_window_limit():
         ddcv_ref_confidence(D, R, backend="simd-avx512", radius=9)
     np.testing.assert_array_equal(ddcv_ref_confidence(D, R, radius=9),
                                   ddcv_ref_confidence(D, R, radius=9, backend="numpy"))
+
+
+def test_backend_record_for_run_records():
+    from confbench.methods.ddcv import backend_record
+
+    rec = backend_record("ddcv", {"radius": 5, "backend": "numba"})
+    assert rec["backend"] in dispatch.COMPILED and rec["isa"] and rec["dispatch"]["backend"]
+    assert backend_record("ddcv", {"weights": "gaussian"})["backend"] in ("numba-auto", "numpy")
+    assert backend_record("ddcv", {"backend": "numpy"})["backend"] == "numpy"
+    assert backend_record("ddcv-ref", {})["backend"] in ("simd-avx512", "numba-auto", "numpy")
+    with pytest.raises(ConfigError):
+        backend_record("ddcv", {"backend": "simd-avx2", "weights": "gaussian"})

@@ -72,8 +72,10 @@ from __future__ import annotations
 from typing import Optional
 
 from ..base import register_method
-from .paper import ddcv_confidence
-from .refvariant import ddcv_ref_confidence
+from . import dispatch
+from .paper import ddcv_confidence, resolve_backend
+from .params import paper_spec
+from .refvariant import ddcv_ref_confidence, resolve_ref_backend
 
 # --------------------------------------------------------------------------------------------
 # registration
@@ -115,3 +117,20 @@ def ddcv_ref(inputs, radius: int = 6, dilation: int = 4, direction_factor: float
                                spatial_sigma=spatial_sigma, gamma=gamma, gamma_radius=gamma_radius,
                                lr_check=lr_check, lr_quantile=lr_quantile,
                                prior_orientation=prior_orientation, backend=backend)
+
+def backend_record(method: str, params: Optional[dict] = None) -> dict:
+    """What runs for ``method`` ("ddcv" | "ddcv-ref") with these method parameters on this
+    host, for run records: ``{"backend": the concrete backend, "isa": its instruction set,
+    "dispatch": dispatch.selected_backend().as_dict()}`` (the host's choice and how it was
+    made). Raises ConfigError as the method itself would for a backend the host cannot run."""
+    params = dict(params or {})
+    backend = params.pop("backend", "numba")
+    if method == "ddcv":
+        keys = ("radius", "dilation", "sigma", "vc", "stable_scale", "jump_scale", "mild_px", "jump_px",
+                "weights", "spatial_sigma", "gamma", "gamma_radius", "count_centre", "prior_orientation")
+        ran = resolve_backend(paper_spec(**{k: v for k, v in params.items() if k in keys}), backend)
+    elif method == "ddcv-ref":
+        ran = resolve_ref_backend(backend, int(params.get("radius", 6)))
+    else:
+        raise ValueError(f"backend_record: {method!r} is not a DDCV method")
+    return {"backend": ran, "isa": dispatch.isa_of(ran), "dispatch": dispatch.selected_backend().as_dict()}

@@ -353,27 +353,23 @@ def _gamma_px9(rm, r0, rp, dm, d0, dp, jm, j, jp, accR, accD, cntR):
     cntR[j] = n
 
 
-@njit(parallel=True, cache=True)
-def gamma_rows_clamped3(D, R):
-    """``gamma_rows_clamped`` for its default offsets (the 3×3 window and the centre,
-    ``refvariant``'s gamma_radius = 1), the same numbers: per-pixel float64 sums in the same
-    tap order, the taps unrolled so that the interior columns vectorise."""
+@njit(cache=True, nogil=True)
+def gamma_rows_clamped3(D, R, rowsR, rowsD, rowsNR, rowsND, r0, r1):
+    """Rows [r0, r1) of ``gamma_rows_clamped`` for its default offsets (the 3×3 window and the
+    centre, ``refvariant``'s gamma_radius = 1) into the per-row outputs, the same numbers:
+    per-pixel float64 sums in the same tap order, the taps unrolled."""
     H, W = D.shape
-    rowsR = np.zeros(H, np.float64)
-    rowsD = np.zeros(H, np.float64)
-    rowsNR = np.zeros(H, np.float64)
-    rowsND = np.zeros(H, np.float64)
-    for i in prange(H):
-        accR = np.empty(W, np.float64)
-        accD = np.empty(W, np.float64)
-        cntR = np.empty(W, np.int64)
+    accR = np.empty(W, np.float64)
+    accD = np.empty(W, np.float64)
+    cntR = np.empty(W, np.int64)
+    for i in range(r0, r1):
         im, ip = max(i - 1, 0), min(i + 1, H - 1)
-        rm, r0, rp, dm, d0, dp = R[im], R[i], R[ip], D[im], D[i], D[ip]
+        rm, r0_, rp, dm, d0, dp = R[im], R[i], R[ip], D[im], D[i], D[ip]
         for j in range(1, W - 1):
-            _gamma_px9(rm, r0, rp, dm, d0, dp, j - 1, j, j + 1, accR, accD, cntR)
-        _gamma_px9(rm, r0, rp, dm, d0, dp, 0, 0, min(1, W - 1), accR, accD, cntR)
+            _gamma_px9(rm, r0_, rp, dm, d0, dp, j - 1, j, j + 1, accR, accD, cntR)
+        _gamma_px9(rm, r0_, rp, dm, d0, dp, 0, 0, min(1, W - 1), accR, accD, cntR)
         if W > 1:
-            _gamma_px9(rm, r0, rp, dm, d0, dp, W - 2, W - 1, W - 1, accR, accD, cntR)
+            _gamma_px9(rm, r0_, rp, dm, d0, dp, W - 2, W - 1, W - 1, accR, accD, cntR)
         sR = 0.0
         sD = 0.0
         nR = 0
@@ -385,7 +381,70 @@ def gamma_rows_clamped3(D, R):
         rowsD[i] = sD
         rowsNR[i] = nR
         rowsND[i] = 9 * W
-    return rowsR, rowsD, rowsNR, rowsND
+
+
+@njit(cache=True, nogil=True)
+def prep_ref_rows(D, R, negate, Do, Ro, D0, r0, r1):
+    """Rows [r0, r1) of ``prep_ref`` (D NaN where non-finite or <= 0, R NaN where non-finite)
+    and of ``D0`` (the prepared D with 0 for NaN: the disparity the authors' gamma sees)."""
+    nan = np.float32(np.nan)
+    zero = np.float32(0.0)
+    W = D.shape[1]
+    for i in range(r0, r1):
+        for j in range(W):
+            d = np.float32(D[i, j])
+            r = np.float32(R[i, j])
+            if negate:
+                r = -r
+            ok = np.isfinite(d) and d > zero
+            Do[i, j] = d if ok else nan
+            D0[i, j] = d if ok else zero
+            Ro[i, j] = r if np.isfinite(r) else nan
+
+
+@njit(cache=True, nogil=True)
+def ref_den_rows_h(D, R, w1, radius, dilation, hs, r0, r1):
+    """Rows [r0, r1) of ``ref_den``'s first pass: ``hs = Σ_b w1[b]·valid(i, j + b·dil)``."""
+    W = D.shape[1]
+    v = np.empty(W, np.float64)
+    for i in range(r0, r1):
+        drow = D[i]
+        rrow = R[i]
+        for j in range(W):
+            v[j] = 1.0 if ((drow[j] == drow[j]) & (rrow[j] == rrow[j])) else 0.0
+        h = hs[i]
+        for j in range(W):
+            h[j] = 0.0
+        for b in range(-radius, radius + 1):
+            dj = b * dilation
+            j0 = max(0, -dj)
+            j1 = min(W, W - dj)
+            n = j1 - j0
+            if n <= 0:
+                continue
+            wb = w1[b + radius]
+            ho = h[j0:j1]
+            vq = v[j0 + dj:j1 + dj]
+            for t in range(n):
+                ho[t] += wb * vq[t]
+
+
+@njit(cache=True, nogil=True)
+def ref_den_rows_v(hs, w1, radius, dilation, den, r0, r1):
+    """Rows [r0, r1) of ``ref_den``'s second pass: ``den = Σ_a w1[a]·hs(i + a·dil)``."""
+    H, W = hs.shape
+    for i in range(r0, r1):
+        d = den[i]
+        for j in range(W):
+            d[j] = 0.0
+        for a in range(-radius, radius + 1):
+            iq = i + a * dilation
+            if iq < 0 or iq >= H:
+                continue
+            wa = w1[a + radius]
+            h = hs[iq]
+            for j in range(W):
+                d[j] += wa * h[j]
 
 
 # --------------------------------------------------------------------------------------------

@@ -95,24 +95,37 @@ def resolve_ref_backend(backend, radius):
     return backend
 
 
+def _with_d0(prep):
+    def run(D, R, negate):
+        D, R = prep(D, R, negate)
+        return D, R, np.where(D == D, D, np.float32(0))  # the disparity the authors' gamma sees
+    return run
+
+
 def _stages(backend):
-    """The stage functions of the reference variant for a concrete ``backend``."""
+    """The stage functions of the reference variant for a concrete ``backend``: the NumPy
+    reference, numba's parallel kernels ("numba-auto"), or ("simd-avx512") every stage on the
+    runtime's thread pool with the AVX-512 against-vote kernel."""
     if backend == "numpy":
-        return dict(prep=reference.prep_ref, gamma=reference.gamma_rows_clamped, den=reference.ref_den,
+        return dict(prep=_with_d0(reference.prep_ref), gamma=reference.gamma_rows_clamped,
+                    den=reference.ref_den,
                     conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation:
                     reference.ref_conf(D, R, den, odi, odj, wq, scale, *th))
+    simd = backend == "simd-avx512"
 
     def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation):
-        if backend == "simd-avx512":
+        if simd:
             return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation)
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
-    def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel
-        if len(odi) == 9:
-            return K.gamma_rows_clamped3(D0, R)
+    def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel on the pool
+        if simd and len(odi) == 9:
+            return runtime.ref_gamma3(D0, R)
         return K.gamma_rows_clamped(D0, R, odi, odj)
 
-    return dict(prep=lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg)),
+    if simd:
+        return dict(prep=runtime.ref_prep, gamma=gamma, den=runtime.ref_den, conf=conf)
+    return dict(prep=_with_d0(lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg))),
                 gamma=gamma, den=K.ref_den, conf=conf)
 
 
@@ -120,11 +133,10 @@ def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radiu
               backend):
     """(conf, gamma, prepared D) of the reference variant (before the left-right step)."""
     f = _stages(resolve_ref_backend(backend, radius))
-    D, R = f["prep"](D, R, negate)
+    D, R, D0 = f["prep"](D, R, negate)
     if gamma is None:
         odi, odj = window_offsets(gamma_radius, 1)
         odi, odj = np.concatenate([odi, [0]]), np.concatenate([odj, [0]])  # all 9 taps, as the code
-        D0 = np.where(D == D, D, np.float32(0))
         rR, rD, nR, nD = f["gamma"](D0, R, odi, odj)
         sR, sD, cR, cD = (float(np.sum(x)) for x in (rR, rD, nR, nD))
         gamma = gamma_from_sums(sR / cR if cR > 0 else 0.0, sD / cD if cD > 0 else 0.0)

@@ -252,3 +252,39 @@ def ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation, nthreads
     run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
                                                   out, a, b) for a, b in rng], nthreads)
     return out
+
+
+def ref_prep(D, R, negate, nthreads=None):
+    """(D, R, D0) of the reference variant (``prep_ref_rows``) on the thread pool."""
+    nthreads = threads() if nthreads is None else nthreads
+    D, R = kernel_ready(D), kernel_ready(R)
+    H, W = D.shape
+    Do, Ro, D0 = (np.empty((H, W), np.float32) for _ in range(3))
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: K.prep_ref_rows(D, R, bool(negate), Do, Ro, D0, a, b) for a, b in rng],
+               nthreads)
+    return Do, Ro, D0
+
+
+def ref_gamma3(D0, R, nthreads=None):
+    """Per-row sums of the reference gamma (3×3 window + centre, ``gamma_rows_clamped3``)."""
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = D0.shape
+    out = tuple(np.zeros(H, np.float64) for _ in range(4))
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: K.gamma_rows_clamped3(D0, R, *out, a, b) for a, b in rng], nthreads)
+    return out
+
+
+def ref_den(D, R, w1, radius, dilation, nthreads=None):
+    """``kernels_numba.ref_den`` (separable Σw over valid taps, float64) on the thread pool."""
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = D.shape
+    hs = np.empty((H, W), np.float64)
+    den = np.empty((H, W), np.float64)
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: K.ref_den_rows_h(D, R, w1, radius, dilation, hs, a, b) for a, b in rng],
+               nthreads)
+    run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
+               nthreads)
+    return den
