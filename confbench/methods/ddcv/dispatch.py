@@ -9,7 +9,8 @@ supports, ARM included). The choice is, in this order:
    a backend the host cannot run is a one-line ConfigError naming it and what is missing;
 2. a one-time measured choice per host, cached as JSON under
    ``$CONFBENCH_CACHE/ddcv-dispatch/`` (default ``~/.cache/confbench``), keyed by the LLVM CPU
-   name, its feature set and the confbench / numba / llvmlite versions: each candidate runs
+   name, its feature set, the confbench / numba / llvmlite versions and a digest of the kernel
+   sources: each candidate runs
    the default paper variant on a seeded synthetic 375×1242 frame (KITTI size; interleaved,
    best of 3 wall times, ms per megapixel); the outputs must be bitwise equal; the fastest wins.
 
@@ -82,15 +83,24 @@ def candidates():
     return [b for b in COMPILED if b not in SIMD_ISA or not jit.isa_missing(SIMD_ISA[b])]
 
 
+def _kernel_digest() -> str:
+    """sha256 of the kernel sources (a changed kernel invalidates a measured choice)."""
+    h = hashlib.sha256()
+    for name in ("irgen.py", "jit.py", "runtime.py", "kernels_numba.py"):
+        h.update((Path(__file__).with_name(name)).read_bytes())
+    return h.hexdigest()
+
+
 def host_key() -> str:
-    """Cache key of this host: CPU name + features + confbench/numba/llvmlite versions."""
+    """Cache key of this host: CPU name + features + confbench/numba/llvmlite versions (and
+    a digest of the kernel sources)."""
     import llvmlite
     import numba
 
     from ... import __version__
 
     cpu, feats = jit.host_cpu()
-    text = json.dumps([cpu, feats, __version__, numba.__version__, llvmlite.__version__])
+    text = json.dumps([cpu, feats, __version__, numba.__version__, llvmlite.__version__, _kernel_digest()])
     return f"{cpu}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
