@@ -322,6 +322,7 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
               f"of {isa.bits} bits ({cpu}), {ghz[isa.bits]:.2f} GHz ({isa.bits}-bit chain)")
         for n in threads:
             st = stage_profile(D, R, isa, n, reps)
+            kb.setdefault("prep min", {})[n] = ms(st["prep"][1])
             print(f"  {n} thread(s), stage median / min / cpu ms/MP: " + "; ".join(
                 f"{k} {ms(v[0]):.2f} / {ms(v[1]):.2f} / {ms(v[2]):.2f}" for k, v in st.items()))
             for kind in ("gamma", "votes", "votes+C"):
@@ -339,9 +340,12 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
     line = f"  ddcv <= {TARGET_DDCV} ms/MP median, {nmax} threads: measured {med:.2f} ({b}): "
     if b in bounds:
         tot = (bounds[b]["gamma"][3] + bounds[b]["votes+C"][3]) / nmax
+        floor = tot + bounds[b]["prep min"][nmax]
         line += ("MET" if med <= TARGET_DDCV else
                  f"NOT met; the arithmetic bound of gamma + votes+C alone is {tot:.2f} ms/MP = "
-                 f"{tot / TARGET_DDCV:.2f}x the target" + (" (impossible on this host)" if tot > TARGET_DDCV else ""))
+                 f"{tot / TARGET_DDCV:.2f}x the target; with the prep pass (measured min "
+                 f"{bounds[b]['prep min'][nmax]:.2f} ms/MP) {floor:.2f} ms/MP = {floor / TARGET_DDCV:.2f}x"
+                 + (" (not reachable on this host with these kernels)" if floor > TARGET_DDCV else ""))
     else:
         line += "MET" if med <= TARGET_DDCV else "NOT met (no bound computed for a numba backend)"
     print(line)
