@@ -75,40 +75,67 @@ def interleaved(fns, repeats):
     return {k: (statistics.median(w), min(w), statistics.median(c)) for k, (w, c) in res.items()}
 
 
-def measure_ghz(repeats=21):
-    """Core clock in GHz per register width: a loop of 100 dependent 1-cycle adds (scalar
-    ``add``, and ``vpaddd`` on xmm / ymm / zmm registers, whose clock the CPU may lower for
-    wide vectors), best of ``repeats``. Returns {0: scalar, 128, 256, 512: GHz} (the widths
-    the host can run)."""
+def _spin_kernel(op="addq $$1, %rax", clobber="~{rax}"):
+    """(ctypes fn(n), engine): n iterations of 100 dependent 1-cycle ``op`` (releases the GIL)."""
     import llvmlite.binding as llvm
-
-    from confbench.methods.ddcv import jit
 
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
     llvm.initialize_native_asmparser()
+    body = "\\0A".join([op] * 100)
+    ir = ("define void @spin(i64 %n) {\nentry:\n"
+          f'  call void asm sideeffect "movq $0, %rcx\\0A1:\\0A{body}\\0Adecq %rcx\\0Ajnz 1b", '
+          f'"r,~{{rcx}},{clobber},~{{cc}}"(i64 %n)\n  ret void\n}}\n')
+    tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
+        cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=2,
+        codemodel="jitdefault")  # one per engine (the engine owns it)
+    mod = llvm.parse_assembly(ir)
+    mod.triple = tm.triple
+    ee = llvm.create_mcjit_compiler(mod, tm)
+    ee.finalize_object()
+    return ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin")), ee
+
+
+def available_cores(nthreads, repeats=5):
+    """How many cores this process gets now: the throughput of ``nthreads`` concurrent scalar
+    spin loops over that of one (best of ``repeats``; other processes' load lowers it)."""
+    import threading
+
+    spin, _ee = _spin_kernel()
+    n = 1_000_000
+
+    def run(k):
+        ths = [threading.Thread(target=spin, args=(n,)) for _ in range(k)]
+        t0 = time.perf_counter()
+        for t in ths:
+            t.start()
+        for t in ths:
+            t.join()
+        return time.perf_counter() - t0
+
+    one = min(run(1) for _ in range(repeats))
+    many = min(run(nthreads) for _ in range(repeats))
+    return nthreads * one / many
+
+
+def measure_ghz(repeats=300):
+    """Core clock in GHz per register width: a loop of 100 dependent 1-cycle adds (scalar
+    ``add``, and ``vpaddd`` on xmm / ymm / zmm registers, whose clock the CPU may lower for
+    wide vectors), 2·10⁶ cycles a run (shorter than a scheduler time slice), best of
+    ``repeats`` runs. Returns {0: scalar, 128, 256, 512: GHz} (the widths
+    the host can run)."""
+    from confbench.methods.ddcv import jit
+
     feats = set(jit.host_cpu()[1])
     chains = {0: ("addq $$1, %rax", "~{rax}"), 128: ("vpaddd %xmm1, %xmm0, %xmm0", "~{xmm0},~{xmm1}")}
     if "avx2" in feats:
         chains[256] = ("vpaddd %ymm1, %ymm0, %ymm0", "~{ymm0},~{ymm1}")
     if "avx512f" in feats:
         chains[512] = ("vpaddd %zmm1, %zmm0, %zmm0", "~{zmm0},~{zmm1}")
-    out, keep = {}, []
+    out = {}
     for width, (op, clob) in chains.items():
-        tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
-            cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=2,
-            codemodel="jitdefault")  # one per engine (the engine owns it)
-        body = "\\0A".join([op] * 100)
-        ir = ("define void @spin(i64 %n) {\nentry:\n"
-              f'  call void asm sideeffect "movq $0, %rcx\\0A1:\\0A{body}\\0Adecq %rcx\\0Ajnz 1b", '
-              f'"r,~{{rcx}},{clob},~{{cc}}"(i64 %n)\n  ret void\n}}\n')
-        mod = llvm.parse_assembly(ir)
-        mod.triple = tm.triple
-        ee = llvm.create_mcjit_compiler(mod, tm)
-        ee.finalize_object()
-        keep.append(ee)
-        spin = ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin"))
-        n, best = 500_000, 0.0
+        spin, _ee = _spin_kernel(op, clob)
+        n, best = 20_000, 0.0
         for _ in range(repeats):
             t0 = time.perf_counter()
             spin(n)
@@ -172,8 +199,9 @@ def host_header(ghz):
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu {cpu}; "
           f"{os.cpu_count()} cpus; numba {numba.__version__}, llvmlite {llvmlite.__version__}")
     print(f"vector features: {' '.join(vec)}")
-    print("core clock (dependent-add chains, best of 21): " + ", ".join(
+    print("core clock (dependent-add chains, best of 300 short runs): " + ", ".join(
         f"{'scalar' if w == 0 else f'{w}-bit vpaddd'} {g:.2f} GHz" for w, g in ghz.items()) + f"; at start: {uptime()}")
+    print(f"cores available to this process at start (2 concurrent spin loops / 1): {available_cores(2):.2f}")
     return cpu
 
 
@@ -304,7 +332,7 @@ def main(argv=None):
         print(f"\nscaling {n0} -> {n1} threads (median wall): " + ", ".join(
             f"{v}[{b}] {res[n0][(v, b)][0] / res[n1][(v, b)][0]:.2f}x" for (v, b) in res[n0]))
     report_bounds(D, R, cpu, ghz, threads, args.repeats, res, choice, ref_choice, ms)
-    print(f"\nat end: {uptime()}")
+    print(f"\nat end: {uptime()}; cores available (2 concurrent spin loops / 1): {available_cores(2):.2f}")
 
 
 def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
@@ -351,8 +379,10 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
     print(line)
     if len(threads) > 1:
         sc = res[threads[0]][("ddcv", b)][0] / res[nmax][("ddcv", b)][0]
+        cores = available_cores(nmax)
         print(f"  scaling {threads[0]}->{nmax} threads >= {TARGET_SCALING}x ({b}): {sc:.2f}x: "
-              f"{'MET' if sc >= TARGET_SCALING else 'NOT met'}")
+              f"{'MET' if sc >= TARGET_SCALING else 'NOT met'}; {nmax} concurrent spin loops get {cores:.2f}x "
+              f"one now" + (" (other processes' load leaves less than the target)" if cores < TARGET_SCALING else ""))
     rm = ms(res[nmax][("ddcv-ref", ref_choice)][0])
     line = f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f} ({ref_choice}): "
     line += "MET" if rm <= TARGET_REF else "NOT met"
