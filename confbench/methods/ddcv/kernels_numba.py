@@ -1009,6 +1009,24 @@ def _lr_clean(x):
     return x if x >= 0.0 else 0.0
 
 
+@njit(inline="always")
+def _lr_px(DLw, DR, DL32, diff, valid, i, j, c):
+    W = DLw.shape[1]
+    dl = _lr_clean(np.float64(DLw[i, j]))
+    xs = np.float64(j) - dl * c
+    x0f = np.floor(xs)
+    a = xs - x0f
+    x0 = np.int64(x0f)
+    x1 = x0 + 1
+    s0 = _lr_clean(np.float64(DR[i, x0])) if (x0 >= 0 and x0 <= W - 1) else 0.0
+    s1 = _lr_clean(np.float64(DR[i, x1])) if (x1 >= 0 and x1 <= W - 1) else 0.0
+    w = np.float32(s0 * (1 - a) + s1 * a)
+    d32 = DL32[i, j]
+    ok = np.isfinite(d32) and d32 > np.float32(0.0)
+    valid[i, j] = ok
+    diff[i, j] = abs(w - (d32 if ok else np.float32(0.0)))
+
+
 @njit(parallel=True, cache=True)
 def lr_warp_diff(DLw, DR, DL32):
     """``|warp(D_R) - D_L|`` (float32 (H, W)) and the valid-left mask, fused: the authors'
@@ -1022,20 +1040,18 @@ def lr_warp_diff(DLw, DR, DL32):
     c = (W - 1) / W
     for i in prange(H):
         for j in range(W):
-            dl = _lr_clean(np.float64(DLw[i, j]))
-            xs = np.float64(j) - dl * c
-            x0f = np.floor(xs)
-            a = xs - x0f
-            x0 = np.int64(x0f)
-            x1 = x0 + 1
-            s0 = _lr_clean(np.float64(DR[i, x0])) if (x0 >= 0 and x0 <= W - 1) else 0.0
-            s1 = _lr_clean(np.float64(DR[i, x1])) if (x1 >= 0 and x1 <= W - 1) else 0.0
-            w = np.float32(s0 * (1 - a) + s1 * a)
-            d32 = DL32[i, j]
-            ok = np.isfinite(d32) and d32 > np.float32(0.0)
-            valid[i, j] = ok
-            diff[i, j] = abs(w - (d32 if ok else np.float32(0.0)))
+            _lr_px(DLw, DR, DL32, diff, valid, i, j, c)
     return diff, valid
+
+
+@njit(cache=True, nogil=True)
+def lr_warp_diff_rows(DLw, DR, DL32, diff, valid, r0, r1):
+    """Rows [r0, r1) of ``lr_warp_diff`` into ``diff``/``valid`` (for the runtime's pool)."""
+    W = DLw.shape[1]
+    c = (W - 1) / W
+    for i in range(r0, r1):
+        for j in range(W):
+            _lr_px(DLw, DR, DL32, diff, valid, i, j, c)
 
 
 @njit(cache=True)

@@ -154,18 +154,22 @@ def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str =
 
     The quantile (linear interpolation, as ``torch.quantile``) is taken over the valid left
     pixels (the authors' maps are dense, where this is the whole map) with ``np.quantile``
-    (a selection, ``np.partition``, not a sort). ``backend="numba"`` fuses the warp and the
-    difference in one compiled pass (``kernels_numba.lr_warp_diff``, the same float64
-    operations as :func:`warp_right_to_left`, so the same mask); ``"numpy"`` is the plain
-    reference.
+    (a selection, ``np.partition``, not a sort). The compiled backends fuse the warp and the
+    difference in one pass (``kernels_numba.lr_warp_diff``, the same float64 operations as
+    ``reference.warp_right_to_left``, so the same mask; on the runtime's thread pool for
+    "simd-avx512") and select the quantile exactly (:func:`quantile_nonneg`); ``"numpy"`` is
+    the plain reference. ``backend`` as for :func:`ddcv_ref_confidence`.
     """
     check_choice("backend", backend, REF_BACKENDS)
+    backend = resolve_ref_backend(backend, 1)
     if backend != "numpy":
         DL = np.asarray(disp_left)
         DL = np.ascontiguousarray(DL, np.float32)  # the reference warps the float32 map too
         DR = np.asarray(disp_right)
         DR = DR if DR.dtype in (np.float32, np.float64) else DR.astype(np.float64)
-        diff, valid = K.lr_warp_diff(DL, np.ascontiguousarray(DR), DL)
+        DR = np.ascontiguousarray(DR)
+        pool = backend == "simd-avx512"  # everything on the runtime's pool there
+        diff, valid = runtime.lr_warp_diff(DL, DR) if pool else K.lr_warp_diff(DL, DR, DL)
     else:
         DL = np.asarray(disp_left, np.float32)
         with np.errstate(invalid="ignore"):

@@ -288,3 +288,15 @@ def ref_den(D, R, w1, radius, dilation, nthreads=None):
     run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
                nthreads)
     return den
+
+
+def lr_warp_diff(DL, DR, nthreads=None):
+    """``kernels_numba.lr_warp_diff`` (fused warp + difference, the same bits) on the pool."""
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = DL.shape
+    diff = np.empty((H, W), np.float32)
+    valid = np.empty((H, W), np.bool_)
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: K.lr_warp_diff_rows(DL, DR, DL, diff, valid, a, b) for a, b in rng],
+               nthreads)
+    return diff, valid
