@@ -4,11 +4,10 @@ numba kernels and the fused left-right step, each bitwise equal to the NumPy ref
 import numpy as np
 import pytest
 
-from confbench.errors import ConfigError
 from confbench.methods.ddcv import jit, runtime
 from confbench.methods.ddcv.irgen import AVX2, AVX512
 from confbench.methods.ddcv.paper import ddcv_confidence
-from confbench.methods.ddcv.params import paper_spec, window_offsets
+from confbench.methods.ddcv.params import paper_spec
 from confbench.methods.ddcv.refvariant import ddcv_ref_confidence, lr_unconfident, quantile_nonneg
 
 from test_ddcv import quantised_maps, smooth_maps
@@ -20,8 +19,7 @@ SIMD = [f"simd-{i.name}" for i in (AVX512, AVX2) if not jit.isa_missing(i)]
 def _equal3(D, R, **kw):
     """Every backend (the dispatched "numba", each runnable explicit-SIMD design where the
     options allow it, numba-auto) gives the NumPy reference's bits and gamma."""
-    spec_kw = {k: v for k, v in kw.items()}
-    simd = SIMD if runtime.simd_ok(paper_spec(**spec_kw)) else []
+    simd = SIMD if runtime.simd_ok(paper_spec(**kw)) else []
     ref = ddcv_confidence(D, R, backend="numpy", return_gamma=True, **kw)
     for b in ["numba", *simd, "numba-auto"]:
         c, g = ddcv_confidence(D, R, backend=b, return_gamma=True, **kw)
