@@ -98,6 +98,22 @@ def test_kernels_use_their_instruction_set(isa):
             assert zmm > 100, (kind, zmm)
 
 
+def test_qaligned_vote_design_on_avx512_equals_window_design(monkeypatch):
+    """The vote design for registers without masks, generated for 16 lanes, counts the same
+    votes as the AVX-512 window design (both compiled here on an AVX-512 host)."""
+    from confbench.methods.ddcv import irgen, runtime
+
+    if "simd-avx512" not in SIMD:
+        pytest.skip("host lacks AVX-512")
+    D, R = _random(29, 101, 3)
+    spec = paper_spec()
+    ref = ddcv_confidence(D, R, backend="numpy")
+    monkeypatch.setitem(irgen.VOTE_DESIGN, "avx512", "qaligned")
+    monkeypatch.setattr(jit, "_CACHE", {})
+    out, _ = runtime.paper_simd(np.ascontiguousarray(D), np.ascontiguousarray(R), spec, AVX512)
+    np.testing.assert_array_equal(out, ref)
+
+
 def test_forced_backend_errors():
     D, R = _random(8, 20, 0)
     for b in SIMD:

@@ -352,70 +352,82 @@ def ir_votes_avx512(offsets, printed, fuse=False) -> str:
                          "<16 x float>, i32, <16 x i1>, i32)\n" + decl)
 
 
-def _place(ir, v, shift):
-    """<8 x i32> ``v`` at lanes [shift, shift + 8) of a zero <24 x i32>."""
-    idx = ", ".join(f"i32 {k - shift if shift <= k < shift + 8 else 8}" for k in range(24))
-    return ir.e(f"shufflevector <8 x i32> {v}, <8 x i32> zeroinitializer, <24 x i32> <{idx}>")
+def _place(ir, v, shift, n):
+    """<n x i32> ``v`` at lanes [shift, shift + n) of a zero <3n x i32>."""
+    idx = ", ".join(f"i32 {k - shift if shift <= k < shift + n else n}" for k in range(3 * n))
+    return ir.e(f"shufflevector <{n} x i32> {v}, <{n} x i32> zeroinitializer, <{3 * n} x i32> <{idx}>")
 
 
-def _part(ir, w, k):
-    idx = ", ".join(f"i32 {8 * k + t}" for t in range(8))
-    return ir.e(f"shufflevector <24 x i32> {w}, <24 x i32> poison, <8 x i32> <{idx}>")
+def _part(ir, w, k, n):
+    idx = ", ".join(f"i32 {n * k + t}" for t in range(n))
+    return ir.e(f"shufflevector <{3 * n} x i32> {w}, <{3 * n} x i32> poison, <{n} x i32> <{idx}>")
 
 
-def _add_to_buf(ir, row_ptr, j, off, v32):
-    """buffer[row, PAD + j + off : +8] += trunc(v32) (uint16 counts)."""
+def _add_to_buf(ir, row_ptr, j, off, v32, n):
+    """buffer[row, PAD + j + off : +n] += trunc(v32) (uint16 counts)."""
     jj = ir.e(f"add i64 {j}, {off}") if off else j
-    _rmw(ir, ir.e(f"getelementptr i16, ptr {row_ptr}, i64 {jj}"), "<8 x i16>",
-         ir.e(f"trunc <8 x i32> {v32} to <8 x i16>"), 2)
+    _rmw(ir, ir.e(f"getelementptr i16, ptr {row_ptr}, i64 {jj}"), f"<{n} x i16>",
+         ir.e(f"trunc <{n} x i32> {v32} to <{n} x i16>"), 2)
 
 
-def ir_votes_avx2(offsets, printed, fuse=False) -> str:
-    """IR of the same ``kernel(...)`` as :func:`ir_votes_avx512`, designed for 8-lane
-    registers without masks: for each 8-pixel tile of q columns [j, j + 8) and each forward
-    offset (a, b), the pairs (p = q - (a, b), q) with p in row i. q's counts are one
-    <8 x i32> accumulator per row a (no shift); p's votes are summed per b over the rows a
-    (no shift), then each per-b sum is shifted once into a 24-lane window of row i covering
-    [j - 8, j + 16) that is carried to the next tile in registers; after the tile the finished
-    8 columns [j - 8, j) and the q accumulators are added to the buffer. Same pairs, same
-    integer counts as the reference. Needs |b| <= VOTE_REACH."""
-    ir = _IR(AVX2)
+def ir_votes_qaligned(offsets, printed, isa: Isa, fuse=False) -> str:
+    """IR of the same ``kernel(...)`` as :func:`ir_votes_avx512`, the design for registers
+    without masks (``AVX2``, N = 8 lanes; any ``isa``): for each N-pixel tile of q columns
+    [j, j + N) and each forward offset (a, b), the pairs (p = q - (a, b), q) with p in row i.
+    q's counts are one <N x i32> accumulator per row a (no shift); p's votes are summed per b
+    over the rows a (no shift), then each per-b sum is shifted once into a 3N-lane window of
+    row i covering [j - N, j + 2N) that is carried to the next tile in registers; after the
+    tile the finished N columns [j - N, j) and the q accumulators are added to the buffer.
+    Same pairs, same integer counts as the reference. Needs |b| <= VOTE_REACH <= N."""
+    ir = _IR(isa)
+    N = isa.lanes
+    VI = f"<{N} x i32>"
     th, base, bbase, rows = _vote_prologue(ir, offsets, fuse)
-    _tile_head(ir, (("c0", "<8 x i32>", "zeroinitializer"), ("c1", "<8 x i32>", "zeroinitializer")))
-    j = ir.e("mul i64 %t, 8")
+    _tile_head(ir, (("c0", VI, "zeroinitializer"), ("c1", VI, "zeroinitializer")))
+    j = ir.e(f"mul i64 %t, {N}")
     qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
     qacc = {a: "zeroinitializer" for a in rows}
-    lo = ", ".join(f"i32 {k}" for k in range(16))
-    c01 = ir.e(f"shufflevector <8 x i32> %c0, <8 x i32> %c1, <16 x i32> <{lo}>")
-    idx = ", ".join(f"i32 {k if k < 16 else 16}" for k in range(24))
-    win = ir.e(f"shufflevector <16 x i32> {c01}, <16 x i32> zeroinitializer, <24 x i32> <{idx}>")
+    lo = ", ".join(f"i32 {k}" for k in range(2 * N))
+    c01 = ir.e(f"shufflevector {VI} %c0, {VI} %c1, <{2 * N} x i32> <{lo}>")
+    idx = ", ".join(f"i32 {k if k < 2 * N else 2 * N}" for k in range(3 * N))
+    win = ir.e(f"shufflevector <{2 * N} x i32> {c01}, <{2 * N} x i32> zeroinitializer, <{3 * N} x i32> <{idx}>")
     for b in sorted({b for _, b in offsets}):
         pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
         ps = "zeroinitializer"
         for a in [a for a, bb in offsets if bb == b]:
-            v = ir.e(f"zext <8 x i1> {_vote(ir, pr, pd, qv[a][0], qv[a][1], th, printed)} to <8 x i32>")
-            ps = ir.e(f"add <8 x i32> {ps}, {v}")
-            qacc[a] = ir.e(f"add <8 x i32> {qacc[a]}, {v}")
-        win = ir.e(f"add <24 x i32> {win}, {_place(ir, ps, 8 - b)}")
-    win = ir.e(f"add <24 x i32> {win}, {_place(ir, qacc[0], 8)}")
-    _add_to_buf(ir, bbase[0], j, -8, _part(ir, win, 0))
+            v = ir.e(f"zext <{N} x i1> {_vote(ir, pr, pd, qv[a][0], qv[a][1], th, printed)} to {VI}")
+            ps = ir.e(f"add {VI} {ps}, {v}")
+            qacc[a] = ir.e(f"add {VI} {qacc[a]}, {v}")
+        win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, ps, N - b, N)}")
+    win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, qacc[0], N, N)}")
+    _add_to_buf(ir, bbase[0], j, -N, _part(ir, win, 0, N), N)
     for a in rows[1:]:
-        _add_to_buf(ir, bbase[a], j, 0, qacc[a])
-    nxt = {"%NEXT_c0": _part(ir, win, 1), "%NEXT_c1": _part(ir, win, 2)}
-    tail = _IR(AVX2)
+        _add_to_buf(ir, bbase[a], j, 0, qacc[a], N)
+    nxt = {"%NEXT_c0": _part(ir, win, 1, N), "%NEXT_c1": _part(ir, win, 2, N)}
+    tail = _IR(isa)
     tail.n = ir.n + 10_000
-    jn = tail.e("mul i64 %nt, 8")
-    _add_to_buf(tail, bbase[0], jn, -8, "%c0")
-    _add_to_buf(tail, bbase[0], jn, 0, "%c1")
+    jn = tail.e(f"mul i64 %nt, {N}")
+    _add_to_buf(tail, bbase[0], jn, -N, "%c0", N)
+    _add_to_buf(tail, bbase[0], jn, 0, "%c1", N)
     fin, decl = _finalize_row(ir, max(a for a, _ in offsets), tail.n + 10_000) if fuse else ((), "")
     _close_loops(ir, tail.lines + list(fin))
+    if isa.masked:
+        decl += ("declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, <16 x float>, i32, "
+                 "<16 x i1>, i32)\n")
     return ir.text(nxt, decls=decl)
 
 
+#: the vote design per ISA: "window" (shift each pair's mask into q's windows, masked counts;
+#: AVX-512 only) or "qaligned" (:func:`ir_votes_qaligned`)
+VOTE_DESIGN = {"avx512": "window", "avx2": "qaligned"}
+
+
 def ir_votes(offsets, printed, isa: Isa, fuse=False) -> str:
-    """The vote kernel's IR for ``isa`` (see :func:`ir_votes_avx512`, :func:`ir_votes_avx2`);
+    """The vote kernel's IR for ``isa`` (see :func:`ir_votes_avx512`, :func:`ir_votes_qaligned`);
     ``fuse`` (dilation-1 windows): rows also finalised in the kernel (:func:`_finalize_row`)."""
-    return (ir_votes_avx512 if isa.masked else ir_votes_avx2)(offsets, printed, fuse)
+    if VOTE_DESIGN[isa.name] == "window":
+        return ir_votes_avx512(offsets, printed, fuse)
+    return ir_votes_qaligned(offsets, printed, isa, fuse)
 
 
 _REF_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, ptr noalias %buf, "
