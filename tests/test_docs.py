@@ -67,5 +67,5 @@ def test_methods_page_is_generated_from_the_registry():
 def test_no_machine_history_in_user_facing_text():
     for path in [ROOT / "README.md", *(ROOT / "docs").glob("*.md")]:
         text = path.read_text().lower()
-        for phrase in ("six engineers", "calmer moment", "load average", "shared machine"):
+        for phrase in ("six engineers", "calmer moment", "oversubscribed", "shared machine", "machine was shared"):
             assert phrase not in text, (path.name, phrase)

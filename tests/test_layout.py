@@ -12,11 +12,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "confbench"
 
 #: numba kernels and generated-code modules: exempt from the size rules (unrolled loops)
-KERNELS = {"confbench.methods.ddcv_kernel", "confbench.methods.handcrafted_kernels",
+KERNELS = {"confbench.methods.ddcv.kernels_numba", "confbench.methods.handcrafted_kernels",
            "confbench.methods.cost_measures_kernels", "confbench.inputs.adcensus_kernels"}
-KERNEL_PACKAGES = ("confbench.methods.ddcv.",)
 #: modules still over a limit (issue #21 open): each must still be over, so the list only shrinks
-OVER_LIMIT = {"confbench.methods.ddcv"}
+OVER_LIMIT: set = set()
 
 
 def _modules():
@@ -96,7 +95,7 @@ def test_no_import_cycle_between_subpackages():
 def _over(mods):
     over = {}
     for name, p in mods.items():
-        if name in KERNELS or name.startswith(KERNEL_PACKAGES):
+        if name in KERNELS:
             continue
         src = p.read_text()
         long = [f"{n.name} ({n.end_lineno - n.lineno + 1} lines)" for n in ast.walk(ast.parse(src))
@@ -112,6 +111,7 @@ def test_modules_and_functions_within_limits():
     assert set(over) <= OVER_LIMIT, {k: v for k, v in over.items() if k not in OVER_LIMIT}
     stale = OVER_LIMIT - set(over)
     assert not stale, f"now within the limits: remove {sorted(stale)} from OVER_LIMIT"
+    assert all(k in _modules() for k in KERNELS), "a kernel module was renamed: update KERNELS"
 
 
 def test_the_checker_sees_a_cycle(tmp_path):
