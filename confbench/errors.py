@@ -35,6 +35,18 @@ class InputError(ConfbenchError):
     """An input (prediction, relative depth, confidence map) does not fit its frame."""
 
 
+class AmbiguousInputError(InputError):
+    """Several files match one frame of an input folder (e.g. ``<id>.npy`` beside a colour-mapped
+    ``<id>.png``); confbench never picks one. ``candidates`` lists the matching paths.
+
+    A refusal, never a missing file: ``--skip-missing`` does not turn it into a skip.
+    """
+
+    def __init__(self, message: str, candidates: Iterable = ()):
+        self.candidates = [Path(p) for p in candidates]
+        super().__init__(message)
+
+
 class ConfigError(ConfbenchError):
     """A configuration file or command-line combination is invalid."""
 

@@ -7,8 +7,8 @@ from confbench.errors import ConfigError, FormatError, InputError
 from confbench.frame import DispFile, Frame
 from confbench.inputs.base import make_input
 
-pytest.importorskip("confbench.inputs.predictions")
-from confbench.io import write_disparity, write_pfm  # noqa: E402
+import confbench.inputs.predictions  # noqa: F401  (a broken import fails, never skips)
+from confbench.io import write_disparity, write_pfm
 
 H, W = 20, 30
 

@@ -16,7 +16,8 @@ from confbench.inputs.matchers import (STACK_FACTORS, compute_matcher, resolve_p
 @pytest.fixture(scope="module")
 def motorcycle():
     """skimage's Middlebury 2014 Motorcycle (quarter size): GT disparity with +inf = unknown."""
-    skd = pytest.importorskip("skimage.data")
+    import skimage.data as skd  # a declared dependency: never a skip
+
     left, right, gt = skd.stereo_motorcycle()
     gt = np.where(np.isfinite(gt), gt, np.nan).astype(np.float32)
     return left, right, gt
@@ -200,7 +201,6 @@ def test_make_input_specs():
 
 
 def test_cache_round_trip_and_invalidation(tmp_path, monkeypatch):
-    pytest.importorskip("confbench.io.disparity")
     left, right = _shifted_pair(16, h=64, w=160)
     frame = _frame(tmp_path, left, right, ndisp=32)
     cache = tmp_path / "cache"

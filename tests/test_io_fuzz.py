@@ -1,6 +1,10 @@
 """Fuzz every reader with random and mutated bytes: only FormatError may come out.
 
-Any returned array must have the documented dtype and shape rank.
+Any returned array must have the documented dtype and shape rank, and its values must follow the
+reader's convention: a KITTI PNG equals OpenCV's own decode / 256 (0 = NaN), a scaled PNG its raw
+values / scale with the invalid value and 0 as NaN, ``.npy``/``.npz`` what numpy loads, and a
+disparity from ``read_disparity`` is finite and >= 0 or NaN (never inf, never negative).
+Hypothesis is derandomised: the same examples on every run.
 """
 import io
 import tempfile
@@ -95,6 +99,24 @@ def mutated(draw, seed: bytes):
     return bytes(b)
 
 
+def _oracle(k, p, out):
+    """Value checks against an independent decode (OpenCV / numpy), by reader."""
+    reader = READERS[k][0]
+    if k in (1, 2):  # KITTI / scaled PNG: the raw uint16 OpenCV decodes, scaled
+        raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if raw is not None and raw.ndim == 2 and raw.dtype == np.uint16:
+            scale, bad = (256.0, ()) if k == 1 else (4.0, (7,))
+            inval = (raw == 0) | np.isin(raw, bad)
+            exp = np.where(inval, np.nan, raw.astype(np.float64) / scale).astype(np.float32)
+            np.testing.assert_array_equal(out, exp)
+    elif reader is read_npy:
+        ref = np.load(p, allow_pickle=False)
+        np.testing.assert_array_equal(out, ref)
+    if reader is read_disparity:
+        fin = out[~np.isnan(out)]
+        assert np.isfinite(fin).all() and (fin >= 0).all(), "a disparity is NaN or finite >= 0"
+
+
 def _check(reader, suffix, spec, data, n):
     p = Path(_TMP.name) / f"f{n}{suffix}"
     p.write_bytes(data)
@@ -102,6 +124,7 @@ def _check(reader, suffix, spec, data, n):
         out = reader(p)
     except FormatError:
         return
+    _oracle(n, p, out)
     ndims, dtype = spec
     assert isinstance(out, np.ndarray)
     if ndims is not None:
@@ -115,7 +138,8 @@ def _check(reader, suffix, spec, data, n):
 
 
 @pytest.mark.parametrize("k", range(len(READERS)))
-@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True,
+          database=None)
 @given(data=st.data())
 def test_reader_fuzz(k, data):
     reader, suffix, spec = READERS[k]

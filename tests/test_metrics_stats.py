@@ -67,14 +67,27 @@ def test_pooled_bootstrap_known_answer_all_tied():
 
 
 def test_pooled_bootstrap_slow_path_agrees_and_is_deterministic():
+    """Without ties, ``ties="sort"`` (the slow path: the pooled curve rebuilt per replicate) and the
+    exact-ties fast path compute the same numbers: they must agree to rounding, replicate for
+    replicate (same seed = same draws), not within some AUC points."""
     rng = np.random.default_rng(6)
-    frames = _frames(rng, n=4, m=150)
+    frames = []
+    for _ in range(4):
+        e = rng.exponential(rng.uniform(0.5, 3), 150).astype(np.float32)
+        frames.append((e, (-e + rng.normal(0, 1, 150)).astype(np.float32), None))
+    allc = np.concatenate([f[1] for f in frames])
+    assert np.unique(allc).size == allc.size  # no ties: sort and exact define the same curve
     fast = bootstrap_pooled(frames, get_protocol("default"), n_boot=30, seed=2)
     slow = bootstrap_pooled(frames, get_protocol("default", ties="sort"), n_boot=30, seed=2)
     again = bootstrap_pooled(frames, get_protocol("default", ties="sort"), n_boot=30, seed=2)
     assert slow == again
-    # sort and exact differ only inside tie blocks: close, not equal
-    assert abs(fast["est"] - slow["est"]) < 2 and fast["lo"] <= fast["est"] <= fast["hi"]
+    for k in ("est", "lo", "hi", "se"):
+        assert slow[k] == pytest.approx(fast[k], rel=1e-9, abs=1e-9), k
+    assert fast["lo"] < fast["est"] < fast["hi"]
+    # and with ties the two rules really differ (the comparison above can fail)
+    tied = [(e, np.round(c), g) for e, c, g in frames]
+    assert bootstrap_pooled(tied, get_protocol("default", ties="sort"), n_boot=30, seed=2)["est"] != \
+        bootstrap_pooled(tied, get_protocol("default"), n_boot=30, seed=2)["est"]
 
 
 def test_paired_bootstrap_and_wilcoxon():

@@ -117,7 +117,7 @@ def _conv_valid(x, w, b):
 
 def test_ccnn_matches_numpy_reference():
     """The runtime (pad 4 + ONNX) equals a numpy CCNN built from the ONNX initializers."""
-    onnx = pytest.importorskip("onnx")
+    import onnx  # the dev extra: never a skip
     from onnx import numpy_helper
 
     model = onnx.load(str(om.default_model_path("ccnn")))
@@ -186,15 +186,8 @@ def _auc(err, conf):
 
 
 def _sgbm(left, right, ndisp):
-    try:
-        from confbench.inputs.matchers import compute_matcher
-    except ImportError:
-        import cv2
+    from confbench.inputs.matchers import compute_matcher  # a broken import fails the test
 
-        m = cv2.StereoSGBM_create(0, int(np.ceil(ndisp / 16) * 16), 5, 600, 2400, 1, 63, 10, 100, 2)
-        d = m.compute(left, right).astype(np.float32) / 16
-        d[d <= 0] = np.nan
-        return d
     return compute_matcher("sgbm", left, right, ndisp, with_right=False, with_stack=False).disparity
 
 
@@ -214,23 +207,12 @@ def _check_better_than_random(scenes):
 
 
 def test_better_than_random_on_generated_scenes():
-    try:
-        from confbench.datasets.sample import render_scene
-    except Exception:  # module absent (or broken): fall back to a synthetic pair
-        render_scene = None
+    from confbench.datasets.sample import render_scene  # a broken import fails, no fallback data
+
     scenes = []
     for kind in ("boxes", "planes", "sphere"):
-        if render_scene is not None:
-            s = render_scene(kind, seed=7, shape=(160, 224))
-            left, right, gt, nd = s["left"], s["right"], s["gt"], s["ndisp"]
-        else:  # a textured fronto-parallel pair with a closer square
-            rng = np.random.default_rng(len(scenes))
-            right = rng.integers(0, 256, (192, 300, 3), dtype=np.uint8)
-            gt = np.full((192, 256), 10, np.float32)
-            gt[60:130, 80:160] = 25
-            xs = np.arange(256)[None] - gt.astype(int) + 40
-            left = right[np.arange(192)[:, None], xs]
-            right, nd = np.ascontiguousarray(right[:, 40:296]), 48
+        s = render_scene(kind, seed=7, shape=(160, 224))
+        left, right, gt, nd = s["left"], s["right"], s["gt"], s["ndisp"]
         scenes.append((left, right, gt, _sgbm(left, right, nd)))
     _check_better_than_random(scenes)
 

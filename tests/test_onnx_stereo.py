@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-onnx = pytest.importorskip("onnx")
-pytest.importorskip("onnxruntime")
+import onnx  # the dev extra: a missing onnx fails, never skips
+import onnxruntime  # noqa: F401
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
 
 from confbench.errors import ConfigError, InputError  # noqa: E402
@@ -247,7 +247,6 @@ def test_negative_output_detected(models, tmp_path):
 # ----------------------------------------------------------------------------- predict_dataset
 
 def _frames(tmp_path, items):
-    pytest.importorskip("confbench.io.images")
     frames = []
     for fid, left, right in items:
         d = tmp_path / "imgs" / fid

@@ -8,8 +8,8 @@ from confbench.frame import Inputs
 from confbench.methods import get_method
 from confbench.methods.precomputed import make_precomputed_method, read_confidence
 
-pytest.importorskip("confbench.inputs.predictions")
-from confbench.io import write_pfm  # noqa: E402
+import confbench.inputs.predictions  # noqa: F401  (a broken import fails, never skips)
+from confbench.io import write_pfm
 
 H, W = 12, 16
 

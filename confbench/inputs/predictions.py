@@ -29,7 +29,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import AmbiguousInputError, InputError
 from ..frame import Frame
 from ..io.disparity import FORMAT_SUFFIXES, decode_raw, read_disparity
 
@@ -120,8 +120,8 @@ class FileLayout:
             # MiddEval3 results, two Un-ViTAStereo runs): the user says which
             fix = ("pass pattern=... (or name=... for MiddEval3 disp0<NAME>.pfm)" if self.fmt != "auto" else
                    "pass a format (fmt=npy / pfm / png / kitti, or :fmt=... on --pred) or pattern=...")
-            raise InputError(f"{len(hits)} {self.kind} files match frame {frame.frame_id} under {self.root}: "
-                             f"{', '.join(str(p) for p in hits)}; {fix} to pick one")
+            raise AmbiguousInputError(f"{len(hits)} {self.kind} files match frame {frame.frame_id} under "
+                                      f"{self.root}: {', '.join(str(p) for p in hits)}; {fix} to pick one", hits)
         first = hits[0]
         return first
 

@@ -15,7 +15,7 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from ..errors import ConfbenchError, InputError
+from ..errors import AmbiguousInputError, ConfbenchError, InputError
 
 #: the median ratio prediction / GT must lie in [1 / TOLERANCE, TOLERANCE]
 TOLERANCE = 1.5
@@ -99,9 +99,9 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
             for fr in frames[d.key]:
                 try:
                     path = src.layout.find(fr)
-                except InputError as exc:
-                    if " files match frame " in str(exc):
-                        raise  # ambiguous: never pick one
+                except AmbiguousInputError:
+                    raise  # ambiguous: never pick one
+                except InputError:
                     out.missing.append(f"input '{spec['name']}' has no file for {d.key}/{fr.frame_id} under "
                                        f"{src.layout.root}")
                     continue
