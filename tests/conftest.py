@@ -23,3 +23,65 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip("../shared/data not available")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _isolated_caches(tmp_path_factory):
+    """No test writes into (or reads from) the developer's ~/.cache/confbench or model folders:
+    the package's own variable points its cache (generated sample, model cache) at a temporary
+    folder; a model named by the environment is not picked up."""
+    mp = pytest.MonkeyPatch()
+    base = tmp_path_factory.mktemp("confbench-cache")
+    mp.setenv("CONFBENCH_CACHE", str(base))
+    mp.delenv("CONFBENCH_MODELS", raising=False)
+    mp.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)
+    yield base
+    mp.undo()
+
+
+@pytest.fixture
+def method_calls(monkeypatch):
+    """Records every confidence-method evaluation in this process: a refusal "before any work"
+    is checked as "no method ran" (no wall-clock limit)."""
+    from confbench.methods.base import ConfidenceMethod
+
+    calls = []
+    orig = ConfidenceMethod.__call__
+
+    def spy(self, inputs, *a, **k):
+        calls.append(self.name)
+        return orig(self, inputs, *a, **k)
+
+    monkeypatch.setattr(ConfidenceMethod, "__call__", spy)
+    return calls
+
+
+@pytest.fixture(autouse=True)
+def _registries_restored():
+    """Whatever a test registers (methods, datasets, inputs, priors) is gone after it: no test
+    depends on another's registrations or on the order the tests run in."""
+    from confbench.datasets.base import DATASETS
+    from confbench.inputs.base import INPUTS
+    from confbench.methods.base import METHODS
+    from confbench.reldepth.base import RELDEPTH
+
+    regs = (METHODS, DATASETS, INPUTS, RELDEPTH)
+    for r in regs:
+        r.load()  # built-ins and installed plugins belong to the snapshot
+    snap = [(r, dict(r._items), dict(r._meta), r._plugins_loaded, dict(r.plugin_errors)) for r in regs]
+    yield
+    for r, items, meta, loaded, errors in snap:
+        for name in list(r._items):
+            obj = r._items[name]
+            mod = getattr(obj, "module", None) or getattr(obj, "__module__", "") or ""
+            if name not in items and not mod.startswith("confbench."):  # added by the test
+                del r._items[name]
+                r._meta.pop(name, None)
+            elif name in items and r._items[name] is not items[name]:  # overwritten by the test
+                r._items[name], r._meta[name] = items[name], meta[name]
+        for name in items:
+            r._items.setdefault(name, items[name])
+            r._meta.setdefault(name, meta[name])
+        r._plugins_loaded = loaded
+        r.plugin_errors.clear()
+        r.plugin_errors.update(errors)

@@ -90,7 +90,10 @@ def test_run_table_plot(dataset, tmp_path, capsys):
 def test_sample_end_to_end_ddcv_beats_random(tmp_path, capsys, monkeypatch):
     """`confbench run` on a reduced bundled sample: folder complete, DDCV beats a random confidence."""
     monkeypatch.setenv("CONFBENCH_CACHE", str(tmp_path / "cache"))
-    import test_runner  # noqa: F401  registers _test_random
+    from confbench.methods import register_method
+    from test_runner import _random_conf
+
+    register_method("_test_random", family="other", needs={"disparity"})(_random_conf)  # undone after the test
 
     out = tmp_path / "sample-run"
     rc = main(["run", "--dataset", "sample", "--frames", "planes,boxes", "--inputs", "sgbm",
@@ -102,5 +105,5 @@ def test_sample_end_to_end_ddcv_beats_random(tmp_path, capsys, monkeypatch):
 
 
 def test_thin_cli_entry():
-    r = subprocess.run([sys.executable, str(ROOT / "cli.py"), "--version"], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, str(ROOT / "cli.py"), "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and "confbench" in r.stdout

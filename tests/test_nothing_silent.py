@@ -5,7 +5,6 @@ confidences scored against every input, CLI flags ignored with --config, failure
 a broken plugin reported as an unknown name, ...
 """
 import json
-import time
 
 import cv2
 import numpy as np
@@ -70,17 +69,16 @@ def _png_preds(ds, folder, mult, dtype=np.uint16):
     (1, [], r"values look 2[0-9][0-9]x too small.*is this a x1 PNG\? use scale=1"),         # whole pixels read as x256
     (256, [":fmt=png:scale=1"], r"values look 256x too large.*is this a x256 PNG\? use scale=256"),
 ])
-def test_wrong_scale_is_refused_before_any_work(ds, tmp_path, capsys, mult, extra, needle):
+def test_wrong_scale_is_refused_before_any_work(ds, tmp_path, capsys, mult, extra, needle, method_calls):
     import re
 
     preds = _png_preds(ds, tmp_path / "p", mult)
     out = tmp_path / "out"
-    t0 = time.perf_counter()
     rc, stdout, err = run_cli(["run", "--dataset", "folder", "--root", str(ds), "--pred",
                                f"net={preds}{''.join(extra)}", "--out", str(out)] + BASE, capsys)
     assert rc == 1 and re.search(needle, err), err
     assert "f000.png" in err and len(err.strip().splitlines()) == 1 and stdout == ""
-    assert not (out / "tasks").exists() and time.perf_counter() - t0 < 20
+    assert not (out / "tasks").exists() and method_calls == []  # no method ran: refused before any work
 
 
 def test_right_scale_runs_and_override_is_recorded(ds, tmp_path, capsys):
@@ -114,7 +112,8 @@ def test_sednet_maps_bind_to_their_input(ds, tmp_path, capsys):
     common = ["run", "--dataset", "folder", "--root", str(ds), "--pred", f"SEDNet={tmp_path / 'a'}",
               "--pred", f"IGEV={tmp_path / 'b'}", "--methods", "da,sednet", "--param", f"sednet.root={sig}",
               "--param", "sednet.kind=sigma", "--reldepth", "none", "--no-plots", "--quiet"]
-    assert p1 and p2
+    # the two inputs differ on every frame, so scoring sednet against the wrong one would show
+    assert all(not np.array_equal(p1[f], p2[f]) for f in FRAMES)
     # the method's name matches the input SEDNet (case-insensitive): bound to it only
     out = tmp_path / "bound"
     rc, _, err = run_cli(common + ["--out", str(out)], capsys)
@@ -175,12 +174,16 @@ def test_cli_protocol_equals_independent_script(ds, tmp_path, capsys, protocol):
 
 # ------------------------------------------------------------------ 6. failures never exit 0
 
-def test_param_typo_fails_in_under_a_second_of_work(ds, tmp_path, capsys):
-    t0 = time.perf_counter()
+def test_param_typo_fails_before_any_work(ds, tmp_path, capsys, method_calls):
     rc, _, err = run_cli(["run", "--dataset", "folder", "--root", str(ds), "--inputs", "sgbm", "--methods", "da",
                           "--param", "da.radiuss=3", "--reldepth", "none", "--out", str(tmp_path / "o")], capsys)
     assert rc == 1 and "radiuss" in err and "did you mean 'radius'" in err
-    assert time.perf_counter() - t0 < 10 and not (tmp_path / "o").exists()
+    assert method_calls == [] and not (tmp_path / "o").exists()
+    # the spy does see the work of a run that goes ahead (so the check above can fail)
+    rc, _, err = run_cli(["run", "--dataset", "folder", "--root", str(ds), "--inputs", "sgbm", "--methods", "da",
+                          "--param", "da.radius=3", "--reldepth", "none", "--no-plots", "--quiet",
+                          "--out", str(tmp_path / "ok")], capsys)
+    assert rc == 0 and "da" in method_calls, err
 
 
 def test_bad_config_value_is_refused(ds, tmp_path, capsys):

@@ -76,9 +76,8 @@ def _check_laf(tmp_path, raw, *args):
 
 
 def _check_sednet_argsort(tmp_path, raw, *args):
-    from confbench.metrics.pooling import CurveAccumulator
-    from confbench.metrics.protocol import get_protocol
     from confbench.run import iter_pixels
+    from refimpl import exact_ties_curve, trapezoid_auc
 
     out, sm = _run(tmp_path, "sed", "--protocol", "sednet", "--ties", "numpy-argsort", "--holes", "zero", *args)
     differs = 0
@@ -87,10 +86,10 @@ def _check_sednet_argsort(tmp_path, raw, *args):
                    np.where(np.isfinite(c[n]), c[n], -np.inf).astype(np.float32)) for _, gt, d, c in raw]
         ref = sednet_argsort_reference(frames)
         assert sm[sm.method == n].iloc[0].auc == pytest.approx(ref, abs=1e-6), n
-        acc = CurveAccumulator(get_protocol("sednet", holes="zero"))       # exact ties, same pixels
-        for _, e, c, g in iter_pixels(out, sm.dataset.iloc[0], "sgbm", n):
-            acc.add(e, c, gt=g)
-        differs += abs(acc.result()["auc"] - ref) > 1e-3
+        px = list(iter_pixels(out, sm.dataset.iloc[0], "sgbm", n))     # exact ties, same pixels
+        e = np.concatenate([p[1] for p in px]).astype(np.float64)
+        c = np.concatenate([p[2] for p in px]).astype(np.float64)
+        differs += abs(100 * trapezoid_auc(exact_ties_curve(e, c)) - ref) > 1e-3
     assert differs >= 1     # on tie-heavy measures the order matters: exact ties != the script's order
 
 

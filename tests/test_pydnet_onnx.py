@@ -183,7 +183,6 @@ FRAMES = ["kitti2015/training/image_2/000046_10.png", "middlebury/MiddEval3/trai
 
 @pytest.mark.parametrize("frame", FRAMES)
 def test_every_hybrid_conv_equals_tflite_layer_by_layer(converted, frame):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from baselines.convert_pydnet import layerwise_check, load_rgb_input
 
     if not (SHARED_DATA / frame).is_file():
@@ -194,7 +193,6 @@ def test_every_hybrid_conv_equals_tflite_layer_by_layer(converted, frame):
 
 
 def test_whole_network_within_tflite_own_one_ulp_sensitivity(converted):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from baselines.convert_pydnet import load_rgb_input, onnx_outputs, tflite_outputs
 
     x = load_rgb_input(SHARED_DATA / FRAMES[0])

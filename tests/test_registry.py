@@ -49,7 +49,7 @@ def test_unknown_method_suggests():
     from confbench.methods import get_method
 
     with pytest.raises(UnknownNameError, match="did you mean"):
-        get_method("_test_needs_priorr")
+        get_method("ddcv-reff")  # a built-in name, not one another test registered
 
 
 def test_entry_point_plugin(tmp_path, monkeypatch):

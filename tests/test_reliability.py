@@ -16,8 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-sys.path.insert(0, str(ROOT / "tests" / "helpers"))
-import reliability as rel  # noqa: E402
+from helpers import reliability as rel  # noqa: E402  (tests/ is on sys.path: no insert)
 
 
 # ----------------------------------------------------------------------------- the harness can fail
@@ -123,8 +122,9 @@ def test_check_decodes_images_fully(tmp_path):
 def test_sigkill_and_resume_lose_nothing(tmp_path):
     res = rel.kill_test(tmp_path, kills=1, frames=6, rng=random.Random(3), shape=(40, 56), log=None,
                         wait_choices=(1,), max_delay=0.02, methods="da", in_process_ref_and_final=True)
-    c = res["cycles"][0]
-    assert c["killed"] and c["rc"] == -9, c  # a real SIGKILL in the middle of the run
+    assert res["kills"] == 1, res["cycles"]  # retried on an empty folder until a kill landed mid-run
+    c = res["cycles"][-1]
+    assert c["killed"] and c["rc"] == -9 and c["tasks_before"] == 0, c  # a real SIGKILL in the middle of the run
     assert 1 <= c["tasks_after"] < res["tasks"] == 12, c
     f = res["final"]
     assert f["rc"] == 0 and f["finished_tasks_recomputed"] == 0

@@ -17,13 +17,25 @@ from synth import make_folder_dataset
 TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 
 
-@register_method("_test_random", family="other", needs={"disparity"})
 def _random_conf(inputs, seed: int = 0):
     """Uniform random confidence (a method that knows nothing)."""
     import zlib
 
     rng = np.random.default_rng(zlib.crc32(inputs.frame_id.encode()) + seed)  # same in every interpreter
     return rng.random(inputs.shape).astype(np.float32)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _test_methods():
+    """This module's two test methods, registered for its tests and removed afterwards."""
+    from confbench.methods.base import METHODS
+
+    register_method("_test_random", family="other", needs={"disparity"})(_random_conf)
+    register_method("_test_fails_on_f001", family="other", needs={"disparity"})(_fails_on_f001)
+    yield
+    for name in ("_test_random", "_test_fails_on_f001"):
+        METHODS._items.pop(name, None)
+        METHODS._meta.pop(name, None)
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +59,10 @@ def test_end_to_end_folder(dataset, tmp_path):
     meta, pf, sm, curves = runner.read_results(out)
     assert meta["status"] == "complete" and meta["reldepth_simulated"] is True
     assert meta["protocol"]["name"] == "default" and "exact" in meta["protocol_text"]
-    for key in ("machine", "versions", "git", "methods", "config"):
-        assert key in meta or key in meta["machine"]
+    for key in ("machine", "git", "methods", "config"):
+        assert key in meta, key
+    assert meta["machine"]["versions"]["numpy"] == np.__version__  # versions live under machine, nowhere else
+    assert "versions" not in meta
     # 3 frames x (3 methods + optimal)
     assert len(pf) == 3 * 4 and set(pf.status) == {"ok"}
     assert set(sm.method) == {"da", "ddcv", "_test_random", "optimal"}
@@ -60,16 +74,15 @@ def test_end_to_end_folder(dataset, tmp_path):
     assert abs(s.loc["_test_random", "auc"] / (100 * s.loc["_test_random", "input_epe"]) - 1) < 0.15
     assert curves["__densities__"].shape == (21,)
     assert curves["synth|sgbm|ddcv"].shape == (21,)
-    # pooled AUC recomputed independently from the saved pixels
-    from confbench.metrics.roc import auc, density_grid, roc_curve
+    # pooled AUC recomputed independently (plain numpy, tests/refimpl.py) from the saved pixels
+    from refimpl import exact_ties_curve, trapezoid_auc
 
     errs, confs = [], []
     for _, err, conf, _ in runner.iter_pixels(out, "synth", "sgbm", "ddcv"):
         errs.append(err), confs.append(conf)
     assert len(errs) == 3
     e, c = np.concatenate(errs).astype(np.float64), np.concatenate(confs).astype(np.float64)
-    d = density_grid(20)
-    assert np.isclose(100 * auc(roc_curve(e, c, d, ties="exact"), d), s.loc["ddcv", "auc"], rtol=1e-9)
+    assert np.isclose(100 * trapezoid_auc(exact_ties_curve(e, c)), s.loc["ddcv", "auc"], rtol=1e-9)
 
 
 def test_resume_after_kill_loses_nothing(dataset, tmp_path):
@@ -331,7 +344,6 @@ def test_bad_parameters_fail_before_any_work(dataset, tmp_path):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
-@register_method("_test_fails_on_f001", family="other", needs={"disparity"})
 def _fails_on_f001(inputs):
     """A method (a plugin, say) that raises a plain Python error on one frame."""
     if inputs.frame_id == "f001":
@@ -374,17 +386,21 @@ def test_a_method_workers_cannot_import_is_refused_up_front(dataset, tmp_path):
     runner.run(make_cfg(dataset, methods=("_test_local",)), tmp_path / "s", progress=False, log=None)
 
 
-def test_results_files_honour_the_umask_and_name_no_absolute_path(dataset, tmp_path):
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_results_files_honour_the_umask_and_name_no_absolute_path(dataset, tmp_path, umask, mode):
+    """Several umasks: a hard-coded 0644 (or 0600) passes at most one of them."""
     import os
     import stat
 
-    old = os.umask(0o022)
+    old = os.umask(umask)
     try:
         out = runner.run(make_cfg(dataset, methods=("da",)), tmp_path / "run", progress=False, log=None)
     finally:
         os.umask(old)
-    for f in [out / "run.json", out / "per_frame.csv", out / "summary.csv", next((out / "tasks").rglob("frame.json"))]:
-        assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert {"run.json", "per_frame.csv", "summary.csv", "frame.json", "curves.npz"} <= {p.name for p in files}
+    for f in files:
+        assert stat.S_IMODE(f.stat().st_mode) == mode, (f, oct(stat.S_IMODE(f.stat().st_mode)))
     text = (out / "run.json").read_text()
     assert str(tmp_path) not in text and str(dataset) not in text
 

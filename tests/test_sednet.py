@@ -14,8 +14,6 @@ from confbench.methods import sednet as sd
 
 from conftest import ROOT, need_shared
 
-if str(ROOT) not in sys.path:  # baselines/ lives at the repository root (not an installed package)
-    sys.path.insert(0, str(ROOT))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -27,11 +25,11 @@ def _random_stack(rng, shape=(7, 9), nan_frac=0.15):
 
 
 def _auc(err, conf):
-    """Density-EPE AUC with confbench's metric (NaN confidence = lowest)."""
-    from confbench.metrics.roc import auc, roc_curve
+    """Density-EPE AUC, plain numpy (tests/refimpl.py; NaN confidence = lowest)."""
+    from refimpl import exact_ties_curve, trapezoid_auc
 
     c = np.where(np.isfinite(conf), conf, -np.inf).astype(np.float64)
-    return auc(roc_curve(err.astype(np.float64), c))
+    return trapezoid_auc(exact_ties_curve(err.astype(np.float64), c))
 
 
 def _random_auc(err, seeds=(0, 1, 2)):

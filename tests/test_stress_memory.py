@@ -14,8 +14,7 @@ from confbench.metrics import pooling
 
 from synth import make_folder_dataset
 
-sys.path.insert(0, str(Path(__file__).resolve().parent / "helpers"))
-import stress_data as stress  # noqa: E402
+from helpers import stress_data as stress  # noqa: E402  (tests/ is on sys.path: no insert)
 from confbench.memory import RSSSampler  # noqa: E402
 from confbench.run.compare import compare_folders  # noqa: E402
 

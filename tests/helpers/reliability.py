@@ -57,7 +57,8 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests"))
+if str(ROOT / "tests") not in sys.path:  # run as a script (benchmarks/reliability.py); under pytest it is there
+    sys.path.insert(0, str(ROOT / "tests"))
 os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")  # before cv2 is imported
 
 
@@ -766,7 +767,7 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
     total = len(_task_files(ref))
     out = tmp / "killed"
     cycles, attempts = [], 0
-    while len([c for c in cycles if c["killed"]]) < kills and attempts < kills * 3:
+    while len([c for c in cycles if c["killed"]]) < kills and attempts < kills * 3 + 5:
         attempts += 1
         before = _task_files(out)
         wait_new = rng.choice(list(wait_choices))
@@ -796,7 +797,13 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
             log(f"  kill cycle {attempts}: {'SIGKILL' if killed else 'finished before the kill'} after "
                 f"{cycles[-1]['seconds_until_kill']} s; tasks {len(before)} -> {len(after)} of {total}")
         if not killed:
-            break
+            # every task finished before the kill landed: start this cycle again on an empty
+            # folder, killing sooner (never give up with fewer kills than asked for)
+            import shutil
+
+            shutil.rmtree(out, ignore_errors=True)
+            max_delay /= 4
+            wait_choices = tuple(min(w, 1) for w in wait_choices)
     # the final, uninterrupted restart
     before = _task_files(out)
     t0 = time.perf_counter()

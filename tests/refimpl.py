@@ -1,0 +1,38 @@
+"""Plain-numpy re-statements of the evaluation, for tests that must not call confbench.metrics.
+
+Written from the README's protocol table, not from confbench's code: pooled density-EPE curve at
+densities k/steps, prefix = floor(density x N) most confident pixels, exact ties = the expected
+prefix sum under a uniformly random order inside each tie block, trapezoid AUC x 100.
+"""
+import math
+
+import numpy as np
+
+
+def exact_ties_curve(err, conf, steps: int = 20) -> np.ndarray:
+    err = np.asarray(err, np.float64).ravel()
+    conf = np.asarray(conf, np.float64).ravel()
+    conf = np.where(np.isnan(conf), -np.inf, conf)  # non-finite confidences rank least confident
+    n = err.size
+    # tie blocks in descending confidence: (size, sum of errors)
+    vals, inv = np.unique(-conf, return_inverse=True)
+    sizes = np.bincount(inv, minlength=vals.size).astype(np.float64)
+    sums = np.bincount(inv, weights=err, minlength=vals.size)
+    csize, csum = np.concatenate([[0], np.cumsum(sizes)]), np.concatenate([[0], np.cumsum(sums)])
+    out = []
+    for j in range(steps + 1):
+        k = math.floor(j * n / steps)
+        if j == 0:
+            k = 0
+        if k == 0:
+            out.append(0.0)  # density 0: the empty prefix (confbench and SEDNet: 0)
+            continue
+        b = int(np.searchsorted(csize, k, side="right") - 1)  # blocks 0..b-1 fully inside
+        s = csum[b] + ((k - csize[b]) / sizes[b] * sums[b] if b < sizes.size and k > csize[b] else 0.0)
+        out.append(s / k)
+    return np.array(out)
+
+
+def trapezoid_auc(curve, steps: int = 20) -> float:
+    y = np.asarray(curve, np.float64)
+    return float(((y[1:] + y[:-1]) / 2).sum() / steps)
