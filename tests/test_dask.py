@@ -74,34 +74,98 @@ def test_unreachable_scheduler_is_a_clear_error(dataset, tmp_path):
                    progress=False, log=None)
 
 
+BLOCK_PLUGIN = """
+import os, time
+from pathlib import Path
+import numpy as np
+from confbench.methods import register_method
+
+
+@register_method("_block", family="other", needs={"disparity"})
+def block(inputs):
+    \"\"\"Returns at once on f000; on other frames says so (with its pid) and waits for a release file.\"\"\"
+    log = Path(os.environ["CB_BLOCK_DIR"])
+    if inputs.frame_id != "f000":
+        (log / f"waiting-{inputs.frame_id}-{os.getpid()}").write_text("")
+        while not (log / "release").exists():
+            time.sleep(0.05)
+    (log / f"done-{inputs.frame_id}-{os.getpid()}").write_text("")
+    return np.ones(inputs.shape, np.float32)
+"""
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _wait_for(cond, what, limit=120):
+    """Polls ``cond``; the limit only guards against a hang (it is no speed requirement)."""
+    import time
+
+    for _ in range(int(limit / 0.1)):
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"gave up waiting for {what}")
+
+
 def test_ctrl_c_stops_the_cluster_cleanly(tmp_path):
-    """SIGINT to `confbench run --executor dask`: exit 130 within seconds, workers gone, finished tasks kept."""
-    import glob
+    """SIGINT to `confbench run --executor dask`: exit 130, the workers gone, the finished task kept
+    and not recomputed when the same command resumes.
+
+    Deterministic: a plugin method returns at once on f000 and blocks on f001/f002 until released,
+    so the interrupt always lands while two tasks are running and one is finished."""
     import signal
     import subprocess
     import sys
-    import time
 
-    ds = make_folder_dataset(tmp_path / "ds", n=3, shape=(300, 480))
+    plug = tmp_path / "plugin"
+    plug.mkdir()
+    (plug / "cbblock.py").write_text(BLOCK_PLUGIN)
+    dist = plug / "cbblock-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: cbblock\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[confbench.methods]\n_block = cbblock\n")
+    log = tmp_path / "log"
+    log.mkdir()
+    env = dict(os.environ, CB_BLOCK_DIR=str(log),
+               PYTHONPATH=os.pathsep.join([str(plug)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    ds = make_folder_dataset(tmp_path / "ds", n=3)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "confbench.cli", "run", "--dataset", "folder", "--root", str(ds),
-           "--inputs", "sgbm,bm", "--methods", "da,lgc", "--reldepth", "simulated", "--repeats", "2",
-           "--executor", "dask", "--workers", "2", "--out", str(out), "--quiet", "--no-plots"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while not glob.glob(str(out / "tasks" / "*" / "*" / "*.json")) and p.poll() is None and time.time() < deadline:
-        time.sleep(0.2)
-    if p.poll() is not None:
-        pytest.skip("the run finished before it could be interrupted")
-    t0 = time.time()
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=90)
+           "--inputs", "sgbm", "--methods", "_block", "--reldepth", "none",
+           "--executor", "dask", "--workers", "2", "--out", str(out), "--no-plots"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        _wait_for(lambda: len(list(log.glob("waiting-*"))) == 2 and list(log.glob("done-f000-*")) or p.poll() is not None,
+                  "f001 and f002 to block and f000 to finish")
+        assert p.poll() is None, p.communicate()[1][-2000:]
+        workers = {int(f.name.rsplit("-", 1)[1]) for f in log.glob("*-*-*")}
+        assert len(workers) >= 2 and os.getpid() not in workers and p.pid not in workers  # real worker processes
+        # the finished task reaches the results folder (f000's result files name the method)
+        _wait_for(lambda: any("f000" in str(q) and "block" in q.name for q in out.rglob("*") if "cache" not in q.parts),
+                  "f000's result to be saved")
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
     assert p.returncode == 130, err[-2000:]
-    assert time.time() - t0 < 60
     assert "interrupted; finished work is saved" in err
-    saved = glob.glob(str(out / "tasks" / "*" / "*" / "*.json"))
-    assert 1 <= len(saved) < 6
-    # the same command resumes and completes
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    _wait_for(lambda: not any(_alive(w) for w in workers), "the Dask workers to exit")
+    assert not list(log.glob("done-f001-*")) and not list(log.glob("done-f002-*"))
+    # the same command resumes: only the two interrupted tasks run, f000 is not recomputed
+    (log / "release").write_text("")
+    for f in log.glob("*-*-*"):
+        f.unlink()
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert len(glob.glob(str(out / "tasks" / "*" / "*" / "*.json"))) == 6
+    assert "2 task(s) to compute" in r.stderr, r.stderr[-2000:]
+    assert sorted(f.name.split("-")[1] for f in log.glob("done-*")) == ["f001", "f002"]
+    pf = pd.read_csv(out / "per_frame.csv")
+    assert sorted(pf[pf.method == "_block"].frame) == ["f000", "f001", "f002"] and set(pf.status) == {"ok"}
