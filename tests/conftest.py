@@ -85,3 +85,16 @@ def _registries_restored():
         r._plugins_loaded = loaded
         r.plugin_errors.clear()
         r.plugin_errors.update(errors)
+
+
+def need_module(name: str, why: str):
+    """Import ``name`` (a package of the dev extra that .ci/run installs): missing in CI (CI=true)
+    is a failure, on a developer machine a skip that says how to install it."""
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            pytest.fail(f"{name} is missing in CI ({why}): {exc}")
+        pytest.skip(f"{name} not installed ({why}; pip install -e '.[dev]')")

@@ -1,8 +1,12 @@
-"""Pandora (CNES) wrapper: exactly Pandora's own confidence_prediction output (skips without pandora)."""
+"""Pandora (CNES) wrapper: exactly Pandora's own confidence_prediction output.
+
+pandora is in the dev extra (.ci/run installs it): missing in CI is a failure."""
 import numpy as np
 import pytest
 
-pytest.importorskip("pandora")
+from conftest import need_module
+
+need_module("pandora", "the Pandora parity tests")
 
 from confbench.frame import Inputs  # noqa: E402
 from confbench.methods import get_method, method_names  # noqa: E402

@@ -1,6 +1,8 @@
 """`confbench report RUN`: the page is static and self-contained, and renders in a real headless
 Chromium (DOM: tables, sortable per-frame table, every image decoded; screenshot not blank).
-The Chromium part skips cleanly when no `chromium` binary is installed."""
+.ci/run installs Debian's chromium, so in CI (CI=true) a missing browser is a failure; on a
+developer machine without it the Chromium part skips, saying how to install it."""
+import os
 import re
 import shutil
 import subprocess
@@ -36,13 +38,16 @@ def test_page_is_self_contained(report):
     assert str(out.resolve()) not in page          # no absolute path of this machine
 
 
-def _chrome(args, tmp_path, timeout=120):
+def _chrome(args, tmp_path):
     return subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", *args],
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True)
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (apt-get install chromium)")
 def test_page_renders_in_headless_chromium(report, tmp_path):
+    if CHROMIUM is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing in CI: .ci/run installs it (apt-get install chromium)")
+        pytest.skip("chromium not installed (apt-get install chromium; .ci/run does)")
     out, page = report
     url = (out / "report.html").resolve().as_uri()
     dom = _chrome(["--virtual-time-budget=10000", "--dump-dom", url], tmp_path).stdout
