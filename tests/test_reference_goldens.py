@@ -31,7 +31,9 @@ def test_provenance_names_repository_commit_command_and_versions():
     assert "github.com/lly00412/SEDNet" in text and re.search(r"commit [0-9a-f]{40}", text)
     assert "python -m LAF.evaluate" in text and "--uncert" in text and "numpy 2." in text and "torch" in text
     assert sorted(p.name for p in GOLD.glob("*.txt")) == sorted(
-        [f"laf_{m}.txt" for m in METHODS] + [f"sednet_{m}.txt" for m in METHODS])
+        [f"laf_{m}.txt" for m in METHODS] + [f"sednet_{m}.txt" for m in METHODS]
+        + [f"poggi_{m}.txt" for m in METHODS] + [f"poggi_{m}_log.txt" for m in METHODS])
+    assert "github.com/mattpoggi/self-adapting-confidence" in text
 
 
 def _digits(s: str) -> float:
@@ -94,3 +96,21 @@ def test_sednet_tie_rules_differ_on_these_inputs(z):
     s_auc = float(_sednet_table((GOLD / f"sednet_{m}.txt").read_text())["s"][0])
     exact = cb.evaluate(*frames, protocol=get_protocol("sednet", holes="zero"))["auc"]
     assert abs(exact - s_auc) > 0.1
+
+
+@pytest.mark.parametrize("m", METHODS)
+def test_poggi_preset_equals_bologna_auc_py(z, m):
+    """Bologna's AUC.py (mattpoggi/self-adapting-confidence) prints 3 decimals of fractions and logs
+    each image's AUC and optimum; confbench's `poggi` preset on the confidence the script read."""
+    out = (GOLD / f"poggi_{m}.txt").read_text()
+    bad, opt, avg = re.search(r"Avg\. bad3: ([0-9.]+)% \t& Opt\. AUC: ([0-9.]+) \t& Avg\. AUC: ([0-9.]+)", out).groups()
+    log = [line.split(",") for line in (GOLD / f"poggi_{m}_log.txt").read_text().split()]
+    assert len(log) == len(FIDS)
+    conf = [z[f"{f}/poggi_conf/{m}"] for f in FIDS]
+    p = get_protocol("poggi", holes="zero")   # the script reads holes as 0 px, like the PNGs it was given
+    r = cb.evaluate([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], conf, protocol=p)
+    assert abs(r["auc"] - float(avg)) <= _digits(avg) + 1e-9, (r["auc"], avg)
+    assert abs(r["opt_auc"] - float(opt)) <= _digits(opt) + 1e-9, (r["opt_auc"], opt)
+    for f, c, (a, o) in zip(FIDS, conf, log):
+        one = cb.evaluate(z[f"{f}/disp"], z[f"{f}/gt"], c, protocol=p)
+        assert abs(one["auc"] - float(a)) <= _digits(a) + 1e-9 and abs(one["opt_auc"] - float(o)) <= _digits(o) + 1e-9

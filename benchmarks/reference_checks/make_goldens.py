@@ -10,9 +10,12 @@ like a KITTI PNG, four confidence measures with many ties) and writes into tests
     sednet_<method>.txt        generate_statistic.py's statistic/test/statistic.txt
     PROVENANCE.md              repository, commit, command, library versions
 
+Also Bologna's ``AUC.py`` (github.com/mattpoggi/self-adapting-confidence) for the ``poggi`` preset.
+
 Usage (torch is needed only here, never by the tests):
-    python -m venv --system-site-packages /tmp/refenv && /tmp/refenv/bin/pip install torch==2.13.0 prettytable scikit-learn
-    SEDNET_REPO=/path/to/SEDNet-checkout /tmp/refenv/bin/python benchmarks/reference_checks/make_goldens.py
+    python -m venv --system-site-packages /tmp/refenv && /tmp/refenv/bin/pip install torch==2.13.0 prettytable scikit-learn progressbar2
+    SEDNET_REPO=/path/to/SEDNet-checkout POGGI_REPO=/path/to/self-adapting-confidence-checkout \
+        /tmp/refenv/bin/python benchmarks/reference_checks/make_goldens.py
 
 Stand-ins as in run_laf.py / run_sednet.py: LAF's models.py returns the map under test (no LAF-Net
 weights), torchvision/datasets are empty modules, the cost volume file is sparse (unused by the AUC);
@@ -165,6 +168,40 @@ def run_sednet(z, fids):
         shutil.copy(logdir / "statistic" / "test" / "statistic.txt", GOLD / f"sednet_{m}.txt")
 
 
+def run_poggi(z, fids):
+    """Bologna's AUC.py (github.com/mattpoggi/self-adapting-confidence): reads KITTI PNGs and a
+    uint16 confidence PNG (value / 65535) per frame; prints 3 decimals, logs per-image AUCs."""
+    repo = Path(os.environ["POGGI_REPO"])
+    src = (repo / "AUC.py").read_text() if (repo / "AUC.py").is_file() else subprocess.run(
+        ["git", "show", "HEAD:AUC.py"], cwd=repo, capture_output=True, text=True, check=True).stdout
+    pg = WORK / "poggi"
+    shutil.rmtree(pg, ignore_errors=True)
+    for d in ("gt", "disp", "conf"):
+        (pg / d).mkdir(parents=True)
+    (pg / "AUC.py").write_text(src)
+    (pg / "sitecustomize.py").write_text("import numpy as np\nif not hasattr(np, 'trapz'):\n    np.trapz = np.trapezoid\n")
+    (pg / "list.txt").write_text("".join(f"{f}.png\n" for f in fids))
+    for f in fids:
+        cv2.imwrite(str(pg / "gt" / f"{f}.png"), np.round(np.nan_to_num(z[f"{f}/gt"], nan=0.0) * 256).astype(np.uint16))
+        cv2.imwrite(str(pg / "disp" / f"{f}.png"), np.round(np.nan_to_num(z[f"{f}/disp"], nan=0.0) * 256).astype(np.uint16))
+        (pg / "conf" / f).mkdir()
+        for m in METHODS:
+            c = z[f"{f}/conf/{m}"].astype(np.float64)
+            q = np.round((c - c.min()) / max(c.max() - c.min(), 1e-30) * 65535).astype(np.uint16)
+            cv2.imwrite(str(pg / "conf" / f / f"{m}.png"), q)
+            z[f"{f}/poggi_conf/{m}"] = q.astype(np.float32) / (256. * 256. - 1)   # what the script reads
+    env = dict(os.environ, PYTHONPATH=str(pg))
+    for m in METHODS:
+        r = subprocess.run([sys.executable, "AUC.py", "--gt_path", "gt", "--disp_path", "disp", "--conf_path", "conf",
+                            "--conf_name", m, "--dataset", "list.txt", "--logfile", f"log_{m}.txt"],
+                           cwd=pg, env=env, capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(r.stderr[-3000:])
+        (GOLD / f"poggi_{m}.txt").write_text(r.stdout)
+        shutil.copy(pg / f"log_{m}.txt", GOLD / f"poggi_{m}_log.txt")
+    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True).stdout.strip()
+
+
 def main():
     import importlib.metadata as md
 
@@ -176,6 +213,7 @@ def main():
     fids = sorted({k.split("/")[0] for k in z})
     run_laf(z, fids)
     run_sednet(z, fids)
+    poggi_commit = run_poggi(z, fids)
     np.savez_compressed(GOLD / "inputs.npz", **{k: v for k, v in z.items() if not k.endswith("/left")})
     vers = {p: md.version(p) for p in ("numpy", "scikit-image", "prettytable", "scikit-learn", "matplotlib")}
     (GOLD / "PROVENANCE.md").write_text(f"""# Golden outputs of LAF-Net's evaluate.py and SEDNet's generate_statistic.py
@@ -193,6 +231,11 @@ Produced by `benchmarks/reference_checks/make_goldens.py` (its docstring has the
   `<frame>/sednet_u/<m>` = uncert_est and `<frame>/sednet_negS/<m>` = -S, the script's own
   S = torch.exp(torch.cat(uncert_est)), computed by the same call on the same concatenated tensor)
 - outputs: `laf_<m>.txt` = evaluate.py's stdout; `sednet_<m>.txt` = the script's statistic/test/statistic.txt
+- Bologna's `AUC.py`: https://github.com/mattpoggi/self-adapting-confidence, commit {poggi_commit}, run unmodified as
+  `python AUC.py --gt_path gt --disp_path disp --conf_path conf --conf_name <m> --dataset list.txt --logfile log_<m>.txt`
+  on the same GT / disparity PNGs and a uint16 PNG of each confidence (min-max to 0..65535;
+  `<frame>/poggi_conf/<m>` = that PNG / 65535 as the script reads it); `poggi_<m>.txt` = its stdout,
+  `poggi_<m>_log.txt` = its per-image log (progressbar2 {md.version('progressbar2')})
 - versions: Python {platform.python_version()}, torch {torch.__version__}, """
                                           + ", ".join(f"{k} {v}" for k, v in vers.items()) + "\n")
     print("written", sorted(p.name for p in GOLD.iterdir()))
