@@ -1,9 +1,11 @@
 """Official CCNN checkpoint -> ONNX (baselines/convert_ccnn_tf.py) reproduces the official outputs.
 
 Needs ../shared/data/ccnn-official and a Python with tensorflow: ``$CONFBENCH_TF_PYTHON``
-(e.g. a separate venv: ``python -m venv /tmp/tfvenv && /tmp/tfvenv/bin/pip install
-tensorflow-cpu==2.21.0 numpy onnx``), else the current interpreter if it imports
-tensorflow; skips otherwise.
+(e.g. a separate venv: ``python -m venv VENV && VENV/bin/pip install tensorflow-cpu==2.21.0 numpy onnx``),
+else the current interpreter if it imports tensorflow. Skips otherwise, on purpose: tensorflow
+(~600 MB) is not installed by .ci/run; what TensorFlow reads from the checkpoint is covered in CI by
+the golden record tests/golden/ccnn_tf (test_ccnn_official.py::test_reader_equals_tensorflow), and the
+package's own numpy converter reproduces the official PNGs there.
 """
 import importlib.util
 import os
@@ -29,9 +31,8 @@ def _tf_python():
         return env
     if importlib.util.find_spec("tensorflow") is not None:
         return sys.executable
-    if Path("/tmp/tfvenv/bin/python").exists():
-        return "/tmp/tfvenv/bin/python"
-    pytest.skip("no Python with tensorflow (set CONFBENCH_TF_PYTHON)")
+    pytest.skip("unavailable runtime: tensorflow is not installed in CI (~600 MB; set CONFBENCH_TF_PYTHON to "
+                "a Python with tensorflow); TensorFlow's reading of the checkpoint is covered by tests/golden/ccnn_tf")
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,7 @@ def converted(tmp_path_factory):
     py = _tf_python()
     out = tmp_path_factory.mktemp("ccnn") / "ccnn_official.onnx"
     r = subprocess.run([py, str(ROOT / "baselines" / "convert_ccnn_tf.py"), str(ckpt), str(out)],
-                       capture_output=True, text=True, timeout=600,
+                       capture_output=True, text=True,
                        env={**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3", "CUDA_VISIBLE_DEVICES": ""})
     if r.returncode != 0 and "No module named 'tensorflow'" in r.stderr:
         pytest.skip(f"{py} has no tensorflow")

@@ -1,13 +1,11 @@
 """``ccnn-official``: numpy TF-checkpoint reader, `confbench models convert ccnn-official`, the method.
 
-Reproduction of the official output PNGs needs ../shared/data/ccnn-official (skips without it);
-the comparison with TensorFlow's own reader needs a Python with tensorflow
-(``$CONFBENCH_TF_PYTHON``, /tmp/conv or /tmp/tfvenv; skips otherwise).
+Reproduction of the official output PNGs needs ../shared/data/ccnn-official (skips without it).
+The reader is compared with TensorFlow's own reader through a golden record of what
+``tf.train.load_checkpoint`` returned (tests/golden/ccnn_tf: dtype, shape, sha256 of every tensor;
+benchmarks/reference_checks/make_ccnn_tf_golden.py regenerates it): no tensorflow in the suite.
 """
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -20,14 +18,7 @@ from confbench.frame import Inputs
 from confbench.methods import get_method, method_names
 
 
-def _tf_python():
-    env = os.environ.get("CONFBENCH_TF_PYTHON")
-    cands = [env] if env else [sys.executable, "/tmp/conv/bin/python", "/tmp/tfvenv/bin/python"]
-    for c in cands:
-        if c and Path(c).exists() and subprocess.run([c, "-c", "import tensorflow"], capture_output=True,
-                                                     env={**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3"}).returncode == 0:
-            return c
-    pytest.skip("no Python with tensorflow (set CONFBENCH_TF_PYTHON)")
+GOLD_TF = Path(__file__).resolve().parent / "golden" / "ccnn_tf"
 
 
 @pytest.fixture(scope="module")
@@ -44,21 +35,23 @@ def model_cache(tmp_path, monkeypatch):
     return tmp_path / "models"
 
 
-def test_reader_equals_tensorflow(ckpt_dir, tmp_path):
+def test_reader_equals_tensorflow(ckpt_dir):
+    """Bit for bit what TensorFlow's reader returned (golden: dtype, shape, sha256 per tensor)."""
+    import hashlib
+
     from confbench.tfcheckpoint import read_checkpoint
 
-    py = _tf_python()
-    out = tmp_path / "tf.npz"
-    code = ("import sys, numpy as np, tensorflow as tf; r = tf.train.load_checkpoint(sys.argv[1]); "
-            "np.savez(sys.argv[2], **{k.replace('/', '|'): r.get_tensor(k) for k in r.get_variable_to_shape_map()})")
-    r = subprocess.run([py, "-c", code, str(ckpt_dir / "CCNN.model-595140"), str(out)], capture_output=True,
-                       text=True, env={**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3", "CUDA_VISIBLE_DEVICES": ""})
-    assert r.returncode == 0, r.stderr[-1500:]
-    ref = {k.replace("|", "/"): v for k, v in np.load(out).items()}
+    prov = (GOLD_TF / "PROVENANCE.md").read_text()
+    assert "tensorflow 2." in prov and "tf.train.load_checkpoint" in prov
+    for f in ckpt_dir.glob("CCNN.model-595140.*"):   # the golden is of these very files
+        assert hashlib.sha256(f.read_bytes()).hexdigest() in prov, f.name
+    ref = json.loads((GOLD_TF / "tensors.json").read_text())
     mine = read_checkpoint(ckpt_dir)
     assert sorted(mine) == sorted(ref) and len(ref) == 14
-    for k in ref:
-        assert mine[k].dtype == ref[k].dtype and np.array_equal(mine[k], ref[k]), k
+    for k, r in ref.items():
+        a = mine[k]
+        assert str(a.dtype) == r["dtype"] and list(a.shape) == r["shape"], k
+        assert hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() == r["sha256"], k
 
 
 def test_reader_errors(tmp_path):
