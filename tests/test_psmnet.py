@@ -1,7 +1,9 @@
-"""PSMNet: the input kind ``psmnet`` (onnxruntime), its softmax-confidence methods, and, with torch
-and ../shared, the re-implemented network against its checkpoint (the align_corners trap, ONNX == torch)."""
+"""PSMNet: the input kind ``psmnet`` (onnxruntime), its softmax-confidence methods, and the
+re-implemented network against its checkpoint (the align_corners trap, ONNX == torch) through golden
+outputs of the torch model (tests/golden/psmnet_torch; no torch needed here)."""
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -206,66 +208,53 @@ def test_onnx_stats_equal_numpy_from_its_own_probabilities(real_run):
         np.testing.assert_array_equal(conf, m.aux[f"psmnet_{s}"])
 
 
-# ---------------------------------------------------------------- torch: the network itself
-@pytest.fixture(scope="module")
-def kitti_crop():
-    torch = pytest.importorskip("torch")
-    if not CKPT.is_file():
-        pytest.skip(f"PSMNet checkpoint not available: {CKPT}")
-    root = need_shared("kitti2015", "training")
-    from confbench.io.disparity import read_disparity
-    from confbench.io.images import read_image
-
-    sl = (slice(375 - 256, 375), slice(400, 912))  # bottom 256 rows, 512 columns: dense GT, 256x512 input
-    left = read_image(root / "image_2" / "000046_10.png")[sl]
-    right = read_image(root / "image_3" / "000046_10.png")[sl]
-    gt = read_disparity(root / "disp_occ_0" / "000046_10.png", fmt="kitti")[sl]
-    torch.set_num_threads(2)
-    return torch.load(str(CKPT), map_location="cpu", weights_only=False), left, right, gt
-
-
-def _err(d, gt):
-    v = np.isfinite(gt) & (gt > 0)
-    return d[v] - gt[v]
+# ---------------------------------------------------------------- the network itself, against torch
+# tests/golden/psmnet_torch: the torch PSMNet (baselines/psmnet.py) with the authors' checkpoint on a
+# generated pair (benchmarks/reference_checks/make_psmnet_golden.py; PROVENANCE.md). No torch here.
+GOLD = Path(__file__).resolve().parent / "golden" / "psmnet_torch"
 
 
 @pytest.fixture(scope="module")
-def torch_disp(kitti_crop):
-    """The torch model's disparity on the crop with align_corners True (right) and False (wrong)."""
-    from baselines.psmnet import load_psmnet, predict_torch
-
-    ck, left, right, gt = kitti_crop
-    return {ac: predict_torch(load_psmnet(ck, align_corners=ac), left, right) for ac in (True, False)}
+def golden_run():
+    g = np.load(GOLD / "golden.npz")
+    res = ps.run_psmnet(make_input({"type": "psmnet", "threads": 2}).session(), g["left"], g["right"])
+    return g, res
 
 
-def test_align_corners_trap_bias(kitti_crop, torch_disp):
-    gt = kitti_crop[3]
-    e_right, e_wrong = _err(torch_disp[True], gt), _err(torch_disp[False], gt)
-    assert e_right.size > 10000
-    assert abs(e_right.mean()) < 0.3 and np.abs(e_right).mean() < 0.6
-    assert 0.7 < e_wrong.mean() < 1.6  # the whole map shifts by ~ +1.1 px
+def test_golden_provenance_names_the_shipped_checkpoint():
+    """The golden was made from the very checkpoint the bundled ONNX was exported from."""
+    text = (GOLD / "PROVENANCE.md").read_text()
+    side = json.loads((Path(ps.__file__).parents[1] / "models" / "psmnet.json").read_text())
+    assert "pretrained_model_KITTI2015.tar" in text and "torch 2." in text
+    assert re.search(r"sha256 ([0-9a-f]{64})", text).group(1) == side["weights"]["sha256"]
 
 
-def test_onnx_equals_torch(kitti_crop, torch_disp):
-    _, left, right, _ = kitti_crop
-    res = ps.run_psmnet(make_input({"type": "psmnet", "threads": 2}).session(), left, right)
-    assert float(np.abs(res["disparity"] - torch_disp[True]).max()) <= 0.01
+def test_onnx_equals_torch(golden_run):
+    g, res = golden_run
+    assert float(np.abs(res["disparity"] - g["torch_disparity"]).max()) <= 1e-3
+    for s in STATS:
+        np.testing.assert_allclose(res[s], g[f"torch_{s}"], rtol=1e-4, atol=1e-3, err_msg=s)
+
+
+def test_align_corners_trap_bias(golden_run):
+    """align_corners=False (the trap) shifts the torch map by more than a pixel; the ONNX is not it."""
+    g, res = golden_run
+    shift = float((g["wrong_disparity"] - g["torch_disparity"]).mean())
+    assert 0.7 < shift < 2.5
+    assert abs(float((res["disparity"] - g["torch_disparity"]).mean())) < 1e-3
 
 
 def test_torch_stats_equal_numpy():
-    torch = pytest.importorskip("torch")
-    from baselines.psmnet import distribution_stats
-
-    rng = np.random.default_rng(3)
-    logits = rng.normal(0, 4, (1, 192, 5, 6)).astype(np.float32)
-    logits[0, :, 0, 0] = -50.0  # far tails underflow: flat zeros are no modes
-    logits[0, 40, 0, 0] = 10.0
-    logits[0, 41:43, 0, 1] = 20.0  # a plateau: one mode, not two
-    s = {k: v.numpy() for k, v in distribution_stats(torch.from_numpy(logits)).items()}
+    """baselines.psmnet.distribution_stats (torch; golden) = the numpy definitions, on hand-made logits."""
+    g = np.load(GOLD / "golden.npz")
+    logits = g["stats_logits"]
+    s = {k[len("stats_torch_"):]: g[k] for k in g.files if k.startswith("stats_torch_")}
+    assert set(s) >= {"disparity", *STATS}
     p = np.exp(logits[0].astype(np.float64) - logits[0].max(0))
     p /= p.sum(0)
     ref = numpy_stats(p)
     for k in ("disparity", *STATS):
-        np.testing.assert_allclose(s[k][0], ref[k], atol=1e-4, rtol=1e-4, err_msg=k)
+        np.testing.assert_allclose(s[k], ref[k], atol=1e-4, rtol=1e-4, err_msg=k)
+    s = {k: v[None] for k, v in s.items()}
     assert s["ratio"][0, 0, 0] < 1e-20 and s["ratio"][0, 0, 1] < 1e-3
     assert loop_ratio(p[:, 0, 1]) == pytest.approx(float(s["ratio"][0, 0, 1]), rel=1e-4)
