@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from conftest import SHARED_MODELS, need_shared
+from conftest import SHARED_MODELS, need_module, need_shared
 from confbench.frame import Frame
 
 MODEL = SHARED_MODELS / "pydnet++" / "optimized_pydnet++.tflite"
@@ -14,7 +14,7 @@ MODEL = SHARED_MODELS / "pydnet++" / "optimized_pydnet++.tflite"
 
 @pytest.fixture(scope="module")
 def provider():
-    pytest.importorskip("ai_edge_litert.interpreter", reason="needs the [tflite] extra (ai-edge-litert)")
+    need_module("ai_edge_litert.interpreter", "the [tflite] extra, in the dev extra")
     if not MODEL.is_file():
         pytest.skip(f"shared model not available: {MODEL}")
     from confbench.reldepth import make_reldepth

@@ -2,8 +2,10 @@
 
 * the emulation against an independent NumPy re-implementation of TFLite's dynamic-range
   ("hybrid") convolution, written from its description (no TensorFlow, no shared data);
-* the real conversion (needs a Python with tf2onnx + tensorflow: ``$CONFBENCH_TF_PYTHON`` or
-  /tmp/conv; ai-edge-litert; ../shared): every hybrid convolution fed TFLite's own input
+* the real conversion (needs a Python with tf2onnx + tensorflow named by ``$CONFBENCH_TF_PYTHON``,
+  ai-edge-litert and ../shared; SKIPS in CI, on purpose: tensorflow + tf2onnx (~600 MB) are not
+  installed by .ci/run, and PyDNet++'s weights are for research use only, so neither the converted
+  model nor any output computed from those weights may be committed as a golden): every hybrid convolution fed TFLite's own input
   reproduces TFLite's output (<= 1e-4 of its range), and the whole network stays within TFLite's
   own one-ulp input sensitivity, which the plain tf2onnx graph does not;
 * ``best_offline_provider`` choosing ``pydnet++-onnx`` from the model cache (tiny stand-in model).
@@ -156,11 +158,13 @@ def test_unconverted_entry_says_how_to_create(tmp_path, monkeypatch):
 # ------------------------------------------------------------------ the real conversion
 def _tf2onnx_python():
     env = os.environ.get("CONFBENCH_TF_PYTHON")
-    for c in ([env] if env else [sys.executable, "/tmp/conv/bin/python", "/tmp/tfvenv/bin/python"]):
+    for c in ([env] if env else [sys.executable]):
         if c and Path(c).exists() and subprocess.run([c, "-c", "import tf2onnx"], capture_output=True,
                                                      env={**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3"}).returncode == 0:
             return c
-    pytest.skip("no Python with tf2onnx + tensorflow (set CONFBENCH_TF_PYTHON)")
+    pytest.skip("licence + unavailable runtime: PyDNet++'s weights are research-use only (mobilePydnet README), so "
+                "no golden converted from them can be committed, and tensorflow + tf2onnx (~600 MB) are not installed "
+                "by .ci/run; set CONFBENCH_TF_PYTHON to a Python with both to run the conversion checks")
 
 
 @pytest.fixture(scope="module")
