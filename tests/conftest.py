@@ -45,11 +45,16 @@ def method_calls(monkeypatch):
     is checked as "no method ran" (no wall-clock limit)."""
     from confbench.methods.base import ConfidenceMethod
 
-    calls = []
+    class Calls(list):
+        frames = None  # (method, frame id) of each call
+
+    calls = Calls()
+    calls.frames = []
     orig = ConfidenceMethod.__call__
 
     def spy(self, inputs, *a, **k):
         calls.append(self.name)
+        calls.frames.append((self.name, getattr(inputs, "frame_id", None)))
         return orig(self, inputs, *a, **k)
 
     monkeypatch.setattr(ConfidenceMethod, "__call__", spy)
