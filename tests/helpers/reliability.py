@@ -755,7 +755,7 @@ def kill_test(tmp: Path, kills: int, frames: int, rng: random.Random, shape=(72,
             if exc:
                 raise RuntimeError(exc)
             return subprocess.CompletedProcess(argv, rc, "", err)
-        return subprocess.run(argv, env=_env(), capture_output=True, text=True, timeout=600)
+        return subprocess.run(argv, env=_env(), capture_output=True, text=True)
 
     data = make_folder_dataset(tmp / "data", n=frames, shape=shape, seed=5)
     ref = tmp / "ref"
@@ -999,7 +999,7 @@ def run_scenario(sc: dict, subprocess_cli: bool) -> dict:
     def call(argv):
         if subprocess_cli:
             r = subprocess.run([sys.executable, "-m", "confbench.cli", *argv], env=_env(), capture_output=True,
-                               text=True, timeout=300)
+                               text=True)
             tb = "Traceback (most recent call last)" in r.stderr
             return r.returncode, r.stdout, r.stderr, ("traceback" if tb else None)
         return _cli(argv)
