@@ -110,18 +110,27 @@ def _all_equal(a, b):
         np.testing.assert_array_equal(ca[k], cb[k], err_msg=k)
 
 
+def _exec_base(ds):
+    return ["run", "--dataset", "folder", "--root", str(ds), "--inputs", "sgbm,bm", "--methods", "da,ddcv,ccnn",
+            "--reldepth", "simulated"] + Q
+
+
+@pytest.fixture(scope="module")
+def serial_run(ds, tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial") / "serial"
+    assert main(_exec_base(ds) + ["--out", str(out)]) == 0
+    assert json.loads((out / "run.json").read_text())["executor"]["type"] == "serial"
+    return out
+
+
 @pytest.mark.parametrize("flags, kind", [(["--workers", "2"], "processes"),
                                          (["--executor", "processes", "--workers", "2"], "processes"),
                                          (["--executor", "dask", "--workers", "2"], "dask")])
-def test_executors_equal_serial_on_every_file(ds, tmp_path, capsys, flags, kind):
-    base = ["run", "--dataset", "folder", "--root", str(ds), "--inputs", "sgbm,bm", "--methods", "da,ddcv,ccnn",
-            "--reldepth", "simulated"] + Q
-    _cli(base + ["--out", str(tmp_path / "serial")], capsys)
-    _cli(base + flags + ["--out", str(tmp_path / kind)], capsys)
-    _all_equal(tmp_path / "serial", tmp_path / kind)
+def test_executors_equal_serial_on_every_file(ds, serial_run, tmp_path, capsys, flags, kind):
+    _cli(_exec_base(ds) + flags + ["--out", str(tmp_path / kind)], capsys)
+    _all_equal(serial_run, tmp_path / kind)
     ex = json.loads((tmp_path / kind / "run.json").read_text())["executor"]
     assert ex["type"] == kind and ex.get("workers") == 2, ex   # the CLI wiring: what was asked for ran
-    assert json.loads((tmp_path / "serial" / "run.json").read_text())["executor"]["type"] == "serial"
 
 
 # ------------------------------------------------------------------ bindings
