@@ -6,7 +6,7 @@
   ai-edge-litert and ../shared; SKIPS in CI, on purpose: tensorflow + tf2onnx (~600 MB) are not
   installed by .ci/run, and PyDNet++'s weights are for research use only, so neither the converted
   model nor any output computed from those weights may be committed as a golden): every hybrid convolution fed TFLite's own input
-  reproduces TFLite's output (<= 1e-4 of its range), and the whole network stays within TFLite's
+  reproduces TFLite's output exactly, and the whole network stays within TFLite's
   own one-ulp input sensitivity, which the plain tf2onnx graph does not;
 * ``best_offline_provider`` choosing ``pydnet++-onnx`` from the model cache (tiny stand-in model).
 """
@@ -193,7 +193,9 @@ def test_every_hybrid_conv_equals_tflite_layer_by_layer(converted, frame):
         pytest.skip(f"shared frame not available: {frame}")
     rel = layerwise_check(TFLITE, converted[1], load_rgb_input(SHARED_DATA / frame))
     assert len(rel) == 35
-    assert max(rel.values()) <= 1e-4, sorted(rel.items(), key=lambda kv: -kv[1])[:3]
+    # exactly, as the README says (measured: 0 on all 35 with tensorflow 2.21 / tf2onnx 1.17 /
+    # ai-edge-litert 2.4.1), not within some tolerance
+    assert max(rel.values()) == 0, sorted(rel.items(), key=lambda kv: -kv[1])[:3]
 
 
 def test_whole_network_within_tflite_own_one_ulp_sensitivity(converted):
