@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
 pytest.importorskip("onnx")
 
 from baselines import data as D  # noqa: E402

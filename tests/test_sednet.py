@@ -85,7 +85,7 @@ def test_features_reject_bad_input():
 
 # --------------------------------------------------------------------------- ONNX vs torch / numpy
 def test_onnx_export_equals_torch(tmp_path):
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     pytest.importorskip("onnx")
     from baselines.sednet_head import build_model, fold_feature_scale, onnx_from_state
 
@@ -275,7 +275,7 @@ def test_precomputed_sednet_pfm_keeps_negative_values(tmp_path):
 
 
 def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     import cv2
 
     from baselines.sednet_pth_to_npy import convert
@@ -303,7 +303,7 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
 
 
 def test_sednet_loss_matches_numpy_brute_force():
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     from baselines.sednet_head import SCALE_WEIGHTS, sednet_loss
 
     rng = np.random.default_rng(4)

@@ -19,7 +19,7 @@ see baselines/README.md, "stereo_matching zoo route"). Run it from a separate en
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
 pytest.importorskip("stereo_matching", reason="needs the stereo_matching library (separate environment)")
 
 H, W = 64, 128
