@@ -16,9 +16,11 @@ from test_protocol_presets import laf_reference, sednet_argsort_reference
 METHODS = ["da", "med", "dlb"]     # dlb / med take few distinct values: tie-heavy
 
 
-def _raw(dataset, root=None, split=None, limit=None):
+def _raw(dataset, root=None, split=None, limit=None, only=None):
     """(frame_id, gt, disp, {method: oriented conf}) computed here, not read from the run."""
     frames = sorted(get_dataset(dataset).frames(root, split), key=lambda f: f.frame_id)[:limit]
+    if only:
+        frames = [f for f in frames if f.frame_id in only]
     src = make_input({"name": "sgbm"})
     out = []
     for f in frames:
@@ -99,8 +101,11 @@ def test_laf_run_equals_independent_reimplementation(tmp_path):
 
 
 def test_sednet_numpy_argsort_run_equals_the_scripts_order(tmp_path):
-    raw = _raw("sample", limit=2)
-    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--limit", "2")
+    # two small procedural frames (the pure-Python reference sorts every pixel): the real script's
+    # own output is checked in test_reference_goldens.py
+    raw = _raw("sample", only=("boxes", "planes"))
+    assert len(raw) == 2
+    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--frames", "boxes,planes")
 
 
 def test_several_criteria_become_columns_and_tables(tmp_path):
