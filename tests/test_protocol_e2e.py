@@ -16,9 +16,11 @@ from test_protocol_presets import laf_reference, sednet_argsort_reference
 METHODS = ["da", "med", "dlb"]     # dlb / med take few distinct values: tie-heavy
 
 
-def _raw(dataset, root=None, split=None, limit=None):
+def _raw(dataset, root=None, split=None, limit=None, only=None):
     """(frame_id, gt, disp, {method: oriented conf}) computed here, not read from the run."""
     frames = sorted(get_dataset(dataset).frames(root, split), key=lambda f: f.frame_id)[:limit]
+    if only:
+        frames = [f for f in frames if f.frame_id in only]
     src = make_input({"name": "sgbm"})
     out = []
     for f in frames:
@@ -76,9 +78,8 @@ def _check_laf(tmp_path, raw, *args):
 
 
 def _check_sednet_argsort(tmp_path, raw, *args):
-    from confbench.metrics.pooling import CurveAccumulator
-    from confbench.metrics.protocol import get_protocol
     from confbench.results import iter_pixels
+    from refimpl import exact_ties_curve, trapezoid_auc
 
     out, sm = _run(tmp_path, "sed", "--protocol", "sednet", "--ties", "numpy-argsort", "--holes", "zero", *args)
     differs = 0
@@ -87,10 +88,10 @@ def _check_sednet_argsort(tmp_path, raw, *args):
                    np.where(np.isfinite(c[n]), c[n], -np.inf).astype(np.float32)) for _, gt, d, c in raw]
         ref = sednet_argsort_reference(frames)
         assert sm[sm.method == n].iloc[0].auc == pytest.approx(ref, abs=1e-6), n
-        acc = CurveAccumulator(get_protocol("sednet", holes="zero"))       # exact ties, same pixels
-        for _, e, c, g in iter_pixels(out, sm.dataset.iloc[0], "sgbm", n):
-            acc.add(e, c, gt=g)
-        differs += abs(acc.result()["auc"] - ref) > 1e-3
+        px = list(iter_pixels(out, sm.dataset.iloc[0], "sgbm", n))     # exact ties, same pixels
+        e = np.concatenate([p[1] for p in px]).astype(np.float64)
+        c = np.concatenate([p[2] for p in px]).astype(np.float64)
+        differs += abs(100 * trapezoid_auc(exact_ties_curve(e, c)) - ref) > 1e-3
     assert differs >= 1     # on tie-heavy measures the order matters: exact ties != the script's order
 
 
@@ -100,8 +101,11 @@ def test_laf_run_equals_independent_reimplementation(tmp_path):
 
 
 def test_sednet_numpy_argsort_run_equals_the_scripts_order(tmp_path):
-    raw = _raw("sample", limit=2)
-    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--limit", "2")
+    # two small procedural frames (the pure-Python reference sorts every pixel): the real script's
+    # own output is checked in test_reference_goldens.py
+    raw = _raw("sample", only=("boxes", "planes"))
+    assert len(raw) == 2
+    _check_sednet_argsort(tmp_path, raw, "--dataset", "sample", "--frames", "boxes,planes")
 
 
 def test_several_criteria_become_columns_and_tables(tmp_path):

@@ -14,8 +14,6 @@ from confbench.methods import sednet as sd
 
 from conftest import ROOT, need_shared
 
-if str(ROOT) not in sys.path:  # baselines/ lives at the repository root (not an installed package)
-    sys.path.insert(0, str(ROOT))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -27,11 +25,11 @@ def _random_stack(rng, shape=(7, 9), nan_frac=0.15):
 
 
 def _auc(err, conf):
-    """Density-EPE AUC with confbench's metric (NaN confidence = lowest)."""
-    from confbench.metrics.roc import auc, roc_curve
+    """Density-EPE AUC, plain numpy (tests/refimpl.py; NaN confidence = lowest)."""
+    from refimpl import exact_ties_curve, trapezoid_auc
 
     c = np.where(np.isfinite(conf), conf, -np.inf).astype(np.float64)
-    return auc(roc_curve(err.astype(np.float64), c))
+    return trapezoid_auc(exact_ties_curve(err.astype(np.float64), c))
 
 
 def _random_auc(err, seeds=(0, 1, 2)):
@@ -87,7 +85,7 @@ def test_features_reject_bad_input():
 
 # --------------------------------------------------------------------------- ONNX vs torch / numpy
 def test_onnx_export_equals_torch(tmp_path):
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     pytest.importorskip("onnx")
     from baselines.sednet_head import build_model, fold_feature_scale, onnx_from_state
 
@@ -277,7 +275,7 @@ def test_precomputed_sednet_pfm_keeps_negative_values(tmp_path):
 
 
 def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     import cv2
 
     from baselines.sednet_pth_to_npy import convert
@@ -305,7 +303,7 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
 
 
 def test_sednet_loss_matches_numpy_brute_force():
-    torch = pytest.importorskip("torch")
+    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
     from baselines.sednet_head import SCALE_WEIGHTS, sednet_loss
 
     rng = np.random.default_rng(4)

@@ -417,7 +417,7 @@ def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str
     it = todo
     if progress:
         from tqdm import tqdm
-        it = tqdm(todo, desc=f"predict {Path(model_path).name}", unit="frame")
+        it = tqdm(todo, desc=f"predict {Path(model_path).name}", unit="frame", disable=None)
     for fr, p in it:
         d = net.predict(fr.load_left(), fr.load_right())
         _check_sign(d, fr.frame_id, model_path)

@@ -138,6 +138,10 @@ class FilesRelDepth(RelDepthProvider):
         shown = ", ".join(str(c) for c in cands[:3]) + (", ..." if len(cands) > 3 else "")
         raise MissingInputError(self.name, "reldepth", f"no relative-depth file for frame {frame.frame_id} (looked for {shown})")
 
+    def data_files(self, frame: Frame) -> dict:
+        """The file this prior reads for ``frame``: its content is part of the results' keys."""
+        return {"reldepth": self.find(frame)}
+
     def compute(self, frame, left_image, gt):
         path = self.find(frame)
         raw = read_reldepth_file(path, self.invalid, self.colormap)

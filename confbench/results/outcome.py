@@ -25,6 +25,7 @@ class OutcomeBuilder:
     def __init__(self, explicit_methods: bool = True):
         self.explicit = explicit_methods
         self.unavailable: Dict[str, list] = {}
+        self.ran: Counter = Counter()
         self.failures: List[str] = []
         self.lost: List[str] = []
         self.scale: List[str] = []
@@ -51,6 +52,8 @@ class OutcomeBuilder:
             if rho < 0:
                 self.neg.setdefault((dataset, input_name), []).append((frame_id, rho))
         for label, rec in methods.items():
+            if rec is not None and rec.status == "ok":
+                self.ran[label] += 1
             if rec is not None and rec.status == "unavailable":
                 self.unavailable.setdefault(label, []).append((where, rec.row.get("reason", "")))
             if rec is not None and rec.status == "failed":
@@ -74,13 +77,18 @@ class OutcomeBuilder:
                             f"frame(s) (up to {100 * worst[1]:.2g} % of the valid pixels, frame {worst[0]}), counted "
                             f"as invalid pixels; a disparity map has none (sign flipped?)")
         not_run, not_applicable, groups = [], [], {}
+        warnings_na = []
         for label, items in self.unavailable.items():
-            if self.explicit:
+            if self.explicit and not self.ran[label]:
                 not_run.append(f"{label} on {len(items)} task(s), e.g. {items[0][0]}: {items[0][1]}")
+            elif self.explicit:   # ran elsewhere: where its inputs are missing is said, not a failure
+                warnings_na.append(f"{label} ran on {self.ran[label]} task(s) but not on {len(items)} whose inputs "
+                                   f"lack what it needs, e.g. {items[0][0]}: {items[0][1]}")
             else:
                 groups.setdefault(_need(items[0][1]), []).append(label)
         for why, labels in groups.items():
             shown = ", ".join(labels[:4]) + (f" +{len(labels) - 4} more" if len(labels) > 4 else "")
             not_applicable.append(f"{shown} (need {why})")
+        warnings += warnings_na
         return RunOutcome(not_run=not_run, not_applicable=not_applicable, failures=self.failures, lost=self.lost, warnings=warnings,
                           overrides=list(overrides) + self.scale, keep_going=keep_going, skip_missing=skip_missing)

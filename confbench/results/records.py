@@ -130,7 +130,7 @@ class RunOutcome:
     lost: List[str] = field(default_factory=list)
     warnings: List[str] = field(default_factory=list)
     overrides: List[str] = field(default_factory=list)
-    #: methods the configuration named that could not run somewhere (a failure unless --keep-going)
+    #: methods the configuration named that could not run on any task (a failure unless --keep-going)
     not_run: List[str] = field(default_factory=list)
     #: methods of ``methods = "auto"`` that did not apply to these inputs (said in one line)
     not_applicable: List[str] = field(default_factory=list)

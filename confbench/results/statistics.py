@@ -54,7 +54,7 @@ def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(rows, desc="bootstrap intervals", unit="entry", leave=False)
+        it = tqdm(rows, desc="bootstrap intervals", unit="entry", leave=False, disable=None)  # no bar off a terminal
     for r in it:
         ds, inp, meth = str(r.dataset), str(r.input), str(r.method)
         ok = pf[(pf.dataset == ds) & (pf.input == inp) & (pf.method == meth) & (pf.status == "ok")]

@@ -96,7 +96,7 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
         log(f"resuming: {len(plan.tasks) - len(todo)} of {len(plan.tasks)} tasks already finished in {out}")
     if log and total and n_pairs < total:
         log(f"reusing {total - n_pairs} of {total} stored (frame, input, method) results")
-    if log and reasons and n_pairs < total:
+    if log and set(reasons) - {"new"}:  # something stored no longer applies: say what and why
         log(f"{len(todo)} task(s) to compute ({n_pairs} method results): " +
             ", ".join(f"{n} {why}" for why, n in reasons.most_common()))
     meta = _run_meta(cfg, plan, protocol, executor)
@@ -107,7 +107,7 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
         from tqdm import tqdm
 
         bar = tqdm(total=len(plan.tasks), initial=len(plan.tasks) - len(todo), unit="task",
-                   desc="confbench run", dynamic_ncols=True)
+                   desc="confbench run", dynamic_ncols=True, disable=None)  # a bar on a terminal only
     computed = {}
     try:
         for task, result in executor.map_unordered(run_task, todo):

@@ -20,9 +20,9 @@ _REASONS = [
     (("frame", "confbench"), "confbench version changed"),
     (("frame", "format"), "results format changed"),
     (("frame", "sanity_check"), "sanity-check setting changed"),
-    (("method",), "method parameters or weights changed"),
-    (("files",), "confidence file changed"),
+    (("files",), "confidence file changed"),          # before "method": a record may name its files too
     (("reldepth",), "relative-depth prior changed"),
+    (("method",), "method parameters or weights changed"),
 ]
 
 
