@@ -13,7 +13,7 @@ import threading
 from dataclasses import dataclass
 
 from ...errors import ConfigError
-from . import irgen
+from . import irgen, irgen_ref
 from .irgen import Isa
 
 _CACHE = {}
@@ -76,6 +76,7 @@ class Kernel:
 _PROTO = {
     "gamma": (None, "P", "P", "I", "I", "I", "I", "P", "P"),
     "votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F"),
+    "ref-den-h": (None, "P", "P", "I", "I", "I", "I", "P", "I"),
     "ref-votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "F"),
     "votes-fused": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "P", "P", "I",
                     "I", "F", "I"),
@@ -97,7 +98,9 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
         if kind == "gamma":
             text = irgen.ir_gamma(list(offsets), isa)
         elif kind == "ref-votes":  # offsets: (di, dj permuted, integer weight); AVX-512 only
-            text = irgen.ir_ref_votes_avx512(list(offsets))
+            text = irgen_ref.ir_ref_votes_avx512(list(offsets))
+        elif kind == "ref-den-h":  # offsets: the float64 tap weights w1
+            text = irgen_ref.ir_ref_den_h(list(offsets))
         else:
             text = irgen.ir_votes(list(offsets), printed, isa, fuse=kind == "votes-fused")
         tm = _target_machine(isa)

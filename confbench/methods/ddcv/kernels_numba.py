@@ -403,33 +403,6 @@ def prep_ref_rows(D, R, negate, Do, Ro, D0, r0, r1):
 
 
 @njit(cache=True, nogil=True)
-def ref_den_rows_h(D, R, w1, radius, dilation, hs, r0, r1):
-    """Rows [r0, r1) of ``ref_den``'s first pass: ``hs = Σ_b w1[b]·valid(i, j + b·dil)``."""
-    W = D.shape[1]
-    v = np.empty(W, np.float64)
-    for i in range(r0, r1):
-        drow = D[i]
-        rrow = R[i]
-        for j in range(W):
-            v[j] = 1.0 if ((drow[j] == drow[j]) & (rrow[j] == rrow[j])) else 0.0
-        h = hs[i]
-        for j in range(W):
-            h[j] = 0.0
-        for b in range(-radius, radius + 1):
-            dj = b * dilation
-            j0 = max(0, -dj)
-            j1 = min(W, W - dj)
-            n = j1 - j0
-            if n <= 0:
-                continue
-            wb = w1[b + radius]
-            ho = h[j0:j1]
-            vq = v[j0 + dj:j1 + dj]
-            for t in range(n):
-                ho[t] += wb * vq[t]
-
-
-@njit(cache=True, nogil=True)
 def ref_den_rows_v(hs, w1, radius, dilation, den, r0, r1):
     """Rows [r0, r1) of ``ref_den``'s second pass: ``den = Σ_a w1[a]·hs(i + a·dil)``."""
     H, W = hs.shape
@@ -945,7 +918,7 @@ def ref_permute_rows(Dq, Rq, Dp, Rp, r0, r1, pad_left, dil, seg):
     """Rows [r0, r1) of the column-permuted NaN-padded copies ``Dp``/``Rp`` of the prepared
     reference-variant maps (``prep_ref``): image column j at ``pad_left + (j % dil)·seg +
     j // dil`` (each residue class modulo the dilation contiguous), NaN elsewhere and in the
-    rows >= H (the explicit-SIMD reference kernel's input, ``irgen.ir_ref_votes_avx512``)."""
+    rows >= H (the explicit-SIMD reference kernel's input, ``irgen_ref.ir_ref_votes_avx512``)."""
     H, W = Dq.shape
     Wp = Dp.shape[1]
     nan = np.float32(np.nan)
@@ -971,7 +944,7 @@ def ref_merge_rows(buf, rows_per, pad_left, dil, seg, D, R, den, scale, out, r0,
     """Rows [r0, r1) of the reference variant's ``C = 1 − num·scale / den`` from the int32
     against-weight buffers of the column-permuted kernel (blocks summed as in
     ``ref_conf_sym``, exact integers), float32; invalid centre (D or R NaN) or den <= 0 → 0.
-    ``D``/``R``/``den``: the prepared maps and the weight sums in image layout."""
+    ``D``/``R``: the prepared maps (image layout); ``den``: the weight sums, column-permuted."""
     nb, BR, Wb = buf.shape
     H, W = D.shape
     zero = np.float32(0.0)
@@ -992,10 +965,10 @@ def ref_merge_rows(buf, rows_per, pad_left, dil, seg, D, R, den, scale, out, r0,
             k0 = pad_left + r * seg
             for q in range((W - r + dil - 1) // dil):
                 j = q * dil + r
-                if drow[j] != drow[j] or rrow[j] != rrow[j] or dn[j] <= 0.0:
+                if drow[j] != drow[j] or rrow[j] != rrow[j] or dn[k0 + q] <= 0.0:
                     orow[j] = zero
                 else:
-                    orow[j] = np.float32(1.0 - (np.float64(num[k0 + q]) * scale) / dn[j])
+                    orow[j] = np.float32(1.0 - (np.float64(num[k0 + q]) * scale) / dn[k0 + q])
 
 
 # --------------------------------------------------------------------------------------------

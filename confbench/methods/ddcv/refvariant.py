@@ -124,7 +124,9 @@ def _stages(backend):
         return K.gamma_rows_clamped(D0, R, odi, odj)
 
     if simd:
-        return dict(prep=runtime.ref_prep, gamma=gamma, den=runtime.ref_den, conf=conf)
+        # Σw is formed on the permuted maps inside ref_conf_simd: the den stage passes w1 on
+        return dict(prep=runtime.ref_prep, gamma=gamma, den=lambda D, R, w1, radius, dilation: w1,
+                    conf=conf)
     return dict(prep=_with_d0(lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg))),
                 gamma=gamma, den=K.ref_den, conf=conf)
 

@@ -223,10 +223,12 @@ def ref_simd_ok(radius) -> bool:
     return radius <= VOTE_REACH
 
 
-def ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation, nthreads=None):
-    """Reference-variant confidence (before the left-right step) on the AVX-512 kernel:
+def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, nthreads=None):
+    """Reference-variant confidence (before the left-right step) on the AVX-512 kernels:
     column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image layout, NaN =
-    invalid), symmetric integer against-weights, merge. Bitwise ``kernels_numba.ref_conf_sym``."""
+    invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ref_den_rows_v``, the same
+    float64 operations as ``kernels_numba.ref_den``), symmetric integer against-weights, merge.
+    Bitwise ``kernels_numba.ref_conf_sym`` of ``ref_den``."""
     isa = irgen.AVX512
     jit.require(isa, "simd-avx512")
     nthreads = threads() if nthreads is None else nthreads
@@ -240,9 +242,16 @@ def ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation, nthreads
     rng, _ = _ranges(n, nb)
     run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
                 for a, b in rng], nthreads)
+    rng, rows_per = _ranges(H, nb)
+    hs = np.zeros((H, Wq), np.float64)
+    den = np.empty((H, Wq), np.float64)
+    fh = jit.kernel("ref-den-h", tuple(float(x) for x in w1), isa).fn
+    run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, hs.ctypes.data, Wq)
+                for a, b in rng], nthreads)
+    run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
+               nthreads)
     pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
     fn = jit.kernel("ref-votes", pairs, isa).fn
-    rng, rows_per = _ranges(H, nb)
     buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
     pR, pD = Rp.ctypes.data, Dp.ctypes.data
     t = [float(x) for x in th]
@@ -274,20 +283,6 @@ def ref_gamma3(D0, R, nthreads=None):
     rng, _ = _ranges(H, nblocks(H, nthreads))
     run_blocks([lambda a=a, b=b: K.gamma_rows_clamped3(D0, R, *out, a, b) for a, b in rng], nthreads)
     return out
-
-
-def ref_den(D, R, w1, radius, dilation, nthreads=None):
-    """``kernels_numba.ref_den`` (separable Σw over valid taps, float64) on the thread pool."""
-    nthreads = threads() if nthreads is None else nthreads
-    H, W = D.shape
-    hs = np.empty((H, W), np.float64)
-    den = np.empty((H, W), np.float64)
-    rng, _ = _ranges(H, nblocks(H, nthreads))
-    run_blocks([lambda a=a, b=b: K.ref_den_rows_h(D, R, w1, radius, dilation, hs, a, b) for a, b in rng],
-               nthreads)
-    run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
-               nthreads)
-    return den
 
 
 def lr_warp_diff(DL, DR, nthreads=None):
