@@ -96,7 +96,7 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
         log(f"resuming: {len(plan.tasks) - len(todo)} of {len(plan.tasks)} tasks already finished in {out}")
     if log and total and n_pairs < total:
         log(f"reusing {total - n_pairs} of {total} stored (frame, input, method) results")
-    if log and set(reasons) - {"new"}:  # something stored no longer applies: say what and why
+    if log and reasons and (n_pairs < total or set(reasons) - {"new"}):  # resuming, or stale results: say why
         log(f"{len(todo)} task(s) to compute ({n_pairs} method results): " +
             ", ".join(f"{n} {why}" for why, n in reasons.most_common()))
     meta = _run_meta(cfg, plan, protocol, executor)
@@ -147,7 +147,24 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
         "timing": {"warmup": cfg.warmup, "repeats": cfg.repeats, "statistic": "median of repeats",
                    "excludes": "file I/O, input matching, relative-depth inference"},
         "reldepth_simulated": is_simulated(plan.reldepth),
+        "kernels": _kernel_records(plan),
     }
+
+
+def _kernel_records(plan: Plan) -> dict:
+    """Which exact backend (and ISA) each DDCV method runs on this host (outputs are bitwise the
+    same on every backend; recorded as a convention of the run)."""
+    from ..methods.ddcv import backend_record
+
+    out = {}
+    for m in plan.methods:
+        name = m.record.get("name")
+        if name in ("ddcv", "ddcv-ref"):
+            try:
+                out[m.label] = backend_record(name, dict(m.method.params))
+            except ConfbenchError as exc:
+                out[m.label] = {"error": str(exc)}
+    return out
 
 
 def _input_sources(plan: Plan) -> dict:
