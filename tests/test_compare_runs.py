@@ -53,3 +53,20 @@ def test_compare_needs_two_runs(runs, capsys):
     a, _, _ = runs
     assert main(["compare", str(a)]) == 1
     assert "at least two" in capsys.readouterr().err
+
+
+def test_compare_cells_says_whether_two_folders_are_equal_apart_from_timings(runs, tmp_path, capsys):
+    import shutil
+
+    a, b, _ = runs
+    copy = tmp_path / "A2"
+    shutil.copytree(a, copy)
+    pf = pd.read_csv(copy / "per_frame.csv")
+    pf["time_ms"] = pf["time_ms"] * 2          # timings may differ
+    pf.to_csv(copy / "per_frame.csv", index=False, float_format="%.17g")
+    assert main(["compare", str(a), str(copy), "--cells"]) == 0
+    out = capsys.readouterr().out
+    assert "equal in every non-timing cell" in out and "per_frame.csv identical" in out
+    assert main(["compare", str(a), str(b), "--cells"]) == 0   # da.radius differs: its cells move
+    out = capsys.readouterr().out
+    assert "NOT equal" in out and "per_frame.csv DIFFERS" in out and "differing cells" in out
