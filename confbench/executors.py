@@ -84,9 +84,14 @@ class ProcessExecutor:
                 while True:
                     nxt = self._next(state, len(running))
                     while nxt is not None:
-                        running[pool.submit(fn, nxt[1])] = nxt
+                        try:
+                            running[pool.submit(fn, nxt[1])] = nxt
+                        except BrokenProcessPool:   # broke since the last wait: this task never started
+                            state["pending"].appendleft(nxt)
+                            lost.append(None)
+                            break
                         nxt = self._next(state, len(running))
-                    if not running:
+                    if lost or not running:
                         break
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for f in done:
@@ -104,13 +109,13 @@ class ProcessExecutor:
                         yield task, res
                         del res
                     if lost:
-                        lost += list(running.values())
                         break
             except BaseException:
                 for f in running:
                     f.cancel()
                 raise
-        if lost:
+        lost = [x for x in lost if x is not None] + list(running.values())
+        if lost or running:
             self.restarts += 1
             for i, task in lost:
                 state["attempts"][i] = state["attempts"].get(i, 0) + 1
