@@ -114,8 +114,8 @@ class ProcessExecutor:
                 for f in running:
                     f.cancel()
                 raise
-        lost = [x for x in lost if x is not None] + list(running.values())
-        if lost or running:
+        lost = [x for x in lost if x is not None] + list(running.values())  # the broken pool's running tasks too
+        if lost:
             self.restarts += 1
             for i, task in lost:
                 state["attempts"][i] = state["attempts"].get(i, 0) + 1

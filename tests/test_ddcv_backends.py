@@ -229,6 +229,7 @@ def test_backend_record_for_run_records():
 
     rec = backend_record("ddcv", {"radius": 5, "backend": "numba"})
     assert rec["backend"] in dispatch.COMPILED and rec["isa"] and rec["dispatch"]["backend"]
+    assert "/" not in rec["dispatch"].get("cache", "")   # the cache file by name: no folder of this machine
     assert backend_record("ddcv", {"weights": "gaussian"})["backend"] in ("numba-auto", "numpy")
     assert backend_record("ddcv", {"backend": "numpy"})["backend"] == "numpy"
     assert backend_record("ddcv-ref", {})["backend"] in ("simd-avx512", "numba-auto", "numpy")

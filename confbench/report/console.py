@@ -10,7 +10,7 @@ better than the runner-up (stored statistics).
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional
+from typing import Dict, List
 
 from ..results.statistics import best_two
 from .tables import DAGGER, SIM_NOTE, code_name, display_name, fmt_num
@@ -90,6 +90,6 @@ def console_summary(meta: dict, summary, per_frame, stats=None) -> Dict[str, str
     return {"table2": console_table2(meta, summary, stats), "table3": console_table3(meta, per_frame)}
 
 
-def closing_line(out, report: Optional[str] = None) -> str:
+def closing_line(out) -> str:
     """The run's last line: where its results are and how to see them."""
     return f"results: {out}  (tables: {out}/tables/tables.md; page: confbench report {out})"

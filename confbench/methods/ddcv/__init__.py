@@ -69,6 +69,8 @@ accumulated in the same per-pixel order by every backend.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 from typing import Optional
 
 from ..base import register_method
@@ -133,4 +135,7 @@ def backend_record(method: str, params: Optional[dict] = None) -> dict:
         ran = resolve_ref_backend(backend, int(params.get("radius", 6)))
     else:
         raise ValueError(f"backend_record: {method!r} is not a DDCV method")
-    return {"backend": ran, "isa": dispatch.isa_of(ran), "dispatch": dispatch.selected_backend().as_dict()}
+    choice = dispatch.selected_backend().as_dict()
+    if choice.get("cache"):  # records name the cache file, not this machine's folders
+        choice["cache"] = Path(choice["cache"]).name
+    return {"backend": ran, "isa": dispatch.isa_of(ran), "dispatch": choice}
