@@ -6,7 +6,11 @@ from __future__ import annotations
 import re
 from typing import Dict, List, NamedTuple, Tuple
 
-from ..errors import ConfigError
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from .disparity import d1_indicator
+
 
 class Criterion(NamedTuple):
     """One error criterion. ``name``: "epe", "bad<τ>" or "d1"; ``key``: "" for the primary one
@@ -82,3 +86,16 @@ def parse_metrics(text: str) -> Dict[str, object]:
         extras.append(_crit_name(k, t))
     over["extra_metrics"] = tuple(extras)
     return over
+
+
+def criterion_values(err, crit: Criterion, gt=None) -> np.ndarray:
+    """Values averaged along a curve: ``err`` (px, its own float dtype) for "epe", the float32
+    indicator ``err > tau`` for "bad", the float32 D1 indicator (needs ``gt``) for "d1"."""
+    e = np.asarray(err).ravel()
+    if crit.kind == "epe":
+        return e
+    if crit.kind == "bad":
+        return (e > crit.tau).astype(np.float32)
+    if gt is None:
+        raise InputError(f"criterion '{crit.name}' needs the GT values at the evaluated pixels (gt=...)")
+    return d1_indicator(e, np.asarray(gt).ravel()).astype(np.float32)

@@ -53,30 +53,18 @@ import numpy as np
 
 from ..errors import InputError
 from .disparity import d1_indicator
-from .criteria import Criterion, criteria
+from .criteria import Criterion, criteria, criterion_values
 from .protocol import Protocol, get_protocol, prepare_confidence
-from .selection import _stream_prefix_sums
-from .roc import (_curve_from_sums, auc_ratio, curve_area, density_grid,
-                  neg_percentile_curve, optimal_bad_auc_closed_form, optimal_curve, percentile_curve,
+from .pooled import _criterion_columns, _d1_columns, pooled_result
+from .reduction import Reduction
+from .roc import (auc_ratio, density_grid,
+                  neg_percentile_curve, optimal_curve, percentile_curve,
                   prefix_lengths, roc_curve, ties_at_cuts)
 
 __all__ = ["frame_result", "CurveAccumulator", "metric_values", "criterion_values",
            "DEFAULT_MEMORY_BUDGET"]
 
 DEFAULT_MEMORY_BUDGET = 256 * 2 ** 20  # bytes of pixel chunks kept in memory
-
-
-def criterion_values(err, crit: Criterion, gt=None) -> np.ndarray:
-    """Values averaged along a curve: ``err`` (px, its own float dtype) for "epe", the float32
-    indicator ``err > tau`` for "bad", the float32 D1 indicator (needs ``gt``) for "d1"."""
-    e = np.asarray(err).ravel()
-    if crit.kind == "epe":
-        return e
-    if crit.kind == "bad":
-        return (e > crit.tau).astype(np.float32)
-    if gt is None:
-        raise InputError(f"criterion '{crit.name}' needs the GT values at the evaluated pixels (gt=...)")
-    return d1_indicator(e, np.asarray(gt).ravel()).astype(np.float32)
 
 
 def metric_values(err, protocol: Protocol, gt=None) -> np.ndarray:
@@ -113,35 +101,6 @@ def _needs_gt(p: Protocol) -> bool:
     return any(k.kind == "d1" for k in criteria(p))
 
 
-def _closed_optimum(p: Protocol, crit: Criterion, eps: float) -> Optional[float]:
-    return None if crit.kind == "epe" else optimal_bad_auc_closed_form(min(max(eps, 0.0), 1.0)) * p.scale
-
-
-def _random_auc(p: Protocol, mean: float) -> float:
-    """Expected AUC of a uniformly random order: every prefix has the mean value (all pixels tied)."""
-    cur = np.full(p.density_steps + 1, float(mean))
-    cur[0] = 0.0
-    return curve_area(cur, p.density_steps, p.thresholds, p.density_zero) * p.scale
-
-
-def _criterion_columns(p: Protocol, crit: Criterion, cur, opt, mean: float) -> Dict[str, object]:
-    """auc / opt_auc / ratio / mean / curves (+ baselines) of one criterion, under its key names."""
-    area = lambda y: curve_area(y, p.density_steps, p.thresholds, p.density_zero) * p.scale  # noqa: E731
-    a = area(cur)
-    o_sorted = area(opt)
-    o_closed = _closed_optimum(p, crit, mean)
-    o = o_closed if p.optimum == "closed-form" else o_sorted
-    out = {crit.suffix("auc"): a, crit.suffix("opt_auc"): o, crit.suffix("ratio"): auc_ratio(a, o),
-           crit.suffix("mean"): float(mean), crit.curve_key("curve"): np.asarray(cur, dtype=np.float64),
-           crit.curve_key("opt_curve"): np.asarray(opt, dtype=np.float64)}
-    if p.baselines:
-        out[crit.suffix("opt_auc_sorted")] = o_sorted
-        if o_closed is not None:
-            out[crit.suffix("opt_auc_closed")] = o_closed
-        out[crit.suffix("random_auc")] = _random_auc(p, mean)
-    return out
-
-
 def _uncertainty_stats(e: np.ndarray, c: Optional[np.ndarray], k: float,
                        sums: Optional[Dict[str, float]] = None) -> Dict[str, float]:
     """SEDNet's statistics (``generate_statistic.py``) with S = -conf, in float64."""
@@ -162,16 +121,6 @@ def _uncertainty_stats(e: np.ndarray, c: Optional[np.ndarray], k: float,
             out["abs_epe_minus_s_std"] = float(m.std())
         out["n_nonfinite_conf"] = int((~fin).sum())
     return out
-
-
-def _d1_columns(p: Protocol, d1c, eps: float) -> Dict[str, object]:
-    """SEDNet's density-D1 figure (``protocol.d1_auc``) under the criterion names of ``d1``:
-    ``auc_d1``, ``opt_auc_d1`` (closed form eps + (1 - eps) ln(1 - eps)), ``ratio_d1``, ``mean_d1``
-    (the D1 rate of all evaluated pixels), ``d1_curve``."""
-    a = curve_area(d1c, p.density_steps, "prefix", p.density_zero) * p.scale
-    o = optimal_bad_auc_closed_form(eps) * p.scale
-    return {"auc_d1": a, "opt_auc_d1": o, "ratio_d1": auc_ratio(a, o), "mean_d1": eps,
-            "d1_curve": np.asarray(d1c, dtype=np.float64)}
 
 
 def _frame_curves(p: Protocol, crits: List[Criterion], V: np.ndarray, e: np.ndarray,
@@ -253,7 +202,7 @@ class CurveAccumulator:
         self._tmpdir_parent = tmpdir
         self._spill_dir: Optional[str] = None
         self._finalizer = None
-        self._chunks: List[tuple] = []   # ("mem", conf, err, gt) or ("npy", conf_path, err_path, gt_path)
+        self._chunks: List[tuple] = []   # ("mem", conf, err, gt, table) or ("npy", conf_path, err_path, gt_path, None)
         self._mem_bytes = 0
         self._frames: List[Dict[str, object]] = []
         self._with_conf: Optional[bool] = None
@@ -265,10 +214,14 @@ class CurveAccumulator:
         self._f64 = False
 
     # -- feeding ---------------------------------------------------------
-    def add(self, err, conf=None, gt=None) -> None:
-        """Add one frame's evaluated pixels (1-D ``err`` px, ``conf`` or None, ``gt`` px for D1)."""
+    def add(self, err, conf=None, gt=None, table=None) -> None:
+        """Add one frame's evaluated pixels (1-D ``err`` px, ``conf`` or None, ``gt`` px for D1);
+        or, instead of ``conf``, the method's tie ``table`` on the frame
+        (:class:`confbench.results.store.Table`, pooled protocols with exact ties only)."""
         e, c, g = _check_inputs(err, conf, gt)
-        with_conf = c is not None
+        if table is not None and (c is not None or self.protocol.pooling != "pooled" or self.protocol.ties != "exact"):
+            raise InputError("CurveAccumulator: a tie table replaces conf, under pooled exact-ties protocols only")
+        with_conf = c is not None or table is not None
         if self._with_conf is None:
             self._with_conf = with_conf
         elif self._with_conf != with_conf:
@@ -283,6 +236,8 @@ class CurveAccumulator:
         if e.size == 0:
             self.n_skipped += 1
             return
+        if table is not None and int(table.counts.sum()) != e.size:
+            raise InputError(f"CurveAccumulator: the tie table counts {int(table.counts.sum())} pixels, err has {e.size}")
         self.n_frames += 1
         self.n_pixels += e.size
         if self.protocol.pooling == "per-image":
@@ -290,9 +245,9 @@ class CurveAccumulator:
             self._frames.append({k: v for k, v in r.items() if k != "skipped"})
             return
         self._f64 |= e.dtype == np.float64
-        nbytes = e.nbytes + (c.nbytes if c is not None else 0) + (g.nbytes if g is not None else 0)
-        if self._mem_bytes + nbytes <= self.memory_budget:
-            self._chunks.append(("mem", c, e, g))
+        nbytes = sum(a.nbytes for a in (e, c, g) if a is not None)
+        if table is not None or self._mem_bytes + nbytes <= self.memory_budget:
+            self._chunks.append(("mem", c, e, g, table))
             self._mem_bytes += nbytes
         else:
             self._chunks.append(self._spill(c, e, g))
@@ -311,33 +266,16 @@ class CurveAccumulator:
             np.save(path, arr)
             paths.append(path)
         self.n_spilled += 1
-        return ("npy", *paths)
+        return ("npy", *paths, None)
 
-    def _raw(self) -> Iterator[Tuple[Optional[np.ndarray], np.ndarray, Optional[np.ndarray]]]:
-        for kind, c, e, g in self._chunks:
+    def _raw(self) -> Iterator[tuple]:
+        """(conf, err, gt, table) per frame, in the order added."""
+        for kind, c, e, g, t in self._chunks:
             if kind == "npy":
                 c = np.load(c) if c is not None else None
                 e = np.load(e)
                 g = np.load(g) if g is not None else None
-            yield c, e, g
-
-    def _values(self, e, g, with_d1: bool) -> np.ndarray:
-        rows = [criterion_values(e, k, g) for k in self.criteria]
-        if with_d1:
-            rows.append(d1_indicator(e, g).astype(np.float32))
-        return np.stack(rows)
-
-    def _iter(self, which, with_d1: bool = False) -> Iterator[Tuple[np.ndarray, np.ndarray]]:
-        """Chunks (order key, values (C, m)) for the method ("method") or the optimum of
-        criterion ``i`` (``("optimal", i)``; ``i = -1``: the legacy D1 row)."""
-        for c, e, g in self._raw():
-            if which == "method":
-                yield c, self._values(e, g, with_d1)
-            else:
-                i = which[1]
-                v = (d1_indicator(e, g).astype(np.float32) if i == -1
-                     else criterion_values(e, self.criteria[i], g))
-                yield -v, v[None, :]            # ascending true error (negation is exact)
+            yield c, e, g, t
 
     def close(self) -> None:
         """Drop the pixel data and remove spilled files."""
@@ -374,55 +312,6 @@ class CurveAccumulator:
         base["mean_pooled"] = float(sum(f["mean"] * f["n"] for f in fr) / self.n_pixels)
         return base
 
-    def _pooled_stats(self) -> Dict[str, float]:
-        k = self.protocol.inliers
-        n, sx = 0, 0.0
-        for c, e, g in self._raw():
-            n += e.size
-            sx += float(e.sum(dtype=np.float64))
-        mu = sx / n
-        sq = 0.0
-        for c, e, g in self._raw():
-            sq += float(np.sum((e.astype(np.float64) - mu) ** 2))
-        sd = float(np.sqrt(sq / n))
-        soft = hard = 0
-        for c, e, g in self._raw():
-            x = e.astype(np.float64)
-            soft += int(np.sum(np.abs(x - mu) < k * sd))
-            hard += int(np.sum(x < k))
-        out = {"inlier_share_soft": soft / n, "inlier_share_hard": hard / n}
-        if not self._with_conf:
-            return out
-        m, sS, sX, nonfin = 0, 0.0, 0.0, 0
-        for c, e, g in self._raw():
-            fin = np.isfinite(c)
-            nonfin += int((~fin).sum())
-            m += int(fin.sum())
-            sS += float(-c[fin].sum(dtype=np.float64))
-            sX += float(e[fin].sum(dtype=np.float64))
-        out["n_nonfinite_conf"] = nonfin
-        if m == 0:
-            return out
-        mS, mX = sS / m, sX / m
-        sss = sxx = ssx = sm = 0.0
-        for c, e, g in self._raw():
-            fin = np.isfinite(c)
-            S = -c[fin].astype(np.float64)
-            X = e[fin].astype(np.float64)
-            sss += float(np.sum((S - mS) ** 2))
-            sxx += float(np.sum((X - mX) ** 2))
-            ssx += float(np.sum((S - mS) * (X - mX)))
-            sm += float(np.sum(np.abs(X - S)))
-        mm = sm / m
-        smm = 0.0
-        for c, e, g in self._raw():
-            fin = np.isfinite(c)
-            smm += float(np.sum((np.abs(e[fin].astype(np.float64) + c[fin].astype(np.float64)) - mm) ** 2))
-        den = np.sqrt(sss * sxx)
-        out.update(pearson=float(ssx / den) if den > 0 else float("nan"),
-                   abs_epe_minus_s_mean=mm, abs_epe_minus_s_std=float(np.sqrt(smm / m)))
-        return out
-
     def result(self) -> Dict[str, object]:
         """Keys as :func:`frame_result` (``curve``/``opt_curve`` float64, steps+1 points, metric
         units; ``auc``/``opt_auc`` × scale; ``ratio``; ``mean``; extra criteria, baselines,
@@ -438,53 +327,6 @@ class CurveAccumulator:
             return base
         if p.pooling == "per-image":
             return self._per_image_result(base)
-        n = self.n_pixels
-        lengths = prefix_lengths(n, dens, p.prefix)
-        with_d1 = bool(p.d1_auc and self._with_gt)
-        C = len(self.criteria)
-        opts = []
-        f64 = self._f64
-        for i in range(C):
-            if f64:     # float64 errors: order keys are float64 too, sorted in memory (no float32 radix)
-                v = np.concatenate([criterion_values(e, self.criteria[i], g) for _, e, g in self._raw()])
-                opts.append(optimal_curve(v, dens, p.prefix))
-                continue
-            opts.append(_curve_from_sums(
-                lambda ks, i=i: _stream_prefix_sums(lambda: self._iter(("optimal", i)), n, ks, "exact"),
-                lengths, dens)[0])
-        cur_all = None
-        info: Dict[str, np.ndarray] = {}
-        if self._with_conf:
-            cur_all = _curve_from_sums(
-                lambda ks: _stream_prefix_sums(lambda: self._iter("method", with_d1), n, ks, p.ties, info),
-                lengths, dens)
-        sums = np.zeros(C)
-        d1_bad = 0.0
-        for c, e, g in self._raw():
-            v = self._values(e, g, with_d1)
-            sums += v[:C].sum(axis=1, dtype=np.float64)
-            if with_d1:
-                d1_bad += float(v[C].sum(dtype=np.float64))
-        for i, k in enumerate(self.criteria):
-            cur = opts[i] if cur_all is None else cur_all[i]
-            base.update(_criterion_columns(p, k, cur, opts[i], sums[i] / n))
-        if cur_all is not None:
-            if info:
-                want = np.unique(np.floor(lengths[lengths >= 1]).astype(np.int64))
-                sel = np.isin(info["pos_k"], want)
-                base["ties_at_cuts"] = int(np.sum((info["pos_k"] - info["c_gt"] < info["c_eq"])[sel]))
-            else:   # numpy-argsort: count on the concatenated confidences
-                conf_all = np.concatenate([c for c, _, _ in self._raw()])
-                base["ties_at_cuts"] = ties_at_cuts(conf_all, np.floor(lengths))
-        if with_d1:
-            if cur_all is not None:
-                d1c = cur_all[C]
-            else:
-                d1c = _curve_from_sums(
-                    lambda ks: _stream_prefix_sums(lambda: self._iter(("optimal", -1)), n, ks, "exact"),
-                    lengths, dens)[0]
-            eps = d1_bad / n
-            base.update(_d1_columns(p, d1c, eps))
-        if p.uncertainty_stats:
-            base.update(self._pooled_stats())
+        red = Reduction(lambda _: ((e, c, g, t) for c, e, g, t in self._raw()), [None])
+        base.update(pooled_result(p, red, bool(self._with_conf), bool(self._with_gt)))
         return base

@@ -6,12 +6,13 @@ Equal to sorting every pixel (:func:`confbench.metrics.roc.roc_curve`) bit for b
 """
 from __future__ import annotations
 
-from typing import Callable, Iterator, Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 from numba import njit
 
 from .roc import _finish, _takes, _TieSums
+
 
 def _f32_keys(c: np.ndarray) -> np.ndarray:
     """Order-preserving uint32 keys of float32 values (no NaN; -0.0 must be +0.0)."""
@@ -54,37 +55,101 @@ def _rank_in_hist(hist: np.ndarray, ranks: np.ndarray) -> Tuple[np.ndarray, np.n
     return b, above
 
 
-def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarray]]],
-                        n: int, ks: np.ndarray, ties: str, info: Optional[dict] = None) -> np.ndarray:
-    """``prefix_sums`` over the concatenation of ``chunks()`` (each (conf f32 (m,), vals (C, m))).
+@njit(cache=True, nogil=True)
+def _hist_hi_w(bits, w, hist):
+    """:func:`_hist_hi` with a weight (pixel count) per item."""
+    for j in range(bits.shape[0]):
+        b = bits[j]
+        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
+        hist[key >> 16] += w[j]
 
-    ``info`` (a dict) receives ``pos_k``, ``c_gt``, ``c_eq``: the positive prefix lengths, and for
-    each the numbers of pixels above / tied with its threshold."""
-    if ties == "numpy-argsort":
-        cs, vs = zip(*chunks())
-        from .roc import prefix_sums
-        return prefix_sums(np.concatenate(vs, axis=1), np.concatenate(cs), ks, ties)
-    ks = np.asarray(ks, dtype=np.int64)
-    nch = None
-    pos_k = np.unique(ks[ks > 0])
-    # pass 1: histogram of the high 16 bits of the keys
-    hist_hi = np.zeros(65536, dtype=np.int64)
-    for c, v in chunks():
-        nch = v.shape[0]
-        _hist_hi(np.ascontiguousarray(c).view(np.uint32), hist_hi)
-    out = np.zeros((nch, ks.size), dtype=np.float64)
-    if pos_k.size == 0:
-        return out
+
+@njit(cache=True, nogil=True)
+def _hist_lo_w(bits, w, lut, hist_lo):
+    """:func:`_hist_lo` with a weight (pixel count) per item."""
+    for j in range(bits.shape[0]):
+        b = bits[j]
+        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
+        s = lut[key >> 16]
+        if s >= 0:
+            hist_lo[s, key & 0xFFFF] += w[j]
+
+
+@njit(cache=True, nogil=True)
+def _bucket_w(conf, vals, w, u, cnt, sums):
+    """Counts (weights) and float64 sums per bucket of the sorted thresholds ``u`` (buckets as in
+    :func:`confbench.metrics.roc._bucket_pass`; order-free, so partial results add up)."""
+    m = u.shape[0]
+    for j in range(conf.shape[0]):
+        x = conf[j]
+        lo = 0
+        for i in range(m):
+            lo += u[i] < x
+        b = 2 * lo
+        if lo < m:
+            if u[lo] == x:
+                b += 1
+        cnt[b] += w[j]
+        for ch in range(vals.shape[0]):
+            sums[ch, b] += vals[ch, j]
+
+
+def _bits(c):
+    return np.ascontiguousarray(c, dtype=np.float32).view(np.uint32)
+
+
+def _weights(c, w):
+    return np.ones(c.shape[0], dtype=np.int64) if w is None else np.ascontiguousarray(w, dtype=np.int64)
+
+
+def pass_hist_hi(chunks) -> np.ndarray:
+    """Pass 1 over chunks ``(conf f32 (m,), vals (C, m), weights (m,) or None)``: the 65,536-bin
+    histogram of the high 16 bits of the order keys (int64 counts; partial results add up)."""
+    hist = np.zeros(65536, dtype=np.int64)
+    for c, _, w in chunks:
+        if w is None:
+            _hist_hi(_bits(c), hist)
+        else:
+            _hist_hi_w(_bits(c), _weights(c, w), hist)
+    return hist
+
+
+def pass_hist_lo(chunks, lut: np.ndarray, nbins: int) -> np.ndarray:
+    """Pass 2: histograms of the low 16 bits inside the ``nbins`` high bins that ``lut`` maps."""
+    hist_lo = np.zeros((nbins, 65536), dtype=np.int64)
+    for c, _, w in chunks:
+        if w is None:
+            _hist_lo(_bits(c), lut, hist_lo)
+        else:
+            _hist_lo_w(_bits(c), _weights(c, w), lut, hist_lo)
+    return hist_lo
+
+
+def pass_buckets(chunks, u: np.ndarray, nch: int) -> dict:
+    """Pass 3 (exact ties): per-bucket counts and sums around the thresholds ``u``."""
+    cnt = np.zeros(2 * u.size + 1, dtype=np.int64)
+    sums = np.zeros((nch, 2 * u.size + 1), dtype=np.float64)
+    for c, v, w in chunks:
+        _bucket_w(np.ascontiguousarray(c, dtype=np.float32), np.ascontiguousarray(v), _weights(c, w), u, cnt, sums)
+    return {"cnt": cnt, "sums": sums}
+
+
+class _Buckets(NamedTuple):
+    cnt: np.ndarray
+    sums: np.ndarray
+
+
+def _thresholds(red, n: int, pos_k: np.ndarray):
+    """Exact threshold keys at the positive prefix lengths ``pos_k`` and, for each, the pixel
+    counts above / tied (two histogram passes of the reduction ``red``)."""
+    hist_hi = red.total(pass_hist_hi)
     if int(hist_hi.sum()) != n:
         raise AssertionError("internal error: chunk sizes changed between passes")
     b_hi, above_hi = _rank_in_hist(hist_hi, pos_k)
     bins = np.unique(b_hi)
     lut = np.full(65536, -1, dtype=np.int64)
     lut[bins] = np.arange(bins.size)
-    # pass 2: low 16 bits inside the bins that hold a threshold
-    hist_lo = np.zeros((bins.size, 65536), dtype=np.int64)
-    for c, _ in chunks():
-        _hist_lo(np.ascontiguousarray(c).view(np.uint32), lut, hist_lo)
+    hist_lo = red.total(pass_hist_lo, lut, int(bins.size))
     keys = np.zeros(pos_k.size, dtype=np.uint32)
     c_gt = np.zeros(pos_k.size, dtype=np.int64)
     c_eq = np.zeros(pos_k.size, dtype=np.int64)
@@ -94,15 +159,46 @@ def _stream_prefix_sums(chunks: Callable[[], Iterator[Tuple[np.ndarray, np.ndarr
         keys[sel] = (np.uint32(bin_) << np.uint32(16)) | lo.astype(np.uint32)
         c_gt[sel] = above_hi[sel] + above_lo
         c_eq[sel] = hist_lo[s][lo]
+    return keys, c_gt, c_eq
+
+
+def stream_prefix_sums(red, n: int, nch: int, ks: np.ndarray, ties: str, info: Optional[dict] = None) -> np.ndarray:
+    """``prefix_sums`` (C = ``nch`` value rows) over every chunk of the reduction ``red``
+    (:class:`confbench.metrics.reduction.Reduction`: chunks ``(conf, vals, weights)`` of n pixels
+    in all, weights = pixels per item, None = 1).
+
+    Exact ties need only order-free sums, so every pass is a sum of partial results (serial, or
+    a cluster job); "sort" follows the tie blocks in chunk order (one process), "numpy-argsort"
+    concatenates every chunk. ``info`` (a dict) receives ``pos_k``, ``c_gt``, ``c_eq``: the
+    positive prefix lengths, and for each the numbers of pixels above / tied with its threshold."""
+    if ties == "numpy-argsort":
+        from .roc import prefix_sums
+
+        items = list(red.chunks())
+        if any(w is not None for _, _, w in items):
+            raise AssertionError("internal error: weighted chunks under ties='numpy-argsort'")
+        return prefix_sums(np.concatenate([v for _, v, _ in items], axis=1),
+                           np.concatenate([c for c, _, _ in items]), ks, ties)
+    ks = np.asarray(ks, dtype=np.int64)
+    pos_k = np.unique(ks[ks > 0])
+    out = np.zeros((nch, ks.size), dtype=np.float64)
+    if pos_k.size == 0:
+        return out
+    keys, c_gt, c_eq = _thresholds(red, n, pos_k)
     if info is not None:
         info.update(pos_k=pos_k, c_gt=c_gt, c_eq=c_eq)
     thr = _keys_to_f32(keys).astype(np.float64)
     u = np.unique(thr)
     ti = np.searchsorted(u, thr)
-    # pass 3: bucket sums in pixel order
-    ts = _TieSums(u, nch, _takes(pos_k, ti, c_gt, u.size) if ties == "sort" else None)
-    for c, v in chunks():
-        ts.add(c, v)
+    if ties == "sort":   # pass 3 in pixel order: partial tie blocks depend on it
+        ts = _TieSums(u, nch, _takes(pos_k, ti, c_gt, u.size))
+        for c, v, w in red.chunks():
+            if w is not None:
+                raise AssertionError("internal error: weighted chunks under ties='sort'")
+            ts.add(c, v)
+    else:
+        b = red.total(pass_buckets, u, nch)
+        ts = _Buckets(b["cnt"], b["sums"])
     vals = _finish(pos_k, ti, c_gt, c_eq, ts, ties)
     out[:, ks > 0] = vals[:, np.searchsorted(pos_k, ks[ks > 0])]
     return out
