@@ -209,7 +209,13 @@ def cmd_plot(args) -> int:
 def cmd_summarize(args) -> int:
     from .results import summarize
 
-    summarize(args.run, progress=True)
+    if args.workers is None and args.scheduler is None:
+        summarize(args.run, progress=True)
+        return 0
+    from .results.dask_pool import DaskPool
+
+    with DaskPool(workers=args.workers, scheduler=args.scheduler, frames_per_partition=args.frames_per_partition) as pool:
+        summarize(args.run, progress=True, pool=pool)
     return 0
 
 
@@ -416,6 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_subcommands(sub)  # confbench compare RUN_A RUN_B ..., confbench report RUN
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
     s.add_argument("run")
+    s.add_argument("--workers", type=int, default=None,
+                   help="pool the curves as a Dask job on a local cluster of N worker processes")
+    s.add_argument("--scheduler", default=None, help="pool the curves on a running Dask cluster (tcp://HOST:8786)")
+    s.add_argument("--frames-per-partition", type=int, default=32,
+                   help="stored frames one worker reads per pass (Dask pooling; default 32)")
     s.set_defaults(func=cmd_summarize)
     m = sub.add_parser("methods", help="list confidence methods by family")
     m.add_argument("--json", action="store_true")

@@ -33,6 +33,29 @@ def exact_ties_curve(err, conf, steps: int = 20) -> np.ndarray:
     return np.array(out)
 
 
+def exact_ties_curve_from_tables(tables, steps: int = 20) -> np.ndarray:
+    """:func:`exact_ties_curve` from per-frame tie tables ``(values, counts, error sums (first row))`` instead of
+    pixels: merge equal values over frames, then the same block interpolation."""
+    v = np.concatenate([np.asarray(t[0], np.float64) for t in tables])
+    n_ = np.concatenate([np.asarray(t[1], np.float64) for t in tables])
+    s_ = np.concatenate([np.asarray(t[2], np.float64).reshape(-1, len(t[0]))[0] for t in tables])
+    vals, inv = np.unique(-v, return_inverse=True)
+    sizes = np.bincount(inv, weights=n_, minlength=vals.size)
+    sums = np.bincount(inv, weights=s_, minlength=vals.size)
+    csize, csum = np.concatenate([[0], np.cumsum(sizes)]), np.concatenate([[0], np.cumsum(sums)])
+    n = int(csize[-1])
+    out = []
+    for j in range(steps + 1):
+        k = math.floor(j * n / steps)
+        if k == 0:
+            out.append(0.0)
+            continue
+        b = int(np.searchsorted(csize, k, side="right") - 1)
+        s = csum[b] + ((k - csize[b]) / sizes[b] * sums[b] if b < sizes.size and k > csize[b] else 0.0)
+        out.append(s / k)
+    return np.array(out)
+
+
 def trapezoid_auc(curve, steps: int = 20) -> float:
     y = np.asarray(curve, np.float64)
     return float(((y[1:] + y[:-1]) / 2).sum() / steps)

@@ -76,14 +76,21 @@ def test_end_to_end_folder(dataset, tmp_path):
     assert curves["__densities__"].shape == (21,)
     assert curves["synth|sgbm|ddcv"].shape == (21,)
     # pooled AUC recomputed independently (plain numpy, tests/refimpl.py) from the saved pixels
-    from refimpl import exact_ties_curve, trapezoid_auc
+    from refimpl import exact_ties_curve, exact_ties_curve_from_tables, trapezoid_auc
 
-    errs, confs = [], []
-    for _, err, conf, _ in results.iter_pixels(out, "synth", "sgbm", "ddcv"):
-        errs.append(err), confs.append(conf)
-    assert len(errs) == 3
-    e, c = np.concatenate(errs).astype(np.float64), np.concatenate(confs).astype(np.float64)
-    assert np.isclose(100 * trapezoid_auc(exact_ties_curve(e, c)), s.loc["ddcv", "auc"], rtol=1e-9)
+    parts = list(results.iter_parts(out, "synth", "sgbm", "ddcv"))
+    assert len(parts) == 3
+    # DDCV's few distinct values are stored as tie tables (values, pixel counts, error sums)
+    assert all(p.table is not None and p.conf is None for p in parts)
+    assert sum(int(p.table.counts.sum()) for p in parts) == s.loc["ddcv", "n_pixels"]
+    auc = 100 * trapezoid_auc(exact_ties_curve_from_tables([p.table for p in parts]))
+    assert np.isclose(auc, s.loc["ddcv", "auc"], rtol=1e-9)
+    # the random confidence keeps its pixels; recomputed from them
+    parts = list(results.iter_parts(out, "synth", "sgbm", "_test_random"))
+    assert all(p.table is None and p.conf is not None for p in parts)
+    e = np.concatenate([p.err for p in parts]).astype(np.float64)
+    c = np.concatenate([p.conf for p in parts]).astype(np.float64)
+    assert np.isclose(100 * trapezoid_auc(exact_ties_curve(e, c)), s.loc["_test_random", "auc"], rtol=1e-9)
 
 
 def test_resume_after_kill_loses_nothing(dataset, tmp_path):

@@ -113,6 +113,8 @@ class RunConfig:
     keep_going: bool = False
     #: bootstrap resamples of the statistics step (intervals, significance; statistics.json)
     n_boot: int = 1000
+    #: what the results folder keeps per task (:mod:`confbench.results.store`; part of every key)
+    store: str = "exact"
     #: what the command line replaced of a config file, in words (run.json "overrides")
     overrides: List[str] = field(default_factory=list)
     #: what was chosen for the user, in words (run.json "notes"; e.g. the default run's set)
@@ -177,7 +179,7 @@ def load_config(path) -> RunConfig:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
-             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics"}
+             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -208,6 +210,12 @@ def load_config(path) -> RunConfig:
     stats = raw.get("statistics", {})
     if not isinstance(stats, dict) or set(stats) - {"n_boot"}:
         raise ConfigError(f"{where}: [statistics] takes n_boot only (bootstrap resamples), got {stats!r}")
+    store = raw.get("store", {})
+    if not isinstance(store, dict) or set(store) - {"mode"}:
+        raise ConfigError(f"{where}: [store] takes mode only (\"exact\" or \"pixels\"), got {store!r}")
+    from ..results.store import DEFAULT_STORE, check_mode
+
+    store_mode = check_mode(str(store.get("mode", DEFAULT_STORE)), f"{where}: [store] mode")
     timing = raw.get("timing", {})
     extra = sorted(set(timing) - {"warmup", "repeats"}) if isinstance(timing, dict) else ["(not a table)"]
     if extra:
@@ -219,7 +227,7 @@ def load_config(path) -> RunConfig:
                      save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
                      keep_going=_bool(raw.get("keep_going", False), "keep_going", where),
-                     n_boot=int(stats.get("n_boot", 1000)))
+                     n_boot=int(stats.get("n_boot", 1000)), store=store_mode)
 
 
 def _bool(v, key: str, where: str) -> bool:

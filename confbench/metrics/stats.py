@@ -78,31 +78,41 @@ class _Sorted:
     binary search over the tie blocks (count below a block = sum over frames of weight x that
     frame's pixels in earlier blocks), exact ties interpolate linearly inside the block."""
 
-    def __init__(self, frames: List[Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]],
-                 protocol: Protocol):
+    def __init__(self, frames: List[tuple], protocol: Protocol):
+        """``frames``: per frame ``(err, conf or None, gt or None)`` or ``(err, None, gt, table)``
+        (a stored tie table, :class:`confbench.results.store.Table`)."""
         from .pooling import _check_inputs, criterion_values
 
         p = protocol
-        vs, cs, fs = [], [], []
-        for i, (err, conf, gt) in enumerate(frames):
-            e, c, g = _check_inputs(err, conf, gt)
+        vs, cs, ns, fs = [], [], [], []
+        for i, fr in enumerate(frames):
+            table = fr[3] if len(fr) > 3 else None
+            if table is not None:         # a stored tie table: one weighted item per distinct value
+                vs.append(table.sums[0].astype(np.float64))
+                cs.append(table.values.astype(np.float64))
+                ns.append(table.counts.astype(np.float64))
+                fs.append(np.full(table.values.size, i, dtype=np.int64))
+                continue
+            e, c, g = _check_inputs(*fr[:3])
             v = criterion_values(e, criteria(p)[0], g).astype(np.float64)
             vs.append(v)
             cs.append(-v if c is None else c.astype(np.float64))   # optimal: ascending error
+            ns.append(np.ones(v.size))
             fs.append(np.full(v.size, i, dtype=np.int64))
-        v, c, f = np.concatenate(vs), np.concatenate(cs), np.concatenate(fs)
+        v, c, w, f = np.concatenate(vs), np.concatenate(cs), np.concatenate(ns), np.concatenate(fs)
         order = np.argsort(-c, kind="stable")
-        v, f, cs_sorted = v[order], f[order], c[order]
+        v, w, f, cs_sorted = v[order], w[order], f[order], c[order]
         new_block = np.ones(cs_sorted.size, dtype=bool)
         new_block[1:] = cs_sorted[1:] != cs_sorted[:-1]
         blk = np.cumsum(new_block) - 1
         self.n_blocks = int(blk[-1]) + 1
-        self.blocks, self.csums, self.sizes = [], [], []
+        self.blocks, self.csums, self.ccounts, self.sizes = [], [], [], []
         for i in range(len(frames)):
             sel = f == i
             self.blocks.append(blk[sel])
             self.csums.append(np.concatenate([[0.0], np.cumsum(v[sel])]))
-            self.sizes.append(int(sel.sum()))
+            self.ccounts.append(np.concatenate([[0.0], np.cumsum(w[sel])]))
+            self.sizes.append(float(w[sel].sum()))
         self.sizes = np.asarray(self.sizes, dtype=np.float64)
         self.protocol = p
 
@@ -110,10 +120,10 @@ class _Sorted:
         """Weighted (count, sum) of the pixels in blocks <= b (b: (B, K) ints, -1 = none)."""
         cn = np.zeros(b.shape)
         sm = np.zeros(b.shape)
-        for i, (bf, cf) in enumerate(zip(self.blocks, self.csums)):
+        for i, (bf, cf, nf) in enumerate(zip(self.blocks, self.csums, self.ccounts)):
             idx = np.searchsorted(bf, b, side="right")
             w = W[:, i][:, None]
-            cn += w * idx
+            cn += w * nf[idx]
             sm += w * cf[idx]
         return cn, sm
 
@@ -177,7 +187,7 @@ def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
     for i, k in enumerate(w):
         if k == 0:
             continue
-        e, c, g = _check_inputs(*frames[i])
+        e, c, g = _check_inputs(*frames[i][:3])
         v = criterion_values(e, criteria(p)[0], g)
         vs += [v] * int(k)
         cs += [c] * int(k)
@@ -191,20 +201,21 @@ def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
 
 def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.ndarray]:
     ones = np.ones(len(frames), dtype=np.int64)
-    if p.optimum == "closed-form" and all(f[1] is None for f in frames):
+    optimum = all(f[1] is None and (len(f) < 4 or f[3] is None) for f in frames)
+    if p.optimum == "closed-form" and optimum:
         from .pooling import _check_inputs, criterion_values
         from .roc import optimal_bad_auc_closed_form
 
         sums, ns = [], []
         for fr in frames:
-            e, _, g = _check_inputs(*fr)
+            e, _, g = _check_inputs(*fr[:3])
             v = criterion_values(e, criteria(p)[0], g)
             sums.append(float(v.sum(dtype=np.float64)))
             ns.append(v.size)
         sums, ns = np.array(sums), np.array(ns, dtype=np.float64)
         cf = lambda w: optimal_bad_auc_closed_form(float(w @ sums / (w @ ns))) * p.scale  # noqa: E731
         return cf(ones), np.array([cf(w) for w in counts])
-    if _fast_ok(p) or all(f[1] is None for f in frames):   # the optimum does not depend on ties
+    if _fast_ok(p) or optimum:   # the optimum does not depend on ties
         s = _Sorted(frames, p)
         reps = np.concatenate([s.aucs(counts[i:i + 250]) for i in range(0, len(counts), 250)])
         return s.auc(ones), reps

@@ -10,10 +10,10 @@ only through it.
 * :mod:`~confbench.results.outcome` — failures, warnings and overrides of a run;
 * :mod:`~confbench.results.compare` — two folders cell by cell (timings apart).
 """
-from .folder import Results, iter_pixels, iter_tasks, read_results, read_run_json
+from .folder import Results, iter_parts, iter_pixels, iter_tasks, read_results, read_run_json
 from .records import OPTIMAL, RESULTS_FORMAT, FrameResult, MethodResult, RunOutcome, TaskResult
 from .statistics import read_statistics
 from .summarize import summarize
 
 __all__ = ["OPTIMAL", "RESULTS_FORMAT", "FrameResult", "MethodResult", "TaskResult", "RunOutcome", "Results",
-           "read_results", "read_run_json", "read_statistics", "iter_pixels", "iter_tasks", "summarize"]
+           "read_results", "read_run_json", "read_statistics", "iter_parts", "iter_pixels", "iter_tasks", "summarize"]

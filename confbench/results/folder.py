@@ -9,7 +9,9 @@
         frame.json      the frame's key and key parts, its 'optimal' row and curve, meta
         frame.npz       the evaluated pixels: err (px), gt (px), row-major pixel order
         m-<method>.json one method's key and key parts, row and curves
-        m-<method>.npz  its confidence at the same pixels (oriented: higher = more confident)
+        m-<method>.npz  its payload: a tie table or its oriented confidences at the same pixels
+                        (what is kept depends on the protocol and store mode:
+                        :mod:`confbench.results.store`; nothing for per-image protocols)
     per_frame.csv       one row per (dataset, input, frame, method)
     summary.csv         one row per (dataset, input, method), incl. "optimal"
     curves.npz          aggregated curves, key "dataset|input|method" (+ "|<name>" for extra curves)
@@ -80,13 +82,13 @@ def write_task(out, relpath: str, result: TaskResult) -> None:
     """Store one task's results (pixels first, then the json that marks each part complete)."""
     d = task_dir(out, relpath)
     frame = result.frame
-    if frame.pixels is not None:
-        atomic_write_with(d / "frame.npz", lambda b: np.savez(b, **frame.pixels))
+    if frame.payload is not None:
+        atomic_write_with(d / "frame.npz", lambda b: np.savez(b, **frame.payload))
         frame.pixels_file = "frame.npz"
     for label, m in result.methods.items():
-        if m.conf is not None:
+        if m.payload is not None:
             name = method_file(label)[:-5] + ".npz"
-            atomic_write_with(d / name, lambda b, c=m.conf: np.savez(b, conf=c))
+            atomic_write_with(d / name, lambda b, p=m.payload: np.savez(b, **p))
             m.pixels_file = name
         atomic_write_json(d / method_file(label), sanitize_paths(m.to_json(), out))
     if result.maps:
@@ -178,31 +180,77 @@ def method_order(meta: dict, present) -> List[str]:
     return order + [m for m in present if m not in order and m != OPTIMAL]
 
 
-def iter_pixels(out, dataset: str, input: str, method: str, meta: Optional[dict] = None
-                ) -> Iterator[Tuple[str, np.ndarray, Optional[np.ndarray], np.ndarray]]:
-    """``(frame_id, err, conf, gt)`` per evaluated frame of (dataset, input), in sorted frame order:
-    1-D arrays at the evaluated pixels, ``err`` and ``gt`` in px, ``conf`` oriented (higher = more
-    confident, non-finite ranked lowest) or None for ``method == "optimal"``. Frames where the
-    method did not produce a result are left out."""
+def entry_frames(out, dataset: str, input: str, method: str, meta: Optional[dict] = None) -> List[tuple]:
+    """``(frame_id, task dir, frame payload file, method payload file or None)`` of every frame of
+    (dataset, input) where ``method`` (or, for ``"optimal"``, the frame) has a stored result with
+    a payload, in sorted frame order: what pooling reads (:func:`load_parts`)."""
     out = Path(out)
     meta = meta or read_run_json(out)
     items = sorted((t for t in manifest(meta) if t["dataset"] == dataset and t["input"] == input),
                    key=lambda t: t["frame"])
+    entries = []
     for t in items:
-        d = task_dir(out, t["dir"])
         fr, mrecs = read_task(out, t["dir"], [] if method == OPTIMAL else [method])
         if fr is None or fr.status != "ok" or not fr.pixels_file:
             continue
-        with np.load(d / fr.pixels_file) as z:
-            err, gt = z["err"], z["gt"]
-        conf = None
+        mfile = None
         if method != OPTIMAL:
             rec = mrecs[method]
             if rec is None or rec.status != "ok" or not rec.pixels_file:
                 continue
-            with np.load(d / rec.pixels_file) as z:
-                conf = z["conf"]
-        yield t["frame"], err, conf, gt
+            mfile = rec.pixels_file
+        entries.append((t["frame"], t["dir"], fr.pixels_file, mfile))
+    return entries
+
+
+def _payload(path: Path) -> tuple:
+    from .store import decode
+
+    with np.load(path) as z:
+        return decode(z)
+
+
+def load_parts(out, entries) -> Iterator:
+    """:class:`confbench.results.store.Part` of each entry of :func:`entry_frames`, one at a time."""
+    from .store import Part, Table
+
+    for fid, rel, ffile, mfile in entries:
+        d = task_dir(out, rel)
+        _, fa = _payload(d / ffile)
+        conf = table = None
+        if mfile is not None:
+            kind, ma = _payload(d / mfile)
+            if kind == "table":
+                table = Table(ma["values"], ma["counts"], ma["sums"])
+            else:
+                conf = ma["conf"]
+        yield Part(fid, fa["err"], fa.get("gt"), conf, table)
+
+
+def load_frames(out, entries) -> Iterator[tuple]:
+    """``(err, conf, gt, table)`` of each entry: the frame parts a pooled reduction reads
+    (:mod:`confbench.metrics.reduction`)."""
+    for p in load_parts(out, entries):
+        yield p.err, p.conf, p.gt, p.table
+
+
+def iter_parts(out, dataset: str, input: str, method: str, meta: Optional[dict] = None) -> Iterator:
+    """The stored frames of one entry (:class:`~confbench.results.store.Part`), in frame order."""
+    return load_parts(out, entry_frames(out, dataset, input, method, meta))
+
+
+def iter_pixels(out, dataset: str, input: str, method: str, meta: Optional[dict] = None
+                ) -> Iterator[Tuple[str, np.ndarray, Optional[np.ndarray], np.ndarray]]:
+    """``(frame_id, err, conf, gt)`` per evaluated frame of (dataset, input), in sorted frame order:
+    1-D arrays at the evaluated pixels, ``err`` and ``gt`` in px, ``conf`` oriented (higher = more
+    confident, non-finite ranked lowest) or None for ``method == "optimal"``. Needs pixel payloads:
+    a method stored as a tie table (the exact store's choice for tie-heavy methods) or a frame
+    stored without GT is refused, naming the store mode that keeps them."""
+    for p in iter_parts(out, dataset, input, method, meta):
+        if p.table is not None or p.gt is None:
+            raise ConfigError(f"{out}: {dataset}/{input}/{p.frame} keeps {'a tie table of ' + method if p.table is not None else 'no GT'} "
+                              "(store mode 'exact'); rerun with [store] mode = \"pixels\" to keep every pixel")
+        yield p.frame, p.err, p.conf, p.gt
 
 
 def iter_tasks(out, meta: Optional[dict] = None

@@ -17,7 +17,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 #: bump when the meaning of a stored result changes (invalidates every earlier result)
-RESULTS_FORMAT = 3
+RESULTS_FORMAT = 4
 #: the label of the optimal (oracle) confidence in every table
 OPTIMAL = "optimal"
 #: statuses that are not results: retried by the next run
@@ -49,14 +49,15 @@ def curve_results(res: Dict[str, Any]) -> Dict[str, list]:
 @dataclass
 class MethodResult:
     """One method on one task: its key (what it was computed from), its per_frame row, its
-    curves, and (in memory only) its oriented confidence at the evaluated pixels."""
+    curves, and (in memory only) its payload: the npz entries :mod:`confbench.results.store`
+    encoded from its confidences at the evaluated pixels (None: nothing to store)."""
 
     label: str
     key: str
     row: Dict[str, Any]
     curves: Dict[str, list] = field(default_factory=dict)
     parts: Optional[dict] = None
-    conf: Optional[np.ndarray] = None
+    payload: Optional[Dict[str, np.ndarray]] = None
     pixels_file: Optional[str] = None
 
     @property
@@ -78,8 +79,9 @@ class MethodResult:
 @dataclass
 class FrameResult:
     """The frame part of a task: the ``optimal`` row and curve, metadata (input description,
-    files read, prior correlation, accepted scale warnings) and the evaluated pixels
-    (``err`` and ``gt`` in px, row-major order; in memory only, stored in ``pixels_file``)."""
+    files read, prior correlation, accepted scale warnings) and, in memory only, its payload (the
+    npz entries :mod:`confbench.results.store` encoded from the errors and GT at the evaluated
+    pixels, stored in ``pixels_file``; None when the protocol aggregates without them)."""
 
     key: str
     task: str
@@ -87,7 +89,7 @@ class FrameResult:
     curves: Dict[str, list] = field(default_factory=dict)
     parts: Optional[dict] = None
     meta: Dict[str, Any] = field(default_factory=dict)
-    pixels: Optional[Dict[str, np.ndarray]] = None
+    payload: Optional[Dict[str, np.ndarray]] = None
     pixels_file: Optional[str] = None
 
     @property
@@ -116,9 +118,9 @@ class TaskResult:
     maps: Optional[Dict[str, np.ndarray]] = None
 
     def without_arrays(self) -> "TaskResult":
-        """The same records without pixels, confidences and maps (kept after they are stored)."""
-        fr = FrameResult(**{**self.frame.__dict__, "pixels": None})
-        return TaskResult(fr, {k: MethodResult(**{**m.__dict__, "conf": None}) for k, m in self.methods.items()})
+        """The same records without payloads and maps (kept after they are stored)."""
+        fr = FrameResult(**{**self.frame.__dict__, "payload": None})
+        return TaskResult(fr, {k: MethodResult(**{**m.__dict__, "payload": None}) for k, m in self.methods.items()})
 
 
 @dataclass

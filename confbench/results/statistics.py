@@ -4,7 +4,7 @@ computed once from a summarized results folder and stored in ``statistics.json``
 :func:`auc_intervals` gives, per (dataset, input, method) of summary.csv, the bootstrap interval
 of an AUC column over frames (:mod:`confbench.metrics.stats`): per-image protocols from the
 per-frame AUCs of per_frame.csv, pooled protocols by recomputing the pooled curve from the saved
-pixels (:func:`confbench.results.folder.iter_pixels`). :func:`best_vs_runner_up` compares the two
+pixels or tie tables (:func:`confbench.results.folder.iter_parts`). :func:`best_vs_runner_up` compares the two
 lowest AUCs of a (dataset, input) row on the same frames (paired bootstrap + Wilcoxon over
 per-frame AUCs). :func:`compute_statistics` stores both for the primary criterion (and intervals
 for every extra one), keyed on summary.csv's content; renderers only read them
@@ -25,7 +25,7 @@ from ..errors import ConfigError
 from ..metrics.info import METRIC_INFO
 from ..metrics.protocol import Protocol
 from ..metrics.stats import DEFAULT_BOOT, DEFAULT_SEED, bootstrap_mean, bootstrap_pooled, paired_bootstrap, wilcoxon_p
-from .folder import iter_pixels, method_order, read_run_json
+from .folder import iter_parts, method_order, read_run_json
 from .records import OPTIMAL
 
 STATISTICS_FILE = "statistics.json"
@@ -37,8 +37,8 @@ def _summary_hash(out: Path) -> str:
 
 
 def frames_of(out, ds: str, inp: str, meth: str, meta: Optional[dict] = None):
-    """``[(frame_id, (err, conf, gt))]`` of one entry, for the bootstrap."""
-    return [(fid, (e, c, g)) for fid, e, c, g in iter_pixels(out, ds, inp, meth, meta)]
+    """``[(frame_id, (err, conf, gt, table))]`` of one entry, for the bootstrap."""
+    return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in iter_parts(out, ds, inp, meth, meta)]
 
 
 def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,

@@ -16,7 +16,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..atomic import atomic_write_text, atomic_write_with
-from .folder import iter_pixels, iter_tasks, read_run_json, sanitize_paths
+from .folder import iter_tasks, read_run_json, sanitize_paths
 from .records import OPTIMAL, curve_results, scalar_results
 
 PER_FRAME_COLUMNS = ["dataset", "input", "frame", "method", "family", "status", "reason", "height", "width",
@@ -26,14 +26,15 @@ SUMMARY_COLUMNS = ["dataset", "input", "method", "family", "n_frames", "n_skippe
                    "input_epe", "input_bad3", "input_d1", "auc", "opt_auc", "ratio", "ms_per_mp"]
 
 
-def summarize(out, memory_budget: Optional[int] = None, statistics: bool = True, progress: bool = False,
-              n_boot: Optional[int] = None) -> None:
+def summarize(out, statistics: bool = True, progress: bool = False, n_boot: Optional[int] = None,
+              pool=None) -> None:
     """(Re)build per_frame.csv, summary.csv and curves.npz from the stored results of the manifest,
     then (``statistics``) the bootstrap intervals and significance tests (statistics.json).
 
-    ``memory_budget``: bytes of pooled pixels kept in memory per curve before spilling to disk
-    (None: ``pooling.DEFAULT_MEMORY_BUDGET``); ``n_boot``: bootstrap resamples (None: the run's
-    configured number, else 1000)."""
+    Pooled curves stream from the store one frame at a time (exact, bounded memory); ``pool``
+    (None: serial, in this process) is a :class:`confbench.results.dask_pool.DaskPool` that runs
+    the same passes as a cluster job. ``n_boot``: bootstrap resamples (None: the run's configured
+    number, else 1000)."""
     from ..metrics.protocol import Protocol
     from ..metrics.roc import density_grid
 
@@ -45,7 +46,7 @@ def summarize(out, memory_budget: Optional[int] = None, statistics: bool = True,
     summary, curves = [], {}
     order = meta.get("method_order", [])
     for (ds, inp), sub in pf.groupby(["dataset", "input"], sort=True):
-        entries, crv = _summarize_pair(out, meta, protocol, ds, inp, sub, order, per_frame_curves, memory_budget)
+        entries, crv = _summarize_pair(out, meta, protocol, ds, inp, sub, order, per_frame_curves, pool)
         summary += entries
         curves.update(crv)
     _write_summary(out, summary)
@@ -114,9 +115,10 @@ def _input_figures(sub, pooled: bool) -> dict:
     return {"coverage": cov, **dict(zip(cols, vals))}
 
 
-def _summarize_pair(out, meta, protocol, ds, inp, sub, order, per_frame_curves, memory_budget):
+def _summarize_pair(out, meta, protocol, ds, inp, sub, order, per_frame_curves, pool):
     """Summary entries and curves of one (dataset, input) pair, the optimum first."""
     pooled = protocol.pooling == "pooled"
+    optima: dict = {}      # frames -> their optimum, shared by every method pooled over them
     figures = _input_figures(sub, pooled)
     present = list(dict.fromkeys(sub.method))
     methods = [OPTIMAL] + [m for m in order if m in present] + [m for m in present if m not in order and m != OPTIMAL]
@@ -133,7 +135,7 @@ def _summarize_pair(out, meta, protocol, ds, inp, sub, order, per_frame_curves, 
             entries.append({**rec, "auc": np.nan, "opt_auc": np.nan, "ratio": np.nan, "ms_per_mp": np.nan})
             continue
         if pooled:
-            vals, main, crv = _pooled_entry(out, meta, protocol, ds, inp, meth, memory_budget)
+            vals, main, crv = _pooled_entry(out, meta, protocol, ds, inp, meth, pool, optima)
         else:
             vals, main, crv = _per_image_entry(ok, ds, inp, meth, per_frame_curves)
         if meth == OPTIMAL:  # the optimum's AUC under every criterion is its optimal AUC
@@ -161,17 +163,35 @@ def _ratios(vals: dict) -> None:
             vals[k] = _ratio(vals[f"auc_{k[6:]}"], vals[f"opt_auc_{k[6:]}"])
 
 
-def _pooled_entry(out, meta, protocol, ds, inp, meth, memory_budget):
-    """Scalars, main curve and extra curves of one pooled entry, from the saved pixels."""
-    from ..metrics.pooling import CurveAccumulator
+def pooled_reduction(out, entries, pool=None):
+    """The :class:`~confbench.metrics.reduction.Reduction` over stored frames ``entries``
+    (:func:`~confbench.results.folder.entry_frames`): one partition in frame order here, or the
+    ``pool``'s partitions on a cluster."""
+    from functools import partial
 
-    acc = CurveAccumulator(protocol) if memory_budget is None else CurveAccumulator(protocol, memory_budget=memory_budget)
-    try:
-        for _, err, conf, gt in iter_pixels(out, ds, inp, meth, meta):
-            acc.add(err, conf, gt=gt)
-        res = acc.result()
-    finally:
-        acc.close()
+    from ..metrics.reduction import Reduction
+    from .folder import load_frames
+
+    if pool is None:
+        return Reduction(partial(load_frames, Path(out)), [entries])
+    return pool.reduction(partial(load_frames, Path(out)), entries)
+
+
+def _pooled_entry(out, meta, protocol, ds, inp, meth, pool, optima):
+    """Scalars, main curve and extra curves of one pooled entry, from the stored payloads."""
+    from ..metrics.pooled import pooled_optimum, pooled_result
+    from .folder import entry_frames
+    from .store import needs_gt
+
+    entries = entry_frames(out, ds, inp, meth, meta)
+    with_gt = needs_gt(protocol, (meta.get("config") or {}).get("store", "exact"))
+    frames = tuple(e[0] for e in entries)
+    if not entries:
+        return {"auc": np.nan}, None, {}
+    red = pooled_reduction(out, entries, pool)
+    if frames not in optima:
+        optima[frames] = pooled_optimum(protocol, red, bool(protocol.d1_auc and with_gt))
+    res = pooled_result(protocol, red, meth != OPTIMAL, with_gt, optima[frames])
     vals = scalar_results(res)
     crv = curve_results(res)
     main = crv.pop("opt_curve" if meth == OPTIMAL else "curve", None)

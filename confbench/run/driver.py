@@ -65,8 +65,22 @@ def run(cfg: RunConfig, out, **kwargs) -> Path:
     return Path(out)
 
 
+def _summarize_on(executor, out, progress: bool, n_boot: int) -> None:
+    """summarize, as a Dask job on the same scheduler (or a local cluster of as many workers) when
+    the tasks ran on Dask, else in this process."""
+    from ..results.summarize import summarize
+
+    if getattr(executor, "name", "serial") != "dask":
+        summarize(out, progress=progress, n_boot=n_boot)
+        return
+    from ..results.dask_pool import DaskPool
+
+    with DaskPool(workers=executor.workers, scheduler=executor.scheduler) as pool:
+        summarize(out, progress=progress, n_boot=n_boot, pool=pool)
+
+
 def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, force: bool = False,
-                  on_planned: Optional[Callable] = None, log=print, memory_budget: Optional[int] = None) -> RunOutcome:
+                  on_planned: Optional[Callable] = None, log=print) -> RunOutcome:
     """Run (or resume) the benchmark described by ``cfg`` into folder ``out``; returns its
     :class:`~confbench.results.records.RunOutcome` (also stored in run.json).
 
@@ -74,7 +88,6 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
     finished run); everything else is computed, and ``log`` says how many and why."""
     from ..executors import SerialExecutor
     from ..metrics.protocol import get_protocol
-    from ..results.summarize import summarize
     from .execute import run_task
 
     out = Path(out)
@@ -119,7 +132,7 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
     finally:
         if bar:
             bar.close()
-    summarize(out, memory_budget=memory_budget, progress=progress, n_boot=cfg.n_boot)
+    _summarize_on(executor, out, progress, cfg.n_boot)
     outcome = _outcome(out, plan, cfg, computed)
     meta.update(outcome.to_json())
     meta["status"] = "complete"

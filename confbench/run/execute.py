@@ -121,6 +121,7 @@ def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
     from ..metrics.disparity import error_figures
     from ..metrics.pooling import frame_result
     from ..metrics.protocol import select_pixels
+    from ..results.store import frame_payload
 
     protocol = task.protocol_obj
     needs = set().union(*(m.needs for m in todo)) if todo else set()
@@ -147,11 +148,11 @@ def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
                         row={**common, "method": OPTIMAL, "family": "optimal", "status": "ok", "reason": "",
                              **scalar_results(opt), "auc": opt.get("opt_auc")},
                         curves={"curve": np.asarray(opt["opt_curve"], np.float64).tolist()},
-                        pixels={"err": sel0.err, "gt": sel0.gt.astype(np.float32)})
+                        payload=frame_payload(sel0.err, sel0.gt, protocol, task.store))
     result = TaskResult(frame)
     conf_maps = {}
     for mp in todo:
-        res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0.gt)
+        res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0)
         result.methods[mp.label] = res
         if task.save_maps and conf is not None:
             conf_maps["conf/" + mp.label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
@@ -161,10 +162,11 @@ def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
     return result
 
 
-def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt, masks, gt_vals):
+def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt, masks, sel0):
     """One method on the task's frame: its record and its raw confidence map (None if not run)."""
     from ..metrics.pooling import frame_result
     from ..metrics.protocol import select_pixels
+    from ..results.store import method_payload
     from ..timing import time_call
 
     m = mp.method
@@ -189,12 +191,12 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     _WARM.add(wkey)
     oriented = conf if m.higher_is_better else -conf
     sel = select_pixels(gt, masks, inputs.disparity, oriented, task.protocol_obj)
-    fr = frame_result(sel.err, sel.conf, task.protocol_obj, gt=gt_vals)
+    fr = frame_result(sel.err, sel.conf, task.protocol_obj, gt=sel0.gt)
     mpx = inputs.disparity.size / 1e6
     row.update(status="ok", reason="", **scalar_results(fr), time_ms=t["median_s"] * 1e3,
                cpu_ms=t["cpu_median_s"] * 1e3, ms_per_mp=t["median_s"] * 1e3 / mpx)
     res.curves = curve_results(fr)
-    res.conf = sel.conf
+    res.payload = method_payload(sel.conf, sel0.err, sel0.gt, task.protocol_obj, task.store)
     return res, conf
 
 

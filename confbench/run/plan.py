@@ -68,6 +68,8 @@ class Task:
     repeats: int = 1
     save_maps: bool = False
     sanity_check: bool = True
+    #: the store mode (:mod:`confbench.results.store`)
+    store: str = "exact"
 
     @property
     def input_name(self) -> str:
@@ -285,7 +287,7 @@ def task_keys(task: Task, source, prior) -> None:
         "frame": {"files": _frame_files(task.frame), "gt_decoding": [gt.fmt, gt.scale, gt.invalid, gt.negate] if gt else None,
                   "masks": {k: list(m.true_values) for k, m in sorted(task.frame.masks.items())}},
         "input": {"source": source.describe(), "files": _data_files(source, task.frame)},
-        "sanity_check": task.sanity_check,
+        "sanity_check": task.sanity_check, "store": task.store,
     }
     task.frame_key = stable_hash(parts)
     task.key_parts = {"frame": parts}
@@ -355,7 +357,8 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
             for i, fr in enumerate(frames[d.key]):
                 t = Task(dataset=d.key, frame=fr, input_spec=spec, methods=mine, reldepth=reldepth,
                          protocol=pdict, cache_dir=cache_dir, warmup=cfg.warmup, repeats=cfg.repeats,
-                         save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]])
+                         save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
+                         store=cfg.store)
                 task_keys(t, source, prior)
                 tasks.append(t)
     return Plan(tasks=tasks, methods=methods, reldepth=reldepth,
