@@ -191,3 +191,36 @@ def test_a_table_is_chosen_only_when_smaller():
 
 def kind_of_pixels_mode(c, err):
     return store.decode(store.method_payload(c, err, err, get_protocol("default"), "pixels"))[0]
+
+
+def test_binned_replicates_bound_memory_and_stay_close(runs, monkeypatch, tmp_path):
+    """Above EXACT_ITEMS an entry's bootstrap resamples binned frames: few items per frame, its
+    all-frames AUC close to the exact one, the interval close to the exact interval, and
+    statistics.json says which entries were binned."""
+    from confbench.metrics.stats import bootstrap_pooled
+    from confbench.results import replicates, statistics
+
+    out = runs["default", "exact"]
+    meta = results.read_run_json(out)
+    p = get_protocol("default")
+    sm = results.read_results(out).summary.set_index("method")
+    for meth in ("var", "ddcv", "optimal"):
+        exact, note0 = replicates.replicate_frames(out, "synth", "sgbm", meth, meta, p)
+        binned, note = replicates.replicate_frames(out, "synth", "sgbm", meth, meta, p, exact_items=0, bins=256)
+        assert note0 is None and "256 quantile bins" in note
+        assert all(f[3].values.size <= 2 * 256 + 1 for _, f in binned)
+        assert sum(int(f[3].counts.sum()) for _, f in binned) == sm.loc[meth, "n_pixels"]
+        a = bootstrap_pooled([f for _, f in exact], p, 300, 0)
+        b = bootstrap_pooled([f for _, f in binned], p, 300, 0)
+        assert a["est"] == pytest.approx(sm.loc[meth, "auc"], rel=1e-9)
+        assert b["est"] == pytest.approx(a["est"], rel=2e-3), meth
+        assert b["lo"] == pytest.approx(a["lo"], rel=1e-2) and b["hi"] == pytest.approx(a["hi"], rel=1e-2), meth
+    monkeypatch.setattr(replicates, "EXACT_ITEMS", 0)
+    monkeypatch.setattr(replicates.replicate_frames, "__defaults__", (0, 256))
+    import shutil
+
+    out = shutil.copytree(out, tmp_path / "copy")
+    statistics.compute_statistics(out, n_boot=100)
+    iv = json.loads((out / "statistics.json").read_text())["intervals"]["auc"]["synth|sgbm|var"]
+    assert "binned replicates" in iv["note"] and iv["est"] == pytest.approx(sm.loc["var", "auc"], rel=1e-12)
+    assert iv["binned_est"] == pytest.approx(iv["est"], rel=2e-3) and iv["lo"] < iv["est"] < iv["hi"]

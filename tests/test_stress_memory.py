@@ -1,5 +1,5 @@
 """Quick checks of the stress benchmark's pieces (benchmarks/stress.py) and of the runner's
-bounded-memory summarize: a small pooled-pixel budget spills to disk and gives the same files."""
+bounded-memory summarize: pooled curves stream the store a frame at a time and give the same files."""
 import shutil
 import sys
 from pathlib import Path
@@ -11,7 +11,6 @@ import pytest
 import confbench.results as results
 import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
-from confbench.metrics import pooling
 
 from synth import make_folder_dataset
 
@@ -67,20 +66,27 @@ def _files(out):
     return {n: (out / n).read_bytes() for n in ("per_frame.csv", "summary.csv")}
 
 
-def test_small_summarize_budget_spills_and_gives_identical_files(run_folder, monkeypatch):
+def test_summarize_streams_the_store_and_gives_identical_files(run_folder, monkeypatch):
+    """summarize again from the stored payloads: the same files, bit for bit; pooled curves read
+    the payloads through the reduction one frame at a time (each decoded payload is dropped
+    before the next is read)."""
+    from confbench.results import folder
+
     before = _files(run_folder)
     with np.load(run_folder / "curves.npz") as z:
         curves = {k: z[k].copy() for k in z.files}
-    spills = []
-    orig = pooling.CurveAccumulator._spill
+    live, peak, orig = [0], [0], folder.load_parts
 
-    def counting(self, *arrays):
-        spills.append(arrays[1].shape)
-        return orig(self, *arrays)
+    def counting(out, entries):
+        for part in orig(out, entries):
+            live[0] += 1
+            peak[0] = max(peak[0], live[0])
+            yield part
+            live[0] -= 1
 
-    monkeypatch.setattr(pooling.CurveAccumulator, "_spill", counting)
-    results.summarize(run_folder, memory_budget=1024)            # 1 KiB: every frame's pixels spill
-    assert len(spills) == 3 * 3                                 # (da, db, optimal) x 3 frames
+    monkeypatch.setattr(folder, "load_parts", counting)
+    results.summarize(run_folder, statistics=False)
+    assert peak[0] == 1
     assert _files(run_folder) == before
     with np.load(run_folder / "curves.npz") as z:
         assert sorted(z.files) == sorted(curves)

@@ -36,9 +36,16 @@ def _summary_hash(out: Path) -> str:
     return hashlib.sha256((out / "summary.csv").read_bytes()).hexdigest()
 
 
-def frames_of(out, ds: str, inp: str, meth: str, meta: Optional[dict] = None):
-    """``[(frame_id, (err, conf, gt, table))]`` of one entry, for the bootstrap."""
-    return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in iter_parts(out, ds, inp, meth, meta)]
+def frames_of(out, ds: str, inp: str, meth: str, meta: dict):
+    """``([(frame_id, (err, conf, gt, table))], note)`` of one entry, for the bootstrap: every
+    pixel, or binned frames for large entries under exact ties (:mod:`confbench.results.replicates`;
+    ``note`` says so)."""
+    from .replicates import replicate_frames
+
+    protocol = Protocol.from_dict(meta["protocol"])
+    if protocol.ties != "exact" or protocol.thresholds != "prefix":
+        return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in iter_parts(out, ds, inp, meth, meta)], None
+    return replicate_frames(out, ds, inp, meth, meta, protocol)
 
 
 def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
@@ -68,12 +75,15 @@ def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int
             if protocol.pooling == "pooled":
                 iv["note"] = "mean of per-frame values (pooled interval only for the primary criterion)"
         else:
-            frames = [f for _, f in frames_of(out, ds, inp, meth, meta)]
+            got, note = frames_of(out, ds, inp, meth, meta)
+            frames = [f for _, f in got]
             if len(frames) < 2:
                 res[(ds, inp, meth)] = {"est": float(r.auc), "se": np.nan, "lo": np.nan, "hi": np.nan,
                                         "n_boot": 0, "n_frames": len(frames)}
                 continue
             iv = bootstrap_pooled(frames, protocol, n_boot, seed, level)
+            if note:      # the point estimate is the exact pooled AUC; the bins' own is kept beside it
+                iv.update(note=note, binned_est=iv["est"], est=float(r.auc))
         iv["n_frames"] = n
         res[(ds, inp, meth)] = iv
     return res
@@ -97,8 +107,8 @@ def best_vs_runner_up(out, meta: dict, pf, ds: str, inp: str, best: str, second:
     if protocol.pooling == "per-image":
         r = paired_bootstrap(a[common].to_numpy(float), b[common].to_numpy(float), None, n_boot, seed, level)
     else:
-        fa = dict(frames_of(out, ds, inp, best, meta))
-        fb = dict(frames_of(out, ds, inp, second, meta))
+        fa = dict(frames_of(out, ds, inp, best, meta)[0])
+        fb = dict(frames_of(out, ds, inp, second, meta)[0])
         fr = [f for f in common if f in fa and f in fb]
         if len(fr) < 2:
             return None

@@ -1,0 +1,81 @@
+"""The frames a pooled bootstrap resamples, in bounded memory.
+
+Each bootstrap replicate recomputes a pooled curve over a draw of frames
+(:func:`confbench.metrics.stats.bootstrap_pooled`); exactly, that needs every stored pixel (or
+tie-table row) of the entry in memory at once, sorted. Up to :data:`EXACT_ITEMS` items it does
+so. Above, each frame is reduced to :data:`BINS` quantile bins of the entry's pooled order (the
+method's confidence; the optimum's true error): exact thresholds at ranks ``j n / BINS`` from the
+streaming selection, then per frame and bin the pixel count and the sum of the primary
+criterion, so a replicate resolves the order to 1/BINS of the pixels and interpolates within a
+bin as within a tie block. The entry's point estimate stays the exact pooled AUC of summary.csv;
+statistics.json says which entries used binned replicates and the AUC their bins give with every
+frame drawn once (``binned_est``), the size of the approximation on that entry.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+#: items (pixels, or tie-table rows) of an entry up to which replicates use every pixel
+EXACT_ITEMS = 4_000_000
+#: quantile bins per entry above that
+BINS = 1024
+
+
+def replicate_frames(out, ds: str, inp: str, meth: str, meta: dict, protocol,
+                     exact_items: int = EXACT_ITEMS, bins: int = BINS) -> Tuple[List[tuple], Optional[str]]:
+    """``([(frame_id, frame tuple)], note)``: exact frames ``(err, conf, gt, table)`` when the entry
+    is small, else one binned table per frame (note says so; None when exact)."""
+    from .folder import entry_frames, load_parts
+
+    entries = entry_frames(out, ds, inp, meth, meta)
+    sizes = [_items(out, e) for e in entries]
+    if sum(sizes) <= exact_items:
+        return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in load_parts(out, entries)], None
+    return _binned(out, entries, protocol, meth, bins), f"binned replicates: {bins} quantile bins per frame"
+
+
+def _items(out, entry) -> int:
+    """Stored items of one frame of an entry (from the payload headers, nothing decompressed)."""
+    import json
+
+    from .folder import task_dir
+
+    _, rel, ffile, mfile = entry
+    with np.load(task_dir(out, rel) / (mfile or ffile)) as z:
+        head = json.loads(bytes(z["__payload__"]).decode())
+    shape = next(iter(head["arrays"].values()))["shape"]
+    return int(shape[-1]) if shape else 1
+
+
+def _binned(out, entries, protocol, meth: str, bins: int) -> List[tuple]:
+    from functools import partial
+
+    from ..metrics.reduction import Reduction
+    from ..metrics.selection import _keys_to_f32, _thresholds, pass_buckets
+    from .folder import load_frames
+    from .records import OPTIMAL
+    from .store import Table
+
+    frames = partial(load_frames, Path(out))
+    red = Reduction(frames, [entries])
+    red = red.for_optimum(protocol, 0) if meth == OPTIMAL else red.for_method(protocol, False)
+    n = int(sum(p[0].size for p in frames(entries)))
+    ranks = np.unique(np.floor(np.arange(1, bins) * n / bins).astype(np.int64))
+    ranks = ranks[ranks > 0]
+    keys, _, _ = _thresholds(red, n, ranks)
+    u = np.unique(_keys_to_f32(keys).astype(np.float64))
+    nch = 1 if meth == OPTIMAL else None
+    out_frames = []
+    for e in entries:
+        one = red.with_transform(red.transform)
+        one.partitions = [[e]]
+        chunks = list(one.chunks())
+        c = nch or chunks[0][1].shape[0]
+        b = pass_buckets(chunks, u, c)
+        keep = b["cnt"] > 0
+        idx = np.flatnonzero(keep).astype(np.float32)          # bucket order = confidence order
+        out_frames.append((e[0], (None, None, None, Table(idx, b["cnt"][keep], b["sums"][:1, keep]))))
+    return out_frames
