@@ -68,10 +68,14 @@ class Reduction:
     *args)`` sums ``fn(chunks of partition, *args)`` over the partitions (in order, here);
     ``chunks()`` yields every chunk in partition order (for the order-dependent tie rules)."""
 
-    def __init__(self, frames: Callable[[Any], Iterable], partitions: Sequence, transform: Callable = None):
+    def __init__(self, frames: Callable[[Any], Iterable], partitions: Sequence, transform: Callable = None,
+                 method_frames: Callable[[Any], Iterable] = None):
         self.frames = frames
         self.partitions = list(partitions)
         self.transform = transform
+        #: the frames for the method's passes, where a reader can skip what those do not use
+        #: (a frame's errors, where the method's payload is a tie table)
+        self.method_frames = method_frames
 
     def with_transform(self, transform: Callable) -> "Reduction":
         new = type(self).__new__(type(self))
@@ -80,7 +84,9 @@ class Reduction:
         return new
 
     def for_method(self, protocol, with_d1: bool) -> "Reduction":
-        return self.with_transform(partial(method_chunks, protocol, with_d1))
+        r = self.with_transform(partial(method_chunks, protocol, with_d1))
+        r.frames = self.method_frames or self.frames
+        return r
 
     def for_optimum(self, protocol, i: int) -> "Reduction":
         return self.with_transform(partial(optimal_chunks, protocol, i))

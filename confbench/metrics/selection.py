@@ -139,10 +139,12 @@ class _Buckets(NamedTuple):
     sums: np.ndarray
 
 
-def _thresholds(red, n: int, pos_k: np.ndarray):
+def _thresholds(red, n: int, pos_k: np.ndarray, hist_hi: Optional[np.ndarray] = None):
     """Exact threshold keys at the positive prefix lengths ``pos_k`` and, for each, the pixel
-    counts above / tied (two histogram passes of the reduction ``red``)."""
-    hist_hi = red.total(pass_hist_hi)
+    counts above / tied (two histogram passes of the reduction ``red``; the first is skipped when
+    its result ``hist_hi`` is given)."""
+    if hist_hi is None:
+        hist_hi = red.total(pass_hist_hi)
     if int(hist_hi.sum()) != n:
         raise AssertionError("internal error: chunk sizes changed between passes")
     b_hi, above_hi = _rank_in_hist(hist_hi, pos_k)

@@ -107,8 +107,10 @@ class _Sorted:
         blk = np.cumsum(new_block) - 1
         self.n_blocks = int(blk[-1]) + 1
         self.blocks, self.csums, self.ccounts, self.sizes = [], [], [], []
+        by_frame = np.argsort(f, kind="stable")          # per frame, still in block order
+        bounds = np.concatenate([[0], np.cumsum(np.bincount(f, minlength=len(frames)))])
         for i in range(len(frames)):
-            sel = f == i
+            sel = by_frame[bounds[i]:bounds[i + 1]]
             self.blocks.append(blk[sel])
             self.csums.append(np.concatenate([[0.0], np.cumsum(v[sel])]))
             self.ccounts.append(np.concatenate([[0.0], np.cumsum(w[sel])]))

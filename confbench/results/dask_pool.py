@@ -28,8 +28,9 @@ def _run_pass(fn: Callable, frames: Callable, partition, transform: Optional[Cal
 class DaskReduction(Reduction):
     """A :class:`~confbench.metrics.reduction.Reduction` whose sums run on a Dask cluster."""
 
-    def __init__(self, client, frames: Callable, partitions: Sequence, transform: Callable = None):
-        super().__init__(frames, partitions, transform)
+    def __init__(self, client, frames: Callable, partitions: Sequence, transform: Callable = None,
+                 method_frames: Callable = None):
+        super().__init__(frames, partitions, transform, method_frames)
         self.client = client
 
     def _sum(self, fn: Callable, transform, args: tuple):
@@ -85,10 +86,10 @@ class DaskPool:
                                          host="127.0.0.1", dashboard_address=None, silence_logs=40)
             self.client = Client(self._cluster)
 
-    def reduction(self, frames: Callable, entries: List[Any]) -> DaskReduction:
+    def reduction(self, frames: Callable, entries: List[Any], method_frames: Callable = None) -> DaskReduction:
         k = self.frames_per_partition
         parts = [entries[i:i + k] for i in range(0, len(entries), k)] or [[]]
-        return DaskReduction(self.client, frames, parts)
+        return DaskReduction(self.client, frames, parts, method_frames=method_frames)
 
     def describe(self) -> dict:
         return {"type": "dask", "frames_per_partition": self.frames_per_partition,

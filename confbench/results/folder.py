@@ -210,13 +210,14 @@ def _payload(path: Path) -> tuple:
         return decode(z)
 
 
-def load_parts(out, entries) -> Iterator:
-    """:class:`confbench.results.store.Part` of each entry of :func:`entry_frames`, one at a time."""
+def load_parts(out, entries, frame_for_tables: bool = True) -> Iterator:
+    """:class:`confbench.results.store.Part` of each entry of :func:`entry_frames`, one at a time
+    (without ``frame_for_tables``, a method stored as a tie table comes without the frame's
+    errors and GT: its pooled passes read the table alone)."""
     from .store import Part, Table
 
     for fid, rel, ffile, mfile in entries:
         d = task_dir(out, rel)
-        _, fa = _payload(d / ffile)
         conf = table = None
         if mfile is not None:
             kind, ma = _payload(d / mfile)
@@ -224,13 +225,14 @@ def load_parts(out, entries) -> Iterator:
                 table = Table(ma["values"], ma["counts"], ma["sums"])
             else:
                 conf = ma["conf"]
+        fa = {"err": None} if table is not None and not frame_for_tables else _payload(d / ffile)[1]
         yield Part(fid, fa["err"], fa.get("gt"), conf, table)
 
 
-def load_frames(out, entries) -> Iterator[tuple]:
+def load_frames(out, entries, frame_for_tables: bool = True) -> Iterator[tuple]:
     """``(err, conf, gt, table)`` of each entry: the frame parts a pooled reduction reads
     (:mod:`confbench.metrics.reduction`)."""
-    for p in load_parts(out, entries):
+    for p in load_parts(out, entries, frame_for_tables):
         yield p.err, p.conf, p.gt, p.table
 
 

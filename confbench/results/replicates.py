@@ -19,7 +19,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 #: items (pixels, or tie-table rows) of an entry up to which replicates use every pixel
-EXACT_ITEMS = 4_000_000
+EXACT_ITEMS = 1_000_000
 #: quantile bins per entry above that
 BINS = 1024
 
@@ -54,18 +54,19 @@ def _binned(out, entries, protocol, meth: str, bins: int) -> List[tuple]:
     from functools import partial
 
     from ..metrics.reduction import Reduction
-    from ..metrics.selection import _keys_to_f32, _thresholds, pass_buckets
+    from ..metrics.selection import _keys_to_f32, _thresholds, pass_buckets, pass_hist_hi
     from .folder import load_frames
     from .records import OPTIMAL
     from .store import Table
 
-    frames = partial(load_frames, Path(out))
-    red = Reduction(frames, [entries])
+    red = Reduction(partial(load_frames, Path(out)), [entries],
+                    method_frames=partial(load_frames, Path(out), frame_for_tables=False))
     red = red.for_optimum(protocol, 0) if meth == OPTIMAL else red.for_method(protocol, False)
-    n = int(sum(p[0].size for p in frames(entries)))
+    hist = red.total(pass_hist_hi)
+    n = int(hist.sum())
     ranks = np.unique(np.floor(np.arange(1, bins) * n / bins).astype(np.int64))
     ranks = ranks[ranks > 0]
-    keys, _, _ = _thresholds(red, n, ranks)
+    keys, _, _ = _thresholds(red, n, ranks, hist)
     u = np.unique(_keys_to_f32(keys).astype(np.float64))
     nch = 1 if meth == OPTIMAL else None
     out_frames = []

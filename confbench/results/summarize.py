@@ -172,9 +172,11 @@ def pooled_reduction(out, entries, pool=None):
     from ..metrics.reduction import Reduction
     from .folder import load_frames
 
+    frames = partial(load_frames, Path(out))
+    method_frames = partial(load_frames, Path(out), frame_for_tables=False)
     if pool is None:
-        return Reduction(partial(load_frames, Path(out)), [entries])
-    return pool.reduction(partial(load_frames, Path(out)), entries)
+        return Reduction(frames, [entries], method_frames=method_frames)
+    return pool.reduction(frames, entries, method_frames)
 
 
 def _pooled_entry(out, meta, protocol, ds, inp, meth, pool, optima):
