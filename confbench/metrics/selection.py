@@ -77,21 +77,36 @@ def _hist_lo_w(bits, w, lut, hist_lo):
 
 @njit(cache=True, nogil=True)
 def _bucket_w(conf, vals, w, u, cnt, sums):
-    """Counts (weights) and float64 sums per bucket of the sorted thresholds ``u`` (buckets as in
-    :func:`confbench.metrics.roc._bucket_pass`; order-free, so partial results add up)."""
+    """Counts (weights ``w``; empty: 1 each) and float64 sums per bucket of the sorted thresholds
+    ``u`` (buckets as in :func:`confbench.metrics.roc._bucket_pass`; order-free, so partial
+    results add up). A branch-free count over few thresholds, a binary search over many."""
     m = u.shape[0]
+    weighted = w.shape[0] > 0
     for j in range(conf.shape[0]):
         x = conf[j]
-        lo = 0
-        for i in range(m):
-            lo += u[i] < x
-        b = 2 * lo
+        if m <= 48:
+            lo = 0
+            for i in range(m):
+                lo += u[i] < x
+        else:
+            a, b = 0, m
+            while a < b:
+                h = (a + b) >> 1
+                if u[h] < x:
+                    a = h + 1
+                else:
+                    b = h
+            lo = a
+        k = 2 * lo
         if lo < m:
             if u[lo] == x:
-                b += 1
-        cnt[b] += w[j]
+                k += 1
+        cnt[k] += w[j] if weighted else 1
         for ch in range(vals.shape[0]):
-            sums[ch, b] += vals[ch, j]
+            sums[ch, k] += vals[ch, j]
+
+
+_NO_WEIGHTS = np.zeros(0, dtype=np.int64)
 
 
 def _bits(c):
@@ -130,7 +145,8 @@ def pass_buckets(chunks, u: np.ndarray, nch: int) -> dict:
     cnt = np.zeros(2 * u.size + 1, dtype=np.int64)
     sums = np.zeros((nch, 2 * u.size + 1), dtype=np.float64)
     for c, v, w in chunks:
-        _bucket_w(np.ascontiguousarray(c, dtype=np.float32), np.ascontiguousarray(v), _weights(c, w), u, cnt, sums)
+        ww = _NO_WEIGHTS if w is None else np.ascontiguousarray(w, dtype=np.int64)
+        _bucket_w(np.ascontiguousarray(c, dtype=np.float32), np.ascontiguousarray(v), ww, u, cnt, sums)
     return {"cnt": cnt, "sums": sums}
 
 

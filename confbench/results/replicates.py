@@ -4,9 +4,8 @@ Each bootstrap replicate recomputes a pooled curve over a draw of frames
 (:func:`confbench.metrics.stats.bootstrap_pooled`); exactly, that needs every stored pixel (or
 tie-table row) of the entry in memory at once, sorted. Up to :data:`EXACT_ITEMS` items it does
 so. Above, each frame is reduced to :data:`BINS` quantile bins of the entry's pooled order (the
-method's confidence; the optimum's true error): exact thresholds at ranks ``j n / BINS`` from the
-streaming selection, then per frame and bin the pixel count and the sum of the primary
-criterion, so a replicate resolves the order to 1/BINS of the pixels and interpolates within a
+method's confidence; the optimum's true error; edges from a regular subsample of about a million
+items), then per frame and bin the pixel count and the sum of the primary criterion, so a replicate resolves the order to 1/BINS of the pixels and interpolates within a
 bin as within a tie block. The entry's point estimate stays the exact pooled AUC of summary.csv;
 statistics.json says which entries used binned replicates and the AUC their bins give with every
 frame drawn once (``binned_est``), the size of the approximation on that entry.
@@ -50,11 +49,30 @@ def _items(out, entry) -> int:
     return int(shape[-1]) if shape else 1
 
 
+def _edges(red, n_items: int, bins: int, sample: int = 1_000_000) -> np.ndarray:
+    """Bin edges of the entry's pooled order: weighted quantiles of a regular subsample of its
+    items (every pixel up to ``sample`` items; tie-table rows with their counts, all of them)."""
+    stride = max(1, n_items // sample)
+    vals, wts = [], []
+    for c, _, w in red.chunks():
+        if w is None:
+            vals.append(np.asarray(c[::stride], dtype=np.float64))
+            wts.append(np.full(vals[-1].size, float(stride)))
+        else:
+            vals.append(np.asarray(c, dtype=np.float64))
+            wts.append(np.asarray(w, dtype=np.float64))
+    v, w = np.concatenate(vals), np.concatenate(wts)
+    order = np.argsort(v, kind="stable")
+    v, cw = v[order], np.cumsum(w[order])
+    at = np.searchsorted(cw, np.arange(1, bins) * cw[-1] / bins)
+    return np.unique(v[np.minimum(at, v.size - 1)])
+
+
 def _binned(out, entries, protocol, meth: str, bins: int) -> List[tuple]:
     from functools import partial
 
     from ..metrics.reduction import Reduction
-    from ..metrics.selection import _keys_to_f32, _thresholds, pass_buckets, pass_hist_hi
+    from ..metrics.selection import pass_buckets
     from .folder import load_frames
     from .records import OPTIMAL
     from .store import Table
@@ -62,20 +80,13 @@ def _binned(out, entries, protocol, meth: str, bins: int) -> List[tuple]:
     red = Reduction(partial(load_frames, Path(out)), [entries],
                     method_frames=partial(load_frames, Path(out), frame_for_tables=False))
     red = red.for_optimum(protocol, 0) if meth == OPTIMAL else red.for_method(protocol, False)
-    hist = red.total(pass_hist_hi)
-    n = int(hist.sum())
-    ranks = np.unique(np.floor(np.arange(1, bins) * n / bins).astype(np.int64))
-    ranks = ranks[ranks > 0]
-    keys, _, _ = _thresholds(red, n, ranks, hist)
-    u = np.unique(_keys_to_f32(keys).astype(np.float64))
-    nch = 1 if meth == OPTIMAL else None
+    u = _edges(red, sum(_items(out, e) for e in entries), bins)
     out_frames = []
     for e in entries:
         one = red.with_transform(red.transform)
         one.partitions = [[e]]
         chunks = list(one.chunks())
-        c = nch or chunks[0][1].shape[0]
-        b = pass_buckets(chunks, u, c)
+        b = pass_buckets(chunks, u, chunks[0][1].shape[0])
         keep = b["cnt"] > 0
         idx = np.flatnonzero(keep).astype(np.float32)          # bucket order = confidence order
         out_frames.append((e[0], (None, None, None, Table(idx, b["cnt"][keep], b["sums"][:1, keep]))))
