@@ -70,5 +70,6 @@ def add_subcommands(sub) -> None:
     r = sub.add_parser("report", help="one static HTML page (tables, ROC, maps, per-frame results) of a run")
     r.add_argument("run")
     r.add_argument("--out", default=None, help="page path (default: RUN/report.html)")
-    r.add_argument("--plot-methods", default=None, help="methods to draw, comma-separated (default: all)")
+    r.add_argument("--plot-methods", default=None, help="methods the ROC panels draw by default, comma-separated (default: the best 3 "
+                   "of each panel, DDCV and the optimum; the page's checkboxes show any other)")
     r.set_defaults(func=cmd_report)

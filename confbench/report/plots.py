@@ -2,8 +2,8 @@
 
 ROC figure: one panel per (dataset, input network) that has curves (no empty panels); every
 method's aggregated density-error curve plus the optimal curve (dashed black); density on x,
-error of the retained pixels on y. Each method keeps ONE colour across all panels (assigned in
-the run's method order), the legend sits outside the axes and gives each method's AUC on that
+error of the retained pixels on y. Each method keeps ONE colour and its family's line style
+across all panels (:mod:`confbench.report.style`, shared with the HTML report), the legend sits outside the axes and gives each method's AUC on that
 panel, ``methods`` restricts the figure to a subset (``--plot-methods ddcv,ccnn,otb``), and the
 relative-depth prior (real model or SIMULATED from GT) is named in every figure's title.
 Per-frame ROC figures (one per (dataset, input, frame), from the task records) on request.
@@ -19,6 +19,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..atomic import atomic_write_bytes
+from .style import CMAP_CONFIDENCE, CMAP_DISPARITY, CMAP_ERROR, CMAP_PRIOR, method_styles
 from .tables import SIM_NOTE, display_name, method_order, reldepth_label
 
 
@@ -46,12 +47,10 @@ def _save(fig, path: Path, formats=("png", "pdf"), dpi: int = 130) -> List[Path]
     return paths
 
 
-def method_colours(meta: dict, labels: Sequence[str]) -> Dict[str, tuple]:
-    """One colour per method label, fixed by the run's method order (same in every panel/figure)."""
-    plt = _mpl()
-    order = method_order(meta, [m for m in dict.fromkeys(labels) if m != "optimal"])
-    cmap = plt.get_cmap("tab20" if len(order) > 10 else "tab10")
-    return {m: cmap(i % cmap.N) for i, m in enumerate(order)}
+def method_colours(meta: dict, labels: Sequence[str]) -> Dict[str, str]:
+    """One colour per method label, fixed by the run's method order (same in every panel/figure);
+    the page and the figures share :func:`confbench.report.style.method_styles`."""
+    return {m: st.colour for m, st in method_styles(meta, labels).items()}
 
 
 def prior_line(meta: dict) -> str:
@@ -60,10 +59,11 @@ def prior_line(meta: dict) -> str:
         f"relative-depth prior: {SIM_NOTE.upper()} ({rd})"
 
 
-def _style(meta, m):
-    fam = (meta.get("methods", {}).get(m) or {}).get("family", "")
-    # the paper's families stand out; the hand-crafted family is drawn thin and dotted
-    return {"prior-guided": ("-", 2.2), "learned-onnx": ("-", 1.5), "precomputed": ("-", 1.5)}.get(fam, (":", 1.2))
+def _plot_kw(st) -> dict:
+    kw = {"color": st.colour, "ls": st.mpl_linestyle, "lw": st.width * 0.75}
+    if st.marker:
+        kw.update(marker=st.marker, markersize=3.5, markevery=4)
+    return kw
 
 
 def _panels(curves: Dict[str, np.ndarray], methods: Optional[Sequence[str]]):
@@ -90,7 +90,7 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods:
     dens = curves["__densities__"]
     panels = _panels(curves, methods)
     keys = sorted(panels)
-    colours = method_colours(meta, [m for p in panels.values() for m in p])
+    styles = method_styles(meta, [m for p in panels.values() for m in p])
     n = max(len(keys), 1)
     cols = min(n, 2)
     rows = (n + cols - 1) // cols
@@ -110,13 +110,12 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods:
         ms = {m: v[x0:] for m, v in panels[key].items()}
         order = method_order(meta, [m for m in ms if m != "optimal"])
         for m in order:
-            ls, lw = _style(meta, m)
             a = aucs.get((key[0], key[1], m))
             lab = display_name(meta, m) + (f" (AUC {a:.3g})" if a is not None and np.isfinite(a) else "")
-            ax.plot(dens, ms[m], color=colours[m], ls=ls, lw=lw, label=lab)
+            ax.plot(dens, ms[m], label=lab, **_plot_kw(styles[m]))
         if "optimal" in ms:
             a = aucs.get((key[0], key[1], "optimal"))
-            ax.plot(dens, ms["optimal"], "k--", lw=1.6,
+            ax.plot(dens, ms["optimal"], **_plot_kw(styles["optimal"]),
                     label="optimal" + (f" (AUC {a:.3g})" if a is not None and np.isfinite(a) else ""))
         counts[key] = len(order) + ("optimal" in ms)
         ax.set_title(f"{key[0]} — {key[1]}", fontsize=9)
@@ -174,13 +173,13 @@ def confmap_figure(path: Path, out: Path, meta: dict, methods=None):
     err[~data["valid"]] = np.nan
     for ax, p in zip(axes.flat, panels):
         if p == "error":
-            img, cm, t = err, "hot", "|d - GT| (px, evaluated pixels)"
+            img, cm, t = err, CMAP_ERROR, "|d - GT| (px, evaluated pixels)"
         elif p == "reldepth":
-            img, cm, t = data[p], "magma", "relative depth (larger = closer)" + (" — SIMULATED" if meta.get("reldepth_simulated") else "")
+            img, cm, t = data[p], CMAP_PRIOR, "relative depth (larger = closer)" + (" — SIMULATED" if meta.get("reldepth_simulated") else "")
         elif p == "disparity":
-            img, cm, t = data[p], "jet", "input disparity (px)"
+            img, cm, t = data[p], CMAP_DISPARITY, "input disparity (px)"
         else:
-            img, cm, t = data[p].astype(np.float32), "viridis", f"confidence: {display_name(meta, p[5:])}"
+            img, cm, t = data[p].astype(np.float32), CMAP_CONFIDENCE, f"confidence: {display_name(meta, p[5:])}"
         im = ax.imshow(img, cmap=cm)
         ax.set_title(t, fontsize=8)
         ax.axis("off")
