@@ -10,7 +10,6 @@ rebuilding the CSVs from the task files.
 import json
 import math
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -112,16 +111,6 @@ def _fmt3(x: float) -> str:
     return f"{x:.{dec}f}"
 
 
-def _cells(html_table):
-    from html import unescape
-
-    rows = re.findall(r"<tr>(.*?)</tr>", html_table, re.S)
-    head = [unescape(re.sub(r"<[^>]+>", "", c)) for c in re.findall(r"<th>(.*?)</th>", rows[0], re.S)]
-    body = [[unescape(re.sub(r"<[^>]+>", "", c)).strip() for c in re.findall(r"<td>(.*?)</td>", r, re.S)]
-            for r in rows[1:]]
-    return head, body
-
-
 def test_table_intervals_are_the_bootstrap_bounds(default_run):
     _, out = default_run
     sm = pd.read_csv(out / "summary.csv").set_index(["input", "method"])
@@ -142,41 +131,14 @@ def test_table_intervals_are_the_bootstrap_bounds(default_run):
 
 
 def test_report_numbers_equal_summary_and_per_frame(default_run):
+    """Every number the page prints (Table II, rankings, per-frame AUCs, intervals, Table III)
+    equals summary.csv / per_frame.csv / statistics.json at its printed decimals."""
+    from helpers.report_dom import check_numbers
+
     _, out = default_run
     assert main(["report", str(out)]) == 0
-    page = (out / "report.html").read_text()
-    tables = re.findall(r"<table.*?</table>", page, re.S)
-    head, body = _cells(tables[0])
-    codes = list(pd.read_csv(out / "tables" / "table2.csv", nrows=0).columns)
-    methods = [c for c in codes if c not in ("dataset", "input", "input_epe", "input EPE", "D1", "coverage", "frames",
-                                             "d1", "input_d1")]
-    assert len(head) == 6 + len(methods), (head, codes)
-    code_of = dict(zip(head[6:], methods))   # display name -> code name, by column
-    sm = pd.read_csv(out / "summary.csv").set_index(["input", "method"])
-    checked = 0
-    for cells in body:
-        inp = cells[1].split()[0]
-        for m, cell in zip(methods, cells[6:]):
-            if not cell or cell == "-":
-                continue
-            shown = cell.split(" ± ")[0].split()[0]
-            assert shown == _fmt3(sm.loc[(inp, m), "auc"]), (inp, m, cell, sm.loc[(inp, m), "auc"])
-            checked += 1
-    assert checked >= 2 * 12
-    # the sortable per-frame table: every ok row's AUC at the digits shown
-    head, body = _cells(next(t for t in tables if 'id="per-frame"' in t))
-    pf = pd.read_csv(out / "per_frame.csv")
-    ok = pf[pf.status == "ok"].set_index(["input", "frame", "method"])
-    ia, im, ii, ifr = head.index("auc"), head.index("method"), head.index("input"), head.index("frame")
-    n = 0
-    for c in body:
-        if c[head.index("status")] != "ok" or c[im] == "optimal":
-            continue
-        key = (c[ii], c[ifr], code_of.get(c[im], c[im]))
-        dec = len(c[ia].split(".")[1]) if "." in c[ia] else 0
-        assert round(ok.loc[key, "auc"], dec) == pytest.approx(float(c[ia]), abs=10 ** -dec * 0.51), (key, c)
-        n += 1
-    assert n >= 8 * 12
+    counts = check_numbers((out / "report.html").read_text(), out)
+    assert counts["summary"] >= 2 * 12 and counts["per_frame"] >= 8 * 12 and counts["ci"] >= 12
 
 
 def test_summarize_rebuilds_the_csvs_from_the_task_files(default_run, tmp_path):

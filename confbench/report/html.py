@@ -25,8 +25,9 @@ from .html_frames import ranking_blocks
 from .html_maps import maps_section
 from .html_provenance import human, provenance
 from .html_svg import dot_plot, family_key, roc_panels, styles_of
-from .html_tables import groups, headline_table2, significance_notes, table3, wide_tables
+from .html_tables import headline_table2, significance_notes, table3, wide_tables
 from .page_assets import CSS, JS
+from .ranking import groups
 from .tables import DDAGGER, SIM_NOTE, TRAINED_NOTE, _auc_title, extra_criteria, trained_on
 
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 from typing import List
 
 from .html_base import DECIMALS, auc_decimals, chunks, details, e, finite, interval, num, row_keys, table
-from .html_tables import _iv, groups, ranked
+from .html_tables import _iv
+from .ranking import groups, ranked
 from .tables import display_name, family
 
 #: frame columns per drill-down table

@@ -16,12 +16,11 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from .html_base import auc_decimals, e, num
-from .html_tables import groups, ranked
-from .style import CMAP_CONFIDENCE, CMAP_DISPARITY, CMAP_ERROR, CMAP_PRIOR
-from .tables import code_name, display_name
+from .ranking import best_and_ddcv, groups, task_of
+from .style import (CMAP_CONFIDENCE, CMAP_DISPARITY, CMAP_ERROR, CMAP_PRIOR, DISPARITY_PERCENTILE, ERROR_PERCENTILE,
+                    display_range, rank01)
+from .tables import display_name
 
-#: methods shown per saved frame (the row's best, plus DDCV)
-N_MAP_METHODS = 3
 #: width of the stored images (px)
 MAP_WIDTH = 320
 JPEG_QUALITY = 78
@@ -49,23 +48,8 @@ def _colour(values: np.ndarray, mask: np.ndarray, cmap: str, lo: float, hi: floa
     return rgb
 
 
-def _rank01(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    out = np.zeros(values.shape, np.float32)
-    v = values[mask]
-    order = np.argsort(np.argsort(v, kind="stable"), kind="stable")
-    out[mask] = order / max(len(v) - 1, 1)
-    return out
-
-
 def _figure(src: str, caption: str) -> str:
     return f'<figure class="map"><img alt="{e(caption)}" src="{src}"><figcaption>{caption}</figcaption></figure>'
-
-
-def _where(meta: dict, rel: str) -> Optional[Tuple[str, str, str]]:
-    for t in meta.get("manifest") or []:
-        if t.get("dir") == rel:
-            return str(t["dataset"]), str(t["input"]), str(t["frame"])
-    return None
 
 
 def _frame_maps(meta, data: Dict[str, np.ndarray], methods: List[str], aucs, dec, ds, inp) -> List[str]:
@@ -73,18 +57,18 @@ def _frame_maps(meta, data: Dict[str, np.ndarray], methods: List[str], aucs, dec
     valid = data["valid"].astype(bool)
     dmask = np.isfinite(disp) & (disp > 0)
     figs = []
-    dhi = float(np.percentile(disp[dmask], 99)) if dmask.any() else 1.0
+    dhi = display_range(disp, dmask, DISPARITY_PERCENTILE)
     figs.append(_figure(_jpeg(_colour(disp, dmask, CMAP_DISPARITY, 0.0, dhi)), "input disparity"))
     err = np.abs(disp - data["gt"].astype(np.float32))
     emask = valid & np.isfinite(err)
-    ehi = float(np.percentile(err[emask], 95)) if emask.any() else 1.0
+    ehi = display_range(err, emask, ERROR_PERCENTILE)
     figs.append(_figure(_jpeg(_colour(err, emask, CMAP_ERROR, 0.0, ehi)),
-                        f"error |d − GT|, 0 to {ehi:.2f} px (95th percentile)"))
+                        f"error |d − GT|, 0 to {ehi:.2f} px ({ERROR_PERCENTILE}th percentile)"))
     if "reldepth" in data:
         rd = data["reldepth"].astype(np.float32)
         m = np.isfinite(rd)
         sim = " — SIMULATED" if meta.get("reldepth_simulated") else ""
-        figs.append(_figure(_jpeg(_colour(_rank01(rd, m), m, CMAP_PRIOR, 0, 1)), f"relative-depth prior{sim}"))
+        figs.append(_figure(_jpeg(_colour(rank01(rd, m), m, CMAP_PRIOR, 0, 1)), f"relative-depth prior{sim}"))
     for m in methods:
         c = data.get(f"conf/{m}")
         if c is None:
@@ -93,7 +77,7 @@ def _frame_maps(meta, data: Dict[str, np.ndarray], methods: List[str], aucs, dec
         mk = np.isfinite(c)
         cap = (f"{e(display_name(meta, m))}: confidence rank "
                f"(AUC {num(aucs.get(m), dec, 'auc', ds=ds, inp=inp, m=m)})")
-        figs.append(_figure(_jpeg(_colour(_rank01(c, mk), mk, CMAP_CONFIDENCE, 0, 1)), cap))
+        figs.append(_figure(_jpeg(_colour(rank01(c, mk), mk, CMAP_CONFIDENCE, 0, 1)), cap))
     return figs
 
 
@@ -108,15 +92,14 @@ def maps_section(out: Path, meta: dict, sm, max_frames: int = 24) -> str:
     placed = []
     for f in files:
         rel = f.relative_to(d).with_suffix("").as_posix()
-        w = _where(meta, rel)
+        w = task_of(meta, rel)
         if w is not None and (w[0], w[1]) in by_group:
             placed.append((list(by_group).index((w[0], w[1])), rel, f, w))
     placed.sort(key=lambda x: (x[0], x[1]))
     parts = []
     for _, rel, f, (ds, inp, fr) in placed[:max_frames]:
         g = by_group[(ds, inp)]
-        order = ranked(meta, g)
-        show = order[:N_MAP_METHODS] + [m for m in order[N_MAP_METHODS:] if code_name(meta, m) == "ddcv"]
+        show = best_and_ddcv(meta, g)
         with np.load(f) as z:
             data = {k: z[k] for k in z.files}
         aucs = dict(zip(g.method.astype(str), g.auc))

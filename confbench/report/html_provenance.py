@@ -73,9 +73,9 @@ def _methods(meta: dict) -> str:
 
 
 def _machine(meta: dict) -> List[Tuple[str, object]]:
-    m = meta.get("machine") or {}
-    return [(k, m.get(k)) for k in ("cpu", "gpu", "host", "platform", "threads", "onnxruntime_providers")
-            if k in m] + [("GPU", "none")] * (not m.get("gpu"))
+    m = {**(meta.get("machine") or {})}
+    m["gpu"] = m.get("gpu") or "none"
+    return [(k, m.get(k)) for k in ("cpu", "gpu", "host", "platform", "threads", "onnxruntime_providers") if k in m]
 
 
 def provenance(meta: dict, name: str) -> str:

@@ -16,12 +16,11 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .html_base import auc_decimals, e, finite, fixed
-from .html_tables import _iv, groups, ranked
+from .html_tables import _iv
+from .ranking import N_BEST as N_TOP, groups, ranked
 from .style import FAMILY_COLOURS, LineStyle, method_styles
 from .tables import code_name, display_name
 
-#: methods drawn by default per ROC panel (besides DDCV and the optimum)
-N_TOP = 3
 HIDDEN = ' style="display:none"'
 W, H = 430, 270
 ML, MR, MT, MB = 48, 8, 20, 34

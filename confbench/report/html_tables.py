@@ -14,23 +14,11 @@ from typing import Dict, List, Optional, Tuple
 
 from .console import _columns
 from .html_base import DECIMALS, auc_decimals, chunks, e, finite, interval, num, row_keys, table
+from .ranking import groups, ranked
 from .tables import DAGGER, DDAGGER, display_name, family, method_order, table3_frame, trained_on
 
 #: (dataset, input) columns per wide table (keeps every table within a 1400 px page)
 WIDE_COLUMNS = 8
-
-
-def groups(sm) -> List[Tuple[str, str, object]]:
-    """``[(dataset, input, rows)]`` of the entries with frames, in the run's order."""
-    ok = sm[sm.n_frames > 0]
-    return [(str(ds), str(inp), g) for (ds, inp), g in ok.groupby(["dataset", "input"], sort=False)]
-
-
-def ranked(meta: dict, g, col: str = "auc") -> List[str]:
-    """The methods of one (dataset, input) from best (lowest AUC) to worst; missing values last."""
-    by = {str(r.method): getattr(r, col) for r in g.itertuples() if r.method != "optimal"}
-    order = method_order(meta, list(by))
-    return sorted(order, key=lambda m: (not finite(by[m]), float(by[m]) if finite(by[m]) else 0.0))
 
 
 def _iv(stats, col: str, key) -> dict:

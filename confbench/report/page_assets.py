@@ -35,6 +35,7 @@ figure.map img{width:100%;height:auto;display:block;border:1px solid #ddd}
 figure.map figcaption{font-size:11px;color:#333}
 dl{display:grid;grid-template-columns:max-content minmax(0,1fr);gap:2px 12px;margin:4px 0}
 dt{font-weight:600}dd{margin:0}table.prov{font-size:11.5px}table.prov td{text-align:left}
+table,dl{overflow-wrap:break-word}details details{margin-left:14px}
 """
 
 JS = """

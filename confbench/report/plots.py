@@ -8,7 +8,8 @@ panel, ``methods`` restricts the figure to a subset (``--plot-methods ddcv,ccnn,
 relative-depth prior (real model or SIMULATED from GT) is named in every figure's title.
 Per-frame ROC figures (one per (dataset, input, frame), from the task records) on request.
 Confidence-map figures: for each saved frame (``maps/``), the input disparity, its error against
-GT, the relative depth prior and every method's map, side by side. PNG (+ PDF for the ROC).
+GT, the relative depth prior and the maps of that row's best methods and DDCV (``methods``: those
+instead), side by side, as on the report page. PNG (+ PDF for the ROC).
 """
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from ..atomic import atomic_write_bytes
-from .style import CMAP_CONFIDENCE, CMAP_DISPARITY, CMAP_ERROR, CMAP_PRIOR, method_styles
+from .ranking import map_methods
+from .style import (CMAP_CONFIDENCE, CMAP_DISPARITY, CMAP_ERROR, CMAP_PRIOR, DISPARITY_PERCENTILE, ERROR_PERCENTILE,
+                    display_range, method_styles, rank01)
 from .tables import SIM_NOTE, display_name, method_order, reldepth_label
 
 
@@ -38,11 +41,22 @@ def figure_bytes(fig, fmt: str = "png", dpi: int = 110) -> bytes:
     return buf.getvalue()
 
 
-def _save(fig, path: Path, formats=("png", "pdf"), dpi: int = 130) -> List[Path]:
+def _quantized(png: bytes) -> bytes:
+    """A PNG as a 256-colour palette PNG (map figures: about a quarter of the size)."""
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png)).convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def _save(fig, path: Path, formats=("png", "pdf"), dpi: int = 130, palette: bool = False) -> List[Path]:
     paths = []
     for ext in formats:
         p = path.with_suffix("." + ext)
-        atomic_write_bytes(p, figure_bytes(fig, ext, dpi))
+        data = figure_bytes(fig, ext, dpi)
+        atomic_write_bytes(p, _quantized(data) if palette and ext == "png" else data)
         paths.append(p)
     return paths
 
@@ -94,7 +108,9 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods:
     n = max(len(keys), 1)
     cols = min(n, 2)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 3.8 * rows), squeeze=False)
+    n_entries = max((len(p) for p in panels.values()), default=1)
+    row_h = max(3.8, 0.13 * n_entries + 0.9)          # each panel's legend fits beside it
+    fig, axes = plt.subplots(rows, cols, figsize=(7.4 * cols, row_h * rows + 0.5), squeeze=False)
     counts = {}
     proto = meta["protocol"]
     metric = proto.get("metric", "epe")
@@ -130,7 +146,7 @@ def roc_figure(meta: dict, curves: Dict[str, np.ndarray], summary=None, methods:
     title = (f"density-{crit} ROC curves — protocol '{proto.get('name')}'{title_extra}\n"
              f"{prior_line(meta)}")
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / (row_h * rows + 0.5)))
     return fig, counts
 
 
@@ -158,46 +174,64 @@ def per_frame_roc_figures(out: Path, meta: dict, dest: Path, methods=None) -> Li
     return written
 
 
-def confmap_figure(path: Path, out: Path, meta: dict, methods=None):
-    """The figure of one saved map file: input disparity, error, prior, each method's map."""
+def _rank_img(values):
+    v = values.astype(np.float32)
+    m = np.isfinite(v)
+    r = rank01(v, m)
+    r[~m] = np.nan
+    return r
+
+
+def confmap_figure(path: Path, out: Path, meta: dict, methods=None, summary=None):
+    """The figure of one saved map file: input disparity, error, prior and the maps of
+    ``methods`` (default: with ``summary``, the row's best methods and DDCV, as on the report
+    page; without it, every method)."""
     plt = _mpl()
     with np.load(path) as z:
         data = {k: z[k] for k in z.files}
-    confs = [k for k in data if k.startswith("conf/") and (not methods or k[5:] in methods)]
+    rel = path.relative_to(out / "maps").with_suffix("")
+    if not methods and summary is not None:
+        methods = map_methods(meta, summary, rel.as_posix())
+    confs = [f"conf/{m}" for m in methods if f"conf/{m}" in data] if methods else \
+        [k for k in data if k.startswith("conf/")]
     panels = ["disparity", "error"] + (["reldepth"] if "reldepth" in data else []) + confs
     cols = 3
     rows = (len(panels) + cols - 1) // cols
     h, w = data["disparity"].shape
     fig, axes = plt.subplots(rows, cols, figsize=(4.4 * cols, 4.4 * h / w * rows + 0.8), squeeze=False)
-    err = np.abs(data["disparity"].astype(np.float32) - data["gt"].astype(np.float32))
+    disp = data["disparity"].astype(np.float32)
+    err = np.abs(disp - data["gt"].astype(np.float32))
     err[~data["valid"]] = np.nan
+    emax = display_range(err, np.isfinite(err), ERROR_PERCENTILE)
+    dmax = display_range(disp, np.isfinite(disp) & (disp > 0), DISPARITY_PERCENTILE)
     for ax, p in zip(axes.flat, panels):
+        vmax = 1.0
         if p == "error":
-            img, cm, t = err, CMAP_ERROR, "|d - GT| (px, evaluated pixels)"
+            img, cm, t, vmax = err, CMAP_ERROR, f"|d - GT| (px, evaluated pixels; to the {ERROR_PERCENTILE}th pct)", emax
         elif p == "reldepth":
-            img, cm, t = data[p], CMAP_PRIOR, "relative depth (larger = closer)" + (" — SIMULATED" if meta.get("reldepth_simulated") else "")
+            img, cm, t = _rank_img(data[p]), CMAP_PRIOR, "relative depth rank (1 = closest)" + (
+                " — SIMULATED" if meta.get("reldepth_simulated") else "")
         elif p == "disparity":
-            img, cm, t = data[p], CMAP_DISPARITY, "input disparity (px)"
+            img, cm, t, vmax = disp, CMAP_DISPARITY, "input disparity (px)", dmax
         else:
-            img, cm, t = data[p].astype(np.float32), CMAP_CONFIDENCE, f"confidence: {display_name(meta, p[5:])}"
-        im = ax.imshow(img, cmap=cm)
+            img, cm, t = _rank_img(data[p]), CMAP_CONFIDENCE, f"confidence rank: {display_name(meta, p[5:])}"
+        im = ax.imshow(img, cmap=cm, vmin=0, vmax=vmax)
         ax.set_title(t, fontsize=8)
         ax.axis("off")
         fig.colorbar(im, ax=ax, fraction=0.03)
     for ax in list(axes.flat)[len(panels):]:
         fig.delaxes(ax)
-    rel = path.relative_to(out / "maps").with_suffix("")
     fig.suptitle(f"{rel} — {prior_line(meta)}", fontsize=9)
     fig.tight_layout()
     return fig, rel
 
 
-def confmap_figures(out: Path, meta: dict, dest: Path, methods=None) -> List[Path]:
+def confmap_figures(out: Path, meta: dict, dest: Path, methods=None, summary=None) -> List[Path]:
     plt = _mpl()
     written = []
     for f in sorted((out / "maps").rglob("*.npz")):
-        fig, rel = confmap_figure(f, out, meta, methods)
-        written += _save(fig, dest / ("confmaps_" + "__".join(rel.parts)), formats=("png",), dpi=72)
+        fig, rel = confmap_figure(f, out, meta, methods, summary)
+        written += _save(fig, dest / ("confmaps_" + "__".join(rel.parts)), formats=("png",), dpi=72, palette=True)
         plt.close(fig)
     return written
 
@@ -210,11 +244,11 @@ def write_plots(out, dest=None, maps: bool = True, methods: Optional[Sequence[st
     meta, _, sm, curves = read_results(out)
     dest = Path(dest) if dest else out / "plots"
     fig, counts = roc_figure(meta, curves, sm, methods)
-    paths = _save(fig, dest / "roc")
+    paths = _save(fig, dest / "roc", dpi=100)
     _mpl().close(fig)
     res = {"roc": paths, "curves_per_panel": counts}
     if maps:
-        res["confmaps"] = confmap_figures(out, meta, dest, methods)
+        res["confmaps"] = confmap_figures(out, meta, dest, methods, sm)
     if per_frame:
         res["roc_frames"] = per_frame_roc_figures(out, meta, dest, methods)
     return res

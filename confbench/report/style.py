@@ -1,7 +1,7 @@
 """One look for every figure: the report's inline SVG and ``confbench plot``'s PNG/PDF share it.
 
 * colours: the Okabe–Ito colour-blind-safe palette (black kept for the optimum), given to the
-  methods in the run's method order (DDCV, listed first by default, is vermillion); past six
+  methods in the run's method order, DDCV first (always vermillion); past six
   methods the colours come back with a marker (circle, square, triangle), and with the family's
   line style no two methods look alike; the dot plot colours by family (:data:`FAMILY_COLOURS`);
 * one line style per family (``summary.csv``'s ``family`` column): prior-guided solid and
@@ -67,6 +67,7 @@ def method_styles(meta: dict, labels: Sequence[str], families: Optional[Dict[str
     ``families`` (label -> family, e.g. from summary.csv) fills in labels run.json lacks."""
     families = families or {}
     order = method_order(meta, [m for m in dict.fromkeys(labels) if m != "optimal"])
+    order.sort(key=lambda m: (meta.get("methods", {}).get(m) or {}).get("name", m) != "ddcv")   # DDCV first
     out: Dict[str, LineStyle] = {}
     for i, m in enumerate(order):
         fam = family_of(meta, m, families.get(m, ""))
@@ -84,3 +85,28 @@ def family_legend() -> Dict[str, str]:
     res = {fam: words[v[0]] for fam, v in FAMILY_LINES.items()}
     res["other"] = words[OTHER_LINE[0]]
     return res
+
+
+def rank01(values, mask):
+    """Each masked pixel's rank in [0, 1] (0 elsewhere): how confidence and prior maps are shown,
+    so maps of methods with different scales compare."""
+    import numpy as np
+    from scipy.stats import rankdata
+
+    out = np.zeros(values.shape, np.float32)
+    v = values[mask]
+    if len(v):
+        out[mask] = (rankdata(v, method="average") - 1) / max(len(v) - 1, 1)   # ties share their mean rank
+    return out
+
+
+def display_range(values, mask, percentile: float) -> float:
+    """The upper end of a map's colour scale: its ``percentile`` over the masked pixels (1 if none)."""
+    import numpy as np
+
+    return float(np.percentile(values[mask], percentile)) if mask.any() else 1.0
+
+
+#: percentiles that end the disparity and error colour scales
+DISPARITY_PERCENTILE = 99
+ERROR_PERCENTILE = 95
