@@ -97,7 +97,9 @@ def build_report(out, plot_methods=None) -> str:
     parts.append("<h2 id=\"roc\">ROC curves (density vs error of the retained pixels)</h2>"
                  + roc_panels(meta, curves, sm, plot_methods)
                  + f'<p class="note">Line style per family: {family_key(styles, list(sm.method.astype(str)))}; '
-                   "colours: Okabe–Ito (colour-blind-safe), black dashed = optimal.</p>")
+                   "colours: Okabe–Ito (colour-blind-safe), black dashed = optimal. Each panel's y axis fits the curves "
+                   "drawn by default; a curve switched on that rises higher is cut at the top (its AUC is in the "
+                   "legend and its tooltip).</p>")
     parts.append("<h2 id=\"maps\">Confidence and error maps of the best methods</h2>" + maps_section(out, meta, sm))
     parts.append(_wide(meta, sm, stats))
     parts.append("<h2 id=\"table3\">Table III — time per megapixel of the confidence estimation alone</h2>"

@@ -11,6 +11,7 @@ Colours and line styles come from :mod:`confbench.report.style` (as in ``confben
 from __future__ import annotations
 
 import math
+import re
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
@@ -106,25 +107,27 @@ def _roc_panel(meta, curves, dens, ds, inp, g, styles, dec, chosen) -> str:
         return ""
     x0 = 1 if meta["protocol"].get("density_zero") == "omit" else 0
     d = dens[x0:]
-    ymax = max(float(v[x0:].max()) for v in ms.values()) or 1.0
+    top = set(ranked(meta, g)[:N_TOP]) if not chosen else set()
+    on = {m for m in ms if m in top or default_on(meta, m, chosen)} or set(ms)
+    # the y axis fits the curves drawn by default; a curve switched on later is clipped at the top
+    ymax = max(float(ms[m][x0:].max()) for m in on) or 1.0
     yt = _ticks(0.0, ymax * 1.04)
     ytop = max(yt[-1], ymax)
     fx = lambda v: ML + (W - ML - MR) * float(v)  # noqa: E731
     fy = lambda v: H - MB - (H - MB - MT) * float(v) / ytop  # noqa: E731
-    top = set(ranked(meta, g)[:N_TOP]) if not chosen else set()
     aucs = dict(zip(g.method.astype(str), g.auc))
     order = [m for m in ranked(meta, g) if m in ms] + (["optimal"] if "optimal" in ms else [])
-    body = [_axes([0, 0.25, 0.5, 0.75, 1], yt, fx, fy, "density", _ylabel(meta), f"{ds} — {inp}")]
-    legend = []
+    clip = "clip-" + re.sub(r"[^A-Za-z0-9_-]", "_", f"{ds}-{inp}")
+    body = [_axes([0, 0.25, 0.5, 0.75, 1], yt, fx, fy, "density", _ylabel(meta), f"{ds} — {inp}"),
+            f'<clipPath id="{e(clip)}"><rect x="{ML}" y="{MT - 2}" width="{W - ML - MR}" '
+            f'height="{H - MT - MB + 2}"/></clipPath><g clip-path="url(#{e(clip)})">']
     for m in reversed(order):       # best drawn last (on top)
-        on = m in top or default_on(meta, m, chosen)
         title = f"{display_name(meta, m)}: AUC {fixed(aucs.get(m), dec)}"
-        body.append(_curve(styles[m], [fx(x) for x in d], [fy(y) for y in ms[m][x0:]], m, m in top, on, title))
-    for m in order:
-        on = m in top or default_on(meta, m, chosen)
-        legend.append(f'<li class="curve" data-m="{e(m)}" data-top="{int(m in top)}"'
-                      f'{"" if on else HIDDEN}>{swatch(styles[m], 24)} {e(display_name(meta, m))} '
-                      f'<span class="v" data-col="auc" data-m="{e(m)}">{fixed(aucs.get(m), dec)}</span></li>')
+        body.append(_curve(styles[m], [fx(x) for x in d], [fy(y) for y in ms[m][x0:]], m, m in top, m in on, title))
+    body.append("</g>")
+    legend = [f'<li class="curve" data-m="{e(m)}" data-top="{int(m in top)}"'
+              f'{"" if m in on else HIDDEN}>{swatch(styles[m], 24)} {e(display_name(meta, m))} '
+              f'<span class="v" data-col="auc" data-m="{e(m)}">{fixed(aucs.get(m), dec)}</span></li>' for m in order]
     svg = (f'<svg viewBox="0 0 {W} {H}" class="roc" role="img" aria-label="ROC {e(ds)} {e(inp)}">'
            + "".join(body) + "</svg>")
     return (f'<figure class="panel" data-ds="{e(ds)}" data-inp="{e(inp)}">{svg}'
