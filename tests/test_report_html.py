@@ -185,3 +185,40 @@ def test_committed_example_renders_at_1400px_without_scrolling(tmp_path):
     val = lambda k: int(re.search(rf'data-{k}="(\d+)"', body).group(1))  # noqa: E731
     assert val("scroll-width") <= 1400 and val("overflow") == 0
     assert val("images-ok") == val("images")
+
+
+#: appended to a copy of the page by the test below: clicks a header, toggles the ROC checkboxes
+_PROBE = """<script>window.addEventListener('load',()=>setTimeout(()=>{const d=document.body.dataset;
+const t=document.getElementById('wide-auc-0');t.tHead.rows[0].cells[2].click();
+d.sorted=[...t.tBodies[0].rows].map(r=>r.cells[2].textContent.trim()).join('|');
+const shown=m=>document.querySelector('figure.panel g.curve[data-m="'+m+'"]').style.display===''?'1':'0';
+const top=document.getElementById('roc-top');top.checked=false;top.dispatchEvent(new Event('change'));
+d.afterTop=shown('med')+shown('ddcv');const box=document.querySelector('input.roc-m[value="med"]');
+box.checked=true;box.dispatchEvent(new Event('change'));d.afterBox=shown('med');},0));</script>"""
+
+
+def test_sorting_and_roc_checkboxes_work_in_chromium(report, tmp_path):
+    _need_chromium()
+    out, page = report
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.replace("</body>", _PROBE + "</body>"))
+    dom = _chrome(["--window-size=1400,1000", "--virtual-time-budget=10000", "--dump-dom", probe.as_uri()],
+                  tmp_path).stdout
+    body = re.search(r"<body[^>]*>", dom).group(0)
+    attr = lambda k: re.search(rf'data-{k}="([^"]*)"', body).group(1)  # noqa: E731
+    vals = [float(v) for v in attr("sorted").split("|") if v != "-"]
+    assert len(vals) == 4 and vals == sorted(vals)       # a header click sorts numerically
+    assert attr("after-top") == "01"                     # "best 3" off: med hidden, DDCV stays
+    assert attr("after-box") == "1"                      # its checkbox draws it
+
+
+def test_page_without_statistics_says_how_to_get_them(report, tmp_path):
+    out, _ = report
+    from confbench.report.html import build_report
+
+    copy = tmp_path / "nostats"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("tasks", "maps", "statistics.json"))
+    page = build_report(copy)
+    assert "confbench summarize" in page and 'data-src="ci"' not in page
+    counts = check_numbers(page, copy)
+    assert counts["summary"] >= 20 and "ci" not in counts
