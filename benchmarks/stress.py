@@ -205,7 +205,7 @@ def child_run(spec: dict) -> dict:
         if spec.get("summarize_only"):
             sampler.set_phase("summarize")
             t0 = time.perf_counter()
-            results.summarize(spec["out"], memory_budget=spec.get("budget"))
+            results.summarize(spec["out"])
             res["summarize_s"] = time.perf_counter() - t0
         else:
             data = Path(spec["data"])
@@ -217,8 +217,7 @@ def child_run(spec: dict) -> dict:
             inner = ProcessExecutor(spec["workers"]) if spec.get("workers", 1) > 1 else SerialExecutor()
             ex = PhaseExecutor(inner, sampler)
             t0 = time.perf_counter()
-            runner.run(cfg, spec["out"], executor=ex, progress=False, log=None,
-                       memory_budget=spec.get("budget"))
+            runner.run(cfg, spec["out"], executor=ex, progress=False, log=None)
             t_end = time.perf_counter()
             n = len(ex.rss_after)
             res.update(wall_s=t_end - t0, n_tasks=n, tasks_s=(ex.t_last - ex.t_first) if n else 0.0,
@@ -306,8 +305,6 @@ def main(argv=None) -> int:
     ap.add_argument("--parallel-frames", type=int, default=10,
                     help="frames (x all inputs, every non-CNN method) of the serial-vs-parallel check")
     ap.add_argument("--cnn-frames", type=int, default=6, help="frames (x 1 input) of the CNN-baseline run")
-    ap.add_argument("--budget-mb", type=float, default=16.0,
-                    help="pooled-pixel memory budget of summarize in the sweep (MiB; the default of confbench is 256)")
     ap.add_argument("--work", default=None, help="data and run folders (default $TMPDIR/confbench-stress)")
     ap.add_argument("--results", default=str(ROOT / "results" / "stress"), help="where README.md and raw figures go")
     ap.add_argument("--keep", action="store_true", help="keep the run folders (they take GBs at F=200)")
@@ -346,7 +343,7 @@ def main(argv=None) -> int:
     info = {"machine": machine(), "git": git_rev(), "argv": sys.argv[1:], "shape": SHAPE,
             "inputs": [n["name"] for n in NETWORKS[: args.inputs]], "networks": NETWORKS[: args.inputs],
             "sweep_methods": sweep_methods, "non_cnn_methods": non_cnn, "cnn_methods": list(CNN_METHODS),
-            "budget_mb": args.budget_mb, "runs": {}}
+            "runs": {}}
     print(f"machine: {info['machine']}")
     t_all = time.perf_counter()
     t0 = time.perf_counter()
@@ -356,15 +353,14 @@ def main(argv=None) -> int:
     results_raw = results / "raw"
     results.mkdir(parents=True, exist_ok=True)
     shutil.rmtree(results_raw, ignore_errors=True)
-    budget = int(args.budget_mb * 2 ** 20)
 
     import pandas as pd
 
-    def run_one(name, frames, methods, inputs=args.inputs, workers=1, budget=budget, keep_for_compare=False):
+    def run_one(name, frames, methods, inputs=args.inputs, workers=1, keep_for_compare=False):
         out = runs_dir / name
         shutil.rmtree(out, ignore_errors=True)
         spec = {"name": name, "data": str(data), "out": str(out), "frames": frames, "inputs": inputs,
-                "methods": list(methods), "workers": workers, "budget": budget}
+                "methods": list(methods), "workers": workers}
         res = measured(spec)
         res["disk_mb"] = sum(f.stat().st_size for f in out.rglob("*") if f.is_file()) / 2 ** 20
         res["methods_ms"] = method_costs(out)
@@ -379,15 +375,10 @@ def main(argv=None) -> int:
         return out
 
     print(f"\n[1] memory sweep: F in {sweep} x {args.inputs} inputs x {len(sweep_methods)} methods "
-          f"({','.join(sweep_methods)}), serial, summarize budget {args.budget_mb:g} MiB")
+          f"({','.join(sweep_methods)}), serial")
     sweep_out = {}
     for F in sweep:
         sweep_out[F] = run_one(f"sweep-F{F}", F, sweep_methods)
-    print(f"\n[1b] summarize only, confbench's default pooled-pixel budget (256 MiB), on the same folders")
-    for F in sweep:
-        name = f"summarize-default-F{F}"
-        res = measured({"name": name, "out": str(sweep_out[F]), "summarize_only": True, "budget": None})
-        info["runs"][name] = res
     for F in sweep:
         if not args.keep and F != min(sweep):
             shutil.rmtree(sweep_out[F], ignore_errors=True)
@@ -485,16 +476,13 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
     # raw CSVs
     rows = []
     for F in sweep:
-        r, d = runs[f"sweep-F{F}"], runs[f"summarize-default-F{F}"]
+        r = runs[f"sweep-F{F}"]
         pk = r["vmrss_peak_mb"]
         rows.append({"F": F, "tasks": r["n_tasks"], "wall_s": r["wall_s"], "tasks_per_s": r["n_tasks"] / r["tasks_s"],
                      "task_loop_s": r["tasks_s"], "summarize_s": r["summarize_s"], "peak_rss_mb": r["ru_maxrss_mb"],
                      "vmrss_peak_tasks_mb": pk.get("tasks"), "vmrss_peak_summarize_mb": pk.get("summarize"),
                      "rss_slope_mb_per_100_tasks": r.get("rss_slope_mb_per_100_tasks"),
-                     "default_budget_summarize_peak_rss_mb": d["ru_maxrss_mb"],
-                     "default_budget_summarize_s": d["summarize_s"], "disk_mb": r["disk_mb"],
-                     "largest_curve_pixels": r["largest_curve_pixels"],
-                     "largest_curve_mb": r["largest_curve_pixels"] * 8 / 2 ** 20})
+                     "disk_mb": r["disk_mb"], "largest_curve_pixels": r["largest_curve_pixels"]})
     import pandas as pd
 
     pd.DataFrame(rows).to_csv(results / "sweep.csv", index=False, float_format="%.3f")
@@ -514,22 +502,20 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
     pd.DataFrame(mrows).to_csv(results / "method_ms.csv", index=False, float_format="%.2f")
 
     fl = flatness({F: runs[f"sweep-F{F}"]["ru_maxrss_mb"] for F in sweep})
-    fl_def = flatness({F: runs[f"summarize-default-F{F}"]["ru_maxrss_mb"] for F in sweep})
-    info["flatness"], info["flatness_default_budget"] = fl, fl_def
+    info["flatness"] = fl
     ext = extrapolate(info, F_max)
     info["extrapolation"] = ext
     (results / "stress.json").write_text(json.dumps(info, indent=1, default=str))
     m = info["machine"]
     full, par, cnn = runs["all-non-cnn-serial"], runs[info["parallel_check"]["parallel"]], runs["cnn"]
     ser = runs[info["parallel_check"]["serial"]]
-    L = ["# Stress run: synthetic KITTI-sized frames x 4 inputs x methods (issue 9, part 2)", "",
+    L = ["# Stress run: synthetic KITTI-sized frames x inputs x methods through `confbench run`", "",
          f"Generated by `python benchmarks/stress.py {' '.join(info['argv'])}` on {m['date']} "
          f"(git {info['git']}); total {info['total_s'] / 60:.1f} min. Raw figures: `stress.json` (everything), "
          "`sweep.csv`, `runs.csv`, `method_ms.csv`, `raw/<run>/summary.csv` (+ `per_frame.csv` for the small runs).", "",
          "## Machine", "",
-         f"{m['cpu']}, {m['cores']} cores, {m['ram_gib']} GiB RAM, Python {m['python']}. The machine is shared: "
-         f"1-min load average {m['load_at_start'][0]:.1f} at the start (per run in `runs.csv`), so wall times are "
-         "those of a loaded 2-core box, not of an idle one.", "",
+         f"{m['cpu']}, {m['cores']} cores, {m['ram_gib']} GiB RAM, Python {m['python']}; 1-min load average "
+         f"{m['load_at_start'][0]:.1f} at the start (per run: `runs.csv`).", "",
          "## What was run", "",
          f"* Data: {F_max} synthetic frames of {SHAPE[0]} x {SHAPE[1]} in the `folder` layout, made from {N_BASES} "
          "base scenes (`render_scene` at half size, upsampled x2, GT x2). Frame i uses base i % 6: its images, "
@@ -546,9 +532,7 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
          f"`SerialExecutor`, parallel = `ProcessExecutor({info['runs'][info['parallel_check']['parallel']]['spec']['workers']})`.",
          f"* **[1] memory sweep**, serial, fresh folder and fresh process per F: F in {sweep} x {n_in} inputs x "
          f"{len(info['sweep_methods'])} methods (`{','.join(info['sweep_methods'])}`: the non-CNN methods "
-         f"under ~0.1 s per KITTI frame), summarize budget {info['budget_mb']:g} MiB of pooled pixels "
-         "(`runner.run(..., memory_budget=)`); then **[1b]** `summarize` alone again on each folder with confbench's "
-         "default budget (256 MiB).",
+         "under ~0.1 s per KITTI frame).",
          f"* **[2]** every non-CNN method ({len(info['non_cnn_methods'])}: `{','.join(info['non_cnn_methods'])}`) "
          f"on {full['spec']['frames']} frames x {n_in} inputs, serial.",
          f"* **[3]** the same on {par['spec']['frames']} frames x {n_in} inputs with the process pool, compared "
@@ -560,36 +544,24 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
          "## [1] Peak memory vs number of frames", ""]
     L += _table(["F", "tasks", "wall s", "tasks/s", "task loop s", "summarize s", "peak RSS MiB (ru_maxrss)",
                  "VmRSS peak, tasks", "VmRSS peak, summarize", "RSS slope, MiB/100 tasks",
-                 "summarize-only peak, 256 MiB budget", "largest curve's pixels MiB (8 B/px)", "run folder MiB"],
+                 "largest curve's pixels", "run folder MiB"],
                 [[r["F"], r["tasks"], f"{r['wall_s']:.1f}", f"{r['tasks_per_s']:.2f}", f"{r['task_loop_s']:.1f}",
                   f"{r['summarize_s']:.1f}", f"{r['peak_rss_mb']:.0f}", f"{r['vmrss_peak_tasks_mb']:.0f}",
                   f"{r['vmrss_peak_summarize_mb']:.0f}",
                   "" if r["rss_slope_mb_per_100_tasks"] is None else f"{r['rss_slope_mb_per_100_tasks']:+.1f}",
-                  f"{r['default_budget_summarize_peak_rss_mb']:.0f}", f"{r['largest_curve_mb']:.0f}",
-                  f"{r['disk_mb']:.0f}"] for r in rows])
+                  r["largest_curve_pixels"], f"{r['disk_mb']:.0f}"] for r in rows])
     verdict = "flat" if fl["spread_mb"] <= max(50.0, 0.10 * min(r["peak_rss_mb"] for r in rows)) else "NOT flat"
     fl_tasks = flatness({r["F"]: r["vmrss_peak_tasks_mb"] for r in rows})
     fl_summ = flatness({r["F"]: r["vmrss_peak_summarize_mb"] for r in rows})
     per_task_kb = fl_summ["slope_mb_per_100_frames"] / (100 * n_in) * 1024
-    L += ["", f"Peak RSS over F = {', '.join(map(str, sweep))} (budget {info['budget_mb']:g} MiB): spread "
-          f"{fl['spread_mb']:.0f} MiB ({fl['rel']:.1%} of the F={sweep[0]} peak), least-squares slope "
-          f"{fl['slope_mb_per_100_frames']:+.1f} MiB per 100 frames. Tolerance stated before the run: "
-          f"flat = spread <= max(50 MiB, 10 % of the smallest peak). Verdict: **{verdict}** within that tolerance, "
-          f"but not constant. By phase: the task loop's VmRSS peak spreads {fl_tasks['spread_mb']:.0f} MiB "
-          f"(slope {fl_tasks['slope_mb_per_100_frames']:+.1f} MiB per 100 frames: the driver keeps no per-task "
-          f"data); `summarize` grows {fl_summ['slope_mb_per_100_frames']:+.1f} MiB per 100 frames "
-          f"(~{per_task_kb:.0f} KiB per task). That growth is not pixels (those are spilled beyond the budget) but "
-          "`summarize` holding every task's JSON (its rows and per-frame curves, ~11 KB per task on disk here) as "
-          "Python dicts plus the per-frame DataFrame, i.e. O(tasks x methods) rows; at SceneFlow scale "
-          "(17,480 tasks) that would be a few hundred MiB. Not fixed in this run; the fix is for `summarize` to "
-          "keep only what it aggregates (rows go to the DataFrame, per-task statuses as sets, curves only for "
-          "per-image pooling) instead of every task's full JSON.",
-          f"With the default 256 MiB budget (summarize only): spread {fl_def['spread_mb']:.0f} MiB, slope "
-          f"{fl_def['slope_mb_per_100_frames']:+.1f} MiB per 100 frames, to compare with the growth of the largest "
-          f"curve's pooled pixels ({rows[0]['largest_curve_mb']:.0f} -> {rows[-1]['largest_curve_mb']:.0f} MiB): "
-          "summarize builds one pooled curve at a time and keeps up to the budget of that curve's pixels "
-          "(err + confidence, 8 bytes per evaluated pixel) in memory, spilling the rest to .npy files, so with "
-          "256 MiB the peak may grow with F until one curve's pixels exceed 256 MiB and is bounded after that.", ""]
+    L += ["", f"Peak RSS over F = {', '.join(map(str, sweep))}: spread {fl['spread_mb']:.0f} MiB "
+          f"({fl['rel']:.1%} of the F={sweep[0]} peak), least-squares slope {fl['slope_mb_per_100_frames']:+.1f} MiB "
+          "per 100 frames; flat = spread <= max(50 MiB, 10 % of the smallest peak): "
+          f"**{verdict}**. By phase: the task loop's VmRSS peak spreads {fl_tasks['spread_mb']:.0f} MiB (slope "
+          f"{fl_tasks['slope_mb_per_100_frames']:+.1f} MiB per 100 frames), `summarize`'s "
+          f"{fl_summ['spread_mb']:.0f} MiB (slope {fl_summ['slope_mb_per_100_frames']:+.1f} MiB per 100 frames, "
+          f"~{per_task_kb:.0f} KiB per task); summarize streams the stored payloads one frame at a time "
+          "(docs/store.md).", ""]
     L += ["## [2]-[4] Runs with every method", ""]
     L += _table(["run", "frames x inputs", "methods", "workers", "tasks", "wall s", "task loop s", "s per task",
                  "tasks/s", "summarize s", "peak RSS MiB (driver)", "peak RSS MiB (largest worker)"],
@@ -598,7 +570,7 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
                   f"{r['tasks_s'] / r['n_tasks']:.2f}", f"{r['n_tasks'] / r['tasks_s']:.3f}",
                   f"{r['summarize_s']:.1f}", f"{r['ru_maxrss_mb']:.0f}",
                   f"{r['ru_maxrss_children_mb']:.0f}" if r["spec"].get("workers", 1) > 1 else "-"]
-                 for n, r in runs.items() if not n.startswith("summarize-")])
+                 for n, r in runs.items()])
     L += ["", f"The CNN run's peak RSS ({cnn['ru_maxrss_mb']:.0f} MiB, against {full['ru_maxrss_mb']:.0f} MiB "
           "for every other method) comes from the ONNX baselines at 375 x 1242 (onnxruntime's activations); the "
           "parallel runs' driver stays small because the methods run in the workers."]
@@ -613,8 +585,7 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
           f"`{pc['serial']}` vs `{pc['parallel']}` (every non-CNN method): {_pc(pc)}. "
           f"`{pcs['serial']}` vs `{pcs['parallel']}`: {_pc(pcs)}. Compared with pandas after dropping "
           f"{', '.join(TIMING_COLUMNS)} (summary.csv: ms_per_mp); curves.npz with `np.array_equal`. "
-          f"Speed-up of the task loop: {ser['tasks_s'] / par['tasks_s']:.2f}x with {par['spec']['workers']} workers "
-          "on a machine whose other users already keep both cores busy.", "",
+          f"Speed-up of the task loop: {ser['tasks_s'] / par['tasks_s']:.2f}x with {par['spec']['workers']} workers.", "",
           "## Per-method cost (median ms per KITTI frame, from per_frame.csv time_ms)", ""]
     mc = {**runs["all-non-cnn-serial"]["methods_ms"], **runs["cnn"]["methods_ms"]}
     L += _table(["method", "median ms", "ok rows"],
