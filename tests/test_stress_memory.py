@@ -75,16 +75,16 @@ def test_summarize_streams_the_store_and_gives_identical_files(run_folder, monke
     before = _files(run_folder)
     with np.load(run_folder / "curves.npz") as z:
         curves = {k: z[k].copy() for k in z.files}
-    live, peak, orig = [0], [0], folder.load_parts
+    live, peak, orig = [0], [0], folder.load_frames
 
-    def counting(out, entries):
-        for part in orig(out, entries):
+    def counting(out, entries, *args, **kw):
+        for part in orig(out, entries, *args, **kw):
             live[0] += 1
             peak[0] = max(peak[0], live[0])
             yield part
             live[0] -= 1
 
-    monkeypatch.setattr(folder, "load_parts", counting)
+    monkeypatch.setattr(folder, "load_frames", counting)
     results.summarize(run_folder, statistics=False)
     assert peak[0] == 1
     assert _files(run_folder) == before

@@ -39,6 +39,17 @@ def method_chunks(protocol, with_d1: bool, parts: Iterable) -> Iterator[tuple]:
             yield p[1], value_rows(protocol, p[0], p[2], with_d1), None
 
 
+def method_keys(parts: Iterable) -> Iterator[tuple]:
+    """:func:`method_chunks` without the value rows (``None``): what the histogram passes read, so
+    a store reader need not decode a frame's errors for them."""
+    for p in parts:
+        table = p[3]
+        if table is not None:
+            yield table.values, None, table.counts
+        else:
+            yield p[1], None, None
+
+
 def optimal_chunks(protocol, i: int, parts: Iterable) -> Iterator[tuple]:
     """Chunks of the optimum of criterion ``i`` (``-1``: SEDNet's D1 row): ascending true value."""
 
@@ -76,6 +87,8 @@ class Reduction:
         #: the frames for the method's passes, where a reader can skip what those do not use
         #: (a frame's errors, where the method's payload is a tie table)
         self.method_frames = method_frames
+        #: the transform for passes marked ``keys_only`` (order keys and weights, no values)
+        self.keys_transform = None
 
     def with_transform(self, transform: Callable) -> "Reduction":
         new = type(self).__new__(type(self))
@@ -86,10 +99,17 @@ class Reduction:
     def for_method(self, protocol, with_d1: bool) -> "Reduction":
         r = self.with_transform(partial(method_chunks, protocol, with_d1))
         r.frames = self.method_frames or self.frames
+        r.keys_transform = method_keys
         return r
 
     def for_optimum(self, protocol, i: int) -> "Reduction":
-        return self.with_transform(partial(optimal_chunks, protocol, i))
+        r = self.with_transform(partial(optimal_chunks, protocol, i))
+        r.keys_transform = None
+        return r
+
+    def transform_for(self, fn: Callable) -> Callable:
+        """The transform a pass reads through: keys only for passes that need no values."""
+        return self.keys_transform if getattr(fn, "keys_only", False) and self.keys_transform else self.transform
 
     def parts(self) -> Iterator:
         for p in self.partitions:
@@ -101,8 +121,9 @@ class Reduction:
 
     def total(self, fn: Callable, *args):
         acc = None
+        t = self.transform_for(fn)
         for p in self.partitions:
-            r = fn(self.transform(self.frames(p)), *args)
+            r = fn(t(self.frames(p)), *args)
             acc = r if acc is None else _add(acc, r)
         return acc
 

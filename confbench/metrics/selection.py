@@ -140,6 +140,12 @@ def pass_hist_lo(chunks, lut: np.ndarray, nbins: int) -> np.ndarray:
     return hist_lo
 
 
+pass_hist_lo.keys_only = True
+
+
+pass_hist_hi.keys_only = True
+
+
 def pass_buckets(chunks, u: np.ndarray, nch: int) -> dict:
     """Pass 3 (exact ties): per-bucket counts and sums around the thresholds ``u``."""
     cnt = np.zeros(2 * u.size + 1, dtype=np.int64)

@@ -51,7 +51,7 @@ class DaskReduction(Reduction):
         return acc
 
     def total(self, fn: Callable, *args):
-        return self._sum(fn, self.transform, args)
+        return self._sum(fn, self.transform_for(fn), args)
 
     def totals(self, fn: Callable, *args):
         return self._sum(fn, None, args)

@@ -229,11 +229,57 @@ def load_parts(out, entries, frame_for_tables: bool = True) -> Iterator:
         yield Part(fid, fa["err"], fa.get("gt"), conf, table)
 
 
-def load_frames(out, entries, frame_for_tables: bool = True) -> Iterator[tuple]:
-    """``(err, conf, gt, table)`` of each entry: the frame parts a pooled reduction reads
-    (:mod:`confbench.metrics.reduction`)."""
-    for p in load_parts(out, entries, frame_for_tables):
-        yield p.err, p.conf, p.gt, p.table
+class _LazyPart:
+    """``(err, conf, gt, table)`` of one stored frame, each payload decoded on first use (a
+    histogram pass over a method's confidences never decodes the frame's errors)."""
+
+    __slots__ = ("_d", "_ffile", "_mfile", "_frame", "_method")
+
+    def __init__(self, d: Path, ffile: str, mfile: Optional[str]):
+        self._d, self._ffile, self._mfile = d, ffile, mfile
+        self._frame = self._method = None
+
+    def _m(self) -> tuple:
+        if self._method is None:
+            from .store import Table
+
+            conf = table = None
+            if self._mfile is not None:
+                kind, ma = _payload(self._d / self._mfile)
+                if kind == "table":
+                    table = Table(ma["values"], ma["counts"], ma["sums"])
+                else:
+                    conf = ma["conf"]
+            self._method = (conf, table)
+        return self._method
+
+    def _f(self) -> dict:
+        if self._frame is None:
+            self._frame = _payload(self._d / self._ffile)[1]
+        return self._frame
+
+    def __len__(self) -> int:
+        return 4
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self[k] for k in range(4)[i])
+        if i == 0:
+            return self._f()["err"]
+        if i == 2:
+            return self._f().get("gt")
+        return self._m()[0 if i == 1 else 1]
+
+
+def load_frames(out, entries, frame_for_tables: bool = True) -> Iterator:
+    """``(err, conf, gt, table)`` of each entry, decoded lazily: the frame parts a pooled
+    reduction reads (:mod:`confbench.metrics.reduction`). Without ``frame_for_tables``, a
+    tie-table method's part gives no errors (its passes read the table alone)."""
+    for fid, rel, ffile, mfile in entries:
+        p = _LazyPart(task_dir(out, rel), ffile, mfile)
+        if not frame_for_tables and p[3] is not None:
+            p._frame = {"err": None}
+        yield p
 
 
 def iter_parts(out, dataset: str, input: str, method: str, meta: Optional[dict] = None) -> Iterator:
