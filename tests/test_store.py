@@ -216,7 +216,7 @@ def test_binned_replicates_bound_memory_and_stay_close(runs, monkeypatch, tmp_pa
         assert b["est"] == pytest.approx(a["est"], rel=2e-3), meth
         assert b["lo"] == pytest.approx(a["lo"], rel=1e-2) and b["hi"] == pytest.approx(a["hi"], rel=1e-2), meth
     monkeypatch.setattr(replicates, "EXACT_ITEMS", 0)
-    monkeypatch.setattr(replicates.replicate_frames, "__defaults__", (0, 256))
+    monkeypatch.setattr(replicates.replicate_frames, "__defaults__", (0, 256, None))
     import shutil
 
     out = shutil.copytree(out, tmp_path / "copy")

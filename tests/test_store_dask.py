@@ -57,8 +57,7 @@ def test_each_pass_is_a_sum_of_partitions(dataset, pool, tmp_path):
     first-pass histogram equals the serial one."""
     from confbench.metrics.protocol import get_protocol
     from confbench.metrics.selection import pass_hist_hi
-    from confbench.results.folder import entry_frames, load_frames
-    from confbench.results.summarize import pooled_reduction
+    from confbench.results.folder import entry_frames, load_frames, pooled_reduction
 
     out = runner.run(_cfg(dataset, "default"), tmp_path / "run", progress=False, log=None)
     entries = entry_frames(out, "synth", "sgbm", "var")
@@ -69,3 +68,20 @@ def test_each_pass_is_a_sum_of_partitions(dataset, pool, tmp_path):
     h = red.total(pass_hist_hi)
     assert h.sum() == sum(p[0].size for p in load_frames(out, entries))
     np.testing.assert_array_equal(h, serial.total(pass_hist_hi))
+
+
+def test_binned_bootstrap_frames_on_the_cluster_equal_serial(dataset, pool, tmp_path):
+    """The statistics step bins large entries' frames on the cluster: the same tables."""
+    from confbench.metrics.protocol import get_protocol
+    from confbench.results import replicates
+
+    out = runner.run(_cfg(dataset, "default"), tmp_path / "run", progress=False, log=None)
+    meta = results.read_run_json(out)
+    for meth in ("var", "ddcv", "optimal"):
+        a, na = replicates.replicate_frames(out, "synth", "sgbm", meth, meta, get_protocol("default"), 0, 64)
+        b, nb = replicates.replicate_frames(out, "synth", "sgbm", meth, meta, get_protocol("default"), 0, 64, pool)
+        assert na == nb and "64 quantile bins" in na and [f for f, _ in a] == [f for f, _ in b]
+        for (_, x), (_, y) in zip(a, b):
+            np.testing.assert_array_equal(x[3].values, y[3].values)
+            np.testing.assert_array_equal(x[3].counts, y[3].counts)
+            np.testing.assert_allclose(x[3].sums, y[3].sums, rtol=1e-15)

@@ -127,6 +127,10 @@ class Reduction:
             acc = r if acc is None else _add(acc, r)
         return acc
 
+    def map(self, fn: Callable, *args) -> list:
+        """``[fn(chunks of partition, *args)]`` per partition, in partition order (not summed)."""
+        return [fn(self.transform(self.frames(p)), *args) for p in self.partitions]
+
     def totals(self, fn: Callable, *args):
         """``fn(frame parts of partition, *args)`` summed over the partitions (no transform)."""
         acc = None

@@ -56,6 +56,16 @@ class DaskReduction(Reduction):
     def totals(self, fn: Callable, *args):
         return self._sum(fn, None, args)
 
+    def map(self, fn: Callable, *args) -> list:
+        futures = [self.client.submit(_run_pass, fn, self.frames, p, self.transform, args, pure=False)
+                   for p in self.partitions]
+        try:
+            return self.client.gather(futures)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
 
 class DaskPool:
     """A Dask client for summarize: ``DaskPool(scheduler="tcp://HOST:8786")`` joins a running

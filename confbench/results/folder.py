@@ -335,3 +335,18 @@ def read_results(out) -> Results:
     with np.load(out / "curves.npz") as z:
         curves = {k: z[k] for k in z.files}
     return Results(meta, pf, sm, curves)
+
+
+def pooled_reduction(out, entries, pool=None):
+    """The :class:`~confbench.metrics.reduction.Reduction` over stored frames ``entries``
+    (:func:`~confbench.results.folder.entry_frames`): one partition in frame order here, or the
+    ``pool``'s partitions on a cluster."""
+    from functools import partial
+
+    from ..metrics.reduction import Reduction
+
+    frames = partial(load_frames, Path(out))
+    method_frames = partial(load_frames, Path(out), frame_for_tables=False)
+    if pool is None:
+        return Reduction(frames, [entries], method_frames=method_frames)
+    return pool.reduction(frames, entries, method_frames)

@@ -12,7 +12,6 @@ frame drawn once (``binned_est``), the size of the approximation on that entry.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import List, Optional, Tuple
 
 import numpy as np
@@ -24,16 +23,17 @@ BINS = 1024
 
 
 def replicate_frames(out, ds: str, inp: str, meth: str, meta: dict, protocol,
-                     exact_items: int = EXACT_ITEMS, bins: int = BINS) -> Tuple[List[tuple], Optional[str]]:
+                     exact_items: int = EXACT_ITEMS, bins: int = BINS, pool=None) -> Tuple[List[tuple], Optional[str]]:
     """``([(frame_id, frame tuple)], note)``: exact frames ``(err, conf, gt, table)`` when the entry
-    is small, else one binned table per frame (note says so; None when exact)."""
+    is small, else one binned table per frame (note says so; None when exact). ``pool``: a
+    :class:`~confbench.results.dask_pool.DaskPool` to bin the frames on."""
     from .folder import entry_frames, load_parts
 
     entries = entry_frames(out, ds, inp, meth, meta)
     sizes = [_items(out, e) for e in entries]
     if sum(sizes) <= exact_items:
         return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in load_parts(out, entries)], None
-    return _binned(out, entries, protocol, meth, bins), f"binned replicates: {bins} quantile bins per frame"
+    return _binned(out, entries, protocol, meth, bins, pool), f"binned replicates: {bins} quantile bins per frame"
 
 
 def _items(out, entry) -> int:
@@ -49,45 +49,51 @@ def _items(out, entry) -> int:
     return int(shape[-1]) if shape else 1
 
 
-def _edges(red, n_items: int, bins: int, sample: int = 1_000_000) -> np.ndarray:
-    """Bin edges of the entry's pooled order: weighted quantiles of a regular subsample of its
-    items (every pixel up to ``sample`` items; tie-table rows with their counts, all of them)."""
-    stride = max(1, n_items // sample)
-    vals, wts = [], []
-    for c, _, w in red.chunks():
+def _sample(chunks, stride: int) -> tuple:
+    """A regular subsample of pixel items (weight ``stride`` each) and every tie-table row."""
+    vals, wts = [np.zeros(0)], [np.zeros(0)]
+    for c, _, w in chunks:
         if w is None:
             vals.append(np.asarray(c[::stride], dtype=np.float64))
             wts.append(np.full(vals[-1].size, float(stride)))
         else:
             vals.append(np.asarray(c, dtype=np.float64))
             wts.append(np.asarray(w, dtype=np.float64))
-    v, w = np.concatenate(vals), np.concatenate(wts)
+    return np.concatenate(vals), np.concatenate(wts)
+
+
+def _edges(red, n_items: int, bins: int, sample: int = 1_000_000) -> np.ndarray:
+    """Bin edges of the entry's pooled order: weighted quantiles of a regular subsample of its
+    items (every pixel up to ``sample`` items; tie-table rows with their counts, all of them)."""
+    parts = red.map(_sample, max(1, n_items // sample))
+    v = np.concatenate([p[0] for p in parts])
+    w = np.concatenate([p[1] for p in parts])
     order = np.argsort(v, kind="stable")
     v, cw = v[order], np.cumsum(w[order])
     at = np.searchsorted(cw, np.arange(1, bins) * cw[-1] / bins)
     return np.unique(v[np.minimum(at, v.size - 1)])
 
 
-def _binned(out, entries, protocol, meth: str, bins: int) -> List[tuple]:
-    from functools import partial
-
-    from ..metrics.reduction import Reduction
+def _frame_tables(chunks, u: np.ndarray) -> list:
+    """One binned table per frame of a partition (chunks: one per frame)."""
     from ..metrics.selection import pass_buckets
-    from .folder import load_frames
-    from .records import OPTIMAL
     from .store import Table
 
-    red = Reduction(partial(load_frames, Path(out)), [entries],
-                    method_frames=partial(load_frames, Path(out), frame_for_tables=False))
-    red = red.for_optimum(protocol, 0) if meth == OPTIMAL else red.for_method(protocol, False)
-    u = _edges(red, sum(_items(out, e) for e in entries), bins)
-    out_frames = []
-    for e in entries:
-        one = red.with_transform(red.transform)
-        one.partitions = [[e]]
-        chunks = list(one.chunks())
-        b = pass_buckets(chunks, u, chunks[0][1].shape[0])
+    out = []
+    for chunk in chunks:
+        b = pass_buckets([chunk], u, chunk[1].shape[0])
         keep = b["cnt"] > 0
         idx = np.flatnonzero(keep).astype(np.float32)          # bucket order = confidence order
-        out_frames.append((e[0], (None, None, None, Table(idx, b["cnt"][keep], b["sums"][:1, keep]))))
-    return out_frames
+        out.append(Table(idx, b["cnt"][keep], b["sums"][:1, keep]))
+    return out
+
+
+def _binned(out, entries, protocol, meth: str, bins: int, pool=None) -> List[tuple]:
+    from .records import OPTIMAL
+    from .folder import pooled_reduction
+
+    red = pooled_reduction(out, entries, pool)
+    red = red.for_optimum(protocol, 0) if meth == OPTIMAL else red.for_method(protocol, False)
+    u = _edges(red, sum(_items(out, e) for e in entries), bins)
+    tables = [t for part in red.map(_frame_tables, u) for t in part]
+    return [(e[0], (None, None, None, t)) for e, t in zip(entries, tables)]

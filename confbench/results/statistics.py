@@ -36,20 +36,27 @@ def _summary_hash(out: Path) -> str:
     return hashlib.sha256((out / "summary.csv").read_bytes()).hexdigest()
 
 
-def frames_of(out, ds: str, inp: str, meth: str, meta: dict):
+def frames_of(out, ds: str, inp: str, meth: str, meta: dict, pool=None, cache: Optional[dict] = None):
     """``([(frame_id, (err, conf, gt, table))], note)`` of one entry, for the bootstrap: every
     pixel, or binned frames for large entries under exact ties (:mod:`confbench.results.replicates`;
-    ``note`` says so)."""
+    ``note`` says so). ``cache`` keeps binned frames (small) for a second use."""
     from .replicates import replicate_frames
 
     protocol = Protocol.from_dict(meta["protocol"])
     if protocol.ties != "exact" or protocol.thresholds != "prefix":
         return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in iter_parts(out, ds, inp, meth, meta)], None
-    return replicate_frames(out, ds, inp, meth, meta, protocol)
+    key = (ds, inp, meth)
+    if cache is not None and key in cache:
+        return cache[key]
+    got = replicate_frames(out, ds, inp, meth, meta, protocol, pool=pool)
+    if cache is not None and got[1] is not None:
+        cache[key] = got
+    return got
 
 
 def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
-                  level: float = 0.95, column: str = "auc", progress: bool = False) -> Dict[Tuple[str, str, str], dict]:
+                  level: float = 0.95, column: str = "auc", progress: bool = False, pool=None,
+                  cache: Optional[dict] = None) -> Dict[Tuple[str, str, str], dict]:
     """``{(dataset, input, method): {"est", "se", "lo", "hi", "n_boot", "n_frames"}}`` of ``column``
     (``auc`` or an extra criterion's ``auc_<name>``; pooled intervals exist for the primary
     criterion only). Entries with fewer than 2 frames have no interval (lo = hi = NaN)."""
@@ -75,7 +82,7 @@ def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int
             if protocol.pooling == "pooled":
                 iv["note"] = "mean of per-frame values (pooled interval only for the primary criterion)"
         else:
-            got, note = frames_of(out, ds, inp, meth, meta)
+            got, note = frames_of(out, ds, inp, meth, meta, pool, cache)
             frames = [f for _, f in got]
             if len(frames) < 2:
                 res[(ds, inp, meth)] = {"est": float(r.auc), "se": np.nan, "lo": np.nan, "hi": np.nan,
@@ -90,7 +97,8 @@ def auc_intervals(out, meta: dict, pf, sm, n_boot: int = DEFAULT_BOOT, seed: int
 
 
 def best_vs_runner_up(out, meta: dict, pf, ds: str, inp: str, best: str, second: str,
-                      n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED, level: float = 0.95) -> Optional[dict]:
+                      n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED, level: float = 0.95,
+                      pool=None, cache: Optional[dict] = None) -> Optional[dict]:
     """Paired comparison of ``best`` against ``second`` on their common frames: ``{"diff", "lo",
     "hi", "p_boot", "p_wilcoxon", "n_frames", "significant"}`` (significant: the bootstrap interval
     of best - second lies below 0 AND the Wilcoxon p is below 1 - level; with few frames the
@@ -107,8 +115,8 @@ def best_vs_runner_up(out, meta: dict, pf, ds: str, inp: str, best: str, second:
     if protocol.pooling == "per-image":
         r = paired_bootstrap(a[common].to_numpy(float), b[common].to_numpy(float), None, n_boot, seed, level)
     else:
-        fa = dict(frames_of(out, ds, inp, best, meta)[0])
-        fb = dict(frames_of(out, ds, inp, second, meta)[0])
+        fa = dict(frames_of(out, ds, inp, best, meta, pool, cache)[0])
+        fb = dict(frames_of(out, ds, inp, second, meta, pool, cache)[0])
         fr = [f for f in common if f in fa and f in fb]
         if len(fr) < 2:
             return None
@@ -148,7 +156,8 @@ class Statistics:
     level: float = 0.95
 
 
-def _significance(out: Path, meta: dict, pf, sm, n_boot, seed, level) -> Dict[Tuple[str, str], dict]:
+def _significance(out: Path, meta: dict, pf, sm, n_boot, seed, level, pool=None,
+                  cache: Optional[dict] = None) -> Dict[Tuple[str, str], dict]:
     res = {}
     ok = sm[(sm.n_frames > 0) & (sm.method != OPTIMAL)]
     for (ds, inp), g in ok.groupby(["dataset", "input"], sort=False):
@@ -157,15 +166,16 @@ def _significance(out: Path, meta: dict, pf, sm, n_boot, seed, level) -> Dict[Tu
         best, second = best_two({m: by[m] for m in order})
         if not best or not second:
             continue
-        t = best_vs_runner_up(out, meta, pf, str(ds), str(inp), best, second, n_boot, seed, level)
+        t = best_vs_runner_up(out, meta, pf, str(ds), str(inp), best, second, n_boot, seed, level, pool, cache)
         res[(str(ds), str(inp))] = {"best": best, "second": second, **(t or {"untested": True})}
     return res
 
 
 def compute_statistics(out, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED, level: float = 0.95,
-                       progress: bool = False) -> Statistics:
+                       progress: bool = False, pool=None) -> Statistics:
     """Compute and store (statistics.json) the intervals of every AUC column Table II shows and the
-    best-vs-runner-up test of every row of the primary criterion."""
+    best-vs-runner-up test of every row of the primary criterion (``pool``: bin large entries'
+    frames on a Dask cluster, :mod:`confbench.results.replicates`)."""
     import pandas as pd
 
     out = Path(out)
@@ -173,9 +183,11 @@ def compute_statistics(out, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED
     pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
     sm = pd.read_csv(out / "summary.csv", keep_default_na=False, na_values=[""])
     st = Statistics(n_boot=n_boot, seed=seed, level=level)
+    cache: dict = {}
     for col in ["auc"] + [f"auc_{c}" for c in extra_criteria(meta)]:
-        st.intervals[col] = auc_intervals(out, meta, pf, sm, n_boot, seed, level, column=col, progress=progress)
-    st.significance = _significance(out, meta, pf, sm, n_boot, seed, level)
+        st.intervals[col] = auc_intervals(out, meta, pf, sm, n_boot, seed, level, column=col, progress=progress,
+                                          pool=pool, cache=cache)
+    st.significance = _significance(out, meta, pf, sm, n_boot, seed, level, pool, cache)
     doc = {"format": STATISTICS_FORMAT, "summary_sha256": _summary_hash(out), "n_boot": n_boot, "seed": seed,
            "level": level,
            "intervals": {c: {"|".join(k): v for k, v in ivs.items()} for c, ivs in st.intervals.items()},

@@ -56,7 +56,7 @@ def summarize(out, statistics: bool = True, progress: bool = False, n_boot: Opti
         from .statistics import compute_statistics
 
         n = n_boot or int((meta.get("config") or {}).get("n_boot") or 1000)
-        compute_statistics(out, n_boot=n, progress=progress)
+        compute_statistics(out, n_boot=n, progress=progress, pool=pool)
 
 
 def _collect_rows(out: Path, meta: dict, pooled: bool):
@@ -163,26 +163,10 @@ def _ratios(vals: dict) -> None:
             vals[k] = _ratio(vals[f"auc_{k[6:]}"], vals[f"opt_auc_{k[6:]}"])
 
 
-def pooled_reduction(out, entries, pool=None):
-    """The :class:`~confbench.metrics.reduction.Reduction` over stored frames ``entries``
-    (:func:`~confbench.results.folder.entry_frames`): one partition in frame order here, or the
-    ``pool``'s partitions on a cluster."""
-    from functools import partial
-
-    from ..metrics.reduction import Reduction
-    from .folder import load_frames
-
-    frames = partial(load_frames, Path(out))
-    method_frames = partial(load_frames, Path(out), frame_for_tables=False)
-    if pool is None:
-        return Reduction(frames, [entries], method_frames=method_frames)
-    return pool.reduction(frames, entries, method_frames)
-
-
 def _pooled_entry(out, meta, protocol, ds, inp, meth, pool, optima):
     """Scalars, main curve and extra curves of one pooled entry, from the stored payloads."""
     from ..metrics.pooled import pooled_optimum, pooled_result
-    from .folder import entry_frames
+    from .folder import entry_frames, pooled_reduction
     from .store import needs_gt
 
     entries = entry_frames(out, ds, inp, meth, meta)
