@@ -453,8 +453,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     if not getattr(args, "command", None):
         # `confbench` alone = the main job on the bundled sample
         args = parser.parse_args(["run"] + (argv or []))
+    from .interrupt import sigint_raises
+
     try:
-        return int(args.func(args) or 0)
+        with sigint_raises():
+            return int(args.func(args) or 0)
     except ConfbenchError as exc:
         print(f"confbench: error: {exc}", file=sys.stderr)
         return 1

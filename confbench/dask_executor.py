@@ -15,8 +15,10 @@ processes on the loopback interface (closed again at the end of the run).
   ``threads_per_worker`` threads before the first task runs.
 * Failures: a worker that dies mid-task makes the scheduler re-run the task on
   another worker (``retries``); a task that keeps failing is reported, and every
-  finished task stays written. Ctrl-C cancels the outstanding tasks and closes
-  the local cluster.
+  finished task stays written. Ctrl-C cancels the outstanding tasks, terminates
+  the local cluster's worker processes at once (running tasks are abandoned, not
+  waited for) and closes the cluster; finished tasks are on disk, so rerunning
+  the same command resumes without recomputing them.
 """
 from __future__ import annotations
 
@@ -83,45 +85,129 @@ class DaskExecutor:
         return Client(cluster), cluster
 
     def map_unordered(self, fn: Callable, tasks) -> Iterator[Tuple[Any, Any]]:
-        from distributed import as_completed
-
         tasks = list(tasks)
         if not tasks:
             return
-        client, cluster = self._client()
-        futures = []
+        client = cluster = None
+        futures: list = []
         try:
-            paths = sorted(set(self.check_paths) | _task_paths(tasks))
-            if paths:
-                missing = client.run(_can_read, paths)
-                bad = {w: m for w, m in missing.items() if m}
-                if bad:
-                    w, m = next(iter(bad.items()))
-                    raise ConfbenchError(f"Dask worker {w} cannot read {m[0]} ({len(m)} path(s) missing there); "
-                                         f"dataset and prediction folders must be on a filesystem every worker sees")
+            client, cluster = self._client()
+            self._check_workers_see(client, tasks)
             futures = client.map(_capped_call, [fn] * len(tasks), tasks, [self.threads] * len(tasks),
                                  pure=False, retries=self.retries)
-            index = {f.key: t for f, t in zip(futures, tasks)}
-            for fut in as_completed(futures):
-                task = index[fut.key]
-                try:
-                    res = fut.result()
-                except Exception as exc:  # the task kept failing (e.g. its worker died every time)
-                    self.failures.append((getattr(task, "key", str(task)), f"{type(exc).__name__}: {exc}"))
-                    continue
-                yield task, res
-        except BaseException:
-            for f in futures:
-                f.cancel()
+            yield from self._collect(futures, tasks)
+        except BaseException:  # Ctrl-C (KeyboardInterrupt), the generator closed early, an error
+            _stop_now(client, cluster, futures)
+            client = cluster = None
             raise
         finally:
-            client.close()
+            if client is not None:
+                client.close()
             if cluster is not None:
                 cluster.close()
         if self.failures:
             lines = "; ".join(f"{k}: {e}" for k, e in self.failures[:5])
             raise ConfbenchError(f"{len(self.failures)} task(s) failed on the cluster after {self.retries} "
                                  f"retries (finished tasks are saved; rerun to resume): {lines}")
+
+    def _check_workers_see(self, client, tasks) -> None:
+        paths = sorted(set(self.check_paths) | _task_paths(tasks))
+        if paths:
+            missing = client.run(_can_read, paths)
+            bad = {w: m for w, m in missing.items() if m}
+            if bad:
+                w, m = next(iter(bad.items()))
+                raise ConfbenchError(f"Dask worker {w} cannot read {m[0]} ({len(m)} path(s) missing there); "
+                                     f"dataset and prediction folders must be on a filesystem every worker sees")
+
+    def _collect(self, futures, tasks) -> Iterator[Tuple[Any, Any]]:
+        from distributed import as_completed
+
+        index = {f.key: t for f, t in zip(futures, tasks)}
+        for fut in as_completed(futures):
+            task = index[fut.key]
+            try:
+                res = fut.result()
+            except Exception as exc:  # the task kept failing (e.g. its worker died every time)
+                self.failures.append((getattr(task, "key", str(task)), f"{type(exc).__name__}: {exc}"))
+                continue
+            yield task, res
+
+
+#: seconds the interrupt path gives each step (closing the client, the cluster, the workers)
+STOP_GRACE = 3.0
+
+
+def _stop_now(client, cluster, futures, grace: float = STOP_GRACE) -> None:
+    """Stop at once, after Ctrl-C or an error: the local cluster's worker processes are told not to
+    restart and terminated (running tasks are abandoned; finished ones were already written by the
+    driver), outstanding futures are cancelled, and the client and cluster are closed, each step
+    bounded by ``grace`` seconds so that nothing waits for a running task. A second Ctrl-C during
+    these few seconds is ignored. On an external scheduler only this run's futures are cancelled."""
+    import threading
+
+    from .interrupt import sigint_ignored
+
+    with sigint_ignored():
+        pids = _local_worker_pids(cluster)
+        _terminate(pids, grace)
+
+        def close():
+            for step in (lambda: client.cancel(futures, force=True), lambda: client.close(timeout=grace),
+                         lambda: cluster.close(timeout=grace)):
+                try:
+                    step()
+                except Exception:  # best effort: the workers are gone already
+                    pass
+
+        t = threading.Thread(target=close, name="confbench-dask-stop", daemon=True)
+        t.start()
+        t.join(3 * grace + 1)
+        _terminate(_local_worker_pids(cluster) - pids, grace)  # any a nanny started meanwhile
+
+
+def _local_worker_pids(cluster) -> set:
+    """The worker process ids of a LocalCluster (its nannies live in this process); told not to
+    restart a worker that goes away."""
+    pids = set()
+    for nanny in list(getattr(cluster, "workers", {}).values()) if cluster is not None else []:
+        try:
+            nanny.close_gracefully(reason="confbench-interrupted")
+        except Exception:
+            pass
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            pids.add(pid)
+    return pids
+
+
+def _terminate(pids, grace: float) -> None:
+    """SIGTERM, then SIGKILL whatever is still alive after ``grace`` seconds."""
+    import signal
+    import time
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return False
+        try:  # a zombie (exited, not yet reaped by its nanny) counts as gone
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return True
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        left = [p for p in pids if alive(p)]
+        for p in left:
+            try:
+                os.kill(p, sig)
+            except ProcessLookupError:
+                pass
+        for _ in range(int(grace / 0.05)):
+            if not any(alive(p) for p in left):
+                return
+            time.sleep(0.05)
 
 
 def _task_paths(tasks) -> set:

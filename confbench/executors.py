@@ -110,9 +110,8 @@ class ProcessExecutor:
                         del res
                     if lost:
                         break
-            except BaseException:
-                for f in running:
-                    f.cancel()
+            except BaseException:  # Ctrl-C (KeyboardInterrupt), the generator closed early
+                _stop_pool(pool)
                 raise
         lost = [x for x in lost if x is not None] + list(running.values())  # the broken pool's running tasks too
         if lost:
@@ -128,6 +127,24 @@ class ProcessExecutor:
     def describe(self) -> dict:
         return {"type": "processes", "workers": self.workers, "threads_per_worker": self.threads,
                 "retries": self.retries}
+
+
+def _stop_pool(pool, grace: float = 3.0) -> None:
+    """Stop a process pool at once: cancel what has not started and terminate the worker processes
+    (their running tasks are abandoned; finished tasks were already written by the driver), instead
+    of the pool's exit waiting for every running task to end."""
+    from .interrupt import sigint_ignored
+
+    with sigint_ignored():
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(grace)
+            if p.is_alive():
+                p.kill()
+                p.join(grace)
 
 
 def make_executor(name: str = "serial", workers: int = 1, threads_per_worker: int = 1, scheduler: str = None):

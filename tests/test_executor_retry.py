@@ -13,6 +13,7 @@ from confbench.errors import ConfbenchError
 from confbench.executors import ProcessExecutor
 
 from synth import make_folder_dataset
+from helpers import ctrl_c  # noqa: E402  (tests/ is on sys.path: no insert)
 
 TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 MARKER_ENV = "CONFBENCH_TEST_POOL_KILL_MARKER"
@@ -71,3 +72,10 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(dataset, tm
         runner.run(_cfg(dataset), out, executor=ProcessExecutor(2, retries=1), progress=False, log=None)
     done = sorted(p.parent.name for p in (out / "tasks").rglob("frame.json"))
     assert done == ["f000", "f002"]  # the other tasks' results were stored
+
+
+def test_ctrl_c_stops_the_pool_cleanly(tmp_path):
+    """SIGINT to `confbench run --executor processes` (driver only, SIGINT inherited ignored): exit
+    130 at once, not when the running tasks end; the pool's workers gone; the finished task kept
+    (tests/helpers/ctrl_c.py, as for the Dask executor)."""
+    ctrl_c.check_ctrl_c(tmp_path, "processes")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import pickle
 import subprocess
 import time
+from contextlib import closing
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -110,12 +111,10 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
                    desc="confbench run", dynamic_ncols=True, disable=None)  # a bar on a terminal only
     computed = {}
     try:
-        for task, result in executor.map_unordered(run_task, todo):
-            write_task(out, task.relpath(), result)
-            computed[task.relpath()] = result.without_arrays()
-            if bar:
-                bar.set_postfix_str(task.key[-40:])
-                bar.update(1)
+        # closing(): on Ctrl-C or an error here the executor stops its workers now, not when the
+        # generator is garbage-collected
+        with closing(executor.map_unordered(run_task, todo)) as results:
+            _store(out, results, computed, bar)
     finally:
         if bar:
             bar.close()
@@ -126,6 +125,16 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
     meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     write_run_json(out, meta)
     return outcome
+
+
+def _store(out: Path, results, computed: dict, bar) -> None:
+    """Write each task's results as it arrives (finished work survives an interrupted run)."""
+    for task, result in results:
+        write_task(out, task.relpath(), result)
+        computed[task.relpath()] = result.without_arrays()
+        if bar:
+            bar.set_postfix_str(task.key[-40:])
+            bar.update(1)
 
 
 def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
