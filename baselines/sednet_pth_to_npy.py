@@ -43,12 +43,19 @@ def _unbatch(items):
 
 
 def convert(pth: Path, listfile: Path, out: Path, datapath: Path = None, disp_out: Path = None) -> int:
+    """Read ``pth`` with torch and write its maps (:func:`convert_saved`); returns the frame count."""
     import torch
 
+    saved = torch.load(pth, map_location="cpu", weights_only=False)
+    return convert_saved(saved, pth, listfile, out, datapath, disp_out)
+
+
+def convert_saved(saved, pth: Path, listfile: Path, out: Path, datapath: Path = None, disp_out: Path = None) -> int:
+    """Write the maps of a loaded ``test_outputs`` dict (lists of (B, H, W) tensors or arrays): one
+    per frame of ``listfile``, the KITTI padding removed when ``datapath`` is given. No torch."""
     from confbench.errors import FormatError
     from confbench.io.images import image_size
 
-    saved = torch.load(pth, map_location="cpu", weights_only=False)
     if not isinstance(saved, dict) or not saved.get("uncert_est"):
         raise FormatError(pth, "no 'uncert_est' list: was the model gwcnet-gcs, run with --save_test?")
     lefts = _frames(listfile)

@@ -52,8 +52,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHAPE = (375, 1242)            # KITTI frame (H, W)
-HALF = (188, 621)              # rendered, then upsampled x2
 N_BASES = 6
 BASE_KINDS = ("planes", "sphere", "boxes")
 DATA_VERSION = 2               # bump when the generator changes (invalidates the cache)
@@ -61,7 +59,7 @@ CNN_METHODS = ("ccnn", "lgc", "otb")
 TIMING_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp", "host")
 
 sys.path.insert(0, str(ROOT / "tests" / "helpers"))
-from stress_data import NETWORKS, _upsample_scene, degrade, right_view_disparity, sparse_gt, stack_from  # noqa: E402,F401
+from stress_data import HALF, NETWORKS, SHAPE, _upsample_scene, degrade, right_view_disparity, sparse_gt, stack_from  # noqa: E402,F401
 
 
 def _link(src: Path, dst: Path) -> None:

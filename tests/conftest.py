@@ -40,6 +40,16 @@ def _isolated_caches(tmp_path_factory):
 
 
 @pytest.fixture
+def model_cache(tmp_path, monkeypatch) -> Path:
+    """An empty model cache (``CONFBENCH_MODELS``) and no configured relative-depth model."""
+    cache = tmp_path / "models"
+    cache.mkdir()
+    monkeypatch.setenv("CONFBENCH_MODELS", str(cache))
+    monkeypatch.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)
+    return cache
+
+
+@pytest.fixture
 def method_calls(monkeypatch):
     """Records every confidence-method evaluation in this process: a refusal "before any work"
     is checked as "no method ran" (no wall-clock limit)."""

@@ -36,3 +36,27 @@ def exact_ties_curve(err, conf, steps: int = 20) -> np.ndarray:
 def trapezoid_auc(curve, steps: int = 20) -> float:
     y = np.asarray(curve, np.float64)
     return float(((y[1:] + y[:-1]) / 2).sum() / steps)
+
+
+def sednet_loss_brute_force(log_s, disps, gt, weights) -> float:
+    """SEDNet's loss (Chen et al., CVPR 2023) one pixel at a time: per scale k with weight w_k,
+    w_k * (mean over EPE inliers (|EPE - mean| < 3 std) of EPE / sigma + log sigma, plus the KL
+    divergence of the soft histograms of EPE and sigma, bin centres mean(EPE) + b * std(EPE),
+    b = logspace(0, log10 6, 11) - 1, soft assignment softmax(10 exp(-(c - x)^2 / 5)))."""
+    n = gt.size
+    bins = 10 ** np.linspace(0, np.log10(6), 11) - 1
+    total = 0.0
+    for k, w in enumerate(weights):
+        epe = np.abs(disps[:, k] - gt)
+        sig = np.exp(log_s[:, k])
+        mu, sd_ = epe.mean(), epe.std(ddof=1)
+        centres = mu + bins * sd_
+        p_e, p_s = np.zeros(11), np.zeros(11)
+        for i in range(n):
+            for x, p in ((epe[i], p_e), (sig[i], p_s)):
+                a = 10 * np.exp(-(centres - x) ** 2 / 5)
+                p += np.exp(a) / np.exp(a).sum() / n
+        kl = np.sum(p_e * np.log(p_e / p_s))
+        inl = np.abs(epe - mu) < 3 * sd_
+        total += w * (np.mean(epe[inl] / sig[inl] + log_s[inl, k]) + kl)
+    return total

@@ -1,6 +1,5 @@
 """`confbench compare`: the same methods across saved runs, differences with intervals, protocol
 mismatch refused unless allowed."""
-import numpy as np
 import pandas as pd
 import pytest
 

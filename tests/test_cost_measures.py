@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from test_cost_reference import INF, box_volume, neighbour_pair, raw_volume, stats
+from test_cost_reference import box_volume, neighbour_pair, raw_volume, stats
 
 from confbench.errors import ConfigError, MissingInputError
 from confbench.frame import Inputs

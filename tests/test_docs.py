@@ -65,7 +65,8 @@ def test_methods_page_is_generated_from_the_registry():
 
 
 def test_no_machine_history_in_user_facing_text():
-    for path in [ROOT / "README.md", *(ROOT / "docs").glob("*.md")]:
+    for path in [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), ROOT / "results" / "reliability" / "README.md"]:
         text = path.read_text().lower()
-        for phrase in ("six engineers", "calmer moment", "oversubscribed", "shared machine", "machine was shared"):
+        for phrase in ("six engineers", "calmer moment", "oversubscribed", "shared machine", "machine was shared",
+                       "load average", "loaded machine", "machine load", "under load"):
             assert phrase not in text, (path.name, phrase)

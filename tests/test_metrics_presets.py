@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from confbench.errors import ConfigError, InputError, MissingInputError, UnknownNameError
-from confbench.metrics.pooling import CurveAccumulator, frame_result
+from confbench.metrics.pooling import CurveAccumulator
 from confbench.metrics.protocol import PRESETS, Protocol, get_protocol, select_pixels, valid_pixels
 
 

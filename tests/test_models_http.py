@@ -49,15 +49,6 @@ def server():
 
 
 @pytest.fixture
-def cache(tmp_path, monkeypatch):
-    c = tmp_path / "models"
-    c.mkdir()
-    monkeypatch.setenv("CONFBENCH_MODELS", str(c))
-    monkeypatch.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)
-    return c
-
-
-@pytest.fixture
 def entry(server):
     names = []
 
@@ -73,7 +64,7 @@ def entry(server):
         M.unregister_model(n)
 
 
-def test_fetch_downloads_verifies_and_lists(cache, entry, capsys):
+def test_fetch_downloads_verifies_and_lists(model_cache, entry, capsys):
     name = entry("/model.onnx")
     assert main(["models"]) == 0
     listing = capsys.readouterr().out
@@ -81,35 +72,35 @@ def test_fetch_downloads_verifies_and_lists(cache, entry, capsys):
     assert main(["models", "fetch", name]) == 0
     path = capsys.readouterr().out.strip().splitlines()[-1]
     assert path.endswith(f"{name}.onnx")
-    assert (cache / f"{name}.onnx").read_bytes() == PAYLOAD
-    assert sorted(p.name for p in cache.iterdir()) == [f"{name}.onnx"]   # no .part left
-    assert M.resolve_model(name) == cache / f"{name}.onnx"
+    assert (model_cache / f"{name}.onnx").read_bytes() == PAYLOAD
+    assert sorted(p.name for p in model_cache.iterdir()) == [f"{name}.onnx"]   # no .part left
+    assert M.resolve_model(name) == model_cache / f"{name}.onnx"
 
 
-def test_fetch_sha256_mismatch_is_refused_and_leaves_nothing(cache, entry, capsys):
+def test_fetch_sha256_mismatch_is_refused_and_leaves_nothing(model_cache, entry, capsys):
     name = entry("/tampered.onnx")
     assert main(["models", "fetch", name]) == 1
     err = capsys.readouterr().err
     assert "sha256" in err and SHA in err and len(err.strip().splitlines()) == 1, err
-    assert list(cache.iterdir()) == []
+    assert list(model_cache.iterdir()) == []
 
 
-def test_interrupted_download_is_a_clean_error_and_a_retry_works(cache, entry, server, capsys):
+def test_interrupted_download_is_a_clean_error_and_a_retry_works(model_cache, entry, server, capsys):
     name = entry("/interrupted.onnx")
     assert main(["models", "fetch", name]) == 1
     err = capsys.readouterr().err
     assert err.startswith("confbench: error:") and len(err.strip().splitlines()) == 1, err
-    assert list(cache.iterdir()) == []          # neither a truncated model nor a .part
+    assert list(model_cache.iterdir()) == []          # neither a truncated model nor a .part
     M.register_model({**M.get_entry(name), "url": server + "/model.onnx"}, overwrite=True)  # the server recovers
     assert main(["models", "fetch", name]) == 0
     capsys.readouterr()
-    assert [p.name for p in cache.iterdir()] == [f"{name}.onnx"]
-    assert (cache / f"{name}.onnx").read_bytes() == PAYLOAD
+    assert [p.name for p in model_cache.iterdir()] == [f"{name}.onnx"]
+    assert (model_cache / f"{name}.onnx").read_bytes() == PAYLOAD
 
 
-def test_http_error_is_a_clean_error(cache, entry, capsys):
+def test_http_error_is_a_clean_error(model_cache, entry, capsys):
     name = entry("/missing.onnx")
     assert main(["models", "fetch", name]) == 1
     err = capsys.readouterr().err
     assert "404" in err or "download" in err, err
-    assert list(cache.iterdir()) == []
+    assert list(model_cache.iterdir()) == []

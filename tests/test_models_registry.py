@@ -11,16 +11,6 @@ from confbench.reldepth.auto import best_offline_provider
 
 
 @pytest.fixture
-def isolated(tmp_path, monkeypatch):
-    """An empty model cache and no configured model."""
-    cache = tmp_path / "models"
-    cache.mkdir()
-    monkeypatch.setenv("CONFBENCH_MODELS", str(cache))
-    monkeypatch.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)
-    return cache
-
-
-@pytest.fixture
 def served(tmp_path):
     """A 'remote' model file reachable through a file:// URL, registered as an entry."""
     src = tmp_path / "remote" / "tiny.onnx"
@@ -52,35 +42,35 @@ def test_registry_entries_are_complete():
     assert len(pyd["sha256"]) == 64 and int(pyd["sha256"], 16) >= 0
 
 
-def test_list_models_reports_local_presence(isolated):
+def test_list_models_reports_local_presence(model_cache):
     rows = {r["name"]: r for r in M.list_models()}
     assert rows["pydnet++"]["local"] is None
-    (isolated / "pydnet++").mkdir()
-    (isolated / "pydnet++" / "optimized_pydnet++.tflite").write_bytes(b"x")
+    (model_cache / "pydnet++").mkdir()
+    (model_cache / "pydnet++" / "optimized_pydnet++.tflite").write_bytes(b"x")
     rows = {r["name"]: r for r in M.list_models()}
     assert rows["pydnet++"]["local"].endswith("pydnet++/optimized_pydnet++.tflite")
 
 
-def test_fetch_verifies_and_installs(isolated, served):
+def test_fetch_verifies_and_installs(model_cache, served):
     src, sha, payload = served
     path = M.fetch_model("tiny-test")
-    assert path == isolated / "tiny-test.onnx" and path.read_bytes() == payload
+    assert path == model_cache / "tiny-test.onnx" and path.read_bytes() == payload
     assert M.resolve_model("tiny-test") == path
     src.write_bytes(b"changed")  # an existing verified file is reused, not downloaded again
     assert M.fetch_model("tiny-test") == path and path.read_bytes() == payload
 
 
-def test_fetch_checksum_mismatch_removes_partial_file(isolated, served):
+def test_fetch_checksum_mismatch_removes_partial_file(model_cache, served):
     src, sha, payload = served
     src.write_bytes(payload + b"tampered")
     with pytest.raises(FormatError, match=r"sha256 .* expected " + sha):
         M.fetch_model("tiny-test")
-    assert list(isolated.iterdir()) == []  # neither the final file nor a .part remains
+    assert list(model_cache.iterdir()) == []  # neither the final file nor a .part remains
     with pytest.raises(ConfigError, match="differs from the registry"):
         M.fetch_model("tiny-test", sha256="0" * 64)
 
 
-def test_fetch_refuses_unknown_checksum_unless_given(isolated, served):
+def test_fetch_refuses_unknown_checksum_unless_given(model_cache, served):
     src, sha, payload = served
     M.register_model({"name": "tiny-test", "type": "onnx", "url": src.as_uri(), "filename": "t.onnx",
                       "sha256": None}, overwrite=True)
@@ -91,18 +81,18 @@ def test_fetch_refuses_unknown_checksum_unless_given(isolated, served):
         M.fetch_model("depth-anything-v2-small")  # never downloads an unverified file
 
 
-def test_fetch_download_failure_is_clean(isolated, tmp_path):
+def test_fetch_download_failure_is_clean(model_cache, tmp_path):
     M.register_model({"name": "gone", "type": "onnx", "url": (tmp_path / "missing.onnx").as_uri(),
                       "filename": "gone.onnx", "sha256": "a" * 64}, overwrite=True)
     try:
         with pytest.raises(ConfigError, match="download from .* failed"):
             M.fetch_model("gone")
-        assert list(isolated.iterdir()) == []
+        assert list(model_cache.iterdir()) == []
     finally:
         M.unregister_model("gone")
 
 
-def test_resolve_model_offline(isolated, tmp_path):
+def test_resolve_model_offline(model_cache, tmp_path):
     f = tmp_path / "my.onnx"
     f.write_bytes(b"x")
     assert M.resolve_model(str(f)) == f
@@ -112,14 +102,14 @@ def test_resolve_model_offline(isolated, tmp_path):
         M.resolve_model(str(tmp_path / "nope.tflite"))
     with pytest.raises(UnknownNameError, match="pydnet"):
         M.resolve_model("pydnet")
-    (isolated / "optimized_pydnet++.tflite").write_bytes(b"x")
-    assert M.resolve_model("pydnet++") == isolated / "optimized_pydnet++.tflite"
+    (model_cache / "optimized_pydnet++.tflite").write_bytes(b"x")
+    assert M.resolve_model("pydnet++") == model_cache / "optimized_pydnet++.tflite"
 
 
-def test_best_offline_provider(isolated, tmp_path, monkeypatch):
+def test_best_offline_provider(model_cache, tmp_path, monkeypatch):
     best = best_offline_provider()
     assert best["type"] == "simulated" and "SIMULATED" in best["why"]
-    (isolated / "depth-anything-v2-small.onnx").write_bytes(b"x")
+    (model_cache / "depth-anything-v2-small.onnx").write_bytes(b"x")
     best = best_offline_provider()
     assert best == {"type": "onnx", "model": "depth-anything-v2-small", "why": best["why"]}
     f = tmp_path / "other.tflite"
@@ -131,7 +121,7 @@ def test_best_offline_provider(isolated, tmp_path, monkeypatch):
         best_offline_provider()
 
 
-def test_make_reldepth_auto_and_registry_defaults(isolated):
+def test_make_reldepth_auto_and_registry_defaults(model_cache):
     from confbench.reldepth import make_reldepth
 
     p = make_reldepth("auto")

@@ -1,5 +1,4 @@
 """FileLayout: candidate namings, errors naming every path tried, shape/validity checks."""
-from pathlib import Path
 
 import cv2
 import numpy as np

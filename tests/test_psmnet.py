@@ -15,7 +15,7 @@ from confbench.inputs import psmnet as ps
 from confbench.inputs.base import make_input
 from confbench.methods import get_method
 
-from conftest import SHARED_MODELS, need_shared
+from conftest import SHARED_MODELS
 
 STATS = ("peak", "entropy", "ratio", "std", "mad")
 HIGHER_IS_BETTER = {"peak": True, "entropy": False, "ratio": False, "std": False, "mad": False}

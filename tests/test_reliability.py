@@ -7,7 +7,6 @@ counted skip). Everything runs on generated data.
 """
 import json
 import random
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -2,7 +2,6 @@
 executors, tables and plots from a saved folder."""
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pandas as pd

@@ -1,7 +1,6 @@
 """SEDNet in confbench: the precomputed ``sednet`` method and the ``sednet-head`` ONNX head."""
 import hashlib
 import json
-import sys
 from itertools import combinations
 
 import numpy as np
@@ -12,7 +11,8 @@ from confbench.frame import Inputs
 from confbench.methods import get_method
 from confbench.methods import sednet as sd
 
-from conftest import ROOT, need_shared
+import refimpl
+from conftest import need_shared
 
 
 
@@ -85,7 +85,9 @@ def test_features_reject_bad_input():
 
 # --------------------------------------------------------------------------- ONNX vs torch / numpy
 def test_onnx_export_equals_torch(tmp_path):
-    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
+    torch = pytest.importorskip("torch", reason=(
+        "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; covered by tests/golden/baselines_torch "
+        "(tests/test_torch_goldens.py::test_sednet_head_onnx_from_state_equals_torch)"))
     pytest.importorskip("onnx")
     from baselines.sednet_head import build_model, fold_feature_scale, onnx_from_state
 
@@ -275,7 +277,10 @@ def test_precomputed_sednet_pfm_keeps_negative_values(tmp_path):
 
 
 def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
-    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
+    torch = pytest.importorskip("torch", reason=(
+        "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; the conversion is covered "
+        "without torch by tests/test_torch_goldens.py::test_pth_converter_unbatches_and_removes_kitti_padding "
+        "(the loaded dict as arrays); only torch.load of the .pth is left here"))
     import cv2
 
     from baselines.sednet_pth_to_npy import convert
@@ -303,7 +308,9 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
 
 
 def test_sednet_loss_matches_numpy_brute_force():
-    torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
+    torch = pytest.importorskip("torch", reason=(
+        "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; covered by tests/golden/baselines_torch "
+        "(tests/test_torch_goldens.py::test_sednet_loss_numpy_brute_force_equals_torch)"))
     from baselines.sednet_head import SCALE_WEIGHTS, sednet_loss
 
     rng = np.random.default_rng(4)
@@ -313,19 +320,5 @@ def test_sednet_loss_matches_numpy_brute_force():
     log_s = rng.normal(0, 1, (n, 4))
     loss, _ = sednet_loss(torch.tensor(log_s), torch.tensor(disps), torch.tensor(gt))
 
-    bins = 10 ** np.linspace(0, np.log10(6), 11) - 1          # logspace(0, log10 6, 11) - 1
-    total = 0.0
-    for k, w in enumerate(SCALE_WEIGHTS):
-        epe = np.abs(disps[:, k] - gt)
-        sig = np.exp(log_s[:, k])
-        mu, sd_ = epe.mean(), epe.std(ddof=1)
-        centres = mu + bins * sd_
-        p_e, p_s = np.zeros(11), np.zeros(11)
-        for i in range(n):                                     # soft assignment, one pixel at a time
-            for x, p in ((epe[i], p_e), (sig[i], p_s)):
-                a = 10 * np.exp(-(centres - x) ** 2 / 5)
-                p += np.exp(a) / np.exp(a).sum() / n
-        kl = np.sum(p_e * np.log(p_e / p_s))
-        inl = np.abs(epe - mu) < 3 * sd_
-        total += w * (np.mean(epe[inl] / sig[inl] + log_s[inl, k]) + kl)
+    total = refimpl.sednet_loss_brute_force(log_s, disps, gt, SCALE_WEIGHTS)
     assert float(loss) == pytest.approx(total, rel=1e-6)

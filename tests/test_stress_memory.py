@@ -20,6 +20,17 @@ from confbench.memory import RSSSampler  # noqa: E402
 from confbench.results.compare import compare_folders  # noqa: E402
 
 
+def test_upsampled_scene_is_a_kitti_frame_with_disparities_scaled():
+    """The benchmark renders at HALF size and upsamples to SHAPE: disparities scale with the width."""
+    rng = np.random.default_rng(4)
+    sc = {v: rng.integers(0, 255, stress.HALF, dtype=np.uint8) for v in ("left", "right")}
+    sc["gt"] = np.full(stress.HALF, 10.0, np.float32)
+    up = stress._upsample_scene(sc)
+    assert stress.SHAPE == (375, 1242)
+    assert {k: v.shape for k, v in up.items()} == {"left": stress.SHAPE, "right": stress.SHAPE, "gt": stress.SHAPE}
+    assert up["gt"].dtype == np.float32 and np.allclose(up["gt"], 10.0 * 1242 / 621)
+
+
 def test_right_view_disparity_matches_a_loop():
     rng = np.random.default_rng(3)
     d = rng.uniform(0.5, 9.5, (7, 23)).astype(np.float32)

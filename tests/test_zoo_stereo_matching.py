@@ -8,7 +8,9 @@ N x H x W disparity). The result must equal the library's own PyTorch forward on
 with the documented geometry: native size, replicate-padding split evenly then cropped (image
 smaller than the model), bilinear resize with the disparity rescaled by W / 128 (larger image).
 
-Skips without ``stereo_matching`` and torch (it is not a confbench dependency: its requirements,
+CI checks the same conventions without torch against tests/golden/zoo_stereo_matching (an ONNX
+written by the library's export_onnx; tests/test_torch_goldens.py). This test skips without
+``stereo_matching`` and torch (it is not a confbench dependency: its requirements,
 opencv-python, open3d, torchvision, clash with confbench's opencv-python-headless and a CPU torch;
 see baselines/README.md, "stereo_matching zoo route"). Run it from a separate environment::
 
@@ -19,8 +21,12 @@ see baselines/README.md, "stereo_matching zoo route"). Run it from a separate en
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; CI must not need torch")
-pytest.importorskip("stereo_matching", reason="needs the stereo_matching library (separate environment)")
+torch = pytest.importorskip("torch", reason=(
+    "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; "
+    "covered by tests/golden/zoo_stereo_matching (tests/test_torch_goldens.py::test_stereo_matching_export_through_confbench_predict)"))
+pytest.importorskip("stereo_matching", reason=(
+    "unavailable runtime: the stereo_matching library (its requirements clash with confbench's; separate "
+    "environment); covered by tests/golden/zoo_stereo_matching (tests/test_torch_goldens.py::test_stereo_matching_export_through_confbench_predict)"))
 
 H, W = 64, 128
 

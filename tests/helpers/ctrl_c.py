@@ -93,9 +93,10 @@ def _interrupt(cmd, env, log: Path, out: Path):
         wait_for(lambda: p.poll() is not None, "the interrupted run to exit (its running tasks stay blocked)")
         _, err = p.communicate()
     finally:
-        if p.poll() is None:
+        if p.poll() is None:  # the check failed: kill the run, then let its orphaned workers end
             p.kill()
             p.communicate()
+            (log / "release").write_text("")
     return p.returncode, err, workers
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+SHAPE = (375, 1242)            # KITTI frame (H, W)
 HALF = (188, 621)              # rendered, then upsampled x2
 
 
