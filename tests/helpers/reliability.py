@@ -1165,10 +1165,11 @@ def write_report(res: dict, out: Path) -> Path:
               f"time columns {cmp_['rows_differing']}, extra rows {cmp_['rows_extra']}, unreadable task files "
               f"{len(cmp_['unreadable'])}; summary.csv identical (time column aside): {cmp_['summary_equal']}; "
               f"curves.npz identical: {cmp_['curves_equal']}; task files {cmp_['task_files']} of "
-              f"{cmp_['task_files_ref']}; run.json status `{cmp_['status']}`. Temporary files left by kills that hit "
-              f"an atomic write mid-way: {len(cmp_['tmp_files_left'])} "
-              f"({', '.join(cmp_['tmp_files_left'][:4]) or 'none'}); they are never read (resume and summarize "
-              f"only read `*.json`/`*.npz` written by `os.replace`) and are not cleaned up. Finished tasks recomputed after a "
+              f"{cmp_['task_files_ref']}; run.json status `{cmp_['status']}`. A kill that hits an atomic write "
+              f"mid-way leaves a temporary file (column `leftover .tmp files`): it is never read (resume and "
+              f"summarize only read `*.json`/`*.npz` written by `os.replace`) and the next run removes it; left in "
+              f"the final folder: {len(cmp_['tmp_files_left'])} ({', '.join(cmp_['tmp_files_left'][:4]) or 'none'}). "
+              f"Finished tasks recomputed after a "
               f"restart: {sum(c['finished_tasks_recomputed'] for c in kt['cycles']) + f['finished_tasks_recomputed']}"
               " (only the task in flight at each kill is redone).", ""]
 
