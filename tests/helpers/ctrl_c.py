@@ -93,10 +93,10 @@ def _interrupt(cmd, env, log: Path, out: Path):
         wait_for(lambda: p.poll() is not None, "the interrupted run to exit (its running tasks stay blocked)")
         _, err = p.communicate()
     finally:
-        if p.poll() is None:  # the check failed: kill the run, then let its orphaned workers end
-            p.kill()
-            p.communicate()
+        if p.poll() is None:  # the check failed: kill the run and let its orphaned workers end (they
+            p.kill()          # hold its stdout/stderr open: communicate() returns once they have)
             (log / "release").write_text("")
+            p.communicate()
     return p.returncode, err, workers
 
 
