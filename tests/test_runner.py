@@ -109,8 +109,11 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
         runner.run(cfg, out, executor=DyingExecutor(), progress=False, log=None)
     assert len(list((out / "tasks").rglob("frame.json"))) == 2
     assert json.loads((out / "run.json").read_text())["status"] == "running"
-    # a half-written temp file from the kill must not matter
-    (out / "tasks" / "junk.json.tmp").write_text("{")
+    # half-written temp files from the kill (a task result, an input cache entry) must not matter,
+    # and the next run removes them
+    (out / "tasks" / ".junk.json.x1.tmp").write_text("{")
+    (out / "cache" / "inputs").mkdir(parents=True, exist_ok=True)
+    (out / "cache" / "inputs" / ".f001.pfm.x2.tmp").write_bytes(b"Pf")
     calls = []
     real = runner.run_task
 
@@ -126,6 +129,7 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
     finally:
         execute.run_task = real
     assert len(calls) == 1  # only the unfinished task was recomputed
+    assert list(out.rglob("*.tmp")) == []
     a = pd.read_csv(ref / "per_frame.csv")
     b = pd.read_csv(out / "per_frame.csv")
     pd.testing.assert_frame_equal(strip_timing(a), strip_timing(b))

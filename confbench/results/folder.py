@@ -96,12 +96,15 @@ def write_task(out, relpath: str, result: TaskResult) -> None:
 
 
 def remove_temp_files(out) -> int:
-    """Delete ``.*.tmp`` files left by a kill in the middle of an atomic write (never read)."""
+    """Delete ``.*.tmp`` files left by a kill in the middle of an atomic write (never read), in the
+    task results and in the folder's own input cache (``cache/``; a cache elsewhere may be shared
+    by a run in progress and is left alone)."""
     n = 0
-    tasks = Path(out) / "tasks"
-    for tmp in tasks.rglob(".*.tmp") if tasks.is_dir() else []:
-        tmp.unlink()
-        n += 1
+    for sub in ("tasks", "cache"):
+        d = Path(out) / sub
+        for tmp in d.rglob(".*.tmp") if d.is_dir() else []:
+            tmp.unlink()
+            n += 1
     return n
 
 

@@ -73,6 +73,11 @@ def _plugin_env(tmp_path: Path, log: Path) -> dict:
                 PYTHONPATH=os.pathsep.join([str(plug)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
 
 
+def _pids(log: Path) -> set:
+    """The worker processes the plugin ran in (its files name them)."""
+    return {int(f.name.rsplit("-", 1)[1]) for f in log.glob("*-*-*")}
+
+
 def _sigint_ignored():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -85,7 +90,7 @@ def _interrupt(cmd, env, log: Path, out: Path):
         wait_for(lambda: len(list(log.glob("waiting-*"))) == 2 and list(log.glob("done-f000-*")) or p.poll() is not None,
                  "f001 and f002 to block and f000 to finish")
         assert p.poll() is None, p.communicate()[1][-2000:]
-        workers = {int(f.name.rsplit("-", 1)[1]) for f in log.glob("*-*-*")}
+        workers = _pids(log)
         assert len(workers) >= 2 and os.getpid() not in workers and p.pid not in workers  # real worker processes
         # frame.json is written last: it marks the task complete (a method file alone does not)
         wait_for(lambda: list(out.glob("tasks/**/f000/frame.json")), "f000's result to be saved")
@@ -93,9 +98,12 @@ def _interrupt(cmd, env, log: Path, out: Path):
         wait_for(lambda: p.poll() is not None, "the interrupted run to exit (its running tasks stay blocked)")
         _, err = p.communicate()
     finally:
-        if p.poll() is None:  # the check failed: kill the run and let its orphaned workers end (they
-            p.kill()          # hold its stdout/stderr open: communicate() returns once they have)
+        if p.poll() is None:  # the check failed: kill the run and its workers (orphaned, they would
+            p.kill()          # hold its stdout/stderr open and communicate() would never return)
             (log / "release").write_text("")
+            for w in _pids(log):
+                if alive(w):
+                    os.kill(w, signal.SIGKILL)
             p.communicate()
     return p.returncode, err, workers
 

@@ -1268,6 +1268,8 @@ def main(argv=None) -> int:
     warnings.simplefilter("ignore")
     from confbench.run import git_revision
 
+    git = git_revision()  # the commit the run starts on (the README names it)
+
     with tempfile.TemporaryDirectory(prefix="confbench-reliability-") as td:
         tmp = Path(td)
         print(f"fuzzing {n_files} files through the readers ...", file=sys.stderr)
@@ -1294,7 +1296,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         res = {"quick": a.quick, "seed": a.seed, "date": time.strftime("%Y-%m-%d %H:%M %Z"), "machine": _machine(),
                "command": " ".join(["python benchmarks/reliability.py"] + list(argv if argv is not None else sys.argv[1:])),
-               "git": git_revision(), "seconds": time.perf_counter() - t_start, "tmp": str(tmp),
+               "git": git, "seconds": time.perf_counter() - t_start, "tmp": str(tmp),
                "fuzz_readers": fz, "fuzz_datasets": dz, "kill": kt, "bad_inputs": bi}
         out = Path(a.out)
         readme = write_report(res, out)
