@@ -27,6 +27,7 @@ gains. Bytes per pixel: :func:`payload_bytes`.
 from __future__ import annotations
 
 import json
+import sys
 import zlib
 from typing import Dict, NamedTuple, Optional
 
@@ -108,14 +109,29 @@ def tie_table(conf: np.ndarray, rows: np.ndarray) -> Table:
 # ----------------------------------------------------------------------------- codec
 
 
+_UINT = {2: np.uint16, 4: np.uint32, 8: np.uint64}
+
+
 def _shuffle(raw: np.ndarray) -> bytes:
-    b = raw.view(np.uint8).reshape(-1, raw.dtype.itemsize)
-    return np.ascontiguousarray(b.T).tobytes()
+    """The bytes of ``raw`` grouped by significance: all first (least significant) bytes, then
+    all second bytes, ... (little-endian, as numpy stores them here)."""
+    it = raw.dtype.itemsize
+    if it not in _UINT or sys.byteorder != "little":
+        return np.ascontiguousarray(raw.view(np.uint8).reshape(-1, it).T).tobytes()
+    u = raw.view(_UINT[it])
+    return b"".join((u >> np.array(8 * k, dtype=u.dtype)).astype(np.uint8).tobytes() for k in range(it))
 
 
 def _unshuffle(data: bytes, dtype, n: int) -> np.ndarray:
     it = np.dtype(dtype).itemsize
-    return np.ascontiguousarray(np.frombuffer(data, np.uint8).reshape(it, n).T).view(dtype).reshape(n)
+    planes = np.frombuffer(data, np.uint8).reshape(it, n)
+    if it not in _UINT or sys.byteorder != "little":
+        return np.ascontiguousarray(planes.T).view(dtype).reshape(n)
+    t = _UINT[it]
+    u = planes[0].astype(t)
+    for k in range(1, it):
+        u |= planes[k].astype(t) << np.array(8 * k, dtype=t)
+    return u.view(dtype)
 
 
 def _choose_codec(a: np.ndarray) -> tuple:
