@@ -208,7 +208,13 @@ def main(argv=None) -> int:
     ap.add_argument("--work", default="/tmp/confbench-store-scale")
     ap.add_argument("--json", default=None, help="write every figure to this json file")
     ap.add_argument("--quick", action="store_true", help="2 inputs, 2 distinct frames, no cluster")
+    ap.add_argument("--measure", nargs="+", default=None, metavar="RUN",
+                    help="only measure existing results folders: payload bytes per evaluated pixel per method")
     a = ap.parse_args(argv)
+    if a.measure:
+        for run in a.measure:
+            print(json.dumps({"run": run, **measure_folder(Path(run))}), flush=True)
+        return 0
     if a.quick:
         a.inputs, a.distinct, a.workers = 2, 2, 0
     protocol = get_protocol(a.protocol)
@@ -223,7 +229,8 @@ def main(argv=None) -> int:
               "protocol": protocol.name, "synth_s": time.perf_counter() - t0, "modes": {}}
     old = 8 / len(METHODS) + 4        # RESULTS_FORMAT <= 3: float32 err + gt per frame, conf per method
     print(f"{a.frames} frames x {a.inputs} inputs x {len(METHODS)} methods at {SHAPE[0]}x{SHAPE[1]}, "
-          f"protocol {protocol.name}; previous layout (uncompressed err, gt, conf): {old:.2f} B/pixel/method (computed)")
+          f"protocol {protocol.name}; previous layout (uncompressed err, gt, conf): {old:.2f} B/pixel/method (computed); "
+          f"{report['machine']}", flush=True)
     for mode in modes:
         out = work / f"run-{mode}"
         sizes = write_folder(out, a.frames, a.inputs, a.distinct, bases, protocol, mode)
@@ -232,13 +239,17 @@ def main(argv=None) -> int:
         if a.workers:
             rec["dask"] = {**time_summarize(out, a.workers, a.frames_per_partition), "workers": a.workers}
         report["modes"][mode] = rec
-        print(f"[{mode}] payload {sizes['payload_b_per_px_method']:.3f} B/pixel/method "
+        print(f"[{mode}] written in {sizes['write_s']:.0f} s; payload {sizes['payload_b_per_px_method']:.3f} B/pixel/method "
               f"({sizes['payload_bytes'] / 2**20:.0f} MiB for {sizes['pixel_method_pairs'] / 1e6:.0f} M pixel-method "
               f"pairs; with json records {sizes['with_json_b_per_px_method']:.3f}); summarize serial "
               f"{rec['serial']['summarize_s']:.1f} s, peak {rec['serial']['peak_rss_mb']:.0f} MiB"
               + (f"; Dask x{a.workers} {rec['dask']['summarize_s']:.1f} s, driver peak "
                  f"{rec['dask']['peak_rss_mb']:.0f} MiB, worker peak {rec['dask']['worker_peak_rss_mb']:.0f} MiB"
-                 if a.workers else ""))
+                 if a.workers else ""), flush=True)
+        scale = 4370 / a.frames
+        print(f"[{mode}] extrapolated to 4,370 frames x {a.inputs} inputs (linear in frames, not measured): "
+              f"{sizes['payload_bytes'] * scale / 2**30:.0f} GiB, serial summarize "
+              f"{rec['serial']['summarize_s'] * scale / 3600:.1f} h", flush=True)
     if len(modes) > 1:
         ref = work / f"summary-{modes[-1]}-serial.csv"
         for mode in modes[:-1]:
@@ -249,6 +260,22 @@ def main(argv=None) -> int:
     if a.json:
         Path(a.json).write_text(json.dumps(report, indent=1, default=float))
     return 0
+
+
+def measure_folder(out: Path) -> dict:
+    """Payload and json bytes of a results folder's tasks per (evaluated pixel x method with a
+    result), from per_frame.csv's n_eval of the ok rows."""
+    import pandas as pd
+
+    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
+    ok = pf[(pf.status == "ok") & (pf.method != "optimal")]
+    pairs = int(ok.n_eval.sum())
+    npz = sum(f.stat().st_size for f in (out / "tasks").rglob("*.npz"))
+    js = sum(f.stat().st_size for f in (out / "tasks").rglob("*.json"))
+    mode = json.loads((out / "run.json").read_text()).get("config", {}).get("store", "exact")
+    return {"store": mode, "methods": int(ok.method.nunique()), "pixel_method_pairs": pairs,
+            "payload_bytes": npz, "json_bytes": js, "payload_b_per_px_method": npz / pairs if pairs else None,
+            "with_json_b_per_px_method": (npz + js) / pairs if pairs else None}
 
 
 def compare_csv(a: Path, b: Path) -> dict:

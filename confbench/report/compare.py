@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..metrics.protocol import Protocol
 from ..metrics.stats import DEFAULT_BOOT, DEFAULT_SEED, paired_bootstrap
+from ..results import read_run_json
 from ..results.statistics import auc_intervals, frames_of
 from .tables import _fmt_pm, display_name, fmt_num, reldepth_label
 
@@ -72,7 +73,8 @@ def _paired(ra: dict, rb: dict, ea: tuple, eb: tuple, n_boot: int, seed: int) ->
     if p.pooling == "per-image":
         r = paired_bootstrap(fb[common].to_numpy(float), fa[common].to_numpy(float), None, n_boot, seed)
     else:
-        pa, pb = dict(frames_of(ra["path"], *ea)), dict(frames_of(rb["path"], *eb))
+        pa = dict(frames_of(ra["path"], *ea, read_run_json(ra["path"]))[0])
+        pb = dict(frames_of(rb["path"], *eb, read_run_json(rb["path"]))[0])
         fr = [f for f in common if f in pa and f in pb]
         if len(fr) < 2:
             return None
