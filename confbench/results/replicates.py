@@ -32,7 +32,8 @@ def replicate_frames(out, ds: str, inp: str, meth: str, meta: dict, protocol,
     entries = entry_frames(out, ds, inp, meth, meta)
     sizes = [_items(out, e) for e in entries]
     if sum(sizes) <= exact_items:
-        return [(p.frame, (p.err, p.conf, p.gt, p.table)) for p in load_parts(out, entries)], None
+        return [(p.frame, (p.err, p.conf, p.gt, p.table))         # a tie table needs no errors
+                for p in load_parts(out, entries, frame_for_tables=False)], None
     return _binned(out, entries, protocol, meth, bins, pool), f"binned replicates: {bins} quantile bins per frame"
 
 
