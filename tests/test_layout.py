@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[1] / "confbench"
 
 #: numba kernels and generated-code modules: exempt from the size rules (unrolled loops)
 KERNELS = {"confbench.methods.ddcv.kernels_numba", "confbench.methods.handcrafted_kernels",
-           "confbench.methods.cost_measures_kernels", "confbench.inputs.adcensus_kernels"}
+           "confbench.methods.cost_measures_kernels", "confbench.methods.cost_fused_kernels",
+           "confbench.inputs.adcensus_kernels"}
 #: modules still over a limit (issue #21 open): each must still be over, so the list only shrinks
 OVER_LIMIT: set = set()
 

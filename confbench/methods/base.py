@@ -50,6 +50,9 @@ class MethodRecord:
     before any work; ``files(frame, **params)`` (optional) names the files the method reads for a
     frame (``{name: path}``), so results are keyed on their content.
     ``module`` / ``distribution``: where the code lives and the installed package version.
+    ``batch(inputs, methods)`` (optional): work several methods of one frame share (e.g. one pass
+    over the cost volume); the runner calls it once with every configured method of the task that
+    has the same hook, before running them, and charges its time equally to them (``shared_ms``).
     """
 
     name: str
@@ -70,6 +73,7 @@ class MethodRecord:
     annotations: Mapping[str, str] = field(default_factory=dict)
     #: run by ``methods = "auto"`` (False for slow variants a user asks for by name)
     auto: bool = True
+    batch: Optional[Callable[..., None]] = None
 
     def resolve(self, overrides: Mapping[str, Any]) -> Dict[str, Any]:
         """All parameters (defaults + ``overrides``) after checking names and types against the
@@ -219,13 +223,15 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                     description: str = "", provenance: str = "",
                     defaults: Optional[Dict[str, Any]] = None, info: Optional[Callable[[], dict]] = None,
                     validate: Optional[Callable[..., None]] = None,
-                    files: Optional[Callable[..., Dict[str, Any]]] = None, auto: bool = True):
+                    files: Optional[Callable[..., Dict[str, Any]]] = None, auto: bool = True,
+                    batch: Optional[Callable[..., None]] = None):
     """Decorator registering ``func(inputs, **params) -> conf`` as method ``name``.
 
     ``defaults`` are parameters bound at registration (so one function can be
     registered twice as two named variants). ``description`` defaults to the
     function's docstring's first line. ``validate`` / ``files``: see :class:`MethodRecord`;
-    ``auto=False`` leaves the method out of ``methods = "auto"`` (asked for by name only).
+    ``auto=False`` leaves the method out of ``methods = "auto"`` (asked for by name only);
+    ``batch``: shared work of several methods of a frame (see :class:`MethodRecord`).
     """
     needs = frozenset(needs)
     optional_needs = frozenset(optional_needs)
@@ -255,7 +261,7 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                            higher_is_better=higher_is_better, description=doc, provenance=provenance,
                            defaults=params, info=info, validate=validate, files=files, module=module,
                            distribution=_distribution_of(module), accepts_any_param=accepts_kw,
-                           annotations=ann, auto=auto)
+                           annotations=ann, auto=auto, batch=batch)
         METHODS.register(name, rec, family=family)
         return func
 

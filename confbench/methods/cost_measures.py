@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from ..errors import ConfigError, InputError
+from . import cost_fused as _fused
 from . import cost_measures_kernels as _k
 from .checks import grey_image, nonneg, positive
 
@@ -69,19 +70,19 @@ def curve_statistics(cv, local: bool = False) -> Dict[str, np.ndarray]:
 
     Returns float32 maps ``c1, c2, csum, cmax`` (+ ``c2m`` with ``local``),
     int32 maps ``d1, d2, nfinite`` (+ ``d2m, nlocal``). d = -1 where undefined.
+    Computed by the fused pass (:mod:`confbench.methods.cost_fused`), bitwise equal to the
+    reference kernel ``cost_measures_kernels.curve_stats``.
     """
-    cv = _volume(cv)
-    D, H, W = cv.shape
-    f = lambda: np.empty((H, W), np.float32)  # noqa: E731
-    i = lambda: np.empty((H, W), np.int32)  # noqa: E731
-    st = dict(c1=f(), d1=i(), c2=f(), d2=i(), c2m=f(), d2m=i(), csum=f(), cmax=f(),
-              nfinite=i(), nlocal=i())
-    _k.curve_stats(cv, 0, H, bool(local), st["c1"], st["d1"], st["c2"], st["d2"], st["c2m"], st["d2m"],
-                   st["csum"], st["cmax"], st["nfinite"], st["nlocal"])
-    if not local:
-        for k in ("c2m", "d2m", "nlocal"):
-            del st[k]
-    return st
+    return _stats(cv, None, local=local)
+
+
+def _stats(cv, st, local=False, nb=False, exps=(), rmin=None):
+    """``st`` (statistics from a batch) when it holds what is asked, else one fused pass over ``cv``
+    (``rmin``: the right volume, whose per-pixel minimum is asked for)."""
+    req = dict(local=bool(local), nb=bool(nb), exps=tuple(exps), rmin=rmin is not None)
+    if _fused.covers(st, req):
+        return st
+    return _fused.statistics(_volume(cv), req, None if rmin is None else _volume(rmin, "right cost volume"))
 
 
 def _undefined(st, *maps):
@@ -99,41 +100,31 @@ def _one_cost(st):
 
 # --------------------------------------------------------------------------- array-level measures
 
-def msm(cv):
+def msm(cv, st=None):
     """Matching score: -c1."""
-    st = curve_statistics(cv)
+    st = _stats(cv, st)
     return _undefined(st, (-st["c1"]).astype(np.float32))
 
 
-def _neighbour_costs(cv, st):
-    cv = _volume(cv)
-    H, W = cv.shape[1:]
-    lo, hi = np.empty((H, W), np.float32), np.empty((H, W), np.float32)
-    _k.neighbours(cv, st["d1"], 0, H, lo, hi)
-    return lo, hi
-
-
-def curvature(cv):
+def curvature(cv, st=None):
     """CUR: c(d1-1) + c(d1+1) - 2 c1 (a missing neighbour takes the other's value)."""
-    cv = _volume(cv)
-    st = curve_statistics(cv)
-    lo, hi = _neighbour_costs(cv, st)
+    st = _stats(cv, st, nb=True)
+    lo, hi = st["lo"], st["hi"]
     return (lo + hi - 2.0 * st["c1"]).astype(np.float32)
 
 
-def local_curve(cv, gamma: float = 1.0):
+def local_curve(cv, gamma: float = 1.0, st=None):
     """LC: (max(c(d1-1), c(d1+1)) - c1) / gamma."""
     gamma = positive(gamma, "lc: gamma")
-    cv = _volume(cv)
-    st = curve_statistics(cv)
-    lo, hi = _neighbour_costs(cv, st)
+    st = _stats(cv, st, nb=True)
+    lo, hi = st["lo"], st["hi"]
     return ((np.maximum(lo, hi) - st["c1"]) / np.float32(gamma)).astype(np.float32)
 
 
-def peak_ratio(cv, eps: float = 1e-3, naive: bool = False):
+def peak_ratio(cv, eps: float = 1e-3, naive: bool = False, st=None):
     """PKR: (c2m + eps) / (c1 + eps); PKRN (``naive``): (c2 + eps) / (c1 + eps)."""
     eps = nonneg(eps, "pkr: eps")
-    st = curve_statistics(cv, local=not naive)
+    st = _stats(cv, st, local=not naive)
     top = st["c2"] if naive else st["c2m"]
     out = ((top + np.float32(eps)) / (st["c1"] + np.float32(eps))).astype(np.float32)
     out[_one_cost(st)] = np.nan
@@ -155,17 +146,17 @@ def window_mean(m, radius: int):
     return out
 
 
-def margin(cv, naive: bool = False):
+def margin(cv, naive: bool = False, st=None):
     """MM: c2m - c1; MMN (``naive``): c2 - c1."""
-    st = curve_statistics(cv, local=not naive)
+    st = _stats(cv, st, local=not naive)
     out = ((st["c2"] if naive else st["c2m"]) - st["c1"]).astype(np.float32)
     out[_one_cost(st)] = np.nan
     return out
 
 
-def winner_margin(cv, naive: bool = False):
+def winner_margin(cv, naive: bool = False, st=None):
     """WMN: (c2m - c1) / sum_d c(d); WMNN (``naive``): (c2 - c1) / sum_d c(d); 0 where the sum is 0."""
-    st = curve_statistics(cv, local=not naive)
+    st = _stats(cv, st, local=not naive)
     num = (st["c2"] if naive else st["c2m"]) - st["c1"]
     s = st["csum"]
     out = np.where(s > 0, num / np.where(s > 0, s, 1), 0).astype(np.float32)
@@ -173,79 +164,88 @@ def winner_margin(cv, naive: bool = False):
     return out
 
 
-def _exp_measure(cv, mode: int, scale: float):
-    cv = _volume(cv)
-    st = curve_statistics(cv)
-    H, W = cv.shape[1:]
-    out = np.empty((H, W), np.float64)
-    _k.exp_sums(cv, st["c1"], st["d1"], mode, float(scale), 0, H, out)
-    return out, st
+def _exp_measure(cv, mode: int, value: float, st=None):
+    """The sum of exponential mode ``mode`` (``cost_measures_kernels.exp_sums``) for the measure's
+    parameter ``value``, from the fused pass (float64 (H, W); NaN where no cost is finite)."""
+    e = (mode, _fused.exp_scale(mode, value))
+    st = _stats(cv, st, exps=(e,))
+    return st[_fused.exp_key(*e)], st
 
 
-def maximum_likelihood(cv, sigma: float = 0.3):
+def maximum_likelihood(cv, sigma: float = 0.3, st=None):
     """MLM: exp(-c1 / 2s^2) / sum_d exp(-c(d) / 2s^2) (computed as 1 / sum_d exp(-(c(d) - c1) / 2s^2))."""
     sigma = positive(sigma, "mlm: sigma")
-    s, _ = _exp_measure(cv, 0, 1.0 / (2.0 * sigma * sigma))
+    s, _ = _exp_measure(cv, 0, sigma, st)
     return (1.0 / s).astype(np.float32)
 
 
-def attainable_likelihood(cv, sigma: float = 0.2):
+def attainable_likelihood(cv, sigma: float = 0.2, st=None):
     """AML: 1 / sum_d exp(-(c(d) - c1)^2 / 2s^2)."""
     sigma = positive(sigma, "aml: sigma")
-    s, _ = _exp_measure(cv, 1, 1.0 / (2.0 * sigma * sigma))
+    s, _ = _exp_measure(cv, 1, sigma, st)
     return (1.0 / s).astype(np.float32)
 
 
-def perturbation(cv, s: float = 0.1):
+def perturbation(cv, s: float = 0.1, st=None):
     """PER: -sum_{d != d1} exp(-(c1 - c(d))^2 / s^2)."""
     s = positive(s, "per: s")
-    v, _ = _exp_measure(cv, 2, 1.0 / (s * s))
+    v, _ = _exp_measure(cv, 2, s, st)
     return (-v).astype(np.float32)
 
 
-def negative_entropy(cv, temperature: float = 0.18):
+def negative_entropy(cv, temperature: float = 0.18, st=None):
     """NEM: sum_d p(d) log p(d) with p = softmax(-c / T) (minus the entropy, nats).
 
     Default T = 0.18 = 2 * 0.3^2: the distribution MLM takes the peak of (costs in [0, 2]
     give an almost flat softmax with T = 1)."""
     t = positive(temperature, "nem: temperature")
-    v, _ = _exp_measure(cv, 3, 1.0 / t)
+    v, _ = _exp_measure(cv, 3, t, st)
     return v.astype(np.float32)
 
 
-def number_of_minima(cv):
+def number_of_minima(cv, st=None):
     """NOI: minus the number of strict local minima of the curve."""
-    st = curve_statistics(cv, local=True)
+    st = _stats(cv, st, local=True)
     return _undefined(st, (-st["nlocal"]).astype(np.float32))
 
 
-def disparity_ambiguity(cv):
+def disparity_ambiguity(cv, st=None):
     """DAM: -|d1 - d2| (d2 the index of the second minimum)."""
-    st = curve_statistics(cv)
+    st = _stats(cv, st)
     out = (-np.abs(st["d1"] - st["d2"])).astype(np.float32)
     out[_one_cost(st)] = np.nan
     return out
 
 
-def left_right_difference(cv, rcv, eps: float = 1e-3):
+def left_right_difference(cv, rcv, eps: float = 1e-3, st=None):
     """LRD: (c2 - c1 + eps) / (|c1 - min_d rcv(x - d1, d)| + eps)."""
     eps = nonneg(eps, "lrd: eps")
-    cv, rcv = _volume(cv), _volume(rcv, "right cost volume")
-    if rcv.shape[1:] != cv.shape[1:]:
-        raise InputError(f"right cost volume shape {rcv.shape} does not match the left volume {cv.shape}")
-    st = curve_statistics(cv)
-    H, W = cv.shape[1:]
-    c1r = np.empty((H, W), np.float32)
-    _k.right_min_at_match(rcv, st["d1"], c1r)
+    if np.shape(rcv)[1:] != np.shape(cv)[1:] or np.ndim(rcv) != 3:
+        raise InputError(f"right cost volume shape {np.shape(rcv)} does not match the left volume {np.shape(cv)}")
+    st = _stats(cv, st, rmin=rcv)
+    c1r = _at_match(st["rmin"], st["d1"])
     out = ((st["c2"] - st["c1"] + np.float32(eps)) / (np.abs(st["c1"] - c1r) + np.float32(eps))).astype(np.float32)
     out[_one_cost(st)] = np.nan
     return out
 
 
-def uniqueness_constraint(cv, asymmetric: bool = False):
+def _at_match(rmin, d1):
+    """rmin[y, x - d1(y, x)] (the right view's best cost at the matched pixel); NaN where d1 < 0,
+    x - d1 < 0 or no right cost is finite (as ``cost_measures_kernels.right_min_at_match``)."""
+    H, W = d1.shape
+    xs = np.arange(W)[None, :] - d1
+    ok = (d1 >= 0) & (xs >= 0)
+    out = np.full((H, W), np.nan, np.float32)
+    yy = np.broadcast_to(np.arange(H)[:, None], (H, W))
+    v = rmin[yy[ok], xs[ok]]
+    out[ok] = np.where(v < np.inf, v, np.nan)
+    return out
+
+
+def uniqueness_constraint(cv, asymmetric: bool = False, st=None):
     """UC (binary): 1 for the lowest-cost left pixel among those matching the same right
     pixel; ACC (``asymmetric``): 1 for the largest-disparity one only if it also has the lowest cost."""
-    st = curve_statistics(cv)
+    st = _stats(cv, st)
     out = np.empty(st["d1"].shape, np.float32)
     _k.uniqueness(st["d1"], st["c1"], 1 if asymmetric else 0, out)
     return out
@@ -309,17 +309,16 @@ def _offset(cv, max_offset):
     return int(max_offset)
 
 
-def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, cost_params=None):
+def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, cost_params=None, st=None):
     """DSM: (DTS_L(x) * DTS_R(x - d1) + eps) / (c1^2 + eps)."""
     eps = nonneg(eps, "dsm: eps")
-    cv = _volume(cv)
     T = _offset(cv, max_offset)
-    st = curve_statistics(cv)
+    st = _stats(cv, st)
     dl = distinctiveness_map(left, T, cost_params)
     dr = distinctiveness_map(right, T, cost_params)
     H, W = dl.shape
-    if (H, W) != cv.shape[1:]:
-        raise InputError(f"dsm: images {dl.shape} and cost volume {cv.shape} differ in size")
+    if (H, W) != np.shape(cv)[1:]:
+        raise InputError(f"dsm: images {dl.shape} and cost volume {np.shape(cv)} differ in size")
     xs = np.arange(W)[None, :] - st["d1"]
     ok = (st["d1"] >= 0) & (xs >= 0)
     drx = np.full((H, W), np.nan, np.float32)
@@ -330,7 +329,7 @@ def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, 
     return out
 
 
-def self_aware_matching(cv, left, max_offset=None, cost_params=None):
+def self_aware_matching(cv, left, max_offset=None, cost_params=None, st=None):
     """SAMM: correlation of the left-right curve with the left-left curve aligned at d1."""
     from ..inputs.adcensus import self_matching_volumes
 
@@ -339,7 +338,7 @@ def self_aware_matching(cv, left, max_offset=None, cost_params=None):
     pos, neg = self_matching_volumes(left, T, _self_params(cost_params))
     if pos.shape[1:] != cv.shape[1:]:
         raise InputError(f"samm: image {pos.shape[1:]} and cost volume {cv.shape} differ in size")
-    st = curve_statistics(cv)
+    st = _stats(cv, st)
     out = np.empty(cv.shape[1:], np.float64)
     _k.samm(cv, pos, neg, st["d1"], out)
     return out.astype(np.float32)

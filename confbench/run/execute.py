@@ -151,19 +151,54 @@ def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
                         payload=frame_payload(sel0.err, sel0.gt, protocol, task.store))
     result = TaskResult(frame)
     conf_maps = {}
+    before = set(inputs.extra)
+    shares = _run_batches(task, todo, inputs)
     for mp in todo:
-        res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0)
+        res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0, shares.get(mp.label))
         result.methods[mp.label] = res
         if task.save_maps and conf is not None:
             conf_maps["conf/" + mp.label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
+    for k in set(inputs.extra) - before:  # what the batches stored (the fused cost-curve statistics)
+        del inputs.extra[k]
     if task.save_maps:
         result.maps = {"disparity": disp, "gt": gt, "valid": sel0.valid,
                        **({"reldepth": inputs.reldepth} if inputs.reldepth is not None else {}), **conf_maps}
     return result
 
 
-def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt, masks, sel0):
-    """One method on the task's frame: its record and its raw confidence map (None if not run)."""
+def _run_batches(task: Task, todo, inputs: Inputs) -> Dict[str, dict]:
+    """Run each ``batch`` hook shared by two or more runnable methods of the task once (e.g. the
+    fused pass over the cost volume); returns per method label its equal share of the hook's time
+    (wall and CPU, ms). A hook that raises is ignored: its methods then compute alone and report
+    their own errors."""
+    from ..timing import time_call
+
+    groups: Dict[object, list] = {}
+    for mp in todo:
+        hook = mp.method.record.batch
+        if hook is not None and not set(mp.method.needs) - inputs.available():
+            groups.setdefault(hook, []).append(mp)
+    shares: Dict[str, dict] = {}
+    for hook, mps in groups.items():
+        if len(mps) < 2:
+            continue
+        wkey = ("batch", getattr(hook, "__qualname__", repr(hook)))
+        try:
+            _, t = time_call(lambda: hook(inputs, [mp.method for mp in mps]),
+                             warmup=0 if wkey in _WARM else min(max(task.warmup, 0), 1), repeats=1)
+        except Exception:  # the methods run alone and say what is wrong
+            continue
+        _WARM.add(wkey)
+        for mp in mps:
+            shares[mp.label] = {"wall": t["median_s"] * 1e3 / len(mps), "cpu": t["cpu_median_s"] * 1e3 / len(mps),
+                                "n": len(mps)}
+    return shares
+
+
+def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt, masks, sel0,
+                share: Optional[dict] = None):
+    """One method on the task's frame: its record and its raw confidence map (None if not run).
+    ``share``: its part of a batch hook's time (:func:`_run_batches`), added to its own time."""
     from ..metrics.pooling import frame_result
     from ..metrics.protocol import select_pixels
     from ..results.store import method_payload
@@ -193,8 +228,12 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     sel = select_pixels(gt, masks, inputs.disparity, oriented, task.protocol_obj)
     fr = frame_result(sel.err, sel.conf, task.protocol_obj, gt=sel0.gt)
     mpx = inputs.disparity.size / 1e6
-    row.update(status="ok", reason="", **scalar_results(fr), time_ms=t["median_s"] * 1e3,
-               cpu_ms=t["cpu_median_s"] * 1e3, ms_per_mp=t["median_s"] * 1e3 / mpx)
+    extra = share or {"wall": 0.0, "cpu": 0.0}
+    wall = t["median_s"] * 1e3 + extra["wall"]
+    row.update(status="ok", reason="", **scalar_results(fr), time_ms=wall,
+               cpu_ms=t["cpu_median_s"] * 1e3 + extra["cpu"], ms_per_mp=wall / mpx)
+    if share is not None:
+        row.update(shared_ms=share["wall"], shared_with=share["n"])
     res.curves = curve_results(fr)
     res.payload = method_payload(sel.conf, sel0.err, sel0.gt, task.protocol_obj, task.store)
     return res, conf

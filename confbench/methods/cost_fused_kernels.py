@@ -1,0 +1,233 @@
+"""Numba kernel of the fused cost-curve pass (:mod:`confbench.methods.cost_fused`).
+
+One call visits rows y0:y1 of a float32 (D, H, W) volume and computes, per pixel, every
+statistic the cost-curve measures read (:mod:`confbench.methods.cost_measures`): the row's
+(D, W) slab is read from memory once (first loop over d: minimum, second minimum, finite
+sum / max / count and the local minima), then re-read from cache for what needs c1 / d1
+(the neighbours of d1 and the softmax-style sums). Serial, ``nogil``: the caller runs row
+bands on a thread pool (no OpenMP layer, as everywhere in confbench: the runner forks).
+
+Equality with the per-measure reference kernels (:mod:`confbench.methods.cost_measures_kernels`,
+kept for the tests): every statistic except the exponential sums is **bitwise** equal (the same
+comparisons, in the same order of d, written as selects so the x loop vectorises; NaN costs
+behave exactly as there). The exponential sums use :func:`exp_neg`, a vectorisable float32
+exp (Cody-Waite reduction + the Cephes expf polynomial): each term within 4 ulp of the
+reference's ``np.exp`` for z > -87, and 0 instead of a value below 1.7e-38 for z < -87
+(NaN in, NaN out); the float64 sums run in the same order. The tests bound the difference.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+INF = np.float32(np.inf)
+_LOG2E = np.float32(1.4426950408889634)
+_LN2_HI = np.float32(0.693359375)
+_LN2_LO = np.float32(-2.12194440e-4)
+_ZMIN = np.float32(-87.0)
+_MAGIC = np.float32(12582912.0)  # 1.5 * 2**23: x + _MAGIC - _MAGIC rounds x to an integer
+
+
+@nb.njit(cache=True, nogil=True)
+def exp_neg(z, out, bits):
+    """out[i] = exp(z[i]) in float32 for z <= 0 (the terms of the softmax-style measures):
+    within 4 ulp of ``np.exp`` for z > -87 (3 measured over 3e6 points) (Cody-Waite reduction, Cephes expf polynomial, 2**n
+    from its exponent bits), 0 for z <= -87 (``np.exp`` gives < 1.7e-38 there), NaN for NaN.
+    ``bits``: int32 scratch of the same length. Branch-free: both loops vectorise."""
+    scale = bits.view(np.float32)
+    for i in range(z.shape[0]):
+        zc = max(z[i], _ZMIN)  # NaN -> _ZMIN (fixed below)
+        zc = min(zc, np.float32(0.0))
+        n = (zc * _LOG2E + _MAGIC) - _MAGIC  # round to nearest, exact
+        r = zc - n * _LN2_HI
+        r = r - n * _LN2_LO
+        p = np.float32(1.9875691500e-4)
+        p = p * r + np.float32(1.3981999507e-3)
+        p = p * r + np.float32(8.3334519073e-3)
+        p = p * r + np.float32(4.1665795894e-2)
+        p = p * r + np.float32(1.6666665459e-1)
+        p = p * r + np.float32(5.0000001201e-1)
+        out[i] = p * (r * r) + r + np.float32(1.0)
+        bits[i] = (np.int32(n) + np.int32(127)) << np.int32(23)
+    for i in range(z.shape[0]):
+        v = z[i]
+        e = out[i] * scale[i]
+        out[i] = e if v > _ZMIN else (np.float32(0.0) if v == v else v)
+
+
+@nb.njit(cache=True, nogil=True)
+def _init_row(W, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, li2):
+    for x in range(W):
+        a1[x] = INF
+        a2[x] = INF
+        i1[x] = -1
+        i2[x] = -1
+        s[x] = 0.0
+        mx[x] = -INF
+        n[x] = 0
+        nl[x] = 0
+        lv1[x] = INF
+        lv2[x] = INF
+        li1[x] = -1
+        li2[x] = -1
+
+
+@nb.njit(cache=True, nogil=True)
+def _min2(row, d, a1, i1, a2, i2):
+    """Minimum and second minimum update by one slice (selects; few arrays so the loop vectorises)."""
+    for x in range(row.shape[0]):
+        v = row[x]
+        o1 = a1[x]
+        o2 = a2[x]
+        j1 = i1[x]
+        lt1 = v < o1
+        lt2 = v < o2
+        a2[x] = o1 if lt1 else (v if lt2 else o2)
+        i2[x] = j1 if lt1 else (np.int32(d) if lt2 else i2[x])
+        a1[x] = v if lt1 else o1
+        i1[x] = np.int32(d) if lt1 else j1
+
+
+@nb.njit(cache=True, nogil=True)
+def _finite(row, s, n, mx):
+    for x in range(row.shape[0]):
+        v = row[x]
+        fin = v < INF
+        s[x] = s[x] + (v if fin else np.float32(0.0))
+        n[x] = n[x] + (np.int32(1) if fin else np.int32(0))
+        mx[x] = v if (fin and v > mx[x]) else mx[x]
+
+
+@nb.njit(cache=True, nogil=True)
+def _local(lrow, row, rrow, d, D, tmp, nl, lv1, li1, lv2, li2):
+    """Strict local minima of slice d: count and the two smallest (tmp: a W scratch row)."""
+    W = row.shape[0]
+    for x in range(W):
+        v = row[x]
+        left = lrow[x] if d > 0 else INF
+        right = rrow[x] if d + 1 < D else INF
+        isl = (v < INF) and (v < left) and (v < right)
+        tmp[x] = v if isl else INF
+    for x in range(W):
+        nl[x] = nl[x] + (np.int32(1) if tmp[x] < INF else np.int32(0))
+    _min2(tmp, d, lv1, li1, lv2, li2)
+
+
+@nb.njit(cache=True, nogil=True)
+def _first_pass(cv, y, want_local, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, li2, tmp):
+    """Minimum / second minimum / finite sum, max, count and local minima of row y."""
+    D, H, W = cv.shape
+    for d in range(D):
+        row = cv[d, y]
+        _min2(row, d, a1, i1, a2, i2)
+        _finite(row, s, n, mx)
+        if want_local:
+            _local(cv[d - 1, y] if d > 0 else row, row, cv[d + 1, y] if d + 1 < D else row, d, D,
+                   tmp, nl, lv1, li1, lv2, li2)
+
+
+@nb.njit(cache=True, nogil=True)
+def _exp_row(cv, y, m, k1, mode, sc, acc, acc2, z, e, bits):
+    """The sums of ``exp_sums`` (reference kernel) for one row, one mode (z, e, bits: scratch)."""
+    D, H, W = cv.shape
+    for x in range(W):
+        acc[x] = 0.0
+        acc2[x] = 0.0
+    for d in range(D):
+        row = cv[d, y]
+        if mode == 0 or mode == 3:
+            for x in range(W):
+                z[x] = -(row[x] - m[x]) * sc
+        else:
+            for x in range(W):
+                t = row[x] - m[x]
+                z[x] = -(t * t) * sc
+        exp_neg(z, e, bits)
+        if mode == 0 or mode == 1:
+            for x in range(W):
+                acc[x] += e[x]
+        elif mode == 2:
+            for x in range(W):
+                acc[x] += e[x] if d != k1[x] else np.float32(0.0)
+        else:
+            for x in range(W):
+                ok = z[x] > _ZMIN
+                acc[x] += e[x] if ok else np.float32(0.0)
+                acc2[x] += (e[x] * z[x]) if ok else np.float32(0.0)
+
+
+@nb.njit(cache=True, nogil=True)
+def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, c1, d1, c2, d2, csum, cmax, nfin,
+               nloc, c2m, d2m, lo, hi, expo):
+    """Rows y0:y1: the curve statistics of ``cost_measures_kernels.curve_stats`` (c2m, d2m,
+    nloc with ``want_local``), the d1 neighbours of ``neighbours`` (``want_nb``) and, for each
+    k, the sum of ``exp_sums`` with mode ``modes[k]`` and scale ``scales[k]`` into expo[k]."""
+    D, H, W = cv.shape
+    lv1 = np.empty(W, np.float32)
+    li1 = np.empty(W, np.int32)
+    lv2 = np.empty(W, np.float32)
+    li2 = np.empty(W, np.int32)
+    acc = np.empty(W, np.float64)
+    acc2 = np.empty(W, np.float64)
+    tmp = np.empty(W, np.float32)
+    z = np.empty(W, np.float32)
+    e = np.empty(W, np.float32)
+    bits = np.empty(W, np.int32)
+    for y in range(y0, y1):
+        a1, i1, a2, i2 = c1[y], d1[y], c2[y], d2[y]
+        _init_row(W, a1, i1, a2, i2, csum[y], cmax[y], nfin[y], nloc[y], lv1, li1, lv2, li2)
+        _first_pass(cv, y, want_local, a1, i1, a2, i2, csum[y], cmax[y], nfin[y], nloc[y], lv1, li1, lv2, li2, tmp)
+        if want_local:
+            b, bi, mx = c2m[y], d2m[y], cmax[y]
+            for x in range(W):
+                if li1[x] >= 0 and li1[x] != i1[x]:
+                    b[x] = lv1[x]
+                    bi[x] = li1[x]
+                elif li2[x] >= 0:
+                    b[x] = lv2[x]
+                    bi[x] = li2[x]
+                else:
+                    b[x] = mx[x]
+                    bi[x] = -1
+        if want_nb:
+            for x in range(W):
+                k = i1[x]
+                if k < 0:
+                    lo[y, x] = np.nan
+                    hi[y, x] = np.nan
+                    continue
+                a = cv[k - 1, y, x] if k > 0 else INF
+                bb = cv[k + 1, y, x] if k + 1 < D else INF
+                if not a < INF:
+                    a = bb
+                if not bb < INF:
+                    bb = a
+                lo[y, x] = a if a < INF else np.nan
+                hi[y, x] = bb if a < INF else np.nan
+        for k in range(modes.shape[0]):
+            mode = modes[k]
+            _exp_row(cv, y, a1, i1, mode, scales[k], acc, acc2, z, e, bits)
+            o = expo[k, y]
+            for x in range(W):
+                if i1[x] < 0:
+                    o[x] = np.nan
+                elif mode == 3:
+                    o[x] = acc2[x] / acc[x] - np.log(acc[x])
+                else:
+                    o[x] = acc[x]
+
+
+@nb.njit(cache=True, nogil=True)
+def column_min(vol, y0, y1, out):
+    """out[y, x] = min over d of vol[d, y, x] (``v < m`` updates, d ascending: NaN never wins,
+    as in ``cost_measures_kernels.right_min_at_match``), +inf when no cost is finite."""
+    D, H, W = vol.shape
+    for y in range(y0, y1):
+        m = out[y]
+        for x in range(W):
+            m[x] = INF
+        for d in range(D):
+            row = vol[d, y]
+            for x in range(W):
+                v = row[x]
+                m[x] = v if v < m[x] else m[x]
