@@ -13,13 +13,21 @@ baseline timed in the same process:
 * matcher stages vs OpenCV SGBM (the ``sgbm`` input's defaults, 3-way mode, 192
   disparities) on the same pair;
 * measures vs one numpy pass over the volume (``cv.min(axis=0)``, the memory
-  floor of any measure that reads the whole volume once).
+  floor of any measure that reads the whole volume once);
+* the volume statistics of every measure alone: the per-measure reference kernels
+  (``cost_measures_kernels``: curve_stats [+ local], neighbours, exp_sums, right_min_at_match, the
+  path before the fused pass) vs the fused pass (``cost_fused.statistics``) on the same request;
+* all the cost-volume measures of one frame: the sum of their reference-kernel times vs the
+  runner's way (``cost_fused.run_batch`` once, then every method reading the batch), whole methods.
+
+The header prints the CPU model, the vector ISA from /proc/cpuinfo (avx512f / avx2) and the
+number of threads of the fused pass (numba's, capped by ``--threads``).
 
 Peak RSS: each matcher configuration also runs once in a fresh child process
 and reports that process's peak resident memory (ru_maxrss), so the figure is
 the matcher's own, not this process's history.
-Targets (issue #15): matcher <= 2 s per KITTI frame on 2 cores, each measure <= 100 ms/MP.
-The machine may be shared: compare ratios, not absolute times, across runs.
+Targets (issue #24): AD-Census + 8-path SGM <= 1.5 s per KITTI frame, each measure <= 100 ms/MP,
+all 24 together <= 400 ms/MP. The load average is printed: compare ratios across runs.
 """
 from __future__ import annotations
 
@@ -66,6 +74,71 @@ def child(kind, threads, D, with_right):
                       "rss_before_mb": base / 1024, "first_call_s": dt}))
 
 
+def isa() -> str:
+    try:
+        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return "unknown"
+    return ", ".join(f for f in ("avx512f", "avx512bw", "avx512vl", "avx2", "fma", "neon", "asimd") if f in flags) or "none"
+
+
+def old_stats(cv, rcv, req):
+    """The statistics of request ``req`` by the per-measure reference kernels (one call each)."""
+    from confbench.methods import cost_measures_kernels as K
+    D, H, W = cv.shape
+    f = lambda: np.empty((H, W), np.float32)  # noqa: E731
+    i = lambda: np.empty((H, W), np.int32)  # noqa: E731
+    r = dict(c1=f(), d1=i(), c2=f(), d2=i(), c2m=f(), d2m=i(), csum=f(), cmax=f(), nfinite=i(), nlocal=i())
+    K.curve_stats(cv, 0, H, bool(req["local"]), *r.values())
+    if req["nb"]:
+        K.neighbours(cv, r["d1"], 0, H, f(), f())
+    for m, sc in req["exps"]:
+        K.exp_sums(cv, r["c1"], r["d1"], m, sc, 0, H, np.empty((H, W)))
+    if req["rmin"]:
+        K.right_min_at_match(rcv, r["d1"], f())
+    return r
+
+
+def fused_section(inp, names, shape, rep):
+    """Per measure: reference kernels vs the fused pass; then all together."""
+    from confbench.methods import cost_fused as F
+    from confbench.methods import cost_measures as cm
+    from confbench.methods import get_method
+    from confbench.timing import ms_per_megapixel, time_call
+    cv, rcv = inp.cost_volume, inp.right_cost_volume
+    mp = lambda st: ms_per_megapixel(st["median_s"], shape)  # noqa: E731
+    print(f"\nvolume statistics per measure, reference kernels vs fused pass ({F.threads()} thread(s) for the "
+          "fused pass, 1 for the reference kernels); method = the whole registered method (fused path)")
+    print(f"{'measure':10s} {'old ms/MP':>10s} {'fused ms/MP':>11s} {'x faster':>8s} {'method ms/MP':>12s}  target 100")
+    old_sum, meths = 0.0, []
+    for n in names:
+        m = get_method(n)
+        req = F.request_of(n, m.params)
+        meths.append(m)
+        if req is None:
+            continue
+        _, a = time_call(lambda: old_stats(cv, rcv, req), warmup=0, repeats=1)
+        _, b = time_call(lambda: F.statistics(cv, req, rcv), warmup=1, repeats=rep)
+        cm._SELF_CACHE.clear()
+        _, c = time_call(lambda: m(inp), warmup=0, repeats=1)
+        old_sum += mp(a)
+        print(f"{n:10s} {mp(a):10.0f} {mp(b):11.0f} {mp(a) / mp(b):8.1f} {mp(c):12.0f}  {'ok' if mp(c) <= 100 else 'over'}")
+
+    def together():
+        cm._SELF_CACHE.clear()
+        F.run_batch(inp, [m for m in meths if m.record.batch is not None])
+        try:
+            return [m(inp) for m in meths]
+        finally:
+            F.release(inp)
+    _, t = time_call(together, warmup=0, repeats=1)
+    _, tb = time_call(lambda: F.statistics(cv, F.union([F.request_of(m.name, m.params) for m in meths
+                                                        if F.request_of(m.name, m.params)]), rcv), warmup=0, repeats=1)
+    print(f"all {len(meths)} measures: reference kernels' statistics summed {old_sum:.0f} ms/MP; fused pass for all "
+          f"{mp(tb):.0f} ms/MP ({old_sum / mp(tb):.1f}x); all {len(meths)} whole methods batched (the runner's "
+          f"way) {mp(t):.0f} ms/MP  target 400: {'ok' if mp(t) <= 400 else 'over'}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -91,8 +164,10 @@ def main():
     L, R, what = load_pair()
     D, thr, rep = a.disparities, a.threads, a.repeats
     mp = L.shape[0] * L.shape[1] / 1e6
-    print(f"frame: {what}, {L.shape[1]}x{L.shape[0]} ({mp:.3f} MP), D = {D}; CPU: {cpu_model()}, "
-          f"{os.cpu_count()} cores; threads = {thr}; load average {os.getloadavg()[0]:.1f} (shared machine)")
+    import numba
+    numba.set_num_threads(min(thr, numba.config.NUMBA_NUM_THREADS))
+    print(f"frame: {what}, {L.shape[1]}x{L.shape[0]} ({mp:.3f} MP), D = {D}; CPU: {cpu_model()}, ISA: {isa()}, "
+          f"{os.cpu_count()} cores; threads = {thr}; load average {os.getloadavg()[0]:.1f}")
 
     _, base = time_call(lambda: compute_matcher("sgbm", L, R, params=dict(num_disparities=D),
                                                 with_right=False, with_stack=False), warmup=1, repeats=rep)
@@ -145,6 +220,7 @@ def main():
         rows.append((n, ms_per_megapixel(st["median_s"], L.shape), ms_per_megapixel(st["cpu_median_s"], L.shape)))
     for n, w, c in rows:
         print(f"{n:18s} {w:8.0f} {c:9.0f} {w / fl:8.1f}  {'ok' if w <= 100 else 'over'}")
+    fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep)
     print(f"\nprocess peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB "
           f"(both adcensus volumes of {cv.nbytes / 2**20:.0f} MB each are held while the measures run)")
 

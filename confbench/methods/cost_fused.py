@@ -55,6 +55,9 @@ def request_of(name: str, params: dict) -> Optional[dict]:
     """The statistics method ``name`` needs from the volume (None: not a fused measure)."""
     if name in _EXP:
         mode, key = _EXP[name]
+        v = params.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not v > 0:
+            return None  # the measure itself reports the bad parameter
         return dict(local=False, nb=False, exps=((mode, exp_scale(mode, params[key])),), rmin=False)
     if name in _LOCAL | _NB | _BASE:
         return dict(local=name in _LOCAL, nb=name in _NB, exps=(), rmin=name == "lrd")
