@@ -99,6 +99,50 @@ def old_stats(cv, rcv, req):
     return r
 
 
+def matcher_stages(L, R, D, thr, rep):
+    """adcensus-sgm (8 paths, left volume) stage by stage, each stage's old kernel vs the current one
+    on the same data (old = the kernel before issue #24, kept as the tests' reference)."""
+    import cv2
+    from concurrent.futures import ThreadPoolExecutor
+
+    from confbench.inputs import adcensus as A
+    from confbench.inputs import adcensus_kernels as K
+    from confbench.timing import ms_per_megapixel, time_call
+    p = A.resolve_params("adcensus-sgm", L.shape[1], None, dict(threads=thr, num_disparities=D))
+    luts = A._luts(p)
+    pool = ThreadPoolExecutor(max_workers=thr) if thr > 1 else None
+    gl, gr = cv2.cvtColor(L, cv2.COLOR_RGB2GRAY), cv2.cvtColor(R, cv2.COLOR_RGB2GRAY)
+    P1, P2, sc = np.float32(p["p1"]), np.float32(p["p2"]), np.float32(1.0 / 8)
+    cl, cr = K.census(gl, 4, 3), K.census(gr, 4, 3)
+    raw = A._box(A._raw(L, R, cl, cr, luts, D, False, pool, thr), 2, False, pool, thr)
+    S = np.zeros_like(raw)
+    stages = [
+        ("census (2 images)", lambda: (K.census(gl, 4, 3), K.census(gr, 4, 3)),
+         lambda: (A._census(gl, 4, 3, pool, thr), A._census(gr, 4, 3, pool, thr))),
+        ("raw AD-Census costs", lambda: A._raw(L, R, cl, cr, luts, D, False, pool, thr, out=S), None),
+        ("5x5 box mean", lambda: A._box(S, 2, False, pool, thr), None),
+        ("SGM horizontal paths", lambda: A._parallel(pool, lambda a, b: K.sgm_horizontal(raw, S, P1, P2, sc, a, b),
+                                                      raw.shape[1], thr), None),
+        ("SGM vertical+diagonal, 2 sweeps", lambda: [K.sgm_vertical(raw, S, P1, P2, dy, True, sc) for dy in (1, -1)],
+         lambda: [K.sgm_vertical_fused(raw, S, P1, P2, dy, True, sc) for dy in (1, -1)]),
+        ("WTA + subpixel", lambda: A._wta(raw, True, pool, thr), None),
+    ]
+    print(f"\nadcensus-sgm stages (8 paths, left volume, {thr} thread(s)): old kernel vs current")
+    print(f"{'stage':34s} {'old s':>7s} {'new s':>7s} {'x faster':>8s}")
+    tot_old = tot_new = 0.0
+    for name, old, new in stages:
+        _, a = time_call(old, warmup=1, repeats=rep)
+        b = a if new is None else time_call(new, warmup=1, repeats=rep)[1]
+        tot_old += a["median_s"]
+        tot_new += b["median_s"]
+        print(f"{name:34s} {a['median_s']:7.3f} {b['median_s']:7.3f} {a['median_s'] / b['median_s']:8.2f}"
+              + ("" if new is not None else "  (unchanged)"))
+    print(f"{'sum of stages':34s} {tot_old:7.3f} {tot_new:7.3f} {tot_old / tot_new:8.2f}  "
+          f"({ms_per_megapixel(tot_new, L.shape):.0f} ms/MP now; target 1.5 s per frame)")
+    if pool is not None:
+        pool.shutdown()
+
+
 def fused_section(inp, names, shape, rep):
     """Per measure: reference kernels vs the fused pass; then all together."""
     from confbench.methods import cost_fused as F
@@ -177,6 +221,8 @@ def main():
     configs = [("adcensus", {}, False), ("adcensus", {}, True),
                ("adcensus-sgm", {"paths": 4}, False), ("adcensus-sgm", {"paths": 8}, False),
                ("adcensus-sgm", {"paths": 8}, True)]
+    if not a.measures_only:
+        matcher_stages(L, R, D, thr, rep)
     if a.measures_only:
         configs = []
         vols = compute_adcensus(L, R, "adcensus", params=dict(threads=thr, num_disparities=D))

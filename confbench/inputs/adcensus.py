@@ -161,6 +161,15 @@ def _prepare(img, which: str) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def _census(gray, half_w, half_h, pool=None, threads=1):
+    """Census codes of ``gray`` (bitwise ``adcensus_kernels.census``) by the vectorised kernel."""
+    pad = cv2.copyMakeBorder(gray, half_h, half_h, half_w, half_w, cv2.BORDER_REPLICATE)
+    out = np.empty(gray.shape, np.uint64)
+    _parallel(pool, lambda a, b: _k.census_padded(pad, half_w, half_h, a, b, out), gray.shape[0],
+              threads * 4 if threads > 1 else 1)
+    return out
+
+
 def _raw(left, right, cl, cr, luts, D, right_view, pool, threads, out=None):
     H, W = left.shape[:2]
     if out is None:
@@ -217,8 +226,8 @@ def _sgm(C, p, pool, threads):
     scale = np.float32(1.0 / int(p["paths"]))
     S = np.empty_like(C)
     _parallel(pool, lambda a, b: _k.sgm_horizontal(C, S, P1, P2, scale, a, b), H, threads)
-    _k.sgm_vertical(C, S, P1, P2, 1, diag, scale)
-    _k.sgm_vertical(C, S, P1, P2, -1, diag, scale)
+    _k.sgm_vertical_fused(C, S, P1, P2, 1, diag, scale)  # bitwise sgm_vertical (tests), one loop per row
+    _k.sgm_vertical_fused(C, S, P1, P2, -1, diag, scale)
     return S
 
 
@@ -254,7 +263,7 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     hw, hh = p["census_width"] // 2, p["census_height"] // 2
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        cl, cr = _k.census(gl, hw, hh), _k.census(gr, hw, hh)
+        cl, cr = _census(gl, hw, hh, pool, threads), _census(gr, hw, hh, pool, threads)
         radius = int(p["box_radius"])
         need_right = with_right or right_volume
         if kind == "adcensus":
@@ -306,7 +315,7 @@ def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
     T = int(max(1, min(int(max_offset), W - 1)))
     luts = _luts(p)
     g = cv2.cvtColor(I, cv2.COLOR_RGB2GRAY)
-    c = _k.census(g, p["census_width"] // 2, p["census_height"] // 2)
+    c = _census(g, p["census_width"] // 2, p["census_height"] // 2)
     radius = int(p["box_radius"])
     pos = _box(_raw(I, I, c, c, luts, T + 1, False, None, 1), radius, False, None, 1)
     neg = _box(_raw(I, I, c, c, luts, T + 1, True, None, 1), radius, True, None, 1)

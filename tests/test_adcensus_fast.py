@@ -1,0 +1,54 @@
+"""The AD-Census kernels rewritten for speed (issue #24) against the kernels they replace,
+kept as the reference in confbench.inputs.adcensus_kernels: bitwise equal outputs."""
+import cv2
+import numpy as np
+import pytest
+
+from confbench.inputs import adcensus as A
+from confbench.inputs import adcensus_kernels as K
+
+
+@pytest.mark.parametrize("hw,hh", [(4, 3), (1, 1), (3, 0), (0, 2), (5, 5)])
+def test_census_padded_equals_census(hw, hh):
+    rng = np.random.default_rng(hw * 7 + hh)
+    g = rng.integers(0, 256, (23, 41)).astype(np.uint8)
+    g[5:9, 10:20] = 77  # ties with the centre
+    assert np.array_equal(A._census(g, hw, hh), K.census(g, hw, hh))
+    assert np.array_equal(A._census(g, hw, hh, None, 2), K.census(g, hw, hh))
+
+
+@pytest.mark.parametrize("diag", [False, True])
+@pytest.mark.parametrize("dy", [1, -1])
+def test_sgm_vertical_fused_equals_sgm_vertical(diag, dy):
+    rng = np.random.default_rng(3)
+    D, H, W = 17, 13, 29
+    C = (rng.random((D, H, W)) * 2).astype(np.float32)
+    C[rng.random(C.shape) < 0.1] = 0.5  # ties
+    for d in range(D):
+        C[d, :, :d] = np.inf
+    S0 = rng.random((D, H, W)).astype(np.float32)
+    S1 = S0.copy()
+    P1, P2, sc = np.float32(0.5), np.float32(1.5), np.float32(1 / 8)
+    K.sgm_vertical(C, S0, P1, P2, dy, diag, sc)
+    K.sgm_vertical_fused(C, S1, P1, P2, dy, diag, sc)
+    assert S0.tobytes() == S1.tobytes()
+
+
+def test_matcher_volume_equals_reference_pipeline():
+    """compute_adcensus (fast kernels) == the same pipeline on the reference kernels, bitwise."""
+    rng = np.random.default_rng(0)
+    base = cv2.GaussianBlur(rng.integers(0, 256, (30, 90, 3)).astype(np.uint8), (3, 3), 0)
+    L, R = np.ascontiguousarray(base[:, 6:]), np.ascontiguousarray(base[:, :-6])
+    p = A.resolve_params("adcensus-sgm", L.shape[1], None, dict(num_disparities=16))
+    luts = A._luts(p)
+    gl, gr = cv2.cvtColor(L, cv2.COLOR_RGB2GRAY), cv2.cvtColor(R, cv2.COLOR_RGB2GRAY)
+    raw = A._box(A._raw(L, R, K.census(gl, 4, 3), K.census(gr, 4, 3), luts, 16, False, None, 1), 2, False, None, 1)
+    S = np.empty_like(raw)
+    P1, P2, sc = np.float32(p["p1"]), np.float32(p["p2"]), np.float32(1 / 8)
+    K.sgm_horizontal(raw, S, P1, P2, sc, 0, raw.shape[1])
+    K.sgm_vertical(raw, S, P1, P2, 1, True, sc)
+    K.sgm_vertical(raw, S, P1, P2, -1, True, sc)
+    for threads in (1, 2):
+        m = A.compute_adcensus(L, R, "adcensus-sgm", params=dict(num_disparities=16, threads=threads),
+                               with_right=False, right_volume=False)
+        assert m.cost_volume.tobytes() == S.tobytes()
