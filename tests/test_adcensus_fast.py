@@ -52,3 +52,17 @@ def test_matcher_volume_equals_reference_pipeline():
         m = A.compute_adcensus(L, R, "adcensus-sgm", params=dict(num_disparities=16, threads=threads),
                                with_right=False, right_volume=False)
         assert m.cost_volume.tobytes() == S.tobytes()
+
+
+@pytest.mark.parametrize("params", [{}, dict(box_radius=1), dict(box_radius=0), dict(box_radius=3, census_width=5)])
+def test_self_matching_neg_is_pos_reindexed(params):
+    """neg by re-indexing pos == neg computed as the right-view raw + box volume (bitwise)."""
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (20, 50, 3)).astype(np.uint8), (3, 3), 0)
+    p = A.resolve_params("adcensus", 50, None, params)
+    c = K.census(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), p["census_width"] // 2, p["census_height"] // 2)
+    r, T = int(p["box_radius"]), 17
+    want = A._box(A._raw(img, img, c, c, A._luts(p), T + 1, True, None, 1), r, True, None, 1)
+    for threads in (1, 2):
+        pos, neg = A.self_matching_volumes(img, T, params, threads=threads)
+        assert neg.tobytes() == want.tobytes()

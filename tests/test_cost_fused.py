@@ -123,9 +123,25 @@ def test_batched_methods_equal_alone():
     assert F.SLOT not in inp.extra
 
 
+def test_samm_shares_the_self_volumes_with_dts():
+    from confbench.methods import cost_measures as cm
+    from confbench.methods.cost_measures_methods import _SELF_SLOT, _batch
+    rng = np.random.default_rng(2)
+    cv = _volume("smooth", D=12, H=14, W=30, seed=2)
+    img = rng.integers(0, 256, (14, 30, 3)).astype(np.uint8)
+    inp = Inputs(disparity=np.ones((14, 30), np.float32), cost_volume=cv, left_image=img, right_image=img)
+    alone = {n: get_method(n)(Inputs(disparity=inp.disparity, cost_volume=cv, left_image=img, right_image=img))
+             for n in ("samm", "dts", "dsm")}
+    cm._SELF_CACHE.clear()
+    _batch(inp, [get_method(n) for n in ("samm", "dts", "dsm", "msm")])
+    assert _SELF_SLOT in inp.extra and len(cm._SELF_CACHE) == 1
+    for n, want in alone.items():
+        np.testing.assert_array_equal(get_method(n)(inp), want, err_msg=n)
+
+
 def test_every_volume_measure_has_a_request():
     for n in COST_MEASURES:
         rec = get_method(n).record
         assert (F.request_of(n, get_method(n).params) is None) == (n in ("zsad", "dts")), n
-        assert (rec.batch is None) == (n in ("zsad", "dts")), n
+        assert (rec.batch is None) == (n == "zsad"), n
         assert get_method(n).describe()["timing"] == F.TIMING

@@ -300,7 +300,7 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     return InputMaps(disparity=disp, right_disparity=rdisp, cost_volume=vol, right_cost_volume=rvol)
 
 
-def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
+def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
     """Left-left (self) AD-Census cost volumes of one image, offsets 0..``max_offset``.
 
     Returns ``(pos, neg)``, float32 (T+1, H, W) with T = ``max_offset``:
@@ -308,6 +308,10 @@ def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
     ``neg[t, y, x]`` = cost of (y, x) vs (y, x + t); +inf outside the image.
     Same census / AD / box pipeline (``params`` as for the ``adcensus`` input,
     no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
+
+    ``neg`` is ``pos`` re-indexed (``neg[t, y, x] = pos[t, y, x + t]``): the cost is symmetric
+    and the box window of slice t covers the same cells, so this equals computing it (bitwise,
+    tested). ``threads``: row bands / slices on a thread pool.
     """
     I = _prepare(img, "self-matching")
     H, W = I.shape[:2]
@@ -317,8 +321,15 @@ def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
     g = cv2.cvtColor(I, cv2.COLOR_RGB2GRAY)
     c = _census(g, p["census_width"] // 2, p["census_height"] // 2)
     radius = int(p["box_radius"])
-    pos = _box(_raw(I, I, c, c, luts, T + 1, False, None, 1), radius, False, None, 1)
-    neg = _box(_raw(I, I, c, c, luts, T + 1, True, None, 1), radius, True, None, 1)
+    threads = max(1, int(threads))
+    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    try:
+        pos = _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), radius, False, pool, threads)
+        neg = np.empty_like(pos)
+        _parallel(pool, lambda a, b: _k.left_to_right_volume(pos, neg, a, b), T + 1, threads)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return pos, neg
 
 

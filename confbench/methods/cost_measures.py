@@ -277,21 +277,27 @@ def _self_params(params: Optional[dict]) -> dict:
     return p
 
 
-def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None) -> np.ndarray:
+def self_volumes(img, max_offset: int, params: Optional[dict] = None):
+    """The image's self-matching volumes (pos, neg) for DTS / DSM / SAMM, on the fused pass's threads."""
+    from ..inputs.adcensus import self_matching_volumes
+
+    return self_matching_volumes(img, max_offset, _self_params(params), threads=_fused.threads())
+
+
+def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None, volumes=None) -> np.ndarray:
     """DTS: min over offsets 1..T (both directions) of the image's AD-Census self-matching cost.
 
     Memoised on the image *content* (blake2b of its bytes), T and the cost
     parameters, so DSM's two maps and DTS on the same frame are computed once.
+    ``volumes``: the image's (pos, neg) from :func:`self_volumes` when the caller has them.
     """
-    from ..inputs.adcensus import self_matching_volumes
-
     a = np.ascontiguousarray(np.asarray(img))
     key = (hashlib.blake2b(a.tobytes(), digest_size=16).hexdigest(), a.shape, str(a.dtype), int(max_offset),
            tuple(sorted(_self_params(params).items())))
     if key in _SELF_CACHE:
         _SELF_CACHE.move_to_end(key)
         return _SELF_CACHE[key]
-    pos, neg = self_matching_volumes(a, max_offset, _self_params(params))
+    pos, neg = volumes if volumes is not None else self_volumes(a, max_offset, params)
     dts = np.minimum(pos[1:].min(axis=0), neg[1:].min(axis=0)).astype(np.float32)
     dts[~np.isfinite(dts)] = np.nan
     _SELF_CACHE[key] = dts
@@ -329,13 +335,12 @@ def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, 
     return out
 
 
-def self_aware_matching(cv, left, max_offset=None, cost_params=None, st=None):
-    """SAMM: correlation of the left-right curve with the left-left curve aligned at d1."""
-    from ..inputs.adcensus import self_matching_volumes
-
+def self_aware_matching(cv, left, max_offset=None, cost_params=None, st=None, volumes=None):
+    """SAMM: correlation of the left-right curve with the left-left curve aligned at d1
+    (``volumes``: the left image's (pos, neg) from :func:`self_volumes` when the caller has them)."""
     cv = _volume(cv)
     T = _offset(cv, max_offset)
-    pos, neg = self_matching_volumes(left, T, _self_params(cost_params))
+    pos, neg = volumes if volumes is not None else self_volumes(left, T, cost_params)
     if pos.shape[1:] != cv.shape[1:]:
         raise InputError(f"samm: image {pos.shape[1:]} and cost volume {cv.shape} differ in size")
     st = _stats(cv, st)

@@ -7,11 +7,12 @@ from typing import Optional
 from . import cost_fused as _fused
 from .base import register_method
 from .checks import call_in_context
-from .cost_measures import (FAMILY, _HM, _UCM, _offset, attainable_likelihood, curvature, disparity_ambiguity,
-                            distinctive_similarity, distinctiveness_map, left_right_difference,
-                            local_curve, margin, maximum_likelihood, msm, negative_entropy,
-                            number_of_minima, peak_ratio, perturbation, self_aware_matching,
-                            uniqueness_constraint, window_mean, winner_margin, zero_mean_sad)
+from .cost_measures import (FAMILY, _HM, _UCM, _offset, _self_params, attainable_likelihood, curvature,
+                            disparity_ambiguity, distinctive_similarity, distinctiveness_map,
+                            left_right_difference, local_curve, margin, maximum_likelihood, msm,
+                            negative_entropy, number_of_minima, peak_ratio, perturbation,
+                            self_aware_matching, self_volumes, uniqueness_constraint, window_mean,
+                            winner_margin, zero_mean_sad)
 
 
 _CV = ("cost_volume",)
@@ -21,14 +22,45 @@ def _info():
     return {"kernel": _fused.KERNEL, "timing": _fused.TIMING}
 
 
+_SELF_SLOT = "cost_self_volumes"
+
+
+def _self_key(inputs, max_offset, cost_params):
+    return (id(inputs.left_image), id(inputs.cost_volume), _offset(inputs.cost_volume, max_offset),
+            repr(sorted(_self_params(cost_params).items())))
+
+
+def _batch(inputs, methods):
+    """The cost measures' shared work on one frame: the fused pass over the volume
+    (:func:`confbench.methods.cost_fused.run_batch`) and, when SAMM runs with DTS or DSM on the same
+    offsets and cost parameters, the left image's self-matching volumes once for all of them."""
+    _fused.run_batch(inputs, methods)
+    samm = [m for m in methods if m.name == "samm"]
+    if not samm or inputs.left_image is None or inputs.cost_volume is None:
+        return
+    p = samm[0].params
+    key = _self_key(inputs, p["max_offset"], p["cost_params"])
+    if not any(m.name in ("dts", "dsm") and _self_key(inputs, m.params["max_offset"], m.params["cost_params"]) == key
+               for m in methods):
+        return
+    vols = self_volumes(inputs.left_image, key[2], p["cost_params"])
+    distinctiveness_map(inputs.left_image, key[2], p["cost_params"], volumes=vols)  # DTS_L memo
+    inputs.extra[_SELF_SLOT] = {"key": key, "volumes": vols}
+
+
 def _reg(name, needs, provenance, batch=True):
     return register_method(name, family=FAMILY, needs=needs, higher_is_better=True, provenance=provenance,
-                           info=_info, batch=_fused.run_batch if batch else None)
+                           info=_info, batch=_batch if batch else None)
 
 
 def _st(inputs, name, **params):
     """The statistics of the frame's fused pass for method ``name`` (None: not batched, compute)."""
     return _fused.cached(inputs, _fused.request_of(name, params))
+
+
+def _self_vols(inputs, max_offset, cost_params):
+    slot = inputs.extra.get(_SELF_SLOT)
+    return slot["volumes"] if slot and slot["key"] == _self_key(inputs, max_offset, cost_params) else None
 
 
 @_reg("msm", _CV, _HM)
@@ -159,7 +191,7 @@ def _m_zsad(inputs, radius: int = 2):
     return call_in_context(inputs, zero_mean_sad, inputs.left_image, inputs.right_image, inputs.disparity, radius)
 
 
-@_reg("dts", ("cost_volume", "left_image"), "Manduchi & Tomasi 1999; " + _HM, batch=False)
+@_reg("dts", ("cost_volume", "left_image"), "Manduchi & Tomasi 1999; " + _HM)
 def _m_dts(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
     """DTS distinctiveness: minimum AD-Census self-matching cost over offsets 1..D/2 (higher = more confident)."""
     def run():
@@ -179,4 +211,4 @@ def _m_dsm(inputs, max_offset: Optional[int] = None, eps: float = 1e-3, cost_par
 def _m_samm(inputs, max_offset: Optional[int] = None, cost_params: Optional[dict] = None):
     """SAMM self-aware matching: correlation of the cost curve with the self-matching curve (higher = more confident)."""
     return call_in_context(inputs, self_aware_matching, inputs.cost_volume, inputs.left_image, max_offset, cost_params,
-                           st=_st(inputs, "samm"))
+                           st=_st(inputs, "samm"), volumes=_self_vols(inputs, max_offset, cost_params))
