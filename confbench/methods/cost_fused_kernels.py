@@ -9,8 +9,7 @@ bands on a thread pool (no OpenMP layer, as everywhere in confbench: the runner 
 
 Equality with the per-measure reference kernels (:mod:`confbench.methods.cost_measures_kernels`,
 kept for the tests): every statistic except the exponential sums is **bitwise** equal (the same
-comparisons, in the same order of d, written as selects so the x loop vectorises; NaN costs
-behave exactly as there). The exponential sums use :func:`exp_neg`, a vectorisable float32
+comparisons in the same order of d, so NaN costs and ties behave exactly as there). The exponential sums use :func:`exp_neg`, a vectorisable float32
 exp (Cody-Waite reduction + the Cephes expf polynomial): each term within 4 ulp of the
 reference's ``np.exp`` for z > -87, and 0 instead of a value below 1.7e-38 for z < -87
 (NaN in, NaN out); the float64 sums run in the same order. The tests bound the difference.
@@ -73,57 +72,46 @@ def _init_row(W, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, li2):
 
 
 @nb.njit(cache=True, nogil=True)
-def _min2(row, d, a1, i1, a2, i2):
-    """Minimum and second minimum update by one slice (selects; few arrays so the loop vectorises)."""
-    for x in range(row.shape[0]):
-        v = row[x]
-        o1 = a1[x]
-        o2 = a2[x]
-        j1 = i1[x]
-        lt1 = v < o1
-        lt2 = v < o2
-        a2[x] = o1 if lt1 else (v if lt2 else o2)
-        i2[x] = j1 if lt1 else (np.int32(d) if lt2 else i2[x])
-        a1[x] = v if lt1 else o1
-        i1[x] = np.int32(d) if lt1 else j1
-
-
-@nb.njit(cache=True, nogil=True)
-def _finite(row, s, n, mx):
-    for x in range(row.shape[0]):
-        v = row[x]
-        fin = v < INF
-        s[x] = s[x] + (v if fin else np.float32(0.0))
-        n[x] = n[x] + (np.int32(1) if fin else np.int32(0))
-        mx[x] = v if (fin and v > mx[x]) else mx[x]
-
-
-@nb.njit(cache=True, nogil=True)
-def _local(lrow, row, rrow, d, D, tmp, nl, lv1, li1, lv2, li2):
-    """Strict local minima of slice d: count and the two smallest (tmp: a W scratch row)."""
-    W = row.shape[0]
-    for x in range(W):
-        v = row[x]
-        left = lrow[x] if d > 0 else INF
-        right = rrow[x] if d + 1 < D else INF
-        isl = (v < INF) and (v < left) and (v < right)
-        tmp[x] = v if isl else INF
-    for x in range(W):
-        nl[x] = nl[x] + (np.int32(1) if tmp[x] < INF else np.int32(0))
-    _min2(tmp, d, lv1, li1, lv2, li2)
-
-
-@nb.njit(cache=True, nogil=True)
-def _first_pass(cv, y, want_local, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, li2, tmp):
-    """Minimum / second minimum / finite sum, max, count and local minima of row y."""
+def _first_pass(cv, y, want_local, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, li2):
+    """Minimum / second minimum / finite sum, max, count and local minima of row y: the
+    reference ``curve_stats`` loop on the row's views (branches: faster here than selects)."""
     D, H, W = cv.shape
     for d in range(D):
         row = cv[d, y]
-        _min2(row, d, a1, i1, a2, i2)
-        _finite(row, s, n, mx)
+        for x in range(W):
+            v = row[x]
+            if v < a1[x]:
+                a2[x] = a1[x]
+                i2[x] = i1[x]
+                a1[x] = v
+                i1[x] = d
+            elif v < a2[x]:
+                a2[x] = v
+                i2[x] = d
+            if v < INF:
+                s[x] += v
+                n[x] += 1
+                if v > mx[x]:
+                    mx[x] = v
         if want_local:
-            _local(cv[d - 1, y] if d > 0 else row, row, cv[d + 1, y] if d + 1 < D else row, d, D,
-                   tmp, nl, lv1, li1, lv2, li2)
+            lrow = cv[d - 1, y] if d > 0 else row
+            rrow = cv[d + 1, y] if d + 1 < D else row
+            for x in range(W):
+                v = row[x]
+                if not v < INF:
+                    continue
+                left = lrow[x] if d > 0 else INF
+                right = rrow[x] if d + 1 < D else INF
+                if v < left and v < right:
+                    nl[x] += 1
+                    if v < lv1[x]:
+                        lv2[x] = lv1[x]
+                        li2[x] = li1[x]
+                        lv1[x] = v
+                        li1[x] = d
+                    elif v < lv2[x]:
+                        lv2[x] = v
+                        li2[x] = d
 
 
 @nb.njit(cache=True, nogil=True)
@@ -169,14 +157,13 @@ def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, c1, d1, c2, d2, c
     li2 = np.empty(W, np.int32)
     acc = np.empty(W, np.float64)
     acc2 = np.empty(W, np.float64)
-    tmp = np.empty(W, np.float32)
     z = np.empty(W, np.float32)
     e = np.empty(W, np.float32)
     bits = np.empty(W, np.int32)
     for y in range(y0, y1):
         a1, i1, a2, i2 = c1[y], d1[y], c2[y], d2[y]
         _init_row(W, a1, i1, a2, i2, csum[y], cmax[y], nfin[y], nloc[y], lv1, li1, lv2, li2)
-        _first_pass(cv, y, want_local, a1, i1, a2, i2, csum[y], cmax[y], nfin[y], nloc[y], lv1, li1, lv2, li2, tmp)
+        _first_pass(cv, y, want_local, a1, i1, a2, i2, csum[y], cmax[y], nfin[y], nloc[y], lv1, li1, lv2, li2)
         if want_local:
             b, bi, mx = c2m[y], d2m[y], cmax[y]
             for x in range(W):
