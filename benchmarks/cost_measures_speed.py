@@ -119,7 +119,9 @@ def matcher_stages(L, R, D, thr, rep):
     stages = [
         ("census (2 images)", lambda: (K.census(gl, 4, 3), K.census(gr, 4, 3)),
          lambda: (A._census(gl, 4, 3, pool, thr), A._census(gr, 4, 3, pool, thr))),
-        ("raw AD-Census costs", lambda: A._raw(L, R, cl, cr, luts, D, False, pool, thr, out=S), None),
+        ("raw AD-Census costs", lambda: A._parallel(pool, lambda a, b: K.raw_costs(L, R, cl, cr, luts[0], luts[1], S,
+                                                                                  a, b, False), L.shape[0], thr * 4),
+         lambda: A._raw(L, R, cl, cr, luts, D, False, pool, thr, out=S)),
         ("5x5 box mean", lambda: A._box(S, 2, False, pool, thr), None),
         ("SGM horizontal paths", lambda: A._parallel(pool, lambda a, b: K.sgm_horizontal(raw, S, P1, P2, sc, a, b),
                                                       raw.shape[1], thr), None),
@@ -221,8 +223,6 @@ def main():
     configs = [("adcensus", {}, False), ("adcensus", {}, True),
                ("adcensus-sgm", {"paths": 4}, False), ("adcensus-sgm", {"paths": 8}, False),
                ("adcensus-sgm", {"paths": 8}, True)]
-    if not a.measures_only:
-        matcher_stages(L, R, D, thr, rep)
     if a.measures_only:
         configs = []
         vols = compute_adcensus(L, R, "adcensus", params=dict(threads=thr, num_disparities=D))
@@ -241,6 +241,8 @@ def main():
         if right and kind == "adcensus":
             vols = m
         del m
+    if not a.measures_only:
+        matcher_stages(L, R, D, thr, rep)
     inp = Inputs(disparity=vols.disparity, right_disparity=vols.right_disparity, left_image=L, right_image=R,
                  cost_volume=vols.cost_volume, right_cost_volume=vols.right_cost_volume)
     cv = vols.cost_volume

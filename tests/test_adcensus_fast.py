@@ -66,3 +66,23 @@ def test_self_matching_neg_is_pos_reindexed(params):
     for threads in (1, 2):
         pos, neg = A.self_matching_volumes(img, T, params, threads=threads)
         assert neg.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("right_view", [False, True])
+@pytest.mark.parametrize("cw,ch", [(9, 7), (3, 3)])
+def test_raw_costs_table_equals_raw_costs(right_view, cw, ch):
+    rng = np.random.default_rng(4)
+    L = rng.integers(0, 256, (11, 37, 3)).astype(np.uint8)
+    R = rng.integers(0, 256, (11, 37, 3)).astype(np.uint8)
+    L[:, :5] = 0
+    R[:, :5] = 255  # the largest AD index (765)
+    p = A.resolve_params("adcensus", 37, None, dict(census_width=cw, census_height=ch))
+    luts = A._luts(p)
+    cl = K.census(cv2.cvtColor(L, cv2.COLOR_RGB2GRAY), cw // 2, ch // 2)
+    cr = K.census(cv2.cvtColor(R, cv2.COLOR_RGB2GRAY), cw // 2, ch // 2)
+    for D in (1, 20, 36):  # D <= W - 1 (resolve_params caps it)
+        want = np.empty((D, 11, 37), np.float32)
+        K.raw_costs(L, R, cl, cr, luts[0], luts[1], want, 0, 11, right_view)
+        for threads in (1, 2):
+            got = A._raw(L, R, cl, cr, luts, D, right_view, None, threads)
+            assert got.tobytes() == want.tobytes()

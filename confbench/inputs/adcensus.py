@@ -171,10 +171,18 @@ def _census(gray, half_w, half_h, pool=None, threads=1):
 
 
 def _raw(left, right, cl, cr, luts, D, right_view, pool, threads, out=None):
+    """Raw AD-Census volume: ``adcensus_kernels.raw_costs_table`` (bitwise ``raw_costs``, the
+    tests' reference) on planar channels and the combined table of ``luts``."""
     H, W = left.shape[:2]
     if out is None:
         out = np.empty((D, H, W), np.float32)
-    _parallel(pool, lambda a, b: _k.raw_costs(left, right, cl, cr, luts[0], luts[1], out, a, b, right_view),
+    ham, ad = luts
+    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
+    lut2[:, :ad.size] = ham[:, None] + ad[None, :]  # float32 + float32: the kernel's own sum
+    lut2 = lut2.ravel()
+    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
+    rp = lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32)
+    _parallel(pool, lambda a, b: _k.raw_costs_table(lp, rp, cl, cr, lut2, out, a, b, right_view),
               H, threads * 4 if threads > 1 else 1)
     return out
 

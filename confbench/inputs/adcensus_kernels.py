@@ -376,3 +376,32 @@ def census_padded(pad, half_w, half_h, y0, y1, out):
                 for x in range(W):
                     o[x] = (o[x] << one) | (one if row[x + half_w + dx] < cen[x + half_w] else zero)
 
+
+
+#: columns of the combined table of :func:`raw_costs_table` (>= 3 * 255 + 1)
+AD_COLUMNS = 768
+
+
+@nb.njit(cache=True, nogil=True)
+def raw_costs_table(lp, rp, cl, cr, lut2, out, y0, y1, right_view):
+    """:func:`raw_costs` (bitwise) for rows y0:y1, faster: planar int32 (3, H, W) channels
+    ``lp`` / ``rp`` and one combined table ``lut2[h * AD_COLUMNS + s] = lut_ham[h] + lut_ad[s]``
+    (the same float32 sum). Per (row, d) a vectorised loop computes the table indices
+    (popcount, absolute differences), then a scalar loop looks them up."""
+    D, H, W = out.shape
+    ix = np.empty(W, np.int32)
+    for y in range(y0, y1):
+        l0, l1, l2, r0, r1, r2 = lp[0, y], lp[1, y], lp[2, y], rp[0, y], rp[1, y], rp[2, y]
+        cly, cry = cl[y], cr[y]
+        for d in range(D):
+            o = out[d, y]
+            n = max(W - d, 0)
+            for j in range(n):  # left x = j + d vs right x = j
+                x = j + d
+                ix[j] = (np.int32(popcount64(cly[x] ^ cry[j])) * AD_COLUMNS + abs(l0[x] - r0[j])
+                         + abs(l1[x] - r1[j]) + abs(l2[x] - r2[j]))
+            off = 0 if right_view else d     # right view: right x = j matches left j + d
+            for x in range(0, W - n):
+                o[x if not right_view else n + x] = INF
+            for j in range(n):
+                o[j + off] = lut2[ix[j]]
