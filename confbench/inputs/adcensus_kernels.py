@@ -405,3 +405,4 @@ def raw_costs_table(lp, rp, cl, cr, lut2, out, y0, y1, right_view):
                 o[x if not right_view else n + x] = INF
             for j in range(n):
                 o[j + off] = lut2[ix[j]]
+
