@@ -71,6 +71,19 @@ def test_fused_equals_reference(kind, nthreads):
     np.testing.assert_array_equal(_at_match(st["rmin"], ref["d1"]), want)
 
 
+def test_shared_exp_terms_equal_separate():
+    """MLM/NEM and AML/PER pairs at the same scale (terms computed once) == each alone, bitwise."""
+    cv = _volume("smooth", seed=7)
+    pairs = ((0, 5.0), (3, 5.0), (1, 9.0), (2, 9.0), (3, 2.0))
+    both = F.statistics(cv, dict(local=False, nb=False, exps=pairs, rmin=False), nthreads=1)
+    assert list(F._partners(np.array([m for m, _ in pairs]), np.array([s for _, s in pairs], np.float32))) == \
+        [1, -2, 3, -2, -1]
+    for e in pairs:
+        alone = F.statistics(cv, dict(local=False, nb=False, exps=(e,), rmin=False), nthreads=1)
+        assert alone[F.exp_key(*e)].tobytes() == both[F.exp_key(*e)].tobytes(), e
+    assert np.float32(F.exp_scale(0, 0.3)) == np.float32(F.exp_scale(3, 0.18))  # the defaults pair up
+
+
 def test_subset_values_do_not_depend_on_the_request():
     cv = _volume("smooth", seed=3)
     full = F.statistics(cv, dict(local=True, nb=True, exps=EXPS, rmin=False), nthreads=1)

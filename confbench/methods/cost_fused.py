@@ -112,6 +112,22 @@ def _run(fn, H: int, nthreads: int):
             f.result()
 
 
+def _partners(modes: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """Pairs of exponential modes with the same terms: MLM (0) and NEM (3) both use
+    exp(-(c - c1) s), AML (1) and PER (2) exp(-(c - c1)^2 s); at the same float32 scale the
+    kernel computes the terms once for both (with the defaults MLM's 1/(2 0.3^2) and NEM's 1/0.18
+    are the same float32)."""
+    out = np.full(modes.shape[0], -1, np.int64)
+    for k in range(modes.shape[0]):
+        if out[k] != -1:
+            continue
+        for j in range(k + 1, modes.shape[0]):
+            if out[j] == -1 and (modes[k] in (0, 3)) == (modes[j] in (0, 3)) and scales[k] == scales[j]:
+                out[k], out[j] = j, -2
+                break
+    return out
+
+
 def statistics(cv: np.ndarray, req: dict, rcv: Optional[np.ndarray] = None,
                nthreads: Optional[int] = None) -> Dict[str, np.ndarray]:
     """The statistics ``req`` asks for (plus c1, d1, c2, d2, csum, cmax, nfinite always) of the
@@ -128,7 +144,8 @@ def statistics(cv: np.ndarray, req: dict, rcv: Optional[np.ndarray] = None,
     modes = np.array([m for m, _ in exps], np.int64)
     scales = np.array([s for _, s in exps], np.float32)
     expo = np.empty((len(exps), H, W), np.float64)
-    _run(lambda a, b: _k.fused_rows(cv, a, b, local, nbr, modes, scales, st["c1"], st["d1"], st["c2"], st["d2"],
+    partner = _partners(modes, scales)
+    _run(lambda a, b: _k.fused_rows(cv, a, b, local, nbr, modes, scales, partner, st["c1"], st["d1"], st["c2"], st["d2"],
                                     st["csum"], st["cmax"], st["nfinite"], st["nlocal"], st["c2m"], st["d2m"],
                                     st["lo"], st["hi"], expo), H, nthreads)
     if not local:

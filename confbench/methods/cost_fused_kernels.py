@@ -114,13 +114,33 @@ def _first_pass(cv, y, want_local, a1, i1, a2, i2, s, mx, n, nl, lv1, li1, lv2, 
                         li2[x] = d
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _accumulate(mode, d, k1, z, e, acc, acc2):
+    W = z.shape[0]
+    if mode == 0 or mode == 1:
+        for x in range(W):
+            acc[x] += e[x]
+    elif mode == 2:
+        for x in range(W):
+            acc[x] += e[x] if d != k1[x] else np.float32(0.0)
+    else:
+        for x in range(W):
+            ok = z[x] > _ZMIN
+            acc[x] += e[x] if ok else np.float32(0.0)
+            acc2[x] += (e[x] * z[x]) if ok else np.float32(0.0)
+
+
 @nb.njit(cache=True, nogil=True)
-def _exp_row(cv, y, m, k1, mode, sc, acc, acc2, z, e, bits):
-    """The sums of ``exp_sums`` (reference kernel) for one row, one mode (z, e, bits: scratch)."""
+def _exp_row(cv, y, m, k1, mode, mode_b, sc, acc, acc2, accb, accb2, z, e, bits):
+    """The sums of ``exp_sums`` (reference kernel) for one row and mode ``mode`` into acc / acc2
+    and, when ``mode_b`` >= 0 (a mode with the same exponent: 0 with 3, 1 with 2, at the same
+    float32 scale), for ``mode_b`` into accb / accb2 from the same exp terms (z, e, bits: scratch)."""
     D, H, W = cv.shape
     for x in range(W):
         acc[x] = 0.0
         acc2[x] = 0.0
+        accb[x] = 0.0
+        accb2[x] = 0.0
     for d in range(D):
         row = cv[d, y]
         if mode == 0 or mode == 3:
@@ -131,25 +151,30 @@ def _exp_row(cv, y, m, k1, mode, sc, acc, acc2, z, e, bits):
                 t = row[x] - m[x]
                 z[x] = -(t * t) * sc
         exp_neg(z, e, bits)
-        if mode == 0 or mode == 1:
-            for x in range(W):
-                acc[x] += e[x]
-        elif mode == 2:
-            for x in range(W):
-                acc[x] += e[x] if d != k1[x] else np.float32(0.0)
-        else:
-            for x in range(W):
-                ok = z[x] > _ZMIN
-                acc[x] += e[x] if ok else np.float32(0.0)
-                acc2[x] += (e[x] * z[x]) if ok else np.float32(0.0)
+        _accumulate(mode, d, k1, z, e, acc, acc2)
+        if mode_b >= 0:
+            _accumulate(mode_b, d, k1, z, e, accb, accb2)
 
 
 @nb.njit(cache=True, nogil=True)
-def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, c1, d1, c2, d2, csum, cmax, nfin,
+def _exp_out(mode, i1, acc, acc2, o):
+    for x in range(o.shape[0]):
+        if i1[x] < 0:
+            o[x] = np.nan
+        elif mode == 3:
+            o[x] = acc2[x] / acc[x] - np.log(acc[x])
+        else:
+            o[x] = acc[x]
+
+
+@nb.njit(cache=True, nogil=True)
+def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, partner, c1, d1, c2, d2, csum, cmax, nfin,
                nloc, c2m, d2m, lo, hi, expo):
     """Rows y0:y1: the curve statistics of ``cost_measures_kernels.curve_stats`` (c2m, d2m,
     nloc with ``want_local``), the d1 neighbours of ``neighbours`` (``want_nb``) and, for each
-    k, the sum of ``exp_sums`` with mode ``modes[k]`` and scale ``scales[k]`` into expo[k]."""
+    k, the sum of ``exp_sums`` with mode ``modes[k]`` and scale ``scales[k]`` into expo[k].
+    ``partner[k]``: j > k whose exp terms are the same (computed once for both), -1 for none,
+    -2 where k is an earlier mode's partner."""
     D, H, W = cv.shape
     lv1 = np.empty(W, np.float32)
     li1 = np.empty(W, np.int32)
@@ -157,6 +182,8 @@ def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, c1, d1, c2, d2, c
     li2 = np.empty(W, np.int32)
     acc = np.empty(W, np.float64)
     acc2 = np.empty(W, np.float64)
+    accb = np.empty(W, np.float64)
+    accb2 = np.empty(W, np.float64)
     z = np.empty(W, np.float32)
     e = np.empty(W, np.float32)
     bits = np.empty(W, np.int32)
@@ -192,16 +219,14 @@ def fused_rows(cv, y0, y1, want_local, want_nb, modes, scales, c1, d1, c2, d2, c
                 lo[y, x] = a if a < INF else np.nan
                 hi[y, x] = bb if a < INF else np.nan
         for k in range(modes.shape[0]):
-            mode = modes[k]
-            _exp_row(cv, y, a1, i1, mode, scales[k], acc, acc2, z, e, bits)
-            o = expo[k, y]
-            for x in range(W):
-                if i1[x] < 0:
-                    o[x] = np.nan
-                elif mode == 3:
-                    o[x] = acc2[x] / acc[x] - np.log(acc[x])
-                else:
-                    o[x] = acc[x]
+            if partner[k] == -2:  # computed with an earlier mode
+                continue
+            j = partner[k]
+            _exp_row(cv, y, a1, i1, modes[k], modes[j] if j >= 0 else -1, scales[k], acc, acc2, accb, accb2,
+                     z, e, bits)
+            _exp_out(modes[k], i1, acc, acc2, expo[k, y])
+            if j >= 0:
+                _exp_out(modes[j], i1, accb, accb2, expo[j, y])
 
 
 @nb.njit(cache=True, nogil=True)
