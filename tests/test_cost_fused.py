@@ -157,4 +157,21 @@ def test_every_volume_measure_has_a_request():
         rec = get_method(n).record
         assert (F.request_of(n, get_method(n).params) is None) == (n in ("zsad", "dts")), n
         assert (rec.batch is None) == (n == "zsad"), n
-        assert get_method(n).describe()["timing"] == F.TIMING
+        assert get_method(n).describe().get("timing") == (None if n == "zsad" else F.TIMING)
+
+
+def test_runner_batch_hook_shares_time_equally():
+    """confbench.run.execute._run_batches: one call of the shared hook for the cost measures of a
+    task, an equal share of its time per method; a method that cannot run is left out."""
+    from types import SimpleNamespace
+
+    from confbench.run.execute import _run_batches
+    cv = _volume("smooth", D=10, H=8, W=20, seed=9)
+    inp = Inputs(disparity=np.ones((8, 20), np.float32), cost_volume=cv)
+    todo = [SimpleNamespace(label=n, method=get_method(n)) for n in ("msm", "pkr", "mlm", "lrd")]
+    shares = _run_batches(SimpleNamespace(warmup=0), todo, inp)
+    assert set(shares) == {"msm", "pkr", "mlm"}  # lrd lacks the right volume
+    assert len({s["wall"] for s in shares.values()}) == 1 and all(s["n"] == 3 for s in shares.values())
+    assert F.cached(inp, F.request_of("pkr", {})) is not None
+    alone = _run_batches(SimpleNamespace(warmup=0), todo[:1], Inputs(disparity=inp.disparity, cost_volume=cv))
+    assert alone == {}  # a single method computes alone

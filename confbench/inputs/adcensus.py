@@ -42,6 +42,15 @@ left volume (+ the right volume when requested); SGM: one per-pixel cost buffer,
 the aggregated left and right volumes. Working buffers beyond that are per
 row or per slice (a few MB). ``benchmarks/cost_measures_speed.py`` prints peak RSS.
 
+Kernels (issue #24, all bitwise equal to the kernels they replaced, which stay in
+:mod:`confbench.inputs.adcensus_kernels` as the tests' reference, ``tests/test_adcensus_fast.py``):
+census by ``census_padded`` (replicate-padded image, neighbour by neighbour over contiguous x),
+raw costs by ``raw_costs_table`` (planar channels, one combined float32 table lut_ham[h] +
+lut_ad[s], vectorised index loop), the vertical and diagonal SGM paths by
+``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), and
+the self-matching ``neg`` volume as ``pos`` re-indexed. Outputs are unchanged, so the cache key's
+version stays 1.
+
 Caching: like ``sgbm`` -- the disparities (left, right) are cached on disk
 (:mod:`confbench.inputs.cache`); the volumes are not. When the caller asks for a
 cost volume (``provide(..., needs={"cost_volume", ...})``) the whole matcher runs

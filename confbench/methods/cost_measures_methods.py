@@ -50,7 +50,7 @@ def _batch(inputs, methods):
 
 def _reg(name, needs, provenance, batch=True):
     return register_method(name, family=FAMILY, needs=needs, higher_is_better=True, provenance=provenance,
-                           info=_info, batch=_batch if batch else None)
+                           info=_info if batch else None, batch=_batch if batch else None)
 
 
 def _st(inputs, name, **params):
