@@ -175,3 +175,22 @@ def test_runner_batch_hook_shares_time_equally():
     assert F.cached(inp, F.request_of("pkr", {})) is not None
     alone = _run_batches(SimpleNamespace(warmup=0), todo[:1], Inputs(disparity=inp.disparity, cost_volume=cv))
     assert alone == {}  # a single method computes alone
+
+
+@pytest.mark.parametrize("T", [3, 11, 40])
+def test_samm_rows_equals_samm(T):
+    rng = np.random.default_rng(T)
+    cv = _volume("smooth", D=24, H=10, W=33, seed=T)
+    cv[np.isnan(cv)] = np.inf
+    T = min(T, 32)
+    pos = (rng.random((T + 1, 10, 33)) * 2).astype(np.float32)
+    neg = (rng.random((T + 1, 10, 33)) * 2).astype(np.float32)
+    pos[rng.random(pos.shape) < 0.1] = np.inf
+    neg[rng.random(neg.shape) < 0.1] = np.inf
+    pos[:, 4, 6] = 0.5  # a constant self curve
+    d1 = F.statistics(cv, dict(local=False, nb=False, exps=(), rmin=False))["d1"]
+    want = np.empty((10, 33))
+    K.samm(cv, pos, neg, d1, want)
+    got = np.empty((10, 33))
+    FK.samm_rows(cv, pos, neg, d1, 0, 10, got)
+    assert got.tobytes() == want.tobytes()

@@ -243,3 +243,60 @@ def column_min(vol, y0, y1, out):
             for x in range(W):
                 v = row[x]
                 m[x] = v if v < m[x] else m[x]
+
+
+@nb.njit(cache=True, nogil=True)
+def samm_rows(cv, llp, lln, d1, y0, y1, out):
+    """``cost_measures_kernels.samm`` (bitwise: the same float64 sums in the same order of d) for
+    rows y0:y1, with the row's self-matching curves first copied to one (2T+1, W) buffer
+    (``buf[T + t] = s(t)``) so the per-pixel look-ups at t = d - d1 stay in cache."""
+    D, H, W = cv.shape
+    T = llp.shape[0] - 1
+    buf = np.empty((2 * T + 1, W), np.float32)
+    n = np.empty(W, np.float64)
+    sa = np.empty(W, np.float64)
+    sb = np.empty(W, np.float64)
+    saa = np.empty(W, np.float64)
+    sbb = np.empty(W, np.float64)
+    sab = np.empty(W, np.float64)
+    for y in range(y0, y1):
+        for t in range(T + 1):
+            for x in range(W):
+                buf[T + t, x] = llp[t, y, x]
+                buf[T - t, x] = lln[t, y, x] if t > 0 else llp[0, y, x]
+        for x in range(W):
+            n[x] = 0.0
+            sa[x] = 0.0
+            sb[x] = 0.0
+            saa[x] = 0.0
+            sbb[x] = 0.0
+            sab[x] = 0.0
+        k1 = d1[y]
+        for d in range(D):
+            row = cv[d, y]
+            for x in range(W):
+                k = k1[x]
+                t = d - k
+                if k < 0 or t > T or t < -T:
+                    continue
+                a = np.float64(row[x])
+                b = np.float64(buf[T + t, x])
+                if a < np.inf and b < np.inf:
+                    n[x] += 1.0
+                    sa[x] += a
+                    sb[x] += b
+                    saa[x] += a * a
+                    sbb[x] += b * b
+                    sab[x] += a * b
+        for x in range(W):
+            if k1[x] < 0 or n[x] < 2:
+                out[y, x] = np.nan
+                continue
+            cab = n[x] * sab[x] - sa[x] * sb[x]
+            caa = n[x] * saa[x] - sa[x] * sa[x]
+            cbb = n[x] * sbb[x] - sb[x] * sb[x]
+            if caa <= 1e-9 * n[x] * saa[x] or cbb <= 1e-9 * n[x] * sbb[x]:
+                out[y, x] = 0.0
+                continue
+            den = np.sqrt(caa * cbb)
+            out[y, x] = cab / den if den > 0 else 0.0

@@ -40,6 +40,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from . import cost_fused as _fused
+from . import cost_fused_kernels as _fk
 from . import cost_measures_kernels as _k
 from .checks import grey_image, nonneg, positive
 
@@ -345,5 +346,7 @@ def self_aware_matching(cv, left, max_offset=None, cost_params=None, st=None, vo
         raise InputError(f"samm: image {pos.shape[1:]} and cost volume {cv.shape} differ in size")
     st = _stats(cv, st)
     out = np.empty(cv.shape[1:], np.float64)
-    _k.samm(cv, pos, neg, st["d1"], out)
+    d1 = st["d1"]
+    # bitwise cost_measures_kernels.samm (the tests' reference), row bands on the fused pass's threads
+    _fused._run(lambda a, b: _fk.samm_rows(cv, pos, neg, d1, a, b, out), cv.shape[1], _fused.threads())
     return out.astype(np.float32)
