@@ -42,6 +42,15 @@ left volume (+ the right volume when requested); SGM: one per-pixel cost buffer,
 the aggregated left and right volumes. Working buffers beyond that are per
 row or per slice (a few MB). ``benchmarks/cost_measures_speed.py`` prints peak RSS.
 
+Kernels (issue #24, all bitwise equal to the kernels they replaced, which stay in
+:mod:`confbench.inputs.adcensus_kernels` as the tests' reference, ``tests/test_adcensus_fast.py``):
+census by ``census_padded`` (replicate-padded image, neighbour by neighbour over contiguous x),
+raw costs by ``raw_costs_table`` (planar channels, one combined float32 table lut_ham[h] +
+lut_ad[s], vectorised index loop), the vertical and diagonal SGM paths by
+``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), and
+the self-matching ``neg`` volume as ``pos`` re-indexed. Outputs are unchanged, so the cache key's
+version stays 1.
+
 Caching: like ``sgbm`` -- the disparities (left, right) are cached on disk
 (:mod:`confbench.inputs.cache`); the volumes are not. When the caller asks for a
 cost volume (``provide(..., needs={"cost_volume", ...})``) the whole matcher runs
@@ -161,11 +170,28 @@ def _prepare(img, which: str) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def _census(gray, half_w, half_h, pool=None, threads=1):
+    """Census codes of ``gray`` (bitwise ``adcensus_kernels.census``) by the vectorised kernel."""
+    pad = cv2.copyMakeBorder(gray, half_h, half_h, half_w, half_w, cv2.BORDER_REPLICATE)
+    out = np.empty(gray.shape, np.uint64)
+    _parallel(pool, lambda a, b: _k.census_padded(pad, half_w, half_h, a, b, out), gray.shape[0],
+              threads * 4 if threads > 1 else 1)
+    return out
+
+
 def _raw(left, right, cl, cr, luts, D, right_view, pool, threads, out=None):
+    """Raw AD-Census volume: ``adcensus_kernels.raw_costs_table`` (bitwise ``raw_costs``, the
+    tests' reference) on planar channels and the combined table of ``luts``."""
     H, W = left.shape[:2]
     if out is None:
         out = np.empty((D, H, W), np.float32)
-    _parallel(pool, lambda a, b: _k.raw_costs(left, right, cl, cr, luts[0], luts[1], out, a, b, right_view),
+    ham, ad = luts
+    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
+    lut2[:, :ad.size] = ham[:, None] + ad[None, :]  # float32 + float32: the kernel's own sum
+    lut2 = lut2.ravel()
+    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
+    rp = lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32)
+    _parallel(pool, lambda a, b: _k.raw_costs_table(lp, rp, cl, cr, lut2, out, a, b, right_view),
               H, threads * 4 if threads > 1 else 1)
     return out
 
@@ -217,8 +243,8 @@ def _sgm(C, p, pool, threads):
     scale = np.float32(1.0 / int(p["paths"]))
     S = np.empty_like(C)
     _parallel(pool, lambda a, b: _k.sgm_horizontal(C, S, P1, P2, scale, a, b), H, threads)
-    _k.sgm_vertical(C, S, P1, P2, 1, diag, scale)
-    _k.sgm_vertical(C, S, P1, P2, -1, diag, scale)
+    _k.sgm_vertical_fused(C, S, P1, P2, 1, diag, scale)  # bitwise sgm_vertical (tests), one loop per row
+    _k.sgm_vertical_fused(C, S, P1, P2, -1, diag, scale)
     return S
 
 
@@ -254,7 +280,7 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     hw, hh = p["census_width"] // 2, p["census_height"] // 2
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        cl, cr = _k.census(gl, hw, hh), _k.census(gr, hw, hh)
+        cl, cr = _census(gl, hw, hh, pool, threads), _census(gr, hw, hh, pool, threads)
         radius = int(p["box_radius"])
         need_right = with_right or right_volume
         if kind == "adcensus":
@@ -291,7 +317,7 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     return InputMaps(disparity=disp, right_disparity=rdisp, cost_volume=vol, right_cost_volume=rvol)
 
 
-def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
+def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
     """Left-left (self) AD-Census cost volumes of one image, offsets 0..``max_offset``.
 
     Returns ``(pos, neg)``, float32 (T+1, H, W) with T = ``max_offset``:
@@ -299,6 +325,10 @@ def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
     ``neg[t, y, x]`` = cost of (y, x) vs (y, x + t); +inf outside the image.
     Same census / AD / box pipeline (``params`` as for the ``adcensus`` input,
     no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
+
+    ``neg`` is ``pos`` re-indexed (``neg[t, y, x] = pos[t, y, x + t]``): the cost is symmetric
+    and the box window of slice t covers the same cells, so this equals computing it (bitwise,
+    tested). ``threads``: row bands / slices on a thread pool.
     """
     I = _prepare(img, "self-matching")
     H, W = I.shape[:2]
@@ -306,10 +336,17 @@ def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None):
     T = int(max(1, min(int(max_offset), W - 1)))
     luts = _luts(p)
     g = cv2.cvtColor(I, cv2.COLOR_RGB2GRAY)
-    c = _k.census(g, p["census_width"] // 2, p["census_height"] // 2)
+    c = _census(g, p["census_width"] // 2, p["census_height"] // 2)
     radius = int(p["box_radius"])
-    pos = _box(_raw(I, I, c, c, luts, T + 1, False, None, 1), radius, False, None, 1)
-    neg = _box(_raw(I, I, c, c, luts, T + 1, True, None, 1), radius, True, None, 1)
+    threads = max(1, int(threads))
+    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    try:
+        pos = _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), radius, False, pool, threads)
+        neg = np.empty_like(pos)
+        _parallel(pool, lambda a, b: _k.left_to_right_volume(pos, neg, a, b), T + 1, threads)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return pos, neg
 
 

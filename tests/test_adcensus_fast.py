@@ -1,0 +1,88 @@
+"""The AD-Census kernels rewritten for speed (issue #24) against the kernels they replace,
+kept as the reference in confbench.inputs.adcensus_kernels: bitwise equal outputs."""
+import cv2
+import numpy as np
+import pytest
+
+from confbench.inputs import adcensus as A
+from confbench.inputs import adcensus_kernels as K
+
+
+@pytest.mark.parametrize("hw,hh", [(4, 3), (1, 1), (3, 0), (0, 2), (5, 5)])
+def test_census_padded_equals_census(hw, hh):
+    rng = np.random.default_rng(hw * 7 + hh)
+    g = rng.integers(0, 256, (23, 41)).astype(np.uint8)
+    g[5:9, 10:20] = 77  # ties with the centre
+    assert np.array_equal(A._census(g, hw, hh), K.census(g, hw, hh))
+    assert np.array_equal(A._census(g, hw, hh, None, 2), K.census(g, hw, hh))
+
+
+@pytest.mark.parametrize("diag", [False, True])
+@pytest.mark.parametrize("dy", [1, -1])
+def test_sgm_vertical_fused_equals_sgm_vertical(diag, dy):
+    rng = np.random.default_rng(3)
+    D, H, W = 17, 13, 29
+    C = (rng.random((D, H, W)) * 2).astype(np.float32)
+    C[rng.random(C.shape) < 0.1] = 0.5  # ties
+    for d in range(D):
+        C[d, :, :d] = np.inf
+    S0 = rng.random((D, H, W)).astype(np.float32)
+    S1 = S0.copy()
+    P1, P2, sc = np.float32(0.5), np.float32(1.5), np.float32(1 / 8)
+    K.sgm_vertical(C, S0, P1, P2, dy, diag, sc)
+    K.sgm_vertical_fused(C, S1, P1, P2, dy, diag, sc)
+    assert S0.tobytes() == S1.tobytes()
+
+
+def test_matcher_volume_equals_reference_pipeline():
+    """compute_adcensus (fast kernels) == the same pipeline on the reference kernels, bitwise."""
+    rng = np.random.default_rng(0)
+    base = cv2.GaussianBlur(rng.integers(0, 256, (30, 90, 3)).astype(np.uint8), (3, 3), 0)
+    L, R = np.ascontiguousarray(base[:, 6:]), np.ascontiguousarray(base[:, :-6])
+    p = A.resolve_params("adcensus-sgm", L.shape[1], None, dict(num_disparities=16))
+    luts = A._luts(p)
+    gl, gr = cv2.cvtColor(L, cv2.COLOR_RGB2GRAY), cv2.cvtColor(R, cv2.COLOR_RGB2GRAY)
+    raw = A._box(A._raw(L, R, K.census(gl, 4, 3), K.census(gr, 4, 3), luts, 16, False, None, 1), 2, False, None, 1)
+    S = np.empty_like(raw)
+    P1, P2, sc = np.float32(p["p1"]), np.float32(p["p2"]), np.float32(1 / 8)
+    K.sgm_horizontal(raw, S, P1, P2, sc, 0, raw.shape[1])
+    K.sgm_vertical(raw, S, P1, P2, 1, True, sc)
+    K.sgm_vertical(raw, S, P1, P2, -1, True, sc)
+    for threads in (1, 2):
+        m = A.compute_adcensus(L, R, "adcensus-sgm", params=dict(num_disparities=16, threads=threads),
+                               with_right=False, right_volume=False)
+        assert m.cost_volume.tobytes() == S.tobytes()
+
+
+@pytest.mark.parametrize("params", [{}, dict(box_radius=1), dict(box_radius=0), dict(box_radius=3, census_width=5)])
+def test_self_matching_neg_is_pos_reindexed(params):
+    """neg by re-indexing pos == neg computed as the right-view raw + box volume (bitwise)."""
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (20, 50, 3)).astype(np.uint8), (3, 3), 0)
+    p = A.resolve_params("adcensus", 50, None, params)
+    c = K.census(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), p["census_width"] // 2, p["census_height"] // 2)
+    r, T = int(p["box_radius"]), 17
+    want = A._box(A._raw(img, img, c, c, A._luts(p), T + 1, True, None, 1), r, True, None, 1)
+    for threads in (1, 2):
+        pos, neg = A.self_matching_volumes(img, T, params, threads=threads)
+        assert neg.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("right_view", [False, True])
+@pytest.mark.parametrize("cw,ch", [(9, 7), (3, 3)])
+def test_raw_costs_table_equals_raw_costs(right_view, cw, ch):
+    rng = np.random.default_rng(4)
+    L = rng.integers(0, 256, (11, 37, 3)).astype(np.uint8)
+    R = rng.integers(0, 256, (11, 37, 3)).astype(np.uint8)
+    L[:, :5] = 0
+    R[:, :5] = 255  # the largest AD index (765)
+    p = A.resolve_params("adcensus", 37, None, dict(census_width=cw, census_height=ch))
+    luts = A._luts(p)
+    cl = K.census(cv2.cvtColor(L, cv2.COLOR_RGB2GRAY), cw // 2, ch // 2)
+    cr = K.census(cv2.cvtColor(R, cv2.COLOR_RGB2GRAY), cw // 2, ch // 2)
+    for D in (1, 20, 36):  # D <= W - 1 (resolve_params caps it)
+        want = np.empty((D, 11, 37), np.float32)
+        K.raw_costs(L, R, cl, cr, luts[0], luts[1], want, 0, 11, right_view)
+        for threads in (1, 2):
+            got = A._raw(L, R, cl, cr, luts, D, right_view, None, threads)
+            assert got.tobytes() == want.tobytes()
