@@ -264,18 +264,26 @@ def main(argv=None) -> int:
 
 def measure_folder(out: Path) -> dict:
     """Payload and json bytes of a results folder's tasks per (evaluated pixel x method with a
-    result), from per_frame.csv's n_eval of the ok rows."""
-    import pandas as pd
-
-    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
-    ok = pf[(pf.status == "ok") & (pf.method != "optimal")]
-    pairs = int(ok.n_eval.sum())
-    npz = sum(f.stat().st_size for f in (out / "tasks").rglob("*.npz"))
-    js = sum(f.stat().st_size for f in (out / "tasks").rglob("*.json"))
+    result), read from the task records (a folder whose run was stopped counts its finished tasks)."""
+    pairs = npz = js = tasks = 0
+    methods = set()
+    for fj in (out / "tasks").rglob("frame.json"):
+        d, fr = fj.parent, json.loads(fj.read_text())
+        if fr["row"].get("status") != "ok":
+            continue
+        tasks += 1
+        for mj in d.glob("m-*.json"):
+            m = json.loads(mj.read_text())
+            if m["row"].get("status") == "ok":
+                pairs += fr["row"]["n_eval"]
+                methods.add(m["label"])
+        npz += sum(f.stat().st_size for f in d.glob("*.npz"))
+        js += sum(f.stat().st_size for f in d.glob("*.json"))
     mode = json.loads((out / "run.json").read_text()).get("config", {}).get("store", "exact")
-    return {"store": mode, "methods": int(ok.method.nunique()), "pixel_method_pairs": pairs,
+    return {"store": mode, "tasks": tasks, "methods": len(methods), "pixel_method_pairs": pairs,
             "payload_bytes": npz, "json_bytes": js, "payload_b_per_px_method": npz / pairs if pairs else None,
-            "with_json_b_per_px_method": (npz + js) / pairs if pairs else None}
+            "with_json_b_per_px_method": (npz + js) / pairs if pairs else None,
+            "previous_layout_b_per_px_method": 8 / len(methods) + 4 if methods else None}
 
 
 def compare_csv(a: Path, b: Path) -> dict:
