@@ -50,6 +50,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import InputError
+from .buckets import _NO_WEIGHTS, _bucket_w, _Buckets
 
 __all__ = [
     "density_grid", "prefix_lengths", "prefix_sums", "roc_curve", "optimal_curve",
@@ -243,8 +244,12 @@ def prefix_sums(err, conf, ks, ties: str = "exact") -> np.ndarray:
     ti = np.searchsorted(u, thr_k.astype(np.float64))
     c_gt = n - np.searchsorted(s, thr_k, side="right")
     c_eq = np.searchsorted(s, thr_k, side="right") - np.searchsorted(s, thr_k, side="left")
-    ts = _TieSums(u, e.shape[0], _takes(pos_k, ti, c_gt, u.size) if ties == "sort" else None)
-    ts.add(c, e)
+    if ties == "sort":
+        ts = _TieSums(u, e.shape[0], _takes(pos_k, ti, c_gt, u.size))
+        ts.add(c, e)
+    else:                                      # exact ties: order-free bucket sums (same order, same sums)
+        ts = _Buckets(np.zeros(2 * u.size + 1, dtype=np.int64), np.zeros((e.shape[0], 2 * u.size + 1)))
+        _bucket_w(np.ascontiguousarray(c), np.ascontiguousarray(e), _NO_WEIGHTS, u, ts.cnt, ts.sums)
     vals = _finish(pos_k, ti, c_gt, c_eq, ts, ties)
     out[:, ks > 0] = vals[:, np.searchsorted(pos_k, ks[ks > 0])]
     return out

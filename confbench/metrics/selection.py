@@ -6,11 +6,12 @@ Equal to sorting every pixel (:func:`confbench.metrics.roc.roc_curve`) bit for b
 """
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 from numba import njit
 
+from .buckets import _NO_WEIGHTS, _bucket_w, _Buckets
 from .roc import _finish, _takes, _TieSums
 
 
@@ -26,26 +27,6 @@ def _keys_to_f32(k: np.ndarray) -> np.ndarray:
     return b.astype(np.uint32).view(np.float32)
 
 
-@njit(cache=True, nogil=True)
-def _hist_hi(bits, hist):
-    """Add the histogram of the high 16 bits of the order keys of float32 ``bits`` (uint32 view)."""
-    for j in range(bits.shape[0]):
-        b = bits[j]
-        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
-        hist[key >> 16] += 1
-
-
-@njit(cache=True, nogil=True)
-def _hist_lo(bits, lut, hist_lo):
-    """Add, for keys whose high half maps to a slot in ``lut``, the histogram of their low 16 bits."""
-    for j in range(bits.shape[0]):
-        b = bits[j]
-        key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
-        s = lut[key >> 16]
-        if s >= 0:
-            hist_lo[s, key & 0xFFFF] += 1
-
-
 def _rank_in_hist(hist: np.ndarray, ranks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """For ranks r >= 1 counted from the TOP bin: the bin holding each and #(items above it)."""
     from_top = np.cumsum(hist[::-1])
@@ -56,65 +37,37 @@ def _rank_in_hist(hist: np.ndarray, ranks: np.ndarray) -> Tuple[np.ndarray, np.n
 
 
 @njit(cache=True, nogil=True)
-def _hist_hi_w(bits, w, hist):
-    """:func:`_hist_hi` with a weight (pixel count) per item."""
+def _hist_hi(bits, w, hist):
+    """Add the histogram of the high 16 bits of the order keys of float32 ``bits`` (uint32 view),
+    each item counted ``w[j]`` times (``w`` empty: once)."""
+    weighted = w.shape[0] > 0
     for j in range(bits.shape[0]):
         b = bits[j]
         key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
-        hist[key >> 16] += w[j]
+        hist[key >> 16] += w[j] if weighted else 1
 
 
 @njit(cache=True, nogil=True)
-def _hist_lo_w(bits, w, lut, hist_lo):
-    """:func:`_hist_lo` with a weight (pixel count) per item."""
+def _hist_lo(bits, w, lut, hist_lo):
+    """Add, for keys whose high half maps to a slot in ``lut``, the histogram of their low 16 bits
+    (weights as in :func:`_hist_hi`)."""
+    weighted = w.shape[0] > 0
     for j in range(bits.shape[0]):
         b = bits[j]
         key = ~b if (b >> 31) else (b | np.uint32(0x80000000))
         s = lut[key >> 16]
         if s >= 0:
-            hist_lo[s, key & 0xFFFF] += w[j]
+            hist_lo[s, key & 0xFFFF] += w[j] if weighted else 1
 
 
-@njit(cache=True, nogil=True)
-def _bucket_w(conf, vals, w, u, cnt, sums):
-    """Counts (weights ``w``; empty: 1 each) and float64 sums per bucket of the sorted thresholds
-    ``u`` (buckets as in :func:`confbench.metrics.roc._bucket_pass`; order-free, so partial
-    results add up). A branch-free count over few thresholds, a binary search over many."""
-    m = u.shape[0]
-    weighted = w.shape[0] > 0
-    for j in range(conf.shape[0]):
-        x = conf[j]
-        if m <= 48:
-            lo = 0
-            for i in range(m):
-                lo += u[i] < x
-        else:
-            a, b = 0, m
-            while a < b:
-                h = (a + b) >> 1
-                if u[h] < x:
-                    a = h + 1
-                else:
-                    b = h
-            lo = a
-        k = 2 * lo
-        if lo < m:
-            if u[lo] == x:
-                k += 1
-        cnt[k] += w[j] if weighted else 1
-        for ch in range(vals.shape[0]):
-            sums[ch, k] += vals[ch, j]
-
-
-_NO_WEIGHTS = np.zeros(0, dtype=np.int64)
 
 
 def _bits(c):
     return np.ascontiguousarray(c, dtype=np.float32).view(np.uint32)
 
 
-def _weights(c, w):
-    return np.ones(c.shape[0], dtype=np.int64) if w is None else np.ascontiguousarray(w, dtype=np.int64)
+def _weights(w):
+    return _NO_WEIGHTS if w is None else np.ascontiguousarray(w, dtype=np.int64)
 
 
 def pass_hist_hi(chunks) -> np.ndarray:
@@ -122,10 +75,7 @@ def pass_hist_hi(chunks) -> np.ndarray:
     histogram of the high 16 bits of the order keys (int64 counts; partial results add up)."""
     hist = np.zeros(65536, dtype=np.int64)
     for c, _, w in chunks:
-        if w is None:
-            _hist_hi(_bits(c), hist)
-        else:
-            _hist_hi_w(_bits(c), _weights(c, w), hist)
+        _hist_hi(_bits(c), _weights(w), hist)
     return hist
 
 
@@ -133,10 +83,7 @@ def pass_hist_lo(chunks, lut: np.ndarray, nbins: int) -> np.ndarray:
     """Pass 2: histograms of the low 16 bits inside the ``nbins`` high bins that ``lut`` maps."""
     hist_lo = np.zeros((nbins, 65536), dtype=np.int64)
     for c, _, w in chunks:
-        if w is None:
-            _hist_lo(_bits(c), lut, hist_lo)
-        else:
-            _hist_lo_w(_bits(c), _weights(c, w), lut, hist_lo)
+        _hist_lo(_bits(c), _weights(w), lut, hist_lo)
     return hist_lo
 
 
@@ -151,14 +98,8 @@ def pass_buckets(chunks, u: np.ndarray, nch: int) -> dict:
     cnt = np.zeros(2 * u.size + 1, dtype=np.int64)
     sums = np.zeros((nch, 2 * u.size + 1), dtype=np.float64)
     for c, v, w in chunks:
-        ww = _NO_WEIGHTS if w is None else np.ascontiguousarray(w, dtype=np.int64)
-        _bucket_w(np.ascontiguousarray(c, dtype=np.float32), np.ascontiguousarray(v), ww, u, cnt, sums)
+        _bucket_w(np.ascontiguousarray(c, dtype=np.float32), np.ascontiguousarray(v), _weights(w), u, cnt, sums)
     return {"cnt": cnt, "sums": sums}
-
-
-class _Buckets(NamedTuple):
-    cnt: np.ndarray
-    sums: np.ndarray
 
 
 def _thresholds(red, n: int, pos_k: np.ndarray, hist_hi: Optional[np.ndarray] = None):
