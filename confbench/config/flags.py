@@ -254,7 +254,8 @@ DEFAULT_RUN_METHODS = ("ddcv", "ddcv-ref", "ccnn", "lgc", "otb", "sednet-head", 
                        "zsad")
 DEFAULT_RUN_NOTE = ("default run: the bundled sample (4 scenes, 2 built-in matchers as input networks), methods "
                     f"{', '.join(DEFAULT_RUN_METHODS)} (prior-guided, learned ONNX, SEDNet head, hand-crafted, "
-                    "cost-volume), 200 bootstrap resamples; --methods auto runs every method")
+                    "cost-volume), 200 bootstrap resamples, no untimed warm-up call (Table III: the median over "
+                    "the 8 frames); --methods auto runs every method")
 
 
 def _config_from_flags(args, params) -> RunConfig:
@@ -269,7 +270,7 @@ def _config_from_flags(args, params) -> RunConfig:
         return cfg
     if not args.dataset and not getattr(args, "methods", None) and not args.pred and args.inputs is None:
         cfg = _config_from_flags_given(args, params, methods=DEFAULT_RUN_METHODS)
-        cfg.n_boot, cfg.notes = 200, [DEFAULT_RUN_NOTE]
+        cfg.n_boot, cfg.warmup, cfg.notes = 200, 0, [DEFAULT_RUN_NOTE]
         return cfg
     return _config_from_flags_given(args, params)
 
