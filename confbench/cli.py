@@ -146,7 +146,7 @@ def cmd_run(args) -> int:
     if not args.no_plots:
         from .report.plots import write_plots
 
-        write_plots(out)
+        write_plots(out, maps=False)   # the ROC figure; map figures: `confbench plot RUN`, or the report
     problem = outcome.error(out)
     if problem:
         err(f"confbench: error: {problem}")

@@ -250,8 +250,7 @@ def _inputs_from_flags(args) -> List[dict]:
 
 #: ``confbench run`` with no dataset and no method given: every family that runs on the bundled
 #: sample, with one or more methods each, chosen to finish in about a minute on 2 cores
-DEFAULT_RUN_METHODS = ("ddcv", "ddcv-ref", "ccnn", "lgc", "otb", "sednet-head", "da", "dvm", "lrc", "dtd", "var",
-                       "zsad")
+DEFAULT_RUN_METHODS = ("ddcv", "ccnn", "lgc", "otb", "sednet-head", "da", "dvm", "lrc", "dtd", "var", "zsad")
 DEFAULT_RUN_NOTE = ("default run: the bundled sample (4 scenes, 2 built-in matchers as input networks), methods "
                     f"{', '.join(DEFAULT_RUN_METHODS)} (prior-guided, learned ONNX, SEDNet head, hand-crafted, "
                     "cost-volume), 200 bootstrap resamples, no untimed warm-up call (Table III: the median over "
