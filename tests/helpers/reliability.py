@@ -686,7 +686,7 @@ def fuzz_datasets(n: int, n_run: int, rng: random.Random, tmp: Path) -> List[dic
                                           "--quiet", "--no-plots"])
             line = ([l for l in rerr.splitlines() if l.startswith("confbench: error:")] or [""])[0]
             rec.update(run_rc=rrc, run_outcome="other" if (rexc or rrc not in (0, 1)) else
-                       ("ok" if rrc == 0 else "error"), run_detail=(rexc or line)[:300])
+                       ("ok" if rrc == 0 else "error"), run_detail=(rexc or line).replace(str(tmp), "<tmp>")[:300])
             shutil.rmtree(out_dir, ignore_errors=True)
         cases.append(rec)
     return cases
