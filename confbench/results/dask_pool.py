@@ -33,11 +33,14 @@ class DaskReduction(Reduction):
         super().__init__(frames, partitions, transform, method_frames)
         self.client = client
 
+    def _submit(self, fn: Callable, transform, args: tuple) -> list:
+        return [self.client.submit(_run_pass, fn, self.frames, p, transform, args, pure=False)
+                for p in self.partitions]
+
     def _sum(self, fn: Callable, transform, args: tuple):
         from distributed import as_completed
 
-        futures = [self.client.submit(_run_pass, fn, self.frames, p, transform, args, pure=False)
-                   for p in self.partitions]
+        futures = self._submit(fn, transform, args)
         acc = None
         try:
             for fut in as_completed(futures):
@@ -57,8 +60,7 @@ class DaskReduction(Reduction):
         return self._sum(fn, None, args)
 
     def map(self, fn: Callable, *args) -> list:
-        futures = [self.client.submit(_run_pass, fn, self.frames, p, self.transform, args, pure=False)
-                   for p in self.partitions]
+        futures = self._submit(fn, self.transform, args)
         try:
             return self.client.gather(futures)
         except BaseException:

@@ -213,25 +213,6 @@ def _payload(path: Path) -> tuple:
         return decode(z)
 
 
-def load_parts(out, entries, frame_for_tables: bool = True) -> Iterator:
-    """:class:`confbench.results.store.Part` of each entry of :func:`entry_frames`, one at a time
-    (without ``frame_for_tables``, a method stored as a tie table comes without the frame's
-    errors and GT: its pooled passes read the table alone)."""
-    from .store import Part, Table
-
-    for fid, rel, ffile, mfile in entries:
-        d = task_dir(out, rel)
-        conf = table = None
-        if mfile is not None:
-            kind, ma = _payload(d / mfile)
-            if kind == "table":
-                table = Table(ma["values"], ma["counts"], ma["sums"])
-            else:
-                conf = ma["conf"]
-        fa = {"err": None} if table is not None and not frame_for_tables else _payload(d / ffile)[1]
-        yield Part(fid, fa["err"], fa.get("gt"), conf, table)
-
-
 class _LazyPart:
     """``(err, conf, gt, table)`` of one stored frame, each payload decoded on first use (a
     histogram pass over a method's confidences never decodes the frame's errors)."""
@@ -283,6 +264,16 @@ def load_frames(out, entries, frame_for_tables: bool = True) -> Iterator:
         if not frame_for_tables and p[3] is not None:
             p._frame = {"err": None}
         yield p
+
+
+def load_parts(out, entries, frame_for_tables: bool = True) -> Iterator:
+    """:class:`confbench.results.store.Part` of each entry of :func:`entry_frames`, one at a time
+    (without ``frame_for_tables``, a method stored as a tie table comes without the frame's
+    errors and GT: its pooled passes read the table alone)."""
+    from .store import Part
+
+    for (fid, *_), p in zip(entries, load_frames(out, entries, frame_for_tables)):
+        yield Part(fid, p[0], p[2], p[1], p[3])
 
 
 def iter_parts(out, dataset: str, input: str, method: str, meta: Optional[dict] = None) -> Iterator:

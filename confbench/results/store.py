@@ -89,19 +89,17 @@ def needs_gt(protocol, mode: str = DEFAULT_STORE) -> bool:
 def table_rows(protocol, err: np.ndarray, gt: Optional[np.ndarray]) -> np.ndarray:
     """The value rows a tie table sums, (R, n): the protocol's criteria, then SEDNet's D1 indicator
     when ``d1_auc`` (what :class:`~confbench.metrics.pooling.CurveAccumulator` pools)."""
-    from ..metrics.criteria import criteria
-    from ..metrics.disparity import d1_indicator
-    from ..metrics.pooling import criterion_values
+    from ..metrics.reduction import value_rows
 
-    rows = [criterion_values(err, k, gt) for k in criteria(protocol)]
-    if protocol.d1_auc and gt is not None:
-        rows.append(d1_indicator(err, gt).astype(np.float32))
-    return np.stack(rows)
+    return value_rows(protocol, err, gt, bool(protocol.d1_auc and gt is not None))
 
 
-def tie_table(conf: np.ndarray, rows: np.ndarray) -> Table:
-    """The tie table of prepared (oriented float32) confidences and their value rows."""
-    values, inv, counts = np.unique(conf, return_inverse=True, return_counts=True)
+def tie_table(conf: np.ndarray, rows: np.ndarray, values: Optional[np.ndarray] = None) -> Table:
+    """The tie table of prepared (oriented float32) confidences and their value rows (``values``:
+    ``np.unique(conf)`` when already computed)."""
+    values = np.unique(conf) if values is None else values
+    inv = np.searchsorted(values, conf)
+    counts = np.bincount(inv, minlength=values.size)
     sums = np.stack([np.bincount(inv, weights=r.astype(np.float64), minlength=values.size) for r in rows])
     return Table(values.astype(np.float32), counts.astype(np.int64), sums)
 
@@ -212,11 +210,11 @@ def method_payload(conf: np.ndarray, err: np.ndarray, gt: Optional[np.ndarray], 
     pixels = encode({"conf": conf}, "pixels")
     if not table_allowed(protocol, mode) or conf.size == 0:
         return pixels
-    n_distinct = np.unique(conf).size
+    values = np.unique(conf)
     rows = 1 + len(table_rows_spec(protocol))
-    if n_distinct * (4 + 8 * rows) > 4 * conf.size:      # a table cannot win even uncompressed
+    if values.size * (4 + 8 * rows) > 4 * conf.size:      # a table cannot win even uncompressed
         return pixels
-    t = tie_table(conf, table_rows(protocol, err, gt))
+    t = tie_table(conf, table_rows(protocol, err, gt), values)
     table = encode({"values": t.values, "counts": t.counts, "sums": t.sums}, "table")
     return table if encoded_size(table) < encoded_size(pixels) else pixels
 
