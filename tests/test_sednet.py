@@ -281,7 +281,6 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
         "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; the conversion is covered "
         "without torch by tests/test_torch_goldens.py::test_pth_converter_unbatches_and_removes_kitti_padding "
         "(the loaded dict as arrays); only torch.load of the .pth is left here"))
-    import cv2
 
     from baselines.sednet_pth_to_npy import convert
 
@@ -290,12 +289,9 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
     maps = rng.normal(size=(3, H, W)).astype(np.float32)
     torch.save({"disp_est": [torch.from_numpy(maps[:2] + 10), torch.from_numpy(maps[2:] + 10)],
                 "uncert_est": [torch.from_numpy(maps[:2]), torch.from_numpy(maps[2:])]}, tmp_path / "t.pth")
-    (tmp_path / "data" / "image_2").mkdir(parents=True)
-    lines = []
-    for i in range(3):
-        cv2.imwrite(str(tmp_path / "data" / "image_2" / f"00000{i}_10.png"), np.zeros((h, w, 3), np.uint8))
-        lines.append(f"image_2/00000{i}_10.png image_3/00000{i}_10.png")
-    (tmp_path / "list.txt").write_text("\n".join(lines) + "\n")
+    from helpers.kitti_list import write_kitti_list
+
+    write_kitti_list(tmp_path, 3, h, w)
     n = convert(tmp_path / "t.pth", tmp_path / "list.txt", tmp_path / "unc", tmp_path / "data", tmp_path / "disp")
     assert n == 3
     for i in range(3):

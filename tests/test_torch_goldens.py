@@ -85,7 +85,6 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
     """test_sednet.py::test_pth_converter_unbatches_and_removes_kitti_padding without the torch
     file: the dict torch.load returns (lists of (B, H, W) maps) is unbatched in test-list order and
     cropped by each left image's size (rows from the top, columns from the right)."""
-    import cv2
 
     from baselines.sednet_pth_to_npy import convert_saved
 
@@ -93,12 +92,9 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
     h, w, H, W = 5, 7, 8, 10
     maps = rng.normal(size=(3, H, W)).astype(np.float32)
     saved = {"disp_est": [maps[:2] + 10, maps[2:] + 10], "uncert_est": [maps[:2], maps[2:]]}
-    (tmp_path / "data" / "image_2").mkdir(parents=True)
-    lines = []
-    for i in range(3):
-        cv2.imwrite(str(tmp_path / "data" / "image_2" / f"00000{i}_10.png"), np.zeros((h, w, 3), np.uint8))
-        lines.append(f"image_2/00000{i}_10.png image_3/00000{i}_10.png")
-    (tmp_path / "list.txt").write_text("\n".join(lines) + "\n")
+    from helpers.kitti_list import write_kitti_list
+
+    write_kitti_list(tmp_path, 3, h, w)
     n = convert_saved(saved, tmp_path / "t.pth", tmp_path / "list.txt", tmp_path / "unc", tmp_path / "data",
                       tmp_path / "disp")
     assert n == 3
