@@ -113,7 +113,7 @@ def _pooled_stats(k: float, raw, with_conf: bool) -> Dict[str, float]:
 
 class Optimum(NamedTuple):
     """The frame-only part of a pooled result: pixels ``n``, per-criterion value sums, the D1
-    count, whether any error is float64, the optimal curves per criterion and of the D1 row."""
+    count, the optimal curves per criterion and of the D1 row (None without D1)."""
 
     n: int
     sums: np.ndarray
