@@ -27,7 +27,9 @@ Peak RSS: each matcher configuration also runs once in a fresh child process
 and reports that process's peak resident memory (ru_maxrss), so the figure is
 the matcher's own, not this process's history.
 Targets (issue #24): AD-Census + 8-path SGM <= 1.5 s per KITTI frame, each measure <= 100 ms/MP,
-all 24 together <= 400 ms/MP. The load average is printed: compare ratios across runs.
+all 24 together <= 400 ms/MP, printed MET / NOT met at the end with the read floor (every value of
+the volume read once on the same threads, ``read_floor``) beside them. /proc/loadavg is printed:
+compare ratios across runs.
 """
 from __future__ import annotations
 
@@ -99,6 +101,40 @@ def old_stats(cv, rcv, req):
     return r
 
 
+def read_floor(cv, threads, rep):
+    """Median wall seconds of the cheapest pass that reads every value of ``cv`` once: the minimum
+    over d per pixel (a numba ``nogil`` kernel over row bands) on ``threads`` threads, the way the
+    fused pass splits the work. Any measure that reads the whole float32 volume once costs at least
+    this on this host (its memory bandwidth): the floor the per-measure targets are held against."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import numba as nb
+
+    from confbench.timing import time_call
+
+    @nb.njit(nogil=True, cache=False)
+    def min_rows(v, y0, y1, out):
+        D = v.shape[0]
+        for y in range(y0, y1):
+            o = out[y]
+            o[:] = v[0, y]
+            for d in range(1, D):
+                r = v[d, y]
+                for x in range(o.size):
+                    if r[x] < o[x]:
+                        o[x] = r[x]
+
+    H = cv.shape[1]
+    out = np.empty(cv.shape[1:], np.float32)
+    bands = [(a, min(H, a + -(-H // (4 * threads)))) for a in range(0, H, -(-H // (4 * threads)))]
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        def run():
+            for f in [pool.submit(min_rows, cv, a, b, out) for a, b in bands]:
+                f.result()
+        _, st = time_call(run, warmup=1, repeats=max(rep, 3))
+    return st["median_s"]
+
+
 def matcher_stages(L, R, D, thr, rep):
     """adcensus-sgm (8 paths, left volume) stage by stage, each stage's old kernel vs the current one
     on the same data (old = the kernel before issue #24, kept as the tests' reference)."""
@@ -143,10 +179,13 @@ def matcher_stages(L, R, D, thr, rep):
           f"({ms_per_megapixel(tot_new, L.shape):.0f} ms/MP now; target 1.5 s per frame)")
     if pool is not None:
         pool.shutdown()
+    return tot_new
 
 
-def fused_section(inp, names, shape, rep):
-    """Per measure: reference kernels vs the fused pass; then all together."""
+def fused_section(inp, names, shape, rep, floor_ms):
+    """Per measure: reference kernels vs the fused pass; then all together. Returns
+    ({measure: (whole-method ms/MP, volume reads)}, all-24 batched ms/MP); ``floor_ms`` = one read
+    of the volume (:func:`read_floor`), printed beside each measure times the volumes it reads."""
     from confbench.methods import cost_fused as F
     from confbench.methods import cost_measures as cm
     from confbench.methods import get_method
@@ -155,8 +194,9 @@ def fused_section(inp, names, shape, rep):
     mp = lambda st: ms_per_megapixel(st["median_s"], shape)  # noqa: E731
     print(f"\nvolume statistics per measure, reference kernels vs fused pass ({F.threads()} thread(s) for the "
           "fused pass, 1 for the reference kernels); method = the whole registered method (fused path)")
-    print(f"{'measure':10s} {'old ms/MP':>10s} {'fused ms/MP':>11s} {'x faster':>8s} {'method ms/MP':>12s}  target 100")
-    old_sum, meths = 0.0, []
+    print(f"{'measure':10s} {'old ms/MP':>10s} {'fused ms/MP':>11s} {'x faster':>8s} {'method ms/MP':>12s} "
+          f"{'reads':>5s} {'floor':>6s}  target 100")
+    old_sum, meths, per = 0.0, [], {}
     for n in names:
         m = get_method(n)
         req = F.request_of(n, m.params)
@@ -168,7 +208,10 @@ def fused_section(inp, names, shape, rep):
         cm._SELF_CACHE.clear()
         _, c = time_call(lambda: m(inp), warmup=0, repeats=1)
         old_sum += mp(a)
-        print(f"{n:10s} {mp(a):10.0f} {mp(b):11.0f} {mp(a) / mp(b):8.1f} {mp(c):12.0f}  {'ok' if mp(c) <= 100 else 'over'}")
+        reads = 1 + bool(req["rmin"])  # lrd also reads the right volume (its best cost per right pixel)
+        per[n] = (mp(c), reads)
+        print(f"{n:10s} {mp(a):10.0f} {mp(b):11.0f} {mp(a) / mp(b):8.1f} {mp(c):12.0f} {reads:5d} "
+              f"{reads * floor_ms:6.0f}  {'ok' if mp(c) <= 100 else 'over'}")
 
     def together():
         cm._SELF_CACHE.clear()
@@ -183,6 +226,25 @@ def fused_section(inp, names, shape, rep):
     print(f"all {len(meths)} measures: reference kernels' statistics summed {old_sum:.0f} ms/MP; fused pass for all "
           f"{mp(tb):.0f} ms/MP ({old_sum / mp(tb):.1f}x); all {len(meths)} whole methods batched (the runner's "
           f"way) {mp(t):.0f} ms/MP  target 400: {'ok' if mp(t) <= 400 else 'over'}")
+    return per, mp(t)
+
+
+def targets(matcher_s, per, all_ms, floor_ms, D, threads):
+    """The issue's three targets, MET / NOT met, each with the read floor beside it."""
+    print(f"\ntargets (floor: one read of a float32 volume, D = {D} x 4 B per pixel, on {threads} thread(s): "
+          f"{floor_ms:.0f} ms/MP = {D * 4 / floor_ms:.1f} GB/s)")
+    if matcher_s is not None:
+        print(f"  AD-Census + 8-path SGM <= 1.5 s per KITTI frame (sum of the stages, left volume): "
+              f"{matcher_s:.2f} s: {'MET' if matcher_s <= 1.5 else 'NOT met'}")
+    if per:
+        ok = [n for n, (w, _) in per.items() if w <= 100]
+        below = [n for n, (_, r) in per.items() if r * floor_ms > 100]
+        print(f"  each measure <= 100 ms/MP: {len(ok)} of {len(per)} met"
+              + (f" ({', '.join(ok)})" if ok else "") + f"; the read floor alone is {floor_ms:.0f} ms/MP per volume read"
+              + (f": {len(below)} of {len(per)} measures cannot meet it on this host ({', '.join(below)})"
+                 if below else ": not forbidden by the floor"))
+        print(f"  all {len(per)} together <= 400 ms/MP: {all_ms:.0f}: {'MET' if all_ms <= 400 else 'NOT met'}; "
+              f"floor of reading the left and right volumes once each: {2 * floor_ms:.0f} ms/MP")
 
 
 def main():
@@ -241,13 +303,15 @@ def main():
         if right and kind == "adcensus":
             vols = m
         del m
-    if not a.measures_only:
-        matcher_stages(L, R, D, thr, rep)
+    matcher_s = None if a.measures_only else matcher_stages(L, R, D, thr, rep)
     inp = Inputs(disparity=vols.disparity, right_disparity=vols.right_disparity, left_image=L, right_image=R,
                  cost_volume=vols.cost_volume, right_cost_volume=vols.right_cost_volume)
     cv = vols.cost_volume
     _, floor = time_call(lambda: cv.min(axis=0), warmup=1, repeats=rep)
     fl = ms_per_megapixel(floor["median_s"], L.shape)
+    fl_t = ms_per_megapixel(read_floor(cv, thr, rep), L.shape)
+    print(f"\nread floor: every value of the {cv.nbytes / 2**20:.0f} MB volume read once (min over d), {thr} thread(s): "
+          f"{fl_t:.0f} ms/MP")
     print(f"\nmeasures on the adcensus volume (single thread each; floor = numpy cv.min(axis=0): {fl:.0f} ms/MP)")
     print(f"{'measure':18s} {'ms/MP':>8s} {'cpu ms/MP':>9s} {'x floor':>8s}  target 100 ms/MP")
     names = [n for n in method_names() if METHODS.get(n).family == "cost-volume"]
@@ -268,7 +332,8 @@ def main():
         rows.append((n, ms_per_megapixel(st["median_s"], L.shape), ms_per_megapixel(st["cpu_median_s"], L.shape)))
     for n, w, c in rows:
         print(f"{n:18s} {w:8.0f} {c:9.0f} {w / fl:8.1f}  {'ok' if w <= 100 else 'over'}")
-    fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep)
+    per, all_ms = fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep, fl_t)
+    targets(matcher_s, per, all_ms, fl_t, D, thr)
     print(f"\nprocess peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB "
           f"(both adcensus volumes of {cv.nbytes / 2**20:.0f} MB each are held while the measures run)")
 
