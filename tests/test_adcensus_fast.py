@@ -86,3 +86,62 @@ def test_raw_costs_table_equals_raw_costs(right_view, cw, ch):
         for threads in (1, 2):
             got = A._raw(L, R, cl, cr, luts, D, right_view, None, threads)
             assert got.tobytes() == want.tobytes()
+
+
+def _serial_min_step():
+    """The horizontal SGM step before issue #24 (one serial chain for the minimum over d)."""
+    import numba as nb
+
+    @nb.njit(nogil=True, fastmath=K._FM)
+    def step(prev, cur, cost, P1, P2):
+        D = cost.shape[0]
+        m = K.INF
+        for d in range(1, D + 1):
+            m = min(m, prev[d])
+        mp2 = m + P2
+        for d in range(1, D + 1):
+            b = min(prev[d], min(prev[d - 1], prev[d + 1]) + P1)
+            cur[d] = cost[d - 1] + min(b, mp2) - m
+    return step
+
+
+@pytest.mark.parametrize("D", [1, 2, 7, 8, 9, 16, 23, 192])
+def test_sgm_step_equals_the_serial_minimum_step(D):
+    """The 8-chain minimum of ``_sgm_step`` gives the former step's output bit for bit."""
+    ref = _serial_min_step()
+    rng = np.random.default_rng(D)
+    P1, P2 = np.float32(0.5), np.float32(1.5)
+    for trial in range(20):
+        prev = np.full(D + 2, np.inf, np.float32)
+        prev[1:-1] = (rng.random(D) * 3).astype(np.float32)
+        if trial % 3 == 0:
+            prev[1:-1][rng.random(D) < 0.3] = np.inf
+        if trial % 5 == 0:
+            prev[1:-1] = 0.25  # ties
+        cost = (rng.random(D) * 2).astype(np.float32)
+        a, b = np.full(D + 2, np.inf, np.float32), np.full(D + 2, np.inf, np.float32)
+        K._sgm_step(prev, a, cost, P1, P2)
+        ref(prev, b, cost, P1, P2)
+        assert a.tobytes() == b.tobytes()
+
+
+def test_sgm_horizontal_equals_the_serial_minimum_kernel():
+    """Whole horizontal pass: the current kernel == the same kernel compiled with the former step."""
+    import types
+
+    import numba as nb
+
+    f = K.sgm_horizontal.py_func
+    ref = nb.njit(nogil=True, fastmath=K._FM)(
+        types.FunctionType(f.__code__, {**vars(K), "_sgm_step": _serial_min_step()}, f.__name__))
+    rng = np.random.default_rng(7)
+    P1, P2, sc = np.float32(0.5), np.float32(1.5), np.float32(1 / 8)
+    for D, H, W in [(17, 5, 33), (1, 3, 9), (8, 2, 16), (40, 3, 47), (192, 2, 260)]:
+        C = (rng.random((D, H, W)) * 2).astype(np.float32)
+        C[rng.random(C.shape) < 0.1] = 0.5
+        for d in range(D):
+            C[d, :, :d] = np.inf
+        S0, S1 = np.empty_like(C), np.empty_like(C)
+        K.sgm_horizontal(C, S0, P1, P2, sc, 0, H)
+        ref(C, S1, P1, P2, sc, 0, H)
+        assert S0.tobytes() == S1.tobytes()

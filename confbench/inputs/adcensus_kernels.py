@@ -89,6 +89,26 @@ def raw_costs(left, right, cl, cr, lut_ham, lut_ad, out, y0, y1, right_view):
 _FM = {"nnan", "nsz", "reassoc", "contract"}
 
 
+@nb.njit(cache=True, nogil=True, fastmath=_FM, inline="always")
+def _min_padded(prev, D):
+    """min of prev[1 : D + 1] in 8 independent chains (one serial chain of D dependent minima
+    was most of a horizontal SGM step; a minimum is exact, so the order cannot change it)."""
+    m0 = m1 = m2 = m3 = m4 = m5 = m6 = m7 = INF
+    n8 = D - D % 8
+    for d in range(1, n8 + 1, 8):
+        m0 = min(m0, prev[d])
+        m1 = min(m1, prev[d + 1])
+        m2 = min(m2, prev[d + 2])
+        m3 = min(m3, prev[d + 3])
+        m4 = min(m4, prev[d + 4])
+        m5 = min(m5, prev[d + 5])
+        m6 = min(m6, prev[d + 6])
+        m7 = min(m7, prev[d + 7])
+    for d in range(n8 + 1, D + 1):
+        m0 = min(m0, prev[d])
+    return min(min(min(m0, m1), min(m2, m3)), min(min(m4, m5), min(m6, m7)))
+
+
 @nb.njit(cache=True, nogil=True, fastmath=_FM)
 def _sgm_step(prev, cur, cost, P1, P2):
     """One SGM recurrence on padded buffers (index 0 and D+1 hold +inf guards).
@@ -97,9 +117,7 @@ def _sgm_step(prev, cur, cost, P1, P2):
     m = min over d of prev[d].
     """
     D = cost.shape[0]
-    m = INF
-    for d in range(1, D + 1):
-        m = min(m, prev[d])
+    m = _min_padded(prev, D)
     mp2 = m + P2
     for d in range(1, D + 1):
         b = min(prev[d], min(prev[d - 1], prev[d + 1]) + P1)
