@@ -162,7 +162,7 @@ def matcher_stages(L, R, D, thr, rep):
         ("SGM horizontal paths", lambda: A._parallel(pool, lambda a, b: K.sgm_horizontal(raw, S, P1, P2, sc, a, b),
                                                       raw.shape[1], thr), None),
         ("SGM vertical+diagonal, 2 sweeps", lambda: [K.sgm_vertical(raw, S, P1, P2, dy, True, sc) for dy in (1, -1)],
-         lambda: [K.sgm_vertical_fused(raw, S, P1, P2, dy, True, sc) for dy in (1, -1)]),
+         lambda: [A._vertical(raw, S, P1, P2, dy, True, sc, pool, thr) for dy in (1, -1)]),
         ("WTA + subpixel", lambda: A._wta(raw, True, pool, thr), None),
     ]
     print(f"\nadcensus-sgm stages (8 paths, left volume, {thr} thread(s)): old kernel vs current")

@@ -145,3 +145,28 @@ def test_sgm_horizontal_equals_the_serial_minimum_kernel():
         K.sgm_horizontal(C, S0, P1, P2, sc, 0, H)
         ref(C, S1, P1, P2, sc, 0, H)
         assert S0.tobytes() == S1.tobytes()
+
+
+@pytest.mark.parametrize("D,H,W,threads,halo", [(17, 13, 29, 2, 3), (5, 40, 64, 2, 4), (8, 70, 200, 3, 5),
+                                                (3, 9, 40, 2, 10), (1, 20, 30, 2, 2), (2, 33, 17, 2, 2)])
+def test_vertical_column_bands_equal_the_serial_sweep(D, H, W, threads, halo):
+    """The 2+-thread vertical sweep (column bands with halos refreshed every ``halo`` rows) ==
+    sgm_vertical_fused bitwise, diagonals on and off, both directions; rows not a multiple of the
+    halo and bands as narrow as it (the fall-back to one band is taken where W < 2 * halo * threads)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(D * 100 + W)
+    C = (rng.random((D, H, W)) * 2).astype(np.float32)
+    C[rng.random(C.shape) < 0.1] = 0.5
+    for d in range(D):
+        C[d, :, :d] = np.inf
+    P1, P2, sc = np.float32(0.5), np.float32(1.5), np.float32(1 / 8)
+    with ThreadPoolExecutor(threads) as pool:
+        for diag in (True, False):
+            for dy in (1, -1):
+                S0 = rng.random((D, H, W)).astype(np.float32)
+                S1 = S0.copy()
+                K.sgm_vertical_fused(C, S0, P1, P2, dy, diag, sc)
+                A._vertical(C, S1, P1, P2, dy, diag, sc, pool, threads, halo=halo)
+                assert S0.tobytes() == S1.tobytes()
+

@@ -243,9 +243,45 @@ def _sgm(C, p, pool, threads):
     scale = np.float32(1.0 / int(p["paths"]))
     S = np.empty_like(C)
     _parallel(pool, lambda a, b: _k.sgm_horizontal(C, S, P1, P2, scale, a, b), H, threads)
-    _k.sgm_vertical_fused(C, S, P1, P2, 1, diag, scale)  # bitwise sgm_vertical (tests), one loop per row
-    _k.sgm_vertical_fused(C, S, P1, P2, -1, diag, scale)
+    _vertical(C, S, P1, P2, 1, diag, scale, pool, threads)
+    _vertical(C, S, P1, P2, -1, diag, scale, pool, threads)
     return S
+
+
+#: rows between two refreshes of a column band's halo (= the halo's width, in columns)
+VERTICAL_HALO = 32
+
+
+def _vertical(C, S, P1, P2, dy, diag, scale, pool, threads, halo=VERTICAL_HALO):
+    """S += the vertical (+ diagonal) paths of one sweep (``dy`` = +1 down, -1 up), bitwise
+    ``sgm_vertical_fused``. With a pool and ``threads`` > 1 the columns are cut into one band per
+    thread, each computed with ``halo`` extra columns on a cut side (``sgm_vertical_band``) for
+    ``halo`` rows at a time, after which the halo columns are refreshed from the band that owns
+    them (a diagonal path carries a cut's effect one column per row: the owned columns stay exact)."""
+    D, H, W = C.shape
+    if pool is None or threads < 2 or W < 2 * halo * threads:
+        _k.sgm_vertical_fused(C, S, P1, P2, dy, diag, scale)  # bitwise sgm_vertical (tests), one loop per row
+        return
+    npath = 3 if diag else 1
+    own = _bands(W, threads)
+    ext = [(max(0, a - halo), min(W, b + halo)) for a, b in own]
+    state = [(np.empty((npath, D, e1 - e0), np.float32), np.empty((npath, e1 - e0), np.float32)) for e0, e1 in ext]
+    y, left, first = (0 if dy > 0 else H - 1), H, True
+    while left > 0:
+        n = min(halo, left)
+
+        def run(i, y=y, n=n, first=first):
+            (e0, e1), (o0, o1) = ext[i], own[i]
+            _k.sgm_vertical_band(C, S, P1, P2, dy, diag, scale, e0, e1, o0, o1, y, n, first, *state[i])
+        for f in [pool.submit(run, i) for i in range(len(own))]:
+            f.result()
+        y, left, first = y + dy * n, left - n, False
+        for i, ((e0, e1), (o0, o1)) in enumerate(zip(ext, own)):
+            for j, (a, b) in ((i - 1, (e0, o0)), (i + 1, (o1, e1))):
+                if 0 <= j < len(own) and b > a:
+                    src = ext[j][0]
+                    for arr_i, arr_j in zip(state[i], state[j]):
+                        arr_i[..., a - e0:b - e0] = arr_j[..., a - src:b - src]
 
 
 def _wta(vol, subpixel, pool, threads):

@@ -424,3 +424,102 @@ def raw_costs_table(lp, rp, cl, cr, lut2, out, y0, y1, right_view):
             for j in range(n):
                 o[j + off] = lut2[ix[j]]
 
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FM)
+def sgm_vertical_band(C, S, P1, P2, dy, diagonals, scale, e0, e1, o0, o1, y, nrows, first, state, state_m):
+    """Rows ``y, y + dy, ...`` (``nrows`` of them) of :func:`sgm_vertical_fused` on the columns
+    ``e0:e1`` of the image only, adding to ``S`` at the columns ``o0:o1`` (e0 <= o0 <= o1 <= e1).
+
+    ``state`` (npath, D, e1 - e0) and ``state_m`` (npath, e1 - e0), read and written in place:
+    the path costs of the row before ``y`` on the band's columns and their minimum over d.
+    ``first``: row ``y`` starts the sweep (state = C there, S += C * scale * npath), then the
+    ``nrows - 1`` rows after it. The band's edge columns are treated as the image's (a diagonal
+    path starts there), so where the band is cut from the image the values within ``r`` columns
+    of the cut are not the whole image's after ``r`` rows: the caller keeps ``o0 - e0`` and
+    ``e1 - o1`` >= the rows between two refreshes of those columns from the band that owns them.
+    The same operations per element as :func:`sgm_vertical_fused` (bitwise). The working rows
+    are this kernel's own arrays and each loop runs over slices from 0 (LLVM does not vectorise
+    the loops otherwise: a 1.5x slower kernel)."""
+    D = C.shape[0]
+    W = e1 - e0
+    npath = 3 if diagonals else 1
+    prev = np.empty((npath, D, W), np.float32)
+    cur = np.empty((npath, D, W), np.float32)
+    m = np.empty((npath, W), np.float32)
+    mn = np.empty((npath, W), np.float32)
+    a, b_ = o0 - e0, o1 - e0
+    if first:
+        for k in range(npath):
+            for x in range(W):
+                m[k, x] = INF
+            for d in range(D):
+                c = C[d, y, e0:e1]
+                for x in range(W):
+                    v = c[x]
+                    prev[k, d, x] = v
+                    m[k, x] = min(m[k, x], v)
+        for d in range(D):
+            c = C[d, y, e0:e1]
+            s = S[d, y, e0:e1]
+            sa, ca = s[a:b_], c[a:b_]
+            for x in range(b_ - a):
+                sa[x] += ca[x] * (scale * npath)
+        y += dy
+        nrows -= 1
+    else:
+        prev[...] = state
+        m[...] = state_m
+    for _ in range(nrows):
+        for k in range(npath):
+            for x in range(W):
+                mn[k, x] = INF
+        for d in range(D):
+            dm = d - 1 if d > 0 else d
+            dp = d + 1 if d + 1 < D else d
+            c = C[d, y, e0:e1]
+            s = S[d, y, e0:e1]
+            p0, p0m, p0p, q0, m0, n0 = prev[0, d], prev[0, dm], prev[0, dp], cur[0, d], m[0], mn[0]
+            if npath == 1:
+                for x in range(W):
+                    mp = m0[x]
+                    b = min(p0[x], min(p0m[x], p0p[x]) + P1)
+                    v = c[x] + min(b, mp + P2) - mp
+                    q0[x] = v
+                    n0[x] = min(n0[x], v)
+                sa, r0 = s[a:b_], q0[a:b_]
+                for x in range(b_ - a):
+                    sa[x] += r0[x] * scale
+                continue
+            p1, p1m, p1p, q1, m1, n1 = prev[1, d], prev[1, dm], prev[1, dp], cur[1, d], m[1], mn[1]
+            p2, p2m, p2p, q2, m2, n2 = prev[2, d], prev[2, dm], prev[2, dp], cur[2, d], m[2], mn[2]
+            _vert3_edges(c, p0, p0m, p0p, m0, p1, p1m, p1p, m1, p2, p2m, p2p, m2, q0, q1, q2, n0, n1, n2,
+                         P1, P2, scale, W)
+            for x in range(1, W - 1):
+                mp = m0[x]
+                b = min(p0[x], min(p0m[x], p0p[x]) + P1)
+                v0 = c[x] + min(b, mp + P2) - mp
+                mp = m1[x - 1]
+                b = min(p1[x - 1], min(p1m[x - 1], p1p[x - 1]) + P1)
+                v1 = c[x] + min(b, mp + P2) - mp
+                mp = m2[x + 1]
+                b = min(p2[x + 1], min(p2m[x + 1], p2p[x + 1]) + P1)
+                v2 = c[x] + min(b, mp + P2) - mp
+                q0[x] = v0
+                q1[x] = v1
+                q2[x] = v2
+                n0[x] = min(n0[x], v0)
+                n1[x] = min(n1[x], v1)
+                n2[x] = min(n2[x], v2)
+            sa, r0, r1, r2 = s[a:b_], q0[a:b_], q1[a:b_], q2[a:b_]
+            for x in range(b_ - a):
+                t = r0[x]
+                t += r1[x]
+                t += r2[x]
+                sa[x] += t * scale
+        prev, cur = cur, prev
+        m, mn = mn, m
+        y += dy
+    state[...] = prev
+    state_m[...] = m
+
