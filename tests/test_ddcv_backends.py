@@ -11,8 +11,8 @@ from confbench.errors import ConfigError
 from confbench.methods.ddcv import dispatch, jit
 from confbench.methods.ddcv.irgen import AVX2, AVX512
 from confbench.methods.ddcv.paper import ddcv_confidence
-from confbench.methods.ddcv.params import paper_spec
-from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
+from confbench.methods.ddcv.params import paper_spec, ref_weights_1d, ref_weights_int
+from confbench.methods.ddcv.refvariant import ddcv_ref_confidence, resolve_ref_backend
 
 SIMD = [f"simd-{i.name}" for i in (AVX512, AVX2) if not jit.isa_missing(i)]
 ALL = ["numba", *SIMD, "numba-auto"]
@@ -88,14 +88,20 @@ def test_kernels_use_their_instruction_set(isa):
     if jit.isa_missing(isa):
         pytest.skip(f"host lacks {jit.isa_missing(isa)}")
     s = paper_spec()
-    for kind in ("gamma", "votes"):
-        asm = jit.kernel(kind, s.forward_pairs(kind == "gamma"), isa).asm
+    w1 = tuple(float(x) for x in ref_weights_1d(6, "gaussian", 10.0))
+    odi, odj, wq, _ = ref_weights_int(6, 4, "gaussian", 10.0)
+    kernels = {"gamma": s.forward_pairs(True), "votes": s.forward_pairs(),
+               "ref-votes": tuple((int(a), int(b) // 4, int(w)) for a, b, w in zip(odi, odj, wq)),
+               "ref-den-h": w1, "ref-den-v": (4, w1)}
+    for kind, offsets in kernels.items():
+        asm = jit.kernel(kind, offsets, isa).asm
         zmm, ymm = len(re.findall(r"%zmm\d+", asm)), len(re.findall(r"%ymm\d+", asm))
         kreg = len(re.findall(r"%k[1-7]\b", asm))
+        many = 100 if kind in ("gamma", "votes", "ref-votes") else 10
         if isa is AVX2:
-            assert zmm == 0 and kreg == 0 and ymm > 100, (kind, zmm, kreg, ymm)
+            assert zmm == 0 and kreg == 0 and ymm > many, (kind, zmm, kreg, ymm)
         else:
-            assert zmm > 100, (kind, zmm)
+            assert zmm > many, (kind, zmm)
 
 
 def test_qaligned_vote_design_on_avx512_equals_window_design(monkeypatch):
@@ -122,7 +128,7 @@ def test_forced_backend_errors():
         with pytest.raises(ConfigError, match="reach 9"):
             ddcv_confidence(D, R, backend=b, radius=3, dilation=3)
     with pytest.raises(ConfigError, match="backend"):
-        ddcv_ref_confidence(D, R, backend="simd-avx2")
+        ddcv_ref_confidence(D, R, backend="avx9")
     with pytest.raises(ConfigError, match="backend"):
         ddcv_confidence(D, R, backend="avx9")
 
@@ -153,7 +159,8 @@ def test_measured_choice_is_cached_per_host(monkeypatch, tmp_path):
     monkeypatch.delenv(dispatch.ENV, raising=False)
     monkeypatch.setenv("CONFBENCH_CACHE", str(tmp_path))
     calls = []
-    monkeypatch.setattr(dispatch, "measure", lambda b: calls.append(list(b)) or {x: float(i + 1) for i, x in enumerate(b)})
+    monkeypatch.setattr(dispatch, "measure", lambda b, variant="ddcv": calls.append(list(b)) or
+                        {x: float(i + 1) for i, x in enumerate(b)})
     monkeypatch.setattr(dispatch, "_MEMO", {})
     c = dispatch.selected_backend()
     assert c.how == "measured" and c.backend == dispatch.candidates()[0] and len(calls) == 1
@@ -177,7 +184,7 @@ def test_dispatch_candidates_agree_bitwise():
         assert g == outs[0][1]
 
 
-REF = ["numba", *(["simd-avx512"] if "simd-avx512" in SIMD else []), "numba-auto"]
+REF = ["numba", *SIMD, "numba-auto"]
 
 
 def _check_ref(D, R, right=None, **kw):
@@ -214,14 +221,79 @@ def test_ref_left_right_step_every_backend():
 
 def test_ref_simd_window_limit():
     D, R = _random(12, 40, 1)
-    if "simd-avx512" not in SIMD:
-        with pytest.raises(ConfigError, match="simd-avx512"):
-            ddcv_ref_confidence(D, R, backend="simd-avx512")
-        return
-    with pytest.raises(ConfigError, match="radius <= 8"):
-        ddcv_ref_confidence(D, R, backend="simd-avx512", radius=9)
+    for b in ("simd-avx512", "simd-avx2"):
+        if b not in SIMD:
+            with pytest.raises(ConfigError, match=b):
+                ddcv_ref_confidence(D, R, backend=b)
+            continue
+        with pytest.raises(ConfigError, match=f"'{b}' handles radius <= 8"):
+            ddcv_ref_confidence(D, R, backend=b, radius=9)
     np.testing.assert_array_equal(ddcv_ref_confidence(D, R, radius=9),
                                   ddcv_ref_confidence(D, R, radius=9, backend="numpy"))
+
+
+def test_ref_qaligned_design_on_avx512_equals_reference(monkeypatch):
+    """The reference variant's against-vote design for registers without masks, generated for
+    16 lanes (mask registers), sums the same integer weights as the NumPy reference."""
+    from confbench.methods.ddcv import irgen_ref
+
+    if "simd-avx512" not in SIMD:
+        pytest.skip("host lacks AVX-512")
+    other = "qaligned" if irgen_ref.REF_VOTE_DESIGN["avx512"] == "window" else "window"
+    monkeypatch.setitem(irgen_ref.REF_VOTE_DESIGN, "avx512", other)
+    monkeypatch.setattr(jit, "_CACHE", {})
+    for kw in (dict(), dict(radius=8, dilation=2), dict(radius=2, dilation=3)):
+        D, R = _random(29, 101, 3)
+        D = np.abs(D)
+        np.testing.assert_array_equal(ddcv_ref_confidence(D, R, backend="simd-avx512", **kw),
+                                      ddcv_ref_confidence(D, R, backend="numpy", **kw), err_msg=str(kw))
+
+
+def test_ref_dispatch_is_its_own_measured_choice(monkeypatch, tmp_path):
+    """ddcv-ref has its own measured choice per host (its own cache file), independent of the
+    paper variant's; "numba" runs it, and numba-auto beyond the SIMD kernels' reach."""
+    monkeypatch.delenv(dispatch.ENV, raising=False)
+    monkeypatch.setenv("CONFBENCH_CACHE", str(tmp_path))
+    monkeypatch.setattr(dispatch, "_MEMO", {})
+    calls = []
+
+    def fake(backends, variant="ddcv"):  # the paper variant prefers the first, ddcv-ref the last
+        calls.append(variant)
+        n = len(backends)
+        return {b: float(i + 1 if variant == "ddcv" else n - i) for i, b in enumerate(backends)}
+
+    monkeypatch.setattr(dispatch, "measure", fake)
+    cands = dispatch.candidates()
+    c = dispatch.selected_backend(variant="ddcv-ref")
+    assert (c.backend, c.how, c.variant) == (cands[-1], "measured", "ddcv-ref")
+    assert dispatch.selected_backend().backend == cands[0] and calls == ["ddcv-ref", "ddcv"]
+    path = dispatch.cache_path("ddcv-ref")
+    assert path.name.startswith("ref-") and path != dispatch.cache_path() and path.exists()
+    assert json.loads(path.read_text())["variant"] == "ddcv-ref"
+    assert resolve_ref_backend("numba", 6) == cands[-1]
+    monkeypatch.setattr(dispatch, "_MEMO", {})
+    c2 = dispatch.selected_backend(variant="ddcv-ref")
+    assert (c2.backend, c2.how) == (c.backend, "cached") and len(calls) == 2
+    # a SIMD choice: used within the kernels' reach, numba-auto beyond it
+    if SIMD:
+        monkeypatch.setattr(dispatch, "measure", lambda b, variant="ddcv": {x: (0.0 if x == SIMD[-1] else 1.0) for x in b})
+        monkeypatch.setattr(dispatch, "_MEMO", {})
+        assert dispatch.selected_backend(refresh=True, variant="ddcv-ref").backend == SIMD[-1]
+        assert resolve_ref_backend("numba", 6) == SIMD[-1]
+        assert resolve_ref_backend("numba", 9) == "numba-auto"
+    with pytest.raises(ConfigError, match="variant"):
+        dispatch.selected_backend(variant="ddcv-fast")
+
+
+def test_env_override_applies_to_ddcv_ref(monkeypatch):
+    for b in [*SIMD, "numba-auto", "numpy"]:
+        monkeypatch.setenv(dispatch.ENV, b)
+        c = dispatch.selected_backend(variant="ddcv-ref")
+        assert (c.backend, c.how, c.variant) == (b, "env", "ddcv-ref")
+        assert resolve_ref_backend("numba", 6) == b
+    D, R = _random(9, 30, 2)
+    np.testing.assert_array_equal(ddcv_ref_confidence(np.abs(D), R),
+                                  ddcv_ref_confidence(np.abs(D), R, backend="numpy"))
 
 
 def test_backend_record_for_run_records():
@@ -232,6 +304,9 @@ def test_backend_record_for_run_records():
     assert "/" not in rec["dispatch"].get("cache", "")   # the cache file by name: no folder of this machine
     assert backend_record("ddcv", {"weights": "gaussian"})["backend"] in ("numba-auto", "numpy")
     assert backend_record("ddcv", {"backend": "numpy"})["backend"] == "numpy"
-    assert backend_record("ddcv-ref", {})["backend"] in ("simd-avx512", "numba-auto", "numpy")
+    rr = backend_record("ddcv-ref", {})
+    assert rr["backend"] in dispatch.COMPILED and rr["dispatch"]["variant"] == "ddcv-ref"
+    assert rr["backend"] == dispatch.selected_backend(variant="ddcv-ref").backend
+    assert backend_record("ddcv-ref", {"radius": 9})["backend"] == "numba-auto"
     with pytest.raises(ConfigError):
         backend_record("ddcv", {"backend": "simd-avx2", "weights": "gaussian"})

@@ -123,8 +123,9 @@ def ddcv_ref(inputs, radius: int = 6, dilation: int = 4, direction_factor: float
 def backend_record(method: str, params: Optional[dict] = None) -> dict:
     """What runs for ``method`` ("ddcv" | "ddcv-ref") with these method parameters on this
     host, for run records: ``{"backend": the concrete backend, "isa": its instruction set,
-    "dispatch": dispatch.selected_backend().as_dict()}`` (the host's choice and how it was
-    made). Raises ConfigError as the method itself would for a backend the host cannot run."""
+    "dispatch": dispatch.selected_backend(variant=method).as_dict()}`` (the host's choice for
+    that kernel family and how it was made). Raises ConfigError as the method itself would for
+    a backend the host cannot run."""
     params = dict(params or {})
     backend = params.pop("backend", "numba")
     if method == "ddcv":
@@ -135,7 +136,7 @@ def backend_record(method: str, params: Optional[dict] = None) -> dict:
         ran = resolve_ref_backend(backend, int(params.get("radius", 6)))
     else:
         raise ValueError(f"backend_record: {method!r} is not a DDCV method")
-    choice = dispatch.selected_backend().as_dict()
+    choice = dispatch.selected_backend(variant=method).as_dict()
     if choice.get("cache"):  # records name the cache file, not this machine's folders
         choice["cache"] = Path(choice["cache"]).name
     return {"backend": ran, "isa": dispatch.isa_of(ran), "dispatch": choice}

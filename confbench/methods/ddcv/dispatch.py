@@ -1,18 +1,23 @@
-"""Which compiled DDCV backend runs on this host (``backend="numba"``, the default).
+"""Which compiled DDCV backend runs on this host (``backend="numba"``, the default), for each
+kernel family: ``variant="ddcv"`` (the paper variant) and ``variant="ddcv-ref"`` (the
+reference variant), each with its own choice.
 
 All compiled backends are bitwise equal to the NumPy reference, so the choice changes speed
-only. Candidates: the explicit-SIMD designs the CPU can run (``simd-avx512`` needs AVX-512
-F/BW/VL, ``simd-avx2`` needs AVX2; x86-64 only) and the portable ``numba-auto`` (any CPU numba
-supports, ARM included). The choice is, in this order:
+only. Candidates (both variants): the explicit-SIMD designs the CPU can run (``simd-avx512``
+needs AVX-512 F/BW/VL, ``simd-avx2`` needs AVX2; x86-64 only) and the portable ``numba-auto``
+(any CPU numba supports, ARM included). The choice is, in this order:
 
-1. ``$CONFBENCH_DDCV_BACKEND`` (any name of ``params.BACKENDS`` but "numba"): used as given;
-   a backend the host cannot run is a one-line ConfigError naming it and what is missing;
-2. a one-time measured choice per host, cached as JSON under
-   ``$CONFBENCH_CACHE/ddcv-dispatch/`` (default ``~/.cache/confbench``), keyed by the LLVM CPU
-   name, its feature set, the confbench / numba / llvmlite versions and a digest of the kernel
-   sources: each candidate runs
-   the default paper variant on a seeded synthetic 375×1242 frame (KITTI size; interleaved,
-   best of 3 wall times, ms per megapixel); the outputs must be bitwise equal; the fastest wins.
+1. ``$CONFBENCH_DDCV_BACKEND`` (any name of ``params.BACKENDS`` but "numba"): used as given,
+   for both variants; a backend the host cannot run is a one-line ConfigError naming it and
+   what is missing;
+2. a one-time measured choice per host and variant, cached as JSON under
+   ``$CONFBENCH_CACHE/ddcv-dispatch/`` (default ``~/.cache/confbench``; the paper variant's
+   file ``<host key>.json``, the reference variant's ``ref-<host key>.json``), the host key
+   made of the LLVM CPU name, its feature set, the confbench / numba / llvmlite versions and
+   a digest of the kernel sources: each candidate runs the variant's default parameters on a
+   seeded synthetic 375×1242 frame (KITTI size; interleaved, best of 3 wall times, ms per
+   megapixel; ddcv-ref without the left-right step); the outputs must be bitwise equal; the
+   fastest wins.
 
 :func:`selected_backend` returns the :class:`Choice` (backend, ISA, how it was chosen, the
 measured times) for the run records.
@@ -37,13 +42,15 @@ from .params import BACKENDS, paper_spec
 ENV = "CONFBENCH_DDCV_BACKEND"
 SIMD_ISA = {"simd-avx512": AVX512, "simd-avx2": AVX2}
 COMPILED = ("simd-avx512", "simd-avx2", "numba-auto")
+#: the kernel families with a dispatch choice of their own: variant -> cache file prefix
+VARIANTS = {"ddcv": "", "ddcv-ref": "ref-"}
 _LOCK = threading.Lock()
 _MEMO = {}
 
 
 @dataclass(frozen=True)
 class Choice:
-    """The backend ``backend="numba"`` runs on this host and why.
+    """The backend ``backend="numba"`` runs on this host for ``variant`` and why.
 
     ``isa``: the instruction set its kernels are compiled for; ``how``: "env" (the override),
     "measured" (timed now and cached at ``cache``) or "cached" (read from ``cache``);
@@ -54,6 +61,7 @@ class Choice:
     how: str
     cache: str = ""
     ms_per_mp: dict = field(default_factory=dict)
+    variant: str = "ddcv"
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -86,7 +94,7 @@ def candidates():
 def _kernel_digest() -> str:
     """sha256 of the kernel sources (a changed kernel invalidates a measured choice)."""
     h = hashlib.sha256()
-    for name in ("irgen.py", "jit.py", "runtime.py", "kernels_numba.py"):
+    for name in ("irgen.py", "irgen_ref.py", "jit.py", "runtime.py", "kernels_numba.py"):
         h.update((Path(__file__).with_name(name)).read_bytes())
     return h.hexdigest()
 
@@ -104,10 +112,17 @@ def host_key() -> str:
     return f"{cpu}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
-def cache_path() -> Path:
+def _variant(variant: str) -> str:
+    if variant not in VARIANTS:
+        raise ConfigError(f"ddcv dispatch: variant {variant!r} is not one of {tuple(VARIANTS)}")
+    return variant
+
+
+def cache_path(variant: str = "ddcv") -> Path:
+    """The JSON file of ``variant``'s measured choice on this host (see the module docstring)."""
     root = os.environ.get("CONFBENCH_CACHE")
     base = Path(root).expanduser() if root else Path.home() / ".cache" / "confbench"
-    return base / "ddcv-dispatch" / f"{host_key()}.json"
+    return base / "ddcv-dispatch" / f"{VARIANTS[_variant(variant)]}{host_key()}.json"
 
 
 def synthetic_maps(H=375, W=1242, seed=0):
@@ -127,63 +142,75 @@ def run_backend(backend, D, R, spec):
     return runtime.paper_auto(D, R, spec)
 
 
-def measure(backends, repeats=3):
-    """{backend: best wall ms per megapixel} on :func:`synthetic_maps` (interleaved runs after a
-    warm-up); raises RuntimeError if two backends' outputs differ in any bit."""
+def run_variant(variant, backend, D, R):
+    """The confidence map of ``variant``'s default parameters on one concrete backend (what
+    :func:`measure` times)."""
+    if _variant(variant) == "ddcv":
+        return run_backend(backend, D, R, paper_spec())[0]
+    from .refvariant import ddcv_ref_confidence  # (refvariant imports this module)
+
+    return ddcv_ref_confidence(D, R, backend=backend)
+
+
+def measure(backends, repeats=3, variant="ddcv"):
+    """{backend: best wall ms per megapixel} of ``variant`` on :func:`synthetic_maps`
+    (interleaved runs after a warm-up); raises RuntimeError if two backends' outputs differ in
+    any bit."""
     D, R = synthetic_maps()
-    spec = paper_spec()
     ref = None
     for b in backends:
-        out = run_backend(b, D, R, spec)[0]  # warm-up: compile / load
+        out = run_variant(variant, b, D, R)  # warm-up: compile / load
         if ref is not None and not np.array_equal(out, ref):
-            raise RuntimeError(f"ddcv dispatch: backend {b} differs from {backends[0]}")
+            raise RuntimeError(f"{variant} dispatch: backend {b} differs from {backends[0]}")
         ref = out
     best = {b: float("inf") for b in backends}
     for _ in range(repeats):
         for b in backends:
             t0 = time.perf_counter()
-            run_backend(b, D, R, spec)
+            run_variant(variant, b, D, R)
             best[b] = min(best[b], time.perf_counter() - t0)
     return {b: round(1e3 * s / (D.size / 1e6), 3) for b, s in best.items()}
 
 
-def _measured_choice() -> Choice:
+def _measured_choice(variant) -> Choice:
     from ...atomic import atomic_write_json
 
-    path = cache_path()
+    path = cache_path(variant)
     cpu = jit.host_cpu()[0]
     try:
         rec = json.loads(path.read_text())
         if rec.get("backend") in candidates():
-            return Choice(rec["backend"], isa_of(rec["backend"]), cpu, "cached", str(path), rec["ms_per_mp"])
+            return Choice(rec["backend"], isa_of(rec["backend"]), cpu, "cached", str(path), rec["ms_per_mp"],
+                          variant)
     except (OSError, ValueError, KeyError):
         pass
-    ms = measure(candidates())
+    ms = measure(candidates(), variant=variant)
     best = min(ms, key=ms.get)
     rec = {"backend": best, "ms_per_mp": ms, "cpu": cpu, "features": list(jit.host_cpu()[1]),
-           "frame": "375x1242 synthetic, default paper variant",
+           "frame": f"375x1242 synthetic, default {variant} parameters", "variant": variant,
            "measured_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     try:
         atomic_write_json(path, rec)
     except OSError as e:  # still the measured choice, only not remembered
-        return Choice(best, isa_of(best), cpu, f"measured (not cached: {e})", "", ms)
-    return Choice(best, isa_of(best), cpu, "measured", str(path), ms)
+        return Choice(best, isa_of(best), cpu, f"measured (not cached: {e})", "", ms, variant)
+    return Choice(best, isa_of(best), cpu, "measured", str(path), ms, variant)
 
 
-def selected_backend(refresh: bool = False) -> Choice:
-    """The backend ``backend="numba"`` runs on this host (see the module docstring);
-    ``refresh`` re-measures and rewrites the cache."""
+def selected_backend(refresh: bool = False, variant: str = "ddcv") -> Choice:
+    """The backend ``backend="numba"`` runs on this host for ``variant`` ("ddcv" | "ddcv-ref";
+    see the module docstring); ``refresh`` re-measures it and rewrites its cache."""
+    _variant(variant)
     env = os.environ.get(ENV, "").strip()
     if env:
         check_runnable(env)
-        return Choice(env, isa_of(env), jit.host_cpu()[0], "env")
+        return Choice(env, isa_of(env), jit.host_cpu()[0], "env", variant=variant)
     with _LOCK:
         if refresh:
-            _MEMO.clear()
+            _MEMO.pop(variant, None)
             try:
-                cache_path().unlink()
+                cache_path(variant).unlink()
             except OSError:
                 pass
-        if "choice" not in _MEMO:
-            _MEMO["choice"] = _measured_choice()
-        return _MEMO["choice"]
+        if variant not in _MEMO:
+            _MEMO[variant] = _measured_choice(variant)
+        return _MEMO[variant]

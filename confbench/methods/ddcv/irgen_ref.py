@@ -1,4 +1,5 @@
-"""LLVM IR text of the reference variant's explicit-SIMD kernels (AVX-512; ``ddcv-ref``).
+"""LLVM IR text of the reference variant's explicit-SIMD kernels (``ddcv-ref``; AVX-512 and
+AVX2 designs).
 
 The maps are column-permuted (``runtime.ref_layout``: each residue class of the columns
 modulo the dilation stored contiguously, NaN between the classes and around), so that a
@@ -11,8 +12,8 @@ from __future__ import annotations
 
 import struct
 
-from .irgen import (_CMP, AVX512, PAD, _close_loops, _const, _IR, _map_rows, _rmw, _row_head,
-                    _tile_head)
+from .irgen import (_CMP, AVX512, PAD, Isa, _close_loops, _const, _IR, _map_rows, _part, _place,
+                    _rmw, _row_head, _tile_head)
 
 
 _REF_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, ptr noalias %buf, "
@@ -20,24 +21,48 @@ _REF_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt
 
 
 def _ref_against(ir, pr, pd, qr, qd, th):
-    """<16 x i1> against-vote of the reference variant (``dR = R(q) - R(p)``,
+    """<N x i1> against-vote of the reference variant (``dR = R(q) - R(p)``,
     ``dD = D(q) - D(p)``): ``dR > t_dir & dD < 0 | dR < -t_dir & dD > 0 | |dR| > t_jump &
-    |dD| < flat | |dR| < t_stable & |dD| > jump``, as four masked-compare pairs (NaN: false)."""
-    VF = ir.VF
+    |dD| < flat | |dR| < t_stable & |dD| > jump`` (NaN: false). With mask registers four
+    masked-compare pairs (the AND is free); without, eight ordered compares, ANDs and ORs."""
+    VF, N = ir.VF, ir.isa.lanes
+    B = f"<{N} x i1>"
     tdir, ntdir, tjump, tstable, flat, jump = th
     dr, dd = ir.e(f"fsub {VF} {qr}, {pr}"), ir.e(f"fsub {VF} {qd}, {pd}")
     adr, add = ir.fabs(dr), ir.fabs(dd)
-    ones = _const(16, "i1", "true")
+    conds = ((dd, "zeroinitializer", "olt", dr, tdir, "ogt"), (dd, "zeroinitializer", "ogt", dr, ntdir, "olt"),
+             (add, flat, "olt", adr, tjump, "ogt"), (add, jump, "ogt", adr, tstable, "olt"))
+    if ir.isa.masked:
+        ones = _const(16, "i1", "true")
 
-    def cmp(x, t, pred, mask):
-        return ir.e(f"call <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512({VF} {x}, {VF} {t}, "
-                    f"i32 {_CMP[pred]}, <16 x i1> {mask}, i32 4)")
+        def cmp(x, t, pred, mask):
+            return ir.e(f"call <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512({VF} {x}, {VF} {t}, "
+                        f"i32 {_CMP[pred]}, <16 x i1> {mask}, i32 4)")
 
-    c = [cmp(dd, "zeroinitializer", "olt", cmp(dr, tdir, "ogt", ones)),
-         cmp(dd, "zeroinitializer", "ogt", cmp(dr, ntdir, "olt", ones)),
-         cmp(add, flat, "olt", cmp(adr, tjump, "ogt", ones)),
-         cmp(add, jump, "ogt", cmp(adr, tstable, "olt", ones))]
-    return ir.e(f"or <16 x i1> {ir.e(f'or <16 x i1> {c[0]}, {c[1]}')}, {ir.e(f'or <16 x i1> {c[2]}, {c[3]}')}")
+        c = [cmp(x, t, p, cmp(y, u, q, ones)) for x, t, p, y, u, q in conds]
+    else:
+        c = [ir.e(f"and {B} {ir.e(f'fcmp {q} {VF} {y}, {u}')}, {ir.e(f'fcmp {p} {VF} {x}, {t}')}")
+             for x, t, p, y, u, q in conds]
+    return ir.e(f"or {B} {ir.e(f'or {B} {c[0]}, {c[1]}')}, {ir.e(f'or {B} {c[2]}, {c[3]}')}")
+
+
+def _ref_prologue(ir, pairs):
+    """Function head, thresholds, row loop, map rows and int32 buffer rows (``i - r0 + a``,
+    column PAD). Returns (th, base, bbase, rows)."""
+    ir.raw(f"define void @kernel({_REF_ARGS}) #0 {{", "entry:")
+    sp = {x: ir.splat(x) for x in ("%tdir", "%tjump", "%tstable", "%flat", "%jump")}
+    ntdir = ir.e(f"fneg {ir.VF} {sp['%tdir']}")
+    th = (sp["%tdir"], ntdir, sp["%tjump"], sp["%tstable"], sp["%flat"], sp["%jump"])
+    _row_head(ir)
+    rows = sorted({a for a, _, _ in pairs} | {0})
+    base = _map_rows(ir, rows)
+    li = ir.e("sub i64 %i, %r0")
+    bbase = {a: ir.row_ptr("%buf", "i32", ir.e(f"add i64 {li}, {a}"), "%Wb", PAD) for a in rows}
+    return th, base, bbase, rows
+
+
+_MASK_CMP_DECL = ("declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, <16 x float>, i32, "
+                  "<16 x i1>, i32)\n")
 
 
 def ir_ref_votes_avx512(pairs) -> str:
@@ -51,15 +76,7 @@ def ir_ref_votes_avx512(pairs) -> str:
     to a 32-lane int32 window of row i + di; after the tile each window is added to the
     buffer once. Integer sums: the same numbers as the reference. Needs |dj| <= VOTE_REACH."""
     ir = _IR(AVX512)
-    ir.raw(f"define void @kernel({_REF_ARGS}) #0 {{", "entry:")
-    sp = {x: ir.splat(x) for x in ("%tdir", "%tjump", "%tstable", "%flat", "%jump")}
-    ntdir = ir.e(f"fneg {ir.VF} {sp['%tdir']}")
-    th = (sp["%tdir"], ntdir, sp["%tjump"], sp["%tstable"], sp["%flat"], sp["%jump"])
-    _row_head(ir)
-    rows = sorted({a for a, _, _ in pairs} | {0})
-    base = _map_rows(ir, rows)
-    li = ir.e("sub i64 %i, %r0")
-    bbase = {a: ir.row_ptr("%buf", "i32", ir.e(f"add i64 {li}, {a}"), "%Wb", PAD) for a in rows}
+    th, base, bbase, rows = _ref_prologue(ir, pairs)
     _tile_head(ir, ())
     j = ir.e("mul i64 %t, 16")
     pr, pd = ir.load(base[0][0], j, 0), ir.load(base[0][1], j, 0)
@@ -81,31 +98,127 @@ def ir_ref_votes_avx512(pairs) -> str:
         jj = ir.e(f"sub i64 {j}, 8")
         _rmw(ir, ir.e(f"getelementptr i32, ptr {bbase[a]}, i64 {jj}"), "<32 x i32>", win[a], 4)
     _close_loops(ir)
-    return ir.text(decls="declare <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512(<16 x float>, "
-                         "<16 x float>, i32, <16 x i1>, i32)\n")
+    return ir.text(decls=_MASK_CMP_DECL)
 
 
-def ir_ref_den_h(w1) -> str:
+def ir_ref_votes_qaligned(pairs, isa: Isa) -> str:
+    """IR of the same ``kernel(...)`` as :func:`ir_ref_votes_avx512`, the design for registers
+    without masks (``AVX2``, N = 8 lanes; generated for any ``isa``), the reference variant's
+    form of ``irgen.ir_votes_qaligned``: for each N-pixel tile of q columns [j, j + N) and each
+    forward pair (a, b, w), the pairs (p = q - (a, b), q) with p in row i. The against mask
+    (all-ones lanes) ANDed with the splat weight w is added to q's <N x i32> accumulator of
+    row a (no shift) and to p's sum of this b over the rows a (no shift); each per-b sum is
+    then shifted once into a 3N-lane window of row i covering [j - N, j + 2N), carried to the
+    next tile in registers; after the tile the finished N columns [j - N, j) and the q
+    accumulators are added to the int32 buffer. Integer sums: the same numbers as the
+    reference. Needs |b| <= VOTE_REACH <= N."""
+    ir = _IR(isa)
+    N = isa.lanes
+    VI = f"<{N} x i32>"
+    th, base, bbase, rows = _ref_prologue(ir, pairs)
+    _tile_head(ir, (("c0", VI, "zeroinitializer"), ("c1", VI, "zeroinitializer")))
+    j = ir.e(f"mul i64 %t, {N}")
+    qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
+    qacc = {a: "zeroinitializer" for a in rows}
+    lo = ", ".join(f"i32 {k}" for k in range(2 * N))
+    c01 = ir.e(f"shufflevector {VI} %c0, {VI} %c1, <{2 * N} x i32> <{lo}>")
+    idx = ", ".join(f"i32 {k if k < 2 * N else 2 * N}" for k in range(3 * N))
+    win = ir.e(f"shufflevector <{2 * N} x i32> {c01}, <{2 * N} x i32> zeroinitializer, <{3 * N} x i32> <{idx}>")
+    for b in sorted({b for _, b, _ in pairs}):
+        pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
+        ps = "zeroinitializer"
+        for a, w in [(a, w) for a, bb, w in pairs if bb == b]:
+            m = ir.e(f"sext <{N} x i1> {_ref_against(ir, pr, pd, qv[a][0], qv[a][1], th)} to {VI}")
+            v = ir.e(f"and {VI} {m}, {_const(N, 'i32', w)}")
+            ps = ir.e(f"add {VI} {ps}, {v}")
+            qacc[a] = ir.e(f"add {VI} {qacc[a]}, {v}")
+        win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, ps, N - b, N)}")
+    win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, qacc[0], N, N)}")
+
+    def add_to_buf(ir, a, jj, v):  # buffer[row a, PAD + jj : + N] += v (int32)
+        _rmw(ir, ir.e(f"getelementptr i32, ptr {bbase[a]}, i64 {jj}"), VI, v, 4)
+
+    add_to_buf(ir, 0, ir.e(f"sub i64 {j}, {N}"), _part(ir, win, 0, N))
+    for a in rows[1:]:
+        add_to_buf(ir, a, j, qacc[a])
+    nxt = {"%NEXT_c0": _part(ir, win, 1, N), "%NEXT_c1": _part(ir, win, 2, N)}
+    tail = _IR(isa)
+    tail.n = ir.n + 10_000
+    jn = tail.e(f"mul i64 %nt, {N}")
+    add_to_buf(tail, 0, tail.e(f"sub i64 {jn}, {N}"), "%c0")
+    add_to_buf(tail, 0, jn, "%c1")
+    _close_loops(ir, tail.lines)
+    return ir.text(nxt, decls=_MASK_CMP_DECL if isa.masked else "")
+
+
+#: the against-vote design per ISA: "window" (:func:`ir_ref_votes_avx512`; mask registers) or
+#: "qaligned" (:func:`ir_ref_votes_qaligned`)
+REF_VOTE_DESIGN = {"avx512": "window", "avx2": "qaligned"}
+
+
+def ir_ref_votes(pairs, isa: Isa) -> str:
+    """The reference variant's against-vote kernel IR for ``isa`` (by :data:`REF_VOTE_DESIGN`)."""
+    if REF_VOTE_DESIGN[isa.name] == "window":
+        return ir_ref_votes_avx512(pairs)
+    return ir_ref_votes_qaligned(pairs, isa)
+
+
+def _f64(w):
+    """An exact LLVM hex constant of the float64 ``w``."""
+    return "0x" + struct.pack(">d", float(w)).hex().upper()
+
+
+def ir_ref_den_h(w1, isa: Isa = AVX512) -> str:
     """IR of ``kernel(R, D, Wp, r0, r1, nt, hs, Whs)``: the first pass of the reference
     variant's weight sums on the column-permuted maps, ``hs = Σ_b w1[b]·valid(p + b)`` (b
-    ascending, float64, valid = D and R not NaN; a tap outside the image meets NaN and adds
-    +0, as skipping it) for the 16-pixel tiles of rows [r0, r1), into ``hs`` (row stride Whs,
-    column PAD + j). ``w1``: the 2r+1 float64 tap weights (exact hex constants)."""
-    ir = _IR(AVX512)
+    ascending, float64, valid = D and R not NaN: one ordered compare of the two; a tap outside
+    the image meets NaN and adds +0, as skipping it) for the ``isa.lanes``-pixel tiles of rows
+    [r0, r1), into ``hs`` (row stride Whs, column PAD + j). ``w1``: the 2r+1 float64 tap
+    weights (exact hex constants)."""
+    ir = _IR(isa)
+    N = isa.lanes
     ir.raw("define void @kernel(ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, "
            "ptr noalias %hs, i64 %Whs) #0 {", "entry:")
     _row_head(ir)
     base = _map_rows(ir, [0])
     hrow = ir.row_ptr("%hs", "double", "%i", "%Whs", PAD)
     _tile_head(ir, ())
-    j = ir.e("mul i64 %t, 16")
-    VD, r = "<16 x double>", len(w1) // 2
+    j = ir.e(f"mul i64 %t, {N}")
+    VD, r = f"<{N} x double>", len(w1) // 2
     acc = "zeroinitializer"
     for b, w in zip(range(-r, r + 1), w1):
         d, q = ir.load(base[0][1], j, b), ir.load(base[0][0], j, b)
-        ok = ir.e(f"and <16 x i1> {ir.e(f'fcmp ord {ir.VF} {d}, {d}')}, {ir.e(f'fcmp ord {ir.VF} {q}, {q}')}")
-        wv = _const(16, "double", "0x" + struct.pack(">d", float(w)).hex().upper())
-        acc = ir.e(f"fadd {VD} {acc}, {ir.e(f'select <16 x i1> {ok}, {VD} {wv}, {VD} zeroinitializer')}")
+        ok = ir.e(f"fcmp ord {ir.VF} {d}, {q}")
+        wv = _const(N, "double", _f64(w))
+        acc = ir.e(f"fadd {VD} {acc}, {ir.e(f'select <{N} x i1> {ok}, {VD} {wv}, {VD} zeroinitializer')}")
     ir.raw(f"  store {VD} {acc}, ptr {ir.e(f'getelementptr double, ptr {hrow}, i64 {j}')}, align 8")
+    _close_loops(ir)
+    return ir.text()
+
+
+def ir_ref_den_v(w1, dilation, isa: Isa = AVX512) -> str:
+    """IR of ``kernel(hs, Whs, r0, r1, nt, den, Wd)``: the second pass of the reference
+    variant's weight sums, ``den = Σ_a w1[a]·hs(i + a·dilation)`` (a ascending, float64
+    multiply then add, no contraction) for the ``isa.lanes``-column tiles at PAD of rows
+    [r0, r1) into ``den`` (row stride Wd). ``hs`` points at image row 0 of a buffer with
+    ``radius·dilation`` zero rows above and below (row stride Whs): a row outside the image
+    adds ``w·0 = +0``, the same as skipping it (every partial sum is >= +0)."""
+    ir = _IR(isa)
+    N = isa.lanes
+    VD, r = f"<{N} x double>", len(w1) // 2
+    ir.raw("define void @kernel(ptr noalias %hs, i64 %Whs, i64 %r0, i64 %r1, i64 %nt, "
+           "ptr noalias %den, i64 %Wd) #0 {", "entry:")
+    _row_head(ir)
+    hrows = [ir.row_ptr("%hs", "double", ir.e(f"add i64 %i, {a * dilation}"), "%Whs", PAD)
+             for a in range(-r, r + 1)]
+    drow = ir.row_ptr("%den", "double", "%i", "%Wd", PAD)
+    _tile_head(ir, ())
+    j = ir.e(f"mul i64 %t, {N}")
+    acc = "zeroinitializer"
+    for hp, w in zip(hrows, w1):
+        h = ir.e(f"load {VD}, ptr {ir.e(f'getelementptr double, ptr {hp}, i64 {j}')}, align 8")
+        wv = _const(N, "double", _f64(w))
+        acc = ir.e(f"fadd {VD} {acc}, {ir.e(f'fmul {VD} {h}, {wv}')}")
+    ir.raw(f"  store {VD} {acc}, ptr {ir.e(f'getelementptr double, ptr {drow}, i64 {j}')}, align 8")
     _close_loops(ir)
     return ir.text()

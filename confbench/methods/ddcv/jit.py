@@ -77,6 +77,7 @@ _PROTO = {
     "gamma": (None, "P", "P", "I", "I", "I", "I", "P", "P"),
     "votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F"),
     "ref-den-h": (None, "P", "P", "I", "I", "I", "I", "P", "I"),
+    "ref-den-v": (None, "P", "I", "I", "I", "I", "P", "I"),
     "ref-votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "F"),
     "votes-fused": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "P", "P", "I",
                     "I", "F", "I"),
@@ -84,9 +85,11 @@ _PROTO = {
 
 
 def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
-    """The compiled ``kind`` ("gamma" | "votes" | "votes-fused" | "ref-votes") kernel for these forward offsets (tuple of
-    (di, dj)) and ``isa``, compiled at first use in the process (a few hundred ms) and cached.
-    Raises ConfigError when the host cannot run ``isa``."""
+    """The compiled ``kind`` kernel for ``isa``, compiled at first use in the process (a few
+    hundred ms) and cached. ``offsets`` by kind: "gamma" | "votes" | "votes-fused": the forward
+    (di, dj) pairs; "ref-votes": (di, dj permuted, integer weight) triples; "ref-den-h": the
+    float64 tap weights w1; "ref-den-v": (dilation, w1 tuple). Raises ConfigError when the
+    host cannot run ``isa``."""
     key = (kind, tuple(offsets), isa.name, bool(printed))
     with _LOCK:
         hit = _CACHE.get(key)
@@ -97,10 +100,12 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
 
         if kind == "gamma":
             text = irgen.ir_gamma(list(offsets), isa)
-        elif kind == "ref-votes":  # offsets: (di, dj permuted, integer weight); AVX-512 only
-            text = irgen_ref.ir_ref_votes_avx512(list(offsets))
-        elif kind == "ref-den-h":  # offsets: the float64 tap weights w1
-            text = irgen_ref.ir_ref_den_h(list(offsets))
+        elif kind == "ref-votes":
+            text = irgen_ref.ir_ref_votes(list(offsets), isa)
+        elif kind == "ref-den-h":
+            text = irgen_ref.ir_ref_den_h(list(offsets), isa)
+        elif kind == "ref-den-v":
+            text = irgen_ref.ir_ref_den_v(list(offsets[1]), offsets[0], isa)
         else:
             text = irgen.ir_votes(list(offsets), printed, isa, fuse=kind == "votes-fused")
         tm = _target_machine(isa)

@@ -402,24 +402,6 @@ def prep_ref_rows(D, R, negate, Do, Ro, D0, r0, r1):
             Ro[i, j] = r if np.isfinite(r) else nan
 
 
-@njit(cache=True, nogil=True)
-def ref_den_rows_v(hs, w1, radius, dilation, den, r0, r1):
-    """Rows [r0, r1) of ``ref_den``'s second pass: ``den = Σ_a w1[a]·hs(i + a·dil)``."""
-    H, W = hs.shape
-    for i in range(r0, r1):
-        d = den[i]
-        for j in range(W):
-            d[j] = 0.0
-        for a in range(-radius, radius + 1):
-            iq = i + a * dilation
-            if iq < 0 or iq >= H:
-                continue
-            wa = w1[a + radius]
-            h = hs[iq]
-            for j in range(W):
-                d[j] += wa * h[j]
-
-
 # --------------------------------------------------------------------------------------------
 # votes
 # --------------------------------------------------------------------------------------------

@@ -15,15 +15,16 @@ import numpy as np
 from ...errors import ConfigError, InputError
 from . import dispatch, reference, runtime
 from . import kernels_numba as K
-from .params import (ORIENT, WEIGHTS, as_maps, check_choice, check_int, check_pos, gamma_from_sums,
-                     kernel_ready, ref_weights_1d, ref_weights_int, window_offsets)
+from .params import (BACKENDS, ORIENT, WEIGHTS, as_maps, check_choice, check_int, check_pos,
+                     gamma_from_sums, kernel_ready, ref_weights_1d, ref_weights_int, window_offsets)
 from .runtime import nblocks, threads
 
-#: ``backend=`` values of the reference variant: "numba" = the host's choice (the paper
-#: variant's, :mod:`.dispatch`: "simd-avx512" where chosen, "numpy" where forced, else
-#: "numba-auto", as the reference variant has no AVX2 kernel), "simd-avx512" (its
-#: against-votes on the explicit-SIMD kernel), "numba-auto" (numba kernels), "numpy"
-REF_BACKENDS = ("numba", "simd-avx512", "numba-auto", "numpy")
+#: ``backend=`` values of the reference variant, those of the paper variant: "numba" = the
+#: host's choice for ddcv-ref (``dispatch.selected_backend(variant="ddcv-ref")``, its own
+#: measured choice; "numba-auto" for windows beyond the SIMD kernels' reach), "simd-avx512" /
+#: "simd-avx2" (the explicit-SIMD pipeline: :mod:`.irgen_ref` kernels on the runtime's pool),
+#: "numba-auto" (numba kernels), "numpy"
+REF_BACKENDS = BACKENDS
 
 def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int = 4,
                         direction_factor: float = 0.67, jump_factor: float = 2.0,
@@ -42,9 +43,9 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
     ``|dR| > jump_factor·γ`` and ``|dD| < flat_px``, or ``|dR| < stable_factor·γ`` and
     ``|dD| > jump_px``. weights: "gaussian" (σs = ``spatial_sigma`` taps) | "uniform".
     gamma: fix instead of estimating; gamma_radius: window of the gamma means (1 → 3×3).
-    lr_quantile: left-right threshold quantile. backend: "numba" (= "numba-auto", the compiled
-    kernels of ``kernels_numba``) | "numpy" (:mod:`.reference`); the explicit-SIMD backends
-    have no reference-variant kernels (ConfigError). Returns float32 (H, W) in [0, 1].
+    lr_quantile: left-right threshold quantile. backend: one of :data:`REF_BACKENDS` ("numba":
+    the host's measured choice for ddcv-ref; a SIMD backend the host cannot run, or with
+    radius > 8, is a ConfigError). Returns float32 (H, W) in [0, 1].
     """
     check_choice("backend", backend, REF_BACKENDS)
     check_choice("prior_orientation", prior_orientation, ORIENT)
@@ -81,16 +82,17 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
 
 
 def resolve_ref_backend(backend, radius):
-    """The concrete backend ("simd-avx512" | "numba-auto" | "numpy") ``backend`` means here."""
+    """The concrete backend ("simd-avx512" | "simd-avx2" | "numba-auto" | "numpy") that
+    ``backend`` means here for a window of ``radius`` taps."""
     if backend == "numba":
-        chosen = dispatch.selected_backend().backend
-        if chosen == "simd-avx512" and runtime.ref_simd_ok(radius):
-            return chosen
-        return "numpy" if chosen == "numpy" else "numba-auto"
-    if backend == "simd-avx512":
+        chosen = dispatch.selected_backend(variant="ddcv-ref").backend
+        if chosen in dispatch.SIMD_ISA and not runtime.ref_simd_ok(radius):
+            return "numba-auto"
+        return chosen
+    if backend in dispatch.SIMD_ISA:
         dispatch.check_runnable(backend)
         if not runtime.ref_simd_ok(radius):
-            raise ConfigError(f"ddcv-ref: backend 'simd-avx512' handles radius <= 8 taps (got {radius}); "
+            raise ConfigError(f"ddcv-ref: backend {backend!r} handles radius <= 8 taps (got {radius}); "
                               "use 'numba' or 'numba-auto'")
     return backend
 
@@ -104,18 +106,19 @@ def _with_d0(prep):
 
 def _stages(backend):
     """The stage functions of the reference variant for a concrete ``backend``: the NumPy
-    reference, numba's parallel kernels ("numba-auto"), or ("simd-avx512") every stage on the
-    runtime's thread pool with the AVX-512 against-vote kernel."""
+    reference, numba's parallel kernels ("numba-auto"), or (a SIMD backend) every stage on the
+    runtime's thread pool with that ISA's explicit-SIMD kernels."""
     if backend == "numpy":
         return dict(prep=_with_d0(reference.prep_ref), gamma=reference.gamma_rows_clamped,
                     den=reference.ref_den,
                     conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation:
                     reference.ref_conf(D, R, den, odi, odj, wq, scale, *th))
-    simd = backend == "simd-avx512"
+    simd = backend in dispatch.SIMD_ISA
 
     def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation):
         if simd:
-            return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation)
+            return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation,
+                                         dispatch.SIMD_ISA[backend])
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
     def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel on the pool
@@ -159,7 +162,7 @@ def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str =
     (a selection, ``np.partition``, not a sort). The compiled backends fuse the warp and the
     difference in one pass (``kernels_numba.lr_warp_diff``, the same float64 operations as
     ``reference.warp_right_to_left``, so the same mask; on the runtime's thread pool for
-    "simd-avx512") and select the quantile exactly (:func:`quantile_nonneg`); ``"numpy"`` is
+    the SIMD backends) and select the quantile exactly (:func:`quantile_nonneg`); ``"numpy"`` is
     the plain reference. ``backend`` as for :func:`ddcv_ref_confidence`.
     """
     check_choice("backend", backend, REF_BACKENDS)
@@ -170,7 +173,7 @@ def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str =
         DR = np.asarray(disp_right)
         DR = DR if DR.dtype in (np.float32, np.float64) else DR.astype(np.float64)
         DR = np.ascontiguousarray(DR)
-        pool = backend == "simd-avx512"  # everything on the runtime's pool there
+        pool = backend in dispatch.SIMD_ISA  # everything on the runtime's pool there
         diff, valid = runtime.lr_warp_diff(DL, DR) if pool else K.lr_warp_diff(DL, DR, DL)
     else:
         DL = np.asarray(disp_left, np.float32)

@@ -209,31 +209,33 @@ def paper_auto(D, R, spec: PaperSpec, nthreads=None):
     return K.gather_weighted(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, spec.printed), gamma
 
 
-def ref_layout(W, dilation, radius):
-    """(seg, Wq, ntiles) of the reference kernel's column-permuted rows: each residue class of
+def ref_layout(W, dilation, radius, isa: Isa = irgen.AVX512):
+    """(seg, Wq, ntiles) of the reference kernels' column-permuted rows: each residue class of
     the columns modulo ``dilation`` in a segment of ``seg`` columns (>= its columns + radius
-    NaN, a multiple of 16), PAD NaN columns on both sides, 16-pixel tiles over the segments."""
+    NaN, a multiple of 16), PAD NaN columns on both sides, ``isa.lanes``-pixel tiles over the
+    segments."""
     nq = -(-W // dilation)
     seg = -(-(nq + radius) // 16) * 16
-    return seg, 2 * PAD + dilation * seg, dilation * seg // 16
+    return seg, 2 * PAD + dilation * seg, dilation * seg // isa.lanes
 
 
 def ref_simd_ok(radius) -> bool:
-    """The explicit-SIMD reference kernel handles windows of at most VOTE_REACH taps each side."""
+    """The explicit-SIMD reference kernels handle windows of at most VOTE_REACH taps each side."""
     return radius <= VOTE_REACH
 
 
-def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, nthreads=None):
-    """Reference-variant confidence (before the left-right step) on the AVX-512 kernels:
-    column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image layout, NaN =
-    invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ref_den_rows_v``, the same
-    float64 operations as ``kernels_numba.ref_den``), symmetric integer against-weights, merge.
-    Bitwise ``kernels_numba.ref_conf_sym`` of ``ref_den``."""
-    isa = irgen.AVX512
-    jit.require(isa, "simd-avx512")
+def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa = irgen.AVX512,
+                  nthreads=None):
+    """Reference-variant confidence (before the left-right step) on the explicit-SIMD kernels
+    for ``isa``: column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image
+    layout, NaN = invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ir_ref_den_v``,
+    the same float64 operations as ``kernels_numba.ref_den``), symmetric integer
+    against-weights (``ir_ref_votes``), merge. Bitwise ``kernels_numba.ref_conf_sym`` of
+    ``ref_den``."""
+    jit.require(isa, "simd-" + isa.name)
     nthreads = threads() if nthreads is None else nthreads
     H, W = D.shape
-    seg, Wq, nt = ref_layout(W, dilation, radius)
+    seg, Wq, nt = ref_layout(W, dilation, radius, isa)
     maxdi = int(odi.max(initial=0))
     n = H + maxdi
     Dp = np.empty((n, Wq), np.float32)
@@ -243,13 +245,18 @@ def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, nthreads=
     run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
                 for a, b in rng], nthreads)
     rng, rows_per = _ranges(H, nb)
-    hs = np.zeros((H, Wq), np.float64)
+    vpad = radius * dilation  # zero rows above and below hs: rows outside the image add +0
+    hs = np.empty((H + 2 * vpad, Wq), np.float64)
+    hs[:vpad] = 0.0
+    hs[H + vpad:] = 0.0
     den = np.empty((H, Wq), np.float64)
-    fh = jit.kernel("ref-den-h", tuple(float(x) for x in w1), isa).fn
-    run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, hs.ctypes.data, Wq)
+    w1t = tuple(float(x) for x in w1)
+    fh = jit.kernel("ref-den-h", w1t, isa).fn
+    fv = jit.kernel("ref-den-v", (dilation, w1t), isa).fn
+    ph = hs.ctypes.data + vpad * Wq * 8
+    run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, ph, Wq)
                 for a, b in rng], nthreads)
-    run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
-               nthreads)
+    run_blocks([lambda a=a, b=b: fv(ph, Wq, a, b, nt, den.ctypes.data, Wq) for a, b in rng], nthreads)
     pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
     fn = jit.kernel("ref-votes", pairs, isa).fn
     buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
