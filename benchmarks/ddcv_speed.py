@@ -9,11 +9,13 @@ and checked bitwise against the NumPy reference before timing. Printed:
 
 * host: CPU model, LLVM CPU name and vector features, the core clock measured with a scalar
   dependent-add chain (``measure_ghz``), load average (``os.getloadavg``) at start and end;
-* the backend ``backend="numba"`` runs here (``dispatch.selected_backend``) and why;
+* the backend ``backend="numba"`` runs here for each kernel family (``dispatch.selected_backend``,
+  ``variant="ddcv"`` and ``variant="ddcv-ref"``) and why;
 * per thread count, interleaved (one call of each per repeat): median and min wall time and
   median process CPU time (all threads) in ms per megapixel, and the ISA each backend ran;
   the 2-thread scaling (median 1 thread / median N threads);
-* the per-stage profile of each explicit-SIMD backend (prep, gamma, votes alone, votes + C);
+* the per-stage profile of each explicit-SIMD backend (prep, gamma, votes alone, votes + C), and
+  of ddcv-ref on each of its backends (``stage_times``: prep, gamma, permute, den, votes, merge, lr);
 * the arithmetic bound of each explicit-SIMD kernel: vector instructions of its tile loop
   (counted in its assembly) per pixel, divided by the vector ports of that width on this
   core (``PORTS``, a model of the microarchitecture, printed) and the measured clock; the
@@ -206,7 +208,7 @@ def host_header(ghz):
 
 
 def time_backends(D, R, DR, nthreads, reps, backends):
-    """Interleaved timing of every paper backend and of ddcv-ref (+ left-right step)."""
+    """Interleaved timing of every backend of ddcv, ddcv-ref and ddcv-ref + left-right step."""
     import numba
 
     from confbench.methods.ddcv.paper import ddcv_confidence
@@ -214,7 +216,7 @@ def time_backends(D, R, DR, nthreads, reps, backends):
 
     numba.set_num_threads(nthreads)
     fns = {("ddcv", b): (lambda b=b: ddcv_confidence(D, R, backend=b)) for b in backends}
-    for b in [b for b in ("simd-avx512", "numba-auto") if b in backends]:
+    for b in backends:
         fns[("ddcv-ref", b)] = lambda b=b: ddcv_ref_confidence(D, R, backend=b)
         fns[("ddcv-ref+LR", b)] = lambda b=b: ddcv_ref_confidence(D, R, DR, backend=b)
     for f in fns.values():
@@ -263,22 +265,35 @@ def kernel_bound(isa, cpu, ghz):
     return out
 
 
-def ref_kernel_bound(cpu, ghz):
-    """Bound (ms/MP, one core) of ddcv-ref's AVX-512 against-vote kernel at the defaults, and
-    its tile-loop counts printed: vector ALU ops per pixel over the 512-bit ports."""
+def ref_stage_profile(D, R, DR, backend, nthreads, reps):
+    """{stage: (median, min)} seconds of ddcv-ref + left-right step on ``backend`` per stage
+    (``ddcv_ref_confidence(stage_times=...)``), over ``reps`` runs after a warm-up."""
+    import numba
+
+    from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
+
+    numba.set_num_threads(nthreads)
+    ddcv_ref_confidence(D, R, DR, backend=backend)
+    runs = []
+    for _ in range(reps):
+        st = {}
+        ddcv_ref_confidence(D, R, DR, backend=backend, stage_times=st)
+        runs.append(st)
+    return {k: (statistics.median(r[k] for r in runs), min(r[k] for r in runs)) for k in runs[0]}
+
+
+def ref_kernel_bound(isa, cpu, ghz):
+    """(vector ALU ops / px, ports, bound ms/MP on one core, tile-loop counts) of ddcv-ref's
+    against-vote kernel for ``isa`` at the defaults (84 pairs on column-permuted maps)."""
     from confbench.methods.ddcv import jit
-    from confbench.methods.ddcv.irgen import AVX512
     from confbench.methods.ddcv.params import ref_weights_int
 
     odi, odj, wq, _ = ref_weights_int(6, 4, "gaussian", 10.0)
     pairs = tuple((int(a), int(b) // 4, int(w)) for a, b, w in zip(odi, odj, wq))
-    c = tile_loop_ops(jit.kernel("ref-votes", pairs, AVX512).asm)
-    ports = PORTS.get(cpu, {}).get(512) or 2
-    alu = c["vector ALU"] / 16
-    one = alu / ports / ghz[512]
-    print(f"\nddcv-ref against-vote kernel (simd-avx512, 84 pairs on column-permuted maps): {alu:.1f} vector "
-          f"ALU ops/px (tile loop: {dict(c)}) / {ports} ports / {ghz[512]:.2f} GHz -> bound {one:.2f} ms/MP on 1 core")
-    return one
+    c = tile_loop_ops(jit.kernel("ref-votes", pairs, isa).asm)
+    ports = PORTS.get(cpu, {}).get(isa.bits)
+    alu = c["vector ALU"] / isa.lanes
+    return alu, ports, alu / (ports or 2) / ghz[isa.bits], c
 
 
 def main(argv=None):
@@ -288,18 +303,18 @@ def main(argv=None):
     ap.add_argument("--size", default="375x1242", help="HxW")
     args = ap.parse_args(argv)
 
-    from confbench.methods.ddcv import dispatch, jit
+    from confbench.methods.ddcv import dispatch
     from confbench.methods.ddcv.paper import ddcv_confidence
     from confbench.methods.ddcv.refvariant import ddcv_ref_confidence
-
-    from confbench.methods.ddcv.refvariant import resolve_ref_backend
 
     ghz = measure_ghz()
     cpu = host_header(ghz)
     choice = dispatch.selected_backend()
-    ref_choice = resolve_ref_backend("numba", 6)
-    print(f"dispatch (backend='numba'): {choice.backend} [{choice.isa}], {choice.how}"
-          f"{' ' + choice.cache if choice.cache else ''}; measured ms/MP {choice.ms_per_mp}")
+    rc = dispatch.selected_backend(variant="ddcv-ref")
+    ref_choice = rc.backend
+    for v, c in (("ddcv", choice), ("ddcv-ref", rc)):
+        print(f"dispatch {v} (backend='numba'): {c.backend} [{c.isa}], {c.how}"
+              f"{' ' + c.cache if c.cache else ''}; measured ms/MP {c.ms_per_mp}")
     H, W = (int(x) for x in args.size.lower().split("x"))
     D, R = make_inputs(H, W)
     DR = (D + np.random.default_rng(1).normal(scale=0.5, size=D.shape)).astype(np.float32)
@@ -310,10 +325,10 @@ def main(argv=None):
     for b in backends:
         assert np.array_equal(ddcv_confidence(D, R, backend=b), ref), f"{b} differs from numpy"
     ref_lr = ddcv_ref_confidence(D, R, DR, backend="numpy")
-    for b in [b for b in ("simd-avx512", "numba-auto") if b in backends]:
+    for b in backends:
         assert np.array_equal(ddcv_ref_confidence(D, R, DR, backend=b), ref_lr), f"ddcv-ref {b} differs"
-    print(f"bitwise equal to the NumPy reference at {args.size}: ddcv on {', '.join(backends)}; "
-          "ddcv-ref (+ left-right step) on its compiled backends")
+    print(f"bitwise equal to the NumPy reference at {args.size}: ddcv and ddcv-ref (+ left-right step) "
+          f"on {', '.join(backends)}")
     npy = interleaved({"ddcv": lambda: ddcv_confidence(D, R, backend="numpy"),
                        "ddcv-ref": lambda: ddcv_ref_confidence(D, R, backend="numpy")}, 1)
     threads = [int(t) for t in args.threads.split(",")]
@@ -322,7 +337,7 @@ def main(argv=None):
     for n in threads:
         for (v, b), (med, mn, cpu_s) in res[n].items():
             isa = dispatch.isa_of(b)
-            mark = " *" if b == (choice.backend if v == "ddcv" else ref_choice) else ""
+            mark = " *" if b == (choice.backend if v == "ddcv" else ref_choice) else ""  # per family
             rows.append((v, b + mark, n, ms(med), ms(mn), ms(cpu_s), isa))
     for v, key in (("ddcv", "ddcv"), ("ddcv-ref", "ddcv-ref")):
         rows.append((v, "numpy", 1, ms(npy[key][0]), ms(npy[key][1]), ms(npy[key][2]), "NumPy reference"))
@@ -331,11 +346,11 @@ def main(argv=None):
         n0, n1 = threads[0], threads[-1]
         print(f"\nscaling {n0} -> {n1} threads (median wall): " + ", ".join(
             f"{v}[{b}] {res[n0][(v, b)][0] / res[n1][(v, b)][0]:.2f}x" for (v, b) in res[n0]))
-    report_bounds(D, R, cpu, ghz, threads, args.repeats, res, choice, ref_choice, ms)
+    report_bounds(D, R, DR, cpu, ghz, threads, args.repeats, res, choice, ref_choice, ms)
     print(f"\nat end: {uptime()}; cores available (2 concurrent spin loops / 1): {available_cores(2):.2f}")
 
 
-def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
+def report_bounds(D, R, DR, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
     from confbench.methods.ddcv import dispatch
 
     nmax = threads[-1]
@@ -362,6 +377,23 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
         med = ms(res[nmax][("ddcv", b)][0])
         print(f"  whole ddcv on {nmax} cores: bound of gamma + votes+C {tot:.2f} ms/MP (the prep pass and the "
               f"numba merge of each block's first rows excluded); measured median {med:.2f} = {med / tot:.2f}x that bound")
+    ref_bounds, ref_prof = {}, {}
+    print("\nddcv-ref + left-right step per stage, median / min ms/MP (stage_times; '*' = the ddcv-ref dispatch's choice):")
+    for b in dispatch.candidates():
+        ref_prof[b] = {}
+        for n in threads:
+            st = ref_prof[b][n] = ref_stage_profile(D, R, DR, b, n, reps)
+            print(f"  {b}{' *' if b == ref_choice else ''}, {n} thread(s): " + "; ".join(
+                f"{k} {ms(v[0]):.2f} / {ms(v[1]):.2f}" for k, v in st.items()))
+    for b, isa in dispatch.SIMD_ISA.items():
+        if b not in dispatch.candidates():
+            continue
+        alu, ports, one, c = ref_bounds[b] = ref_kernel_bound(isa, cpu, ghz)
+        print(f"ddcv-ref against-vote kernel ({b}, {isa.describe()}, 84 pairs on column-permuted maps): {alu:.1f} "
+              f"vector ALU ops/px (tile loop: {dict(c)}) / {ports or 'UNKNOWN (assumed 2)'} ports of {isa.bits} bits "
+              f"/ {ghz[isa.bits]:.2f} GHz -> bound {one:.2f} ms/MP on 1 core; " + "; ".join(
+                  f"{n} thread(s): bound {one / n:.2f}, measured median {ms(ref_prof[b][n]['votes'][0]):.2f} = "
+                  f"{ms(ref_prof[b][n]['votes'][0]) / (one / n):.2f}x" for n in threads))
     print("\ntargets:")
     b = choice.backend
     med = ms(res[nmax][("ddcv", b)][0])
@@ -386,10 +418,16 @@ def report_bounds(D, R, cpu, ghz, threads, reps, res, choice, ref_choice, ms):
     rm = ms(res[nmax][("ddcv-ref", ref_choice)][0])
     line = f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f} ({ref_choice}): "
     line += "MET" if rm <= TARGET_REF else "NOT met"
-    if ref_choice == "simd-avx512":
-        rb = ref_kernel_bound(cpu, ghz) / nmax
-        line += (f"; the arithmetic bound of its against-vote kernel alone is {rb:.2f} ms/MP on {nmax} cores"
-                 + (" (impossible on this host)" if rb > TARGET_REF else ""))
+    if ref_bounds:
+        best = min(ref_bounds, key=lambda b: ref_bounds[b][2])
+        rb = ref_bounds[best][2] / nmax
+        prep = ref_prof[best][nmax]
+        rest = sum(prep[k][1] for k in ("prep", "gamma", "permute", "den", "merge") if k in prep)
+        line += (f"; the lowest arithmetic bound of its against-vote kernel alone is {rb:.2f} ms/MP on {nmax} "
+                 f"cores ({best}) = {rb / TARGET_REF:.2f}x the target; with the other stages' measured min "
+                 f"({ms(rest):.2f} ms/MP: prep, gamma, permute, den, merge) {rb + ms(rest):.2f} ms/MP = "
+                 f"{(rb + ms(rest)) / TARGET_REF:.2f}x"
+                 + (" (not reachable on this host with these kernels)" if rb + ms(rest) > TARGET_REF else ""))
     print(line)
 
 

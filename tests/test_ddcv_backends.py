@@ -232,15 +232,18 @@ def test_ref_simd_window_limit():
                                   ddcv_ref_confidence(D, R, radius=9, backend="numpy"))
 
 
-def test_ref_qaligned_design_on_avx512_equals_reference(monkeypatch):
-    """The reference variant's against-vote design for registers without masks, generated for
-    16 lanes (mask registers), sums the same integer weights as the NumPy reference."""
+@pytest.mark.parametrize("design,rows", [("window", None), ("qaligned", None), ("prmw", None),
+                                         ("qaligned", 2), ("prmw", 3)])
+def test_ref_vote_designs_on_avx512_equal_reference(monkeypatch, design, rows):
+    """Every against-vote design of the reference variant (the AVX-512 window design, and the
+    designs for registers without masks generated for 16 lanes, in one kernel or split by
+    rows) sums the same integer weights as the NumPy reference."""
     from confbench.methods.ddcv import irgen_ref
 
     if "simd-avx512" not in SIMD:
         pytest.skip("host lacks AVX-512")
-    other = "qaligned" if irgen_ref.REF_VOTE_DESIGN["avx512"] == "window" else "window"
-    monkeypatch.setitem(irgen_ref.REF_VOTE_DESIGN, "avx512", other)
+    monkeypatch.setitem(irgen_ref.REF_VOTE_DESIGN, "avx512", design)
+    monkeypatch.setitem(irgen_ref.REF_ROWS_PER_KERNEL, "avx512", rows)
     monkeypatch.setattr(jit, "_CACHE", {})
     for kw in (dict(), dict(radius=8, dilation=2), dict(radius=2, dilation=3)):
         D, R = _random(29, 101, 3)

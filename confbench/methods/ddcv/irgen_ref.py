@@ -151,15 +151,67 @@ def ir_ref_votes_qaligned(pairs, isa: Isa) -> str:
     return ir.text(nxt, decls=_MASK_CMP_DECL if isa.masked else "")
 
 
-#: the against-vote design per ISA: "window" (:func:`ir_ref_votes_avx512`; mask registers) or
-#: "qaligned" (:func:`ir_ref_votes_qaligned`)
-REF_VOTE_DESIGN = {"avx512": "window", "avx2": "qaligned"}
+def ir_ref_votes_prmw(pairs, isa: Isa) -> str:
+    """Variant of :func:`ir_ref_votes_qaligned` without the carried window: each per-b sum of
+    p's weights is added straight to the buffer at columns [j - b, j - b + N) (one unaligned
+    read-modify-write per b and tile). Same pairs, same integer sums."""
+    ir = _IR(isa)
+    N = isa.lanes
+    VI = f"<{N} x i32>"
+    th, base, bbase, rows = _ref_prologue(ir, pairs)
+    _tile_head(ir, ())
+    j = ir.e(f"mul i64 %t, {N}")
+    qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
+    qacc = {a: "zeroinitializer" for a in rows}
+
+    def add_to_buf(a, jj, v):  # buffer[row a, PAD + jj : + N] += v (int32)
+        _rmw(ir, ir.e(f"getelementptr i32, ptr {bbase[a]}, i64 {jj}"), VI, v, 4)
+
+    for b in sorted({b for _, b, _ in pairs}):
+        pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
+        ps = "zeroinitializer"
+        for a, w in [(a, w) for a, bb, w in pairs if bb == b]:
+            m = ir.e(f"sext <{N} x i1> {_ref_against(ir, pr, pd, qv[a][0], qv[a][1], th)} to {VI}")
+            v = ir.e(f"and {VI} {m}, {_const(N, 'i32', w)}")
+            ps = ir.e(f"add {VI} {ps}, {v}")
+            qacc[a] = ir.e(f"add {VI} {qacc[a]}, {v}")
+        add_to_buf(0, ir.e(f"sub i64 {j}, {b}") if b else j, ps)
+    for a in rows:
+        add_to_buf(a, j, qacc[a])
+    _close_loops(ir)
+    return ir.text(decls=_MASK_CMP_DECL if isa.masked else "")
+
+
+#: the against-vote design per ISA: "window" (:func:`ir_ref_votes_avx512`; mask registers),
+#: "qaligned" (:func:`ir_ref_votes_qaligned`) or "prmw" (:func:`ir_ref_votes_prmw`). Chosen by
+#: measurement on a Skylake-SP host (kernel alone, thread CPU time, 375×1242): AVX-512
+#: qaligned 40 ms/MP vs window 48; AVX2 prmw in kernels of 4 rows 82–109 vs qaligned 98–121
+#: (every design is tested bitwise on AVX-512 hosts)
+REF_VOTE_DESIGN = {"avx512": "qaligned", "avx2": "prmw"}
+
+
+#: window rows (di) per compiled against-vote kernel by ISA: the AVX2 kernel for all 7 rows of
+#: the default window keeps more values live than 16 ymm registers hold (its q tiles and
+#: accumulators), so the pairs are split by row into kernels run one after the other on each
+#: block (integer sums: the same numbers); None = one kernel
+REF_ROWS_PER_KERNEL = {"avx512": None, "avx2": 4}
+
+
+def ref_vote_groups(pairs, isa: Isa):
+    """The forward pairs split into the kernels run for ``isa`` (:data:`REF_ROWS_PER_KERNEL`)."""
+    n = REF_ROWS_PER_KERNEL[isa.name]
+    if n is None:
+        return [tuple(pairs)]
+    rows = sorted({a for a, _, _ in pairs})
+    return [tuple(p for p in pairs if p[0] in rows[k:k + n]) for k in range(0, len(rows), n)]
 
 
 def ir_ref_votes(pairs, isa: Isa) -> str:
     """The reference variant's against-vote kernel IR for ``isa`` (by :data:`REF_VOTE_DESIGN`)."""
     if REF_VOTE_DESIGN[isa.name] == "window":
         return ir_ref_votes_avx512(pairs)
+    if REF_VOTE_DESIGN[isa.name] == "prmw":
+        return ir_ref_votes_prmw(pairs, isa)
     return ir_ref_votes_qaligned(pairs, isa)
 
 

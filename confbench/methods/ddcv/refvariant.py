@@ -33,7 +33,7 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
                         gamma: Optional[float] = None, gamma_radius: int = 1,
                         lr_check: bool = True, lr_quantile: float = 0.85,
                         prior_orientation: str = "closer", backend: str = "numba",
-                        return_gamma: bool = False):
+                        return_gamma: bool = False, stage_times: Optional[dict] = None):
     """DDCV, variant *reference* (the authors' code; see the package docstring).
 
     disp: (H, W) left disparity in pixels (valid where finite and > 0); rel: (H, W) relative
@@ -45,7 +45,10 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
     gamma: fix instead of estimating; gamma_radius: window of the gamma means (1 → 3×3).
     lr_quantile: left-right threshold quantile. backend: one of :data:`REF_BACKENDS` ("numba":
     the host's measured choice for ddcv-ref; a SIMD backend the host cannot run, or with
-    radius > 8, is a ConfigError). Returns float32 (H, W) in [0, 1].
+    radius > 8, is a ConfigError). stage_times: optional dict to which the wall seconds of each
+    stage are added (profiling: "prep", "gamma", "den", "conf", "lr"; on the SIMD backends
+    the confidence pass is split into "permute", "den" (Σw), "votes", "merge", and "conf"
+    keeps only the rest). Returns float32 (H, W) in [0, 1].
     """
     check_choice("backend", backend, REF_BACKENDS)
     check_choice("prior_orientation", prior_orientation, ORIENT)
@@ -74,10 +77,12 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
     if H == 0 or W == 0:
         out = np.zeros((H, W), np.float32)
         return (out, float("nan")) if return_gamma else out
+    laps = runtime.Laps(stage_times)
     out, gamma, Dq = _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius,
-                               vals, prior_orientation == "farther", backend)
+                               vals, prior_orientation == "farther", backend, laps)
     if right is not None and lr_check:  # Dq: the prepared float32 left disparity
         out[lr_unconfident(Dq, right, lr_quantile, backend=backend)] = np.float32(0)  # own array
+        laps("lr")
     return (out, gamma) if return_gamma else out
 
 
@@ -111,14 +116,14 @@ def _stages(backend):
     if backend == "numpy":
         return dict(prep=_with_d0(reference.prep_ref), gamma=reference.gamma_rows_clamped,
                     den=reference.ref_den,
-                    conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation:
+                    conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation, laps:
                     reference.ref_conf(D, R, den, odi, odj, wq, scale, *th))
     simd = backend in dispatch.SIMD_ISA
 
-    def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation):
+    def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation, laps):
         if simd:
             return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation,
-                                         dispatch.SIMD_ISA[backend])
+                                         dispatch.SIMD_ISA[backend], laps=laps)
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
     def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel on the pool
@@ -135,23 +140,29 @@ def _stages(backend):
 
 
 def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius, vals, negate,
-              backend):
-    """(conf, gamma, prepared D) of the reference variant (before the left-right step)."""
+              backend, laps):
+    """(conf, gamma, prepared D) of the reference variant (before the left-right step);
+    ``laps``: a ``runtime.Laps`` stopwatch."""
     f = _stages(resolve_ref_backend(backend, radius))
     D, R, D0 = f["prep"](D, R, negate)
+    laps("prep")
     if gamma is None:
         odi, odj = window_offsets(gamma_radius, 1)
         odi, odj = np.concatenate([odi, [0]]), np.concatenate([odj, [0]])  # all 9 taps, as the code
         rR, rD, nR, nD = f["gamma"](D0, R, odi, odj)
         sR, sD, cR, cD = (float(np.sum(x)) for x in (rR, rD, nR, nD))
         gamma = gamma_from_sums(sR / cR if cR > 0 else 0.0, sD / cD if cD > 0 else 0.0)
+    laps("gamma")
     f32 = np.float32
     w1 = ref_weights_1d(radius, weights, spatial_sigma)
     odi, odj, wq, shift = ref_weights_int(radius, dilation, weights, spatial_sigma)
     th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
           f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
     den = f["den"](D, R, w1, radius, dilation)
-    return f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, th, radius, dilation), gamma, D
+    laps("den")  # (the SIMD backends form Σw inside "conf", in their laps "permute" .. "merge")
+    out = f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, th, radius, dilation, laps)
+    laps("conf")
+    return out, gamma, D
 
 
 def lr_unconfident(disp_left, disp_right, quantile: float = 0.85, backend: str = "numba") -> np.ndarray:

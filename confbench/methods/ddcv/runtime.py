@@ -19,10 +19,11 @@ in the reference's per-pixel order, the same float32 thresholds.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
-from . import irgen, jit
+from . import irgen, irgen_ref, jit
 from . import kernels_numba as K
 from .irgen import PAD, VOTE_REACH, Isa
 from .params import PaperSpec, gamma_from_sums, kernel_ready, tap_weights, window_offsets
@@ -74,6 +75,22 @@ def run_blocks(jobs, nthreads):
     work()
     for f in futures:
         f.result()
+
+
+class Laps:
+    """Stage stopwatch: ``laps("name")`` adds the wall seconds since the previous lap (or since
+    construction) to ``times["name"]``; does nothing when ``times`` is None (profiling hook of
+    the reference variant's pipeline, read by ``benchmarks/ddcv_speed.py``)."""
+
+    def __init__(self, times=None):
+        self.times = times
+        self.t = time.perf_counter()
+
+    def __call__(self, name):
+        if self.times is not None:
+            now = time.perf_counter()
+            self.times[name] = self.times.get(name, 0.0) + now - self.t
+            self.t = now
 
 
 def _ranges(n, nb):
@@ -225,14 +242,16 @@ def ref_simd_ok(radius) -> bool:
 
 
 def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa = irgen.AVX512,
-                  nthreads=None):
+                  nthreads=None, laps=None):
     """Reference-variant confidence (before the left-right step) on the explicit-SIMD kernels
     for ``isa``: column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image
     layout, NaN = invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ir_ref_den_v``,
     the same float64 operations as ``kernels_numba.ref_den``), symmetric integer
     against-weights (``ir_ref_votes``), merge. Bitwise ``kernels_numba.ref_conf_sym`` of
-    ``ref_den``."""
+    ``ref_den``. ``laps``: an optional :class:`Laps` (stages "permute", "den", "votes",
+    "merge")."""
     jit.require(isa, "simd-" + isa.name)
+    laps = laps or Laps()
     nthreads = threads() if nthreads is None else nthreads
     H, W = D.shape
     seg, Wq, nt = ref_layout(W, dilation, radius, isa)
@@ -244,6 +263,7 @@ def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa 
     rng, _ = _ranges(n, nb)
     run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
                 for a, b in rng], nthreads)
+    laps("permute")
     rng, rows_per = _ranges(H, nb)
     vpad = radius * dilation  # zero rows above and below hs: rows outside the image add +0
     hs = np.empty((H + 2 * vpad, Wq), np.float64)
@@ -257,16 +277,23 @@ def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa 
     run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, ph, Wq)
                 for a, b in rng], nthreads)
     run_blocks([lambda a=a, b=b: fv(ph, Wq, a, b, nt, den.ctypes.data, Wq) for a, b in rng], nthreads)
+    laps("den")
     pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
-    fn = jit.kernel("ref-votes", pairs, isa).fn
+    fns = [jit.kernel("ref-votes", g, isa).fn for g in irgen_ref.ref_vote_groups(pairs, isa)]
     buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
     pR, pD = Rp.ctypes.data, Dp.ctypes.data
     t = [float(x) for x in th]
-    run_blocks([lambda k=k, a=a, b=b: fn(pR, pD, Wq, a, b, nt, buf[k].ctypes.data, Wq, *t)
-                for k, (a, b) in enumerate(rng)], nthreads)
+
+    def votes(k, a, b):
+        for fn in fns:
+            fn(pR, pD, Wq, a, b, nt, buf[k].ctypes.data, Wq, *t)
+
+    run_blocks([lambda k=k, a=a, b=b: votes(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
+    laps("votes")
     out = np.empty((H, W), np.float32)
     run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
                                                   out, a, b) for a, b in rng], nthreads)
+    laps("merge")
     return out
 
 
