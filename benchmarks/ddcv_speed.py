@@ -15,7 +15,7 @@ and checked bitwise against the NumPy reference before timing. Printed:
   median process CPU time (all threads) in ms per megapixel, and the ISA each backend ran;
   the 2-thread scaling (median 1 thread / median N threads);
 * the per-stage profile of each explicit-SIMD backend (prep, gamma, votes alone, votes + C), and
-  of ddcv-ref on each of its backends (``stage_times``: prep, gamma, permute, den, votes, merge, lr);
+  of ddcv-ref on each of its backends (``stage_times``: prep, gamma, den, votes, merge, lr);
 * the arithmetic bound of each explicit-SIMD kernel: vector instructions of its tile loop
   (counted in its assembly) per pixel, divided by the vector ports of that width on this
   core (``PORTS``, a model of the microarchitecture, printed) and the measured clock; the
@@ -422,10 +422,10 @@ def report_bounds(D, R, DR, cpu, ghz, threads, reps, res, choice, ref_choice, ms
         best = min(ref_bounds, key=lambda b: ref_bounds[b][2])
         rb = ref_bounds[best][2] / nmax
         prep = ref_prof[best][nmax]
-        rest = sum(prep[k][1] for k in ("prep", "gamma", "permute", "den", "merge") if k in prep)
+        rest = sum(prep[k][1] for k in ("prep", "gamma", "den", "merge"))
         line += (f"; the lowest arithmetic bound of its against-vote kernel alone is {rb:.2f} ms/MP on {nmax} "
                  f"cores ({best}) = {rb / TARGET_REF:.2f}x the target; with the other stages' measured min "
-                 f"({ms(rest):.2f} ms/MP: prep, gamma, permute, den, merge) {rb + ms(rest):.2f} ms/MP = "
+                 f"({ms(rest):.2f} ms/MP: prep, gamma, den, merge) {rb + ms(rest):.2f} ms/MP = "
                  f"{(rb + ms(rest)) / TARGET_REF:.2f}x"
                  + (" (not reachable on this host with these kernels)" if rb + ms(rest) > TARGET_REF else ""))
     print(line)

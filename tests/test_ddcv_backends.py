@@ -92,12 +92,13 @@ def test_kernels_use_their_instruction_set(isa):
     odi, odj, wq, _ = ref_weights_int(6, 4, "gaussian", 10.0)
     kernels = {"gamma": s.forward_pairs(True), "votes": s.forward_pairs(),
                "ref-votes": tuple((int(a), int(b) // 4, int(w)) for a, b, w in zip(odi, odj, wq)),
-               "ref-den-h": w1, "ref-den-v": (4, w1)}
+               "ref-den-h": w1, "ref-den-v": (4, w1),
+               "ref-gamma": ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1), (0, 0))}
     for kind, offsets in kernels.items():
         asm = jit.kernel(kind, offsets, isa).asm
         zmm, ymm = len(re.findall(r"%zmm\d+", asm)), len(re.findall(r"%ymm\d+", asm))
         kreg = len(re.findall(r"%k[1-7]\b", asm))
-        many = 100 if kind in ("gamma", "votes", "ref-votes") else 10
+        many = 100 if kind in ("gamma", "votes", "ref-votes", "ref-gamma") else 10
         if isa is AVX2:
             assert zmm == 0 and kreg == 0 and ymm > many, (kind, zmm, kreg, ymm)
         else:
@@ -313,3 +314,16 @@ def test_backend_record_for_run_records():
     assert backend_record("ddcv-ref", {"radius": 9})["backend"] == "numba-auto"
     with pytest.raises(ConfigError):
         backend_record("ddcv", {"backend": "simd-avx2", "weights": "gaussian"})
+
+
+def test_ref_edge_values_every_backend():
+    """ddcv-ref on all-NaN, all-zero, constant and infinite maps, 1-row / 1-column frames and
+    tile tails of every length: every backend bitwise equal to the reference (gamma too)."""
+    H, W = 6, 37
+    z = np.zeros((H, W), np.float32)
+    for D, R in [(np.full((H, W), np.nan, np.float32), z), (z, z), (z + 5, z + 1),
+                 (np.full((H, W), np.inf, np.float32), z), (z + 3, np.full((H, W), -np.inf, np.float32))]:
+        _check_ref(D, R)
+    for shape in [(1, 1242), (375, 1), (1, 16), (16, 1), (2, 2), (3, 17), (4, 33)]:
+        D, R = _random(*shape, seed=5)
+        _check_ref(np.abs(D), R)

@@ -274,3 +274,63 @@ def ir_ref_den_v(w1, dilation, isa: Isa = AVX512) -> str:
     ir.raw(f"  store {VD} {acc}, ptr {ir.e(f'getelementptr double, ptr {drow}, i64 {j}')}, align 8")
     _close_loops(ir)
     return ir.text()
+
+
+def ir_ref_gamma(offsets, isa: Isa = AVX512) -> str:
+    """IR of ``kernel(R, D, Wg, r0, r1, nt, W, rowsR, rowsD, rowsN)``: the reference variant's
+    gamma sums (``reference.gamma_rows_clamped``) on edge-replicated copies: ``R``/``D`` point
+    at image pixel (0, 0) of maps padded by one replicated row / column on every side (row
+    stride Wg; ``D`` the disparity with 0 for invalid, finite). For each row i in [r0, r1) and
+    each pixel p of its ``nt`` tiles: over ``offsets`` (di, dj in {-1, 0, 1}, in this order)
+    the float64 sums of ``|R(q) - R(p)|`` where not NaN (and their number) and of
+    ``|D(q) - D(p)|`` (float32 differences widened exactly); then the row sums in column order
+    (a scalar float64 chain over the lanes, lanes at columns >= W masked to +0, which adds
+    nothing to sums >= +0) into ``rowsR[i]`` / ``rowsD[i]`` and the count into ``rowsN[i]``
+    (float64 of an exact integer)."""
+    ir = _IR(isa)
+    VF, N = ir.VF, isa.lanes
+    VD, VI, B = f"<{N} x double>", f"<{N} x i32>", f"<{N} x i1>"
+    ir.raw("define void @kernel(ptr noalias %R, ptr noalias %D, i64 %Wg, i64 %r0, i64 %r1, i64 %nt, "
+           "i64 %W, ptr noalias %rowsR, ptr noalias %rowsD, ptr noalias %rowsN) #0 {", "entry:")
+    _row_head(ir)
+    rows = sorted({a for a, _ in offsets} | {0})
+    base = {}
+    for a in rows:
+        ia = ir.e(f"add i64 %i, {a}")
+        base[a] = (ir.row_ptr("%R", "float", ia, "%Wg", 0), ir.row_ptr("%D", "float", ia, "%Wg", 0))
+    wv = ir.e(f"shufflevector <{N} x i64> {ir.e(f'insertelement <{N} x i64> poison, i64 %W, i32 0')}, "
+              f"<{N} x i64> poison, <{N} x i32> zeroinitializer")
+    lanes = "<" + ", ".join(f"i64 {k}" for k in range(N)) + ">"
+    _tile_head(ir, (("sumR", "double", "0.0"), ("sumD", "double", "0.0"), ("cnt", VI, "zeroinitializer")))
+    j = ir.e(f"mul i64 %t, {N}")
+    pr, pd = ir.load(base[0][0], j, 0), ir.load(base[0][1], j, 0)
+    jv = ir.e(f"shufflevector <{N} x i64> {ir.e(f'insertelement <{N} x i64> poison, i64 {j}, i32 0')}, "
+              f"<{N} x i64> poison, <{N} x i32> zeroinitializer")
+    inside = ir.e(f"icmp slt <{N} x i64> {ir.e(f'add <{N} x i64> {jv}, {lanes}')}, {wv}")
+    accR, accD, cnt = "zeroinitializer", "zeroinitializer", "%cnt"
+    for a, b in offsets:
+        dr = ir.e(f"fsub {VF} {ir.load(base[a][0], j, b)}, {pr}")
+        dd = ir.e(f"fsub {VF} {ir.load(base[a][1], j, b)}, {pd}")
+        ok = ir.e(f"and {B} {ir.e(f'fcmp ord {VF} {dr}, zeroinitializer')}, {inside}")
+        xr = ir.e(f"fpext {VF} {ir.fabs(dr)} to {VD}")
+        accR = ir.e(f"fadd {VD} {accR}, {ir.e(f'select {B} {ok}, {VD} {xr}, {VD} zeroinitializer')}")
+        cnt = ir.e(f"add {VI} {cnt}, {ir.e(f'zext {B} {ok} to {VI}')}")
+        accD = ir.e(f"fadd {VD} {accD}, {ir.e(f'fpext {VF} {ir.fabs(dd)} to {VD}')}")
+    accD = ir.e(f"select {B} {inside}, {VD} {accD}, {VD} zeroinitializer")
+    nxt = {"%NEXT_cnt": cnt}
+    for name, acc in (("R", accR), ("D", accD)):
+        tot = f"%sum{name}"
+        for lane in range(N):
+            tot = ir.e(f"fadd double {tot}, {ir.e(f'extractelement {VD} {acc}, i32 {lane}')}")
+        nxt[f"%NEXT_sum{name}"] = tot
+    tail = _IR(isa)
+    tail.n = ir.n + 10_000
+    n = "0"
+    for lane in range(N):
+        n = tail.e(f"add i32 {n}, {tail.e(f'extractelement {VI} %cnt, i32 {lane}')}")
+    nf = tail.e(f"sitofp i32 {n} to double")
+    tail.raw("  %pRi = getelementptr double, ptr %rowsR, i64 %i", "  %pDi = getelementptr double, ptr %rowsD, i64 %i",
+             "  %pNi = getelementptr double, ptr %rowsN, i64 %i", "  store double %sumR, ptr %pRi, align 8",
+             "  store double %sumD, ptr %pDi, align 8", f"  store double {nf}, ptr %pNi, align 8")
+    _close_loops(ir, tail.lines)
+    return ir.text(nxt)

@@ -78,6 +78,7 @@ _PROTO = {
     "votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F"),
     "ref-den-h": (None, "P", "P", "I", "I", "I", "I", "P", "I"),
     "ref-den-v": (None, "P", "I", "I", "I", "I", "P", "I"),
+    "ref-gamma": (None, "P", "P", "I", "I", "I", "I", "I", "P", "P", "P"),
     "ref-votes": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "F"),
     "votes-fused": (None, "P", "P", "I", "I", "I", "I", "P", "I", "F", "F", "F", "F", "P", "P", "I",
                     "I", "F", "I"),
@@ -88,7 +89,8 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
     """The compiled ``kind`` kernel for ``isa``, compiled at first use in the process (a few
     hundred ms) and cached. ``offsets`` by kind: "gamma" | "votes" | "votes-fused": the forward
     (di, dj) pairs; "ref-votes": (di, dj permuted, integer weight) triples; "ref-den-h": the
-    float64 tap weights w1; "ref-den-v": (dilation, w1 tuple). Raises ConfigError when the
+    float64 tap weights w1; "ref-den-v": (dilation, w1 tuple); "ref-gamma": the gamma
+    window's (di, dj) within one pixel, centre included, in the reference's order. Raises ConfigError when the
     host cannot run ``isa``."""
     key = (kind, tuple(offsets), isa.name, bool(printed))
     with _LOCK:
@@ -106,6 +108,8 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
             text = irgen_ref.ir_ref_den_h(list(offsets), isa)
         elif kind == "ref-den-v":
             text = irgen_ref.ir_ref_den_v(list(offsets[1]), offsets[0], isa)
+        elif kind == "ref-gamma":
+            text = irgen_ref.ir_ref_gamma(list(offsets), isa)
         else:
             text = irgen.ir_votes(list(offsets), printed, isa, fuse=kind == "votes-fused")
         tm = _target_machine(isa)

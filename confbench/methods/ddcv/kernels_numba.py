@@ -321,87 +321,6 @@ def gamma_rows_clamped(D, R, odi, odj):
     return rowsR, rowsD, rowsNR, rowsND
 
 
-@njit(inline="always")
-def _gamma_tap(qr, qd, pr, pd, sR, sD, n):
-    """One tap of ``gamma_rows_clamped``: |dR| (unless NaN) and |dD| added in float64."""
-    dr = qr - pr
-    ok = dr == dr
-    sR += np.float64(abs(dr)) if ok else 0.0
-    n += 1 if ok else 0
-    sD += np.float64(abs(qd - pd))
-    return sR, sD, n
-
-
-@njit(inline="always")
-def _gamma_px9(rm, r0, rp, dm, d0, dp, jm, j, jp, accR, accD, cntR):
-    """The 9 taps of ``gamma_rows_clamped`` for the 3×3 window plus the centre, in its offset
-    order ((-1,-1), (-1,0), (-1,1), (0,-1), (0,1), (1,-1), (1,0), (1,1), (0,0)); rows
-    ``rm/r0/rp`` (and ``dm/d0/dp``) and columns ``jm/j/jp`` already clamped."""
-    pr = r0[j]
-    pd = d0[j]
-    sR, sD, n = _gamma_tap(rm[jm], dm[jm], pr, pd, 0.0, 0.0, 0)
-    sR, sD, n = _gamma_tap(rm[j], dm[j], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(rm[jp], dm[jp], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(r0[jm], d0[jm], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(r0[jp], d0[jp], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(rp[jm], dp[jm], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(rp[j], dp[j], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(rp[jp], dp[jp], pr, pd, sR, sD, n)
-    sR, sD, n = _gamma_tap(r0[j], d0[j], pr, pd, sR, sD, n)
-    accR[j] = sR
-    accD[j] = sD
-    cntR[j] = n
-
-
-@njit(cache=True, nogil=True)
-def gamma_rows_clamped3(D, R, rowsR, rowsD, rowsNR, rowsND, r0, r1):
-    """Rows [r0, r1) of ``gamma_rows_clamped`` for its default offsets (the 3×3 window and the
-    centre, ``refvariant``'s gamma_radius = 1) into the per-row outputs, the same numbers:
-    per-pixel float64 sums in the same tap order, the taps unrolled."""
-    H, W = D.shape
-    accR = np.empty(W, np.float64)
-    accD = np.empty(W, np.float64)
-    cntR = np.empty(W, np.int64)
-    for i in range(r0, r1):
-        im, ip = max(i - 1, 0), min(i + 1, H - 1)
-        rm, r0_, rp, dm, d0, dp = R[im], R[i], R[ip], D[im], D[i], D[ip]
-        for j in range(1, W - 1):
-            _gamma_px9(rm, r0_, rp, dm, d0, dp, j - 1, j, j + 1, accR, accD, cntR)
-        _gamma_px9(rm, r0_, rp, dm, d0, dp, 0, 0, min(1, W - 1), accR, accD, cntR)
-        if W > 1:
-            _gamma_px9(rm, r0_, rp, dm, d0, dp, W - 2, W - 1, W - 1, accR, accD, cntR)
-        sR = 0.0
-        sD = 0.0
-        nR = 0
-        for j in range(W):
-            sR += accR[j]
-            sD += accD[j]
-            nR += cntR[j]
-        rowsR[i] = sR
-        rowsD[i] = sD
-        rowsNR[i] = nR
-        rowsND[i] = 9 * W
-
-
-@njit(cache=True, nogil=True)
-def prep_ref_rows(D, R, negate, Do, Ro, D0, r0, r1):
-    """Rows [r0, r1) of ``prep_ref`` (D NaN where non-finite or <= 0, R NaN where non-finite)
-    and of ``D0`` (the prepared D with 0 for NaN: the disparity the authors' gamma sees)."""
-    nan = np.float32(np.nan)
-    zero = np.float32(0.0)
-    W = D.shape[1]
-    for i in range(r0, r1):
-        for j in range(W):
-            d = np.float32(D[i, j])
-            r = np.float32(R[i, j])
-            if negate:
-                r = -r
-            ok = np.isfinite(d) and d > zero
-            Do[i, j] = d if ok else nan
-            D0[i, j] = d if ok else zero
-            Ro[i, j] = r if np.isfinite(r) else nan
-
-
 # --------------------------------------------------------------------------------------------
 # votes
 # --------------------------------------------------------------------------------------------
@@ -896,29 +815,64 @@ def col_counts(Dp, centre, radius, c):
 
 
 @njit(cache=True, nogil=True)
-def ref_permute_rows(Dq, Rq, Dp, Rp, r0, r1, pad_left, dil, seg):
-    """Rows [r0, r1) of the column-permuted NaN-padded copies ``Dp``/``Rp`` of the prepared
-    reference-variant maps (``prep_ref``): image column j at ``pad_left + (j % dil)·seg +
-    j // dil`` (each residue class modulo the dilation contiguous), NaN elsewhere and in the
-    rows >= H (the explicit-SIMD reference kernel's input, ``irgen_ref.ir_ref_votes_avx512``)."""
-    H, W = Dq.shape
-    Wp = Dp.shape[1]
+def ref_prep_simd_rows(D, R, negate, Do, Ro, Dg, Rg, Dp, Rp, r0, r1, pad_left, dil, seg):
+    """Image rows [r0, r1) of the explicit-SIMD reference pipeline's prepared maps, in one pass:
+    ``Do``/``Ro`` (H, W) as ``prep_ref`` (D NaN where non-finite or <= 0, R NaN where
+    non-finite); ``Dg``/``Rg`` (H + 2, Wg) the gamma kernel's edge-replicated copies of D0 (the
+    prepared D with 0 for NaN) and R: image pixel (i, j) at (i + 1, j + 1), row 0 / H + 1 and
+    column 0 / W + 1 replicating the image edge, 0 beyond; ``Dp``/``Rp`` (H + maxdi, Wq) the
+    column-permuted NaN-padded copies (image column j at ``pad_left + (j % dil)·seg + j // dil``,
+    each residue class modulo the dilation contiguous, NaN elsewhere and in the rows >= H,
+    written with the last image row), the against-vote and weight-sum kernels' input."""
+    H, W = D.shape
+    n, Wp = Dp.shape
+    Wg = Dg.shape[1]
     nan = np.float32(np.nan)
+    zero = np.float32(0.0)
     for i in range(r0, r1):
+        dg = Dg[i + 1]
+        rg = Rg[i + 1]
+        for j in range(W):
+            d = np.float32(D[i, j])
+            r = np.float32(R[i, j])
+            if negate:
+                r = -r
+            ok = np.isfinite(d) and d > zero
+            d = d if ok else nan
+            r = r if np.isfinite(r) else nan
+            Do[i, j] = d
+            Ro[i, j] = r
+            dg[j + 1] = d if ok else zero
+            rg[j + 1] = r
+        dg[0] = dg[1]
+        rg[0] = rg[1]
+        dg[W + 1] = dg[W]
+        rg[W + 1] = rg[W]
+        for j in range(W + 2, Wg):
+            dg[j] = zero
+            rg[j] = zero
+        if i == 0:
+            Dg[0] = dg
+            Rg[0] = rg
+        if i == H - 1:
+            Dg[H + 1] = dg
+            Rg[H + 1] = rg
+        last = n if i == H - 1 else i + 1
+        for k in range(i, last):
+            dr = Dp[k]
+            rr = Rp[k]
+            for j in range(Wp):
+                dr[j] = nan
+                rr[j] = nan
+        dq = Do[i]
+        rq = Ro[i]
         dr = Dp[i]
         rr = Rp[i]
-        for j in range(Wp):
-            dr[j] = nan
-            rr[j] = nan
-        if i >= H:
-            continue
-        dq = Dq[i]
-        rq = Rq[i]
-        for r in range(dil):
-            k0 = pad_left + r * seg
-            for q in range((W - r + dil - 1) // dil):
-                dr[k0 + q] = dq[q * dil + r]
-                rr[k0 + q] = rq[q * dil + r]
+        for c in range(dil):
+            k0 = pad_left + c * seg
+            for q in range((W - c + dil - 1) // dil):
+                dr[k0 + q] = dq[q * dil + c]
+                rr[k0 + q] = rq[q * dil + c]
 
 
 @njit(cache=True, nogil=True)

@@ -47,8 +47,8 @@ def ddcv_ref_confidence(disp, rel, right=None, *, radius: int = 6, dilation: int
     the host's measured choice for ddcv-ref; a SIMD backend the host cannot run, or with
     radius > 8, is a ConfigError). stage_times: optional dict to which the wall seconds of each
     stage are added (profiling: "prep", "gamma", "den", "conf", "lr"; on the SIMD backends
-    the confidence pass is split into "permute", "den" (Σw), "votes", "merge", and "conf"
-    keeps only the rest). Returns float32 (H, W) in [0, 1].
+    the confidence pass is split into "den" (Σw), "votes", "merge", and "conf" keeps only the
+    rest). Returns float32 (H, W) in [0, 1].
     """
     check_choice("backend", backend, REF_BACKENDS)
     check_choice("prior_orientation", prior_orientation, ORIENT)
@@ -103,7 +103,7 @@ def resolve_ref_backend(backend, radius):
 
 
 def _with_d0(prep):
-    def run(D, R, negate):
+    def run(D, R, negate, radius, dilation, maxdi):
         D, R = prep(D, R, negate)
         return D, R, np.where(D == D, D, np.float32(0))  # the disparity the authors' gamma sees
     return run
@@ -112,31 +112,39 @@ def _with_d0(prep):
 def _stages(backend):
     """The stage functions of the reference variant for a concrete ``backend``: the NumPy
     reference, numba's parallel kernels ("numba-auto"), or (a SIMD backend) every stage on the
-    runtime's thread pool with that ISA's explicit-SIMD kernels."""
+    runtime's thread pool with that ISA's explicit-SIMD kernels. ``prep`` returns (D, R, aux):
+    the prepared maps and what ``gamma`` and ``conf`` take besides (D0, the disparity with 0
+    for invalid; on the SIMD backends the ``runtime.RefMaps``)."""
     if backend == "numpy":
         return dict(prep=_with_d0(reference.prep_ref), gamma=reference.gamma_rows_clamped,
                     den=reference.ref_den,
-                    conf=lambda D, R, den, odi, odj, wq, scale, th, radius, dilation, laps:
+                    conf=lambda D, R, aux, den, odi, odj, wq, scale, th, radius, dilation, laps:
                     reference.ref_conf(D, R, den, odi, odj, wq, scale, *th))
-    simd = backend in dispatch.SIMD_ISA
+    if backend in dispatch.SIMD_ISA:
+        isa = dispatch.SIMD_ISA[backend]
 
-    def conf(D, R, den, odi, odj, wq, scale, th, radius, dilation, laps):
-        if simd:
-            return runtime.ref_conf_simd(D, R, den, odi, odj, wq, scale, th, radius, dilation,
-                                         dispatch.SIMD_ISA[backend], laps=laps)
+        def prep(D, R, negate, radius, dilation, maxdi):
+            P = runtime.ref_prep_simd(D, R, negate, radius, dilation, maxdi)
+            return P.D, P.R, P
+
+        def gamma(P, R, odi, odj):  # a window within one pixel: the IR kernel on the pool
+            if max(np.abs(odi).max(), np.abs(odj).max()) <= 1:
+                return runtime.ref_gamma_simd(P, tuple(zip(odi.tolist(), odj.tolist())), isa)
+            H, W = P.D.shape
+            return K.gamma_rows_clamped(np.ascontiguousarray(P.Dg[1:H + 1, 1:W + 1]), R, odi, odj)
+
+        def conf(D, R, P, den, odi, odj, wq, scale, th, radius, dilation, laps):
+            return runtime.ref_conf_simd(P, den, odi, odj, wq, scale, th, radius, dilation, isa, laps=laps)
+
+        # Σw is formed on the permuted maps inside ref_conf_simd: the den stage passes w1 on
+        return dict(prep=prep, gamma=gamma, den=lambda D, R, w1, radius, dilation: w1, conf=conf)
+
+    def conf(D, R, aux, den, odi, odj, wq, scale, th, radius, dilation, laps):
         return K.ref_conf_sym(D, R, den, odi, odj, wq, scale, *th, nblocks(D.shape[0], threads()))
 
-    def gamma(D0, R, odi, odj):  # the default 3×3 window + centre: the unrolled kernel on the pool
-        if simd and len(odi) == 9:
-            return runtime.ref_gamma3(D0, R)
-        return K.gamma_rows_clamped(D0, R, odi, odj)
-
-    if simd:
-        # Σw is formed on the permuted maps inside ref_conf_simd: the den stage passes w1 on
-        return dict(prep=runtime.ref_prep, gamma=gamma, den=lambda D, R, w1, radius, dilation: w1,
-                    conf=conf)
     return dict(prep=_with_d0(lambda D, R, neg: K.prep_ref(kernel_ready(D), kernel_ready(R), bool(neg))),
-                gamma=gamma, den=K.ref_den, conf=conf)
+                gamma=lambda D0, R, odi, odj: K.gamma_rows_clamped(D0, R, odi, odj), den=K.ref_den,
+                conf=conf)
 
 
 def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radius, vals, negate,
@@ -144,23 +152,23 @@ def _ref_conf(D, R, radius, dilation, weights, spatial_sigma, gamma, gamma_radiu
     """(conf, gamma, prepared D) of the reference variant (before the left-right step);
     ``laps``: a ``runtime.Laps`` stopwatch."""
     f = _stages(resolve_ref_backend(backend, radius))
-    D, R, D0 = f["prep"](D, R, negate)
+    odi, odj, wq, shift = ref_weights_int(radius, dilation, weights, spatial_sigma)
+    D, R, aux = f["prep"](D, R, negate, radius, dilation, int(odi.max(initial=0)))
     laps("prep")
     if gamma is None:
-        odi, odj = window_offsets(gamma_radius, 1)
-        odi, odj = np.concatenate([odi, [0]]), np.concatenate([odj, [0]])  # all 9 taps, as the code
-        rR, rD, nR, nD = f["gamma"](D0, R, odi, odj)
+        gdi, gdj = window_offsets(gamma_radius, 1)
+        gdi, gdj = np.concatenate([gdi, [0]]), np.concatenate([gdj, [0]])  # all 9 taps, as the code
+        rR, rD, nR, nD = f["gamma"](aux, R, gdi, gdj)
         sR, sD, cR, cD = (float(np.sum(x)) for x in (rR, rD, nR, nD))
         gamma = gamma_from_sums(sR / cR if cR > 0 else 0.0, sD / cD if cD > 0 else 0.0)
     laps("gamma")
     f32 = np.float32
     w1 = ref_weights_1d(radius, weights, spatial_sigma)
-    odi, odj, wq, shift = ref_weights_int(radius, dilation, weights, spatial_sigma)
     th = (f32(vals["direction_factor"] * gamma), f32(vals["jump_factor"] * gamma),
           f32(vals["stable_factor"] * gamma), f32(vals["flat_px"]), f32(vals["jump_px"]))
     den = f["den"](D, R, w1, radius, dilation)
-    laps("den")  # (the SIMD backends form Σw inside "conf", in their laps "permute" .. "merge")
-    out = f["conf"](D, R, den, odi, odj, wq, 2.0 ** -shift, th, radius, dilation, laps)
+    laps("den")  # (the SIMD backends form Σw inside "conf", in their laps "den" .. "merge")
+    out = f["conf"](D, R, aux, den, odi, odj, wq, 2.0 ** -shift, th, radius, dilation, laps)
     laps("conf")
     return out, gamma, D
 

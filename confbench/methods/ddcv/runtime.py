@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -241,29 +242,73 @@ def ref_simd_ok(radius) -> bool:
     return radius <= VOTE_REACH
 
 
-def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa = irgen.AVX512,
+@dataclass
+class RefMaps:
+    """The explicit-SIMD reference pipeline's prepared maps (``ref_prep_simd``): ``D``/``R``
+    (H, W) float32, NaN = invalid; ``Dg``/``Rg`` the gamma kernel's edge-replicated copies (D0
+    = D with 0 for invalid; image pixel (0, 0) at (1, 1)); ``Dp``/``Rp`` the column-permuted
+    NaN-padded copies for the weight sums and against-votes (``ref_layout``: ``seg``, ``Wq``),
+    ``maxdi`` NaN rows below the image."""
+    D: np.ndarray
+    R: np.ndarray
+    Dg: np.ndarray
+    Rg: np.ndarray
+    Dp: np.ndarray
+    Rp: np.ndarray
+    seg: int
+    Wq: int
+
+
+def ref_prep_simd(D, R, negate, radius, dilation, maxdi, nthreads=None) -> RefMaps:
+    """All prepared maps of the explicit-SIMD reference pipeline in one pass on the thread pool
+    (``kernels_numba.ref_prep_simd_rows``)."""
+    nthreads = threads() if nthreads is None else nthreads
+    D, R = kernel_ready(D), kernel_ready(R)
+    H, W = D.shape
+    seg, Wq, _ = ref_layout(W, dilation, radius)
+    Do, Ro = np.empty((H, W), np.float32), np.empty((H, W), np.float32)
+    Dg, Rg = np.empty((H + 2, W + 2 + PAD), np.float32), np.empty((H + 2, W + 2 + PAD), np.float32)
+    Dp, Rp = np.empty((H + maxdi, Wq), np.float32), np.empty((H + maxdi, Wq), np.float32)
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: K.ref_prep_simd_rows(D, R, bool(negate), Do, Ro, Dg, Rg, Dp, Rp, a, b, PAD,
+                                                      dilation, seg) for a, b in rng], nthreads)
+    return RefMaps(Do, Ro, Dg, Rg, Dp, Rp, seg, Wq)
+
+
+def ref_gamma_simd(P: RefMaps, offsets, isa: Isa, nthreads=None):
+    """Per-row sums (rowsR, rowsD, rowsNR, rowsND) of the reference gamma for a window of
+    ``offsets`` within one pixel (``irgen_ref.ir_ref_gamma`` on the edge-replicated maps), the
+    numbers of ``kernels_numba.gamma_rows_clamped``."""
+    nthreads = threads() if nthreads is None else nthreads
+    H, W = P.D.shape
+    fn = jit.kernel("ref-gamma", tuple(offsets), isa).fn
+    Wg = P.Dg.shape[1]
+    nt = -(-W // isa.lanes)
+    out = tuple(np.empty(H, np.float64) for _ in range(3))
+    pR, pD = P.Rg.ctypes.data + 4 * (Wg + 1), P.Dg.ctypes.data + 4 * (Wg + 1)
+    po = [o.ctypes.data for o in out]
+    rng, _ = _ranges(H, nblocks(H, nthreads))
+    run_blocks([lambda a=a, b=b: fn(pR, pD, Wg, a, b, nt, W, *po) for a, b in rng], nthreads)
+    return (*out, np.full(H, float(len(offsets) * W)))
+
+
+def ref_conf_simd(P: RefMaps, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa = irgen.AVX512,
                   nthreads=None, laps=None):
     """Reference-variant confidence (before the left-right step) on the explicit-SIMD kernels
-    for ``isa``: column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image
-    layout, NaN = invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ir_ref_den_v``,
-    the same float64 operations as ``kernels_numba.ref_den``), symmetric integer
-    against-weights (``ir_ref_votes``), merge. Bitwise ``kernels_numba.ref_conf_sym`` of
-    ``ref_den``. ``laps``: an optional :class:`Laps` (stages "permute", "den", "votes",
-    "merge")."""
+    for ``isa`` from the prepared maps ``P`` (:func:`ref_prep_simd`): the separable weight sums
+    Σw (``ir_ref_den_h`` + ``ir_ref_den_v``, the same float64 operations as
+    ``kernels_numba.ref_den``), symmetric integer against-weights (``ir_ref_votes``), merge.
+    Bitwise ``kernels_numba.ref_conf_sym`` of ``ref_den``. ``laps``: an optional
+    :class:`Laps` (stages "den", "votes", "merge")."""
     jit.require(isa, "simd-" + isa.name)
     laps = laps or Laps()
     nthreads = threads() if nthreads is None else nthreads
+    D, R, Dp, Rp, seg, Wq = P.D, P.R, P.Dp, P.Rp, P.seg, P.Wq
     H, W = D.shape
-    seg, Wq, nt = ref_layout(W, dilation, radius, isa)
+    nt = ref_layout(W, dilation, radius, isa)[2]
     maxdi = int(odi.max(initial=0))
-    n = H + maxdi
-    Dp = np.empty((n, Wq), np.float32)
-    Rp = np.empty((n, Wq), np.float32)
+    assert Dp.shape[0] >= H + maxdi
     nb = nblocks(H, nthreads)
-    rng, _ = _ranges(n, nb)
-    run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
-                for a, b in rng], nthreads)
-    laps("permute")
     rng, rows_per = _ranges(H, nb)
     vpad = radius * dilation  # zero rows above and below hs: rows outside the image add +0
     hs = np.empty((H + 2 * vpad, Wq), np.float64)
@@ -294,28 +339,6 @@ def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa 
     run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
                                                   out, a, b) for a, b in rng], nthreads)
     laps("merge")
-    return out
-
-
-def ref_prep(D, R, negate, nthreads=None):
-    """(D, R, D0) of the reference variant (``prep_ref_rows``) on the thread pool."""
-    nthreads = threads() if nthreads is None else nthreads
-    D, R = kernel_ready(D), kernel_ready(R)
-    H, W = D.shape
-    Do, Ro, D0 = (np.empty((H, W), np.float32) for _ in range(3))
-    rng, _ = _ranges(H, nblocks(H, nthreads))
-    run_blocks([lambda a=a, b=b: K.prep_ref_rows(D, R, bool(negate), Do, Ro, D0, a, b) for a, b in rng],
-               nthreads)
-    return Do, Ro, D0
-
-
-def ref_gamma3(D0, R, nthreads=None):
-    """Per-row sums of the reference gamma (3×3 window + centre, ``gamma_rows_clamped3``)."""
-    nthreads = threads() if nthreads is None else nthreads
-    H, W = D0.shape
-    out = tuple(np.zeros(H, np.float64) for _ in range(4))
-    rng, _ = _ranges(H, nblocks(H, nthreads))
-    run_blocks([lambda a=a, b=b: K.gamma_rows_clamped3(D0, R, *out, a, b) for a, b in rng], nthreads)
     return out
 
 
