@@ -30,6 +30,7 @@ from .irgen import PAD, VOTE_REACH, Isa
 from .params import PaperSpec, gamma_from_sums, kernel_ready, tap_weights, window_offsets
 
 _POOL = {}
+_SCRATCH = threading.local()
 
 
 def threads() -> int:
@@ -92,6 +93,20 @@ class Laps:
             now = time.perf_counter()
             self.times[name] = self.times.get(name, 0.0) + now - self.t
             self.t = now
+
+
+def scratch(name, shape, dtype):
+    """An uninitialised array for the intermediate ``name`` of a pipeline, reused across calls
+    made from this thread (reallocated when the shape or dtype changes): fresh multi-megabyte
+    arrays each call cost their page faults (about 14 ms/MP for ddcv-ref's ~26 MB on a 2 GHz
+    Xeon). Never returned to a caller; each thread that runs a pipeline keeps its own set."""
+    d = getattr(_SCRATCH, "arrays", None)
+    if d is None:
+        d = _SCRATCH.arrays = {}
+    a = d.get(name)
+    if a is None or a.shape != tuple(shape) or a.dtype != np.dtype(dtype):
+        a = d[name] = np.empty(shape, dtype)
+    return a
 
 
 def _ranges(n, nb):
@@ -261,14 +276,15 @@ class RefMaps:
 
 def ref_prep_simd(D, R, negate, radius, dilation, maxdi, nthreads=None) -> RefMaps:
     """All prepared maps of the explicit-SIMD reference pipeline in one pass on the thread pool
-    (``kernels_numba.ref_prep_simd_rows``)."""
+    (``kernels_numba.ref_prep_simd_rows``), in this thread's :func:`scratch` arrays (valid
+    until its next call)."""
     nthreads = threads() if nthreads is None else nthreads
     D, R = kernel_ready(D), kernel_ready(R)
     H, W = D.shape
     seg, Wq, _ = ref_layout(W, dilation, radius)
-    Do, Ro = np.empty((H, W), np.float32), np.empty((H, W), np.float32)
-    Dg, Rg = np.empty((H + 2, W + 2 + PAD), np.float32), np.empty((H + 2, W + 2 + PAD), np.float32)
-    Dp, Rp = np.empty((H + maxdi, Wq), np.float32), np.empty((H + maxdi, Wq), np.float32)
+    Do, Ro = (scratch("ref-" + k, (H, W), np.float32) for k in ("D", "R"))
+    Dg, Rg = (scratch("ref-" + k, (H + 2, W + 2 + PAD), np.float32) for k in ("Dg", "Rg"))
+    Dp, Rp = (scratch("ref-" + k, (H + maxdi, Wq), np.float32) for k in ("Dp", "Rp"))
     rng, _ = _ranges(H, nblocks(H, nthreads))
     run_blocks([lambda a=a, b=b: K.ref_prep_simd_rows(D, R, bool(negate), Do, Ro, Dg, Rg, Dp, Rp, a, b, PAD,
                                                       dilation, seg) for a, b in rng], nthreads)
@@ -311,10 +327,10 @@ def ref_conf_simd(P: RefMaps, w1, odi, odj, wq, scale, th, radius, dilation, isa
     nb = nblocks(H, nthreads)
     rng, rows_per = _ranges(H, nb)
     vpad = radius * dilation  # zero rows above and below hs: rows outside the image add +0
-    hs = np.empty((H + 2 * vpad, Wq), np.float64)
+    hs = scratch("ref-hs", (H + 2 * vpad, Wq), np.float64)
     hs[:vpad] = 0.0
     hs[H + vpad:] = 0.0
-    den = np.empty((H, Wq), np.float64)
+    den = scratch("ref-den", (H, Wq), np.float64)
     w1t = tuple(float(x) for x in w1)
     fh = jit.kernel("ref-den-h", w1t, isa).fn
     fv = jit.kernel("ref-den-v", (dilation, w1t), isa).fn
@@ -325,7 +341,8 @@ def ref_conf_simd(P: RefMaps, w1, odi, odj, wq, scale, th, radius, dilation, isa
     laps("den")
     pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
     fns = [jit.kernel("ref-votes", g, isa).fn for g in irgen_ref.ref_vote_groups(pairs, isa)]
-    buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
+    buf = scratch("ref-buf", (len(rng), rows_per + maxdi, Wq), np.int32)
+    buf.fill(0)
     pR, pD = Rp.ctypes.data, Dp.ctypes.data
     t = [float(x) for x in th]
 
@@ -346,8 +363,8 @@ def lr_warp_diff(DL, DR, nthreads=None):
     """``kernels_numba.lr_warp_diff`` (fused warp + difference, the same bits) on the pool."""
     nthreads = threads() if nthreads is None else nthreads
     H, W = DL.shape
-    diff = np.empty((H, W), np.float32)
-    valid = np.empty((H, W), np.bool_)
+    diff = scratch("lr-diff", (H, W), np.float32)
+    valid = scratch("lr-valid", (H, W), np.bool_)
     rng, _ = _ranges(H, nblocks(H, nthreads))
     run_blocks([lambda a=a, b=b: K.lr_warp_diff_rows(DL, DR, DL, diff, valid, a, b) for a, b in rng],
                nthreads)
