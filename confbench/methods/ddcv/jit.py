@@ -90,8 +90,8 @@ def kernel(kind: str, offsets, isa: Isa, printed: bool = False) -> Kernel:
     hundred ms) and cached. ``offsets`` by kind: "gamma" | "votes" | "votes-fused": the forward
     (di, dj) pairs; "ref-votes": (di, dj permuted, integer weight) triples; "ref-den-h": the
     float64 tap weights w1; "ref-den-v": (dilation, w1 tuple); "ref-gamma": the gamma
-    window's (di, dj) within one pixel, centre included, in the reference's order. Raises ConfigError when the
-    host cannot run ``isa``."""
+    window's (di, dj) within one pixel, centre included, in the reference's order. Raises
+    ConfigError when the host cannot run ``isa``."""
     key = (kind, tuple(offsets), isa.name, bool(printed))
     with _LOCK:
         hit = _CACHE.get(key)

@@ -2,9 +2,11 @@
 left-right step and its exact quantile.
 
 Definition, units and conventions: :mod:`confbench.methods.ddcv` (package docstring). The
-compiled path uses :mod:`.kernels_numba` (symmetric against-votes with exact integer weights,
-a separable float64 weight sum, a fused warp + difference and a radix-selection quantile);
-``backend="numpy"`` the plain :mod:`.reference`. Both give bitwise-identical output.
+compiled paths: ``numba-auto`` uses :mod:`.kernels_numba` (symmetric against-votes with exact
+integer weights, a separable float64 weight sum), ``simd-avx512`` / ``simd-avx2`` the
+explicit-SIMD kernels of :mod:`.irgen_ref` on the runtime's pool (:func:`runtime.ref_conf_simd`);
+both a fused warp + difference and a radix-selection quantile for the left-right step;
+``backend="numpy"`` the plain :mod:`.reference`. All give bitwise-identical output.
 """
 from __future__ import annotations
 
