@@ -284,13 +284,16 @@ def ref_stage_profile(D, R, DR, backend, nthreads, reps):
 
 def ref_kernel_bound(isa, cpu, ghz):
     """(vector ALU ops / px, ports, bound ms/MP on one core, tile-loop counts) of ddcv-ref's
-    against-vote kernel for ``isa`` at the defaults (84 pairs on column-permuted maps)."""
-    from confbench.methods.ddcv import jit
+    against-vote kernels for ``isa`` at the defaults (84 pairs on column-permuted maps; the
+    tile loops of every kernel the pairs are split into, summed)."""
+    from confbench.methods.ddcv import irgen_ref, jit
     from confbench.methods.ddcv.params import ref_weights_int
 
     odi, odj, wq, _ = ref_weights_int(6, 4, "gaussian", 10.0)
     pairs = tuple((int(a), int(b) // 4, int(w)) for a, b, w in zip(odi, odj, wq))
-    c = tile_loop_ops(jit.kernel("ref-votes", pairs, isa).asm)
+    c = Counter()  # summed over the kernels the pairs are split into (irgen_ref.ref_vote_groups)
+    for g in irgen_ref.ref_vote_groups(pairs, isa):
+        c += tile_loop_ops(jit.kernel("ref-votes", g, isa).asm)
     ports = PORTS.get(cpu, {}).get(isa.bits)
     alu = c["vector ALU"] / isa.lanes
     return alu, ports, alu / (ports or 2) / ghz[isa.bits], c
