@@ -327,3 +327,8 @@ def test_ref_edge_values_every_backend():
     for shape in [(1, 1242), (375, 1), (1, 16), (16, 1), (2, 2), (3, 17), (4, 33)]:
         D, R = _random(*shape, seed=5)
         _check_ref(np.abs(D), R)
+    # constant disparity: gamma = inf, so direction_factor 0 gives t_dir = 0·inf = NaN (no
+    # vote from the sign rules) and the other thresholds are inf
+    R = np.random.default_rng(3).normal(size=(H, W)).astype(np.float32)
+    for kw in (dict(), dict(direction_factor=0.0), dict(gamma=0.0, direction_factor=0.0)):
+        _check_ref(z + 5, R, **kw)

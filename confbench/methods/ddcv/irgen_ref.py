@@ -23,15 +23,22 @@ _REF_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt
 def _ref_against(ir, pr, pd, qr, qd, th):
     """<N x i1> against-vote of the reference variant (``dR = R(q) - R(p)``,
     ``dD = D(q) - D(p)``): ``dR > t_dir & dD < 0 | dR < -t_dir & dD > 0 | |dR| > t_jump &
-    |dD| < flat | |dR| < t_stable & |dD| > jump`` (NaN: false). With mask registers four
-    masked-compare pairs (the AND is free); without, eight ordered compares, ANDs and ORs."""
+    |dD| < flat | |dR| < t_stable & |dD| > jump`` (NaN: false). The first two rules are
+    evaluated as ``|dR| > t_dir & |dD| > 0 & signbit(dR) != signbit(dD)`` (the sign test an
+    integer compare of ``dR xor dD`` with 0), the same for every t_dir >= 0, +inf or NaN
+    (t_dir = direction_factor·γ, both >= 0): ``|dR| > t_dir`` makes dR non-zero and not NaN
+    (and of the sign of the rule it meets), ``|dD| > 0`` makes dD non-zero and not NaN, and
+    opposite sign bits are then opposite signs. With mask registers the compares are masked
+    (the AND is free); without, ANDed."""
     VF, N = ir.VF, ir.isa.lanes
-    B = f"<{N} x i1>"
-    tdir, ntdir, tjump, tstable, flat, jump = th
+    B, VI = f"<{N} x i1>", f"<{N} x i32>"
+    tdir, _, tjump, tstable, flat, jump = th
     dr, dd = ir.e(f"fsub {VF} {qr}, {pr}"), ir.e(f"fsub {VF} {qd}, {pd}")
     adr, add = ir.fabs(dr), ir.fabs(dd)
-    conds = ((dd, "zeroinitializer", "olt", dr, tdir, "ogt"), (dd, "zeroinitializer", "ogt", dr, ntdir, "olt"),
-             (add, flat, "olt", adr, tjump, "ogt"), (add, jump, "ogt", adr, tstable, "olt"))
+    x = ir.e(f"xor {VI} {ir.e(f'bitcast {VF} {dr} to {VI}')}, {ir.e(f'bitcast {VF} {dd} to {VI}')}")
+    sign = ir.e(f"icmp slt {VI} {x}, zeroinitializer")
+    conds = ((add, "zeroinitializer", "ogt", adr, tdir, "ogt"), (add, flat, "olt", adr, tjump, "ogt"),
+             (add, jump, "ogt", adr, tstable, "olt"))
     if ir.isa.masked:
         ones = _const(16, "i1", "true")
 
@@ -39,11 +46,12 @@ def _ref_against(ir, pr, pd, qr, qd, th):
             return ir.e(f"call <16 x i1> @llvm.x86.avx512.mask.cmp.ps.512({VF} {x}, {VF} {t}, "
                         f"i32 {_CMP[pred]}, <16 x i1> {mask}, i32 4)")
 
-        c = [cmp(x, t, p, cmp(y, u, q, ones)) for x, t, p, y, u, q in conds]
+        c = [cmp(x, t, p, cmp(y, u, q, m)) for (x, t, p, y, u, q), m in zip(conds, (sign, ones, ones))]
     else:
         c = [ir.e(f"and {B} {ir.e(f'fcmp {q} {VF} {y}, {u}')}, {ir.e(f'fcmp {p} {VF} {x}, {t}')}")
              for x, t, p, y, u, q in conds]
-    return ir.e(f"or {B} {ir.e(f'or {B} {c[0]}, {c[1]}')}, {ir.e(f'or {B} {c[2]}, {c[3]}')}")
+        c[0] = ir.e(f"and {B} {c[0]}, {sign}")
+    return ir.e(f"or {B} {ir.e(f'or {B} {c[0]}, {c[1]}')}, {c[2]}")
 
 
 def _ref_prologue(ir, pairs):
@@ -128,10 +136,15 @@ def ir_ref_votes_qaligned(pairs, isa: Isa) -> str:
         pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
         ps = "zeroinitializer"
         for a, w in [(a, w) for a, bb, w in pairs if bb == b]:
-            m = ir.e(f"sext <{N} x i1> {_ref_against(ir, pr, pd, qv[a][0], qv[a][1], th)} to {VI}")
-            v = ir.e(f"and {VI} {m}, {_const(N, 'i32', w)}")
-            ps = ir.e(f"add {VI} {ps}, {v}")
-            qacc[a] = ir.e(f"add {VI} {qacc[a]}, {v}")
+            ag = _ref_against(ir, pr, pd, qv[a][0], qv[a][1], th)
+            if isa.masked:  # two masked adds of the splat weight
+                wv = _const(N, "i32", w)
+                ps, qacc[a] = (ir.e(f"select <{N} x i1> {ag}, {VI} {ir.e(f'add {VI} {x}, {wv}')}, {VI} {x}")
+                               for x in (ps, qacc[a]))
+            else:  # the weight where against (all-ones lanes AND w), added to both sums
+                v = ir.e(f"and {VI} {ir.e(f'sext <{N} x i1> {ag} to {VI}')}, {_const(N, 'i32', w)}")
+                ps = ir.e(f"add {VI} {ps}, {v}")
+                qacc[a] = ir.e(f"add {VI} {qacc[a]}, {v}")
         win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, ps, N - b, N)}")
     win = ir.e(f"add <{3 * N} x i32> {win}, {_place(ir, qacc[0], N, N)}")
 
