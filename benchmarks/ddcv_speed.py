@@ -30,6 +30,7 @@ import re
 import statistics
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -317,7 +318,7 @@ def main(argv=None):
     ref_choice = rc.backend
     for v, c in (("ddcv", choice), ("ddcv-ref", rc)):
         print(f"dispatch {v} (backend='numba'): {c.backend} [{c.isa}], {c.how}"
-              f"{' ' + c.cache if c.cache else ''}; measured ms/MP {c.ms_per_mp}")
+              f"{f' (cached as {Path(c.cache).name})' if c.cache else ''}; measured ms/MP {c.ms_per_mp}")
     H, W = (int(x) for x in args.size.lower().split("x"))
     D, R = make_inputs(H, W)
     DR = (D + np.random.default_rng(1).normal(scale=0.5, size=D.shape)).astype(np.float32)

@@ -32,7 +32,7 @@ def _ref_against(ir, pr, pd, qr, qd, th):
     (the AND is free); without, ANDed."""
     VF, N = ir.VF, ir.isa.lanes
     B, VI = f"<{N} x i1>", f"<{N} x i32>"
-    tdir, _, tjump, tstable, flat, jump = th
+    tdir, tjump, tstable, flat, jump = th
     dr, dd = ir.e(f"fsub {VF} {qr}, {pr}"), ir.e(f"fsub {VF} {qd}, {pd}")
     adr, add = ir.fabs(dr), ir.fabs(dd)
     x = ir.e(f"xor {VI} {ir.e(f'bitcast {VF} {dr} to {VI}')}, {ir.e(f'bitcast {VF} {dd} to {VI}')}")
@@ -58,9 +58,7 @@ def _ref_prologue(ir, pairs):
     """Function head, thresholds, row loop, map rows and int32 buffer rows (``i - r0 + a``,
     column PAD). Returns (th, base, bbase, rows)."""
     ir.raw(f"define void @kernel({_REF_ARGS}) #0 {{", "entry:")
-    sp = {x: ir.splat(x) for x in ("%tdir", "%tjump", "%tstable", "%flat", "%jump")}
-    ntdir = ir.e(f"fneg {ir.VF} {sp['%tdir']}")
-    th = (sp["%tdir"], ntdir, sp["%tjump"], sp["%tstable"], sp["%flat"], sp["%jump"])
+    th = tuple(ir.splat(x) for x in ("%tdir", "%tjump", "%tstable", "%flat", "%jump"))
     _row_head(ir)
     rows = sorted({a for a, _, _ in pairs} | {0})
     base = _map_rows(ir, rows)
