@@ -19,15 +19,18 @@ in the reference's per-pixel order, the same float32 thresholds.
 from __future__ import annotations
 
 import threading
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import irgen, jit
+from . import irgen, irgen_ref, jit
 from . import kernels_numba as K
 from .irgen import PAD, VOTE_REACH, Isa
 from .params import PaperSpec, gamma_from_sums, kernel_ready, tap_weights, window_offsets
 
 _POOL = {}
+_SCRATCH = threading.local()
 
 
 def threads() -> int:
@@ -74,6 +77,36 @@ def run_blocks(jobs, nthreads):
     work()
     for f in futures:
         f.result()
+
+
+class Laps:
+    """Stage stopwatch: ``laps("name")`` adds the wall seconds since the previous lap (or since
+    construction) to ``times["name"]``; does nothing when ``times`` is None (profiling hook of
+    the reference variant's pipeline, read by ``benchmarks/ddcv_speed.py``)."""
+
+    def __init__(self, times=None):
+        self.times = times
+        self.t = time.perf_counter()
+
+    def __call__(self, name):
+        if self.times is not None:
+            now = time.perf_counter()
+            self.times[name] = self.times.get(name, 0.0) + now - self.t
+            self.t = now
+
+
+def scratch(name, shape, dtype):
+    """An uninitialised array for the intermediate ``name`` of a pipeline, reused across calls
+    made from this thread (reallocated when the shape or dtype changes): fresh multi-megabyte
+    arrays each call cost their page faults (about 14 ms/MP for ddcv-ref's ~26 MB on a 2 GHz
+    Xeon). Never returned to a caller; each thread that runs a pipeline keeps its own set."""
+    d = getattr(_SCRATCH, "arrays", None)
+    if d is None:
+        d = _SCRATCH.arrays = {}
+    a = d.get(name)
+    if a is None or a.shape != tuple(shape) or a.dtype != np.dtype(dtype):
+        a = d[name] = np.empty(shape, dtype)
+    return a
 
 
 def _ranges(n, nb):
@@ -209,79 +242,120 @@ def paper_auto(D, R, spec: PaperSpec, nthreads=None):
     return K.gather_weighted(D, R, tdi, tdj, tw, wc, g_lo, g_hi, mild, jump, spec.printed), gamma
 
 
-def ref_layout(W, dilation, radius):
-    """(seg, Wq, ntiles) of the reference kernel's column-permuted rows: each residue class of
+def ref_layout(W, dilation, radius, isa: Isa = irgen.AVX512):
+    """(seg, Wq, ntiles) of the reference kernels' column-permuted rows: each residue class of
     the columns modulo ``dilation`` in a segment of ``seg`` columns (>= its columns + radius
-    NaN, a multiple of 16), PAD NaN columns on both sides, 16-pixel tiles over the segments."""
+    NaN, a multiple of 16), PAD NaN columns on both sides, ``isa.lanes``-pixel tiles over the
+    segments."""
     nq = -(-W // dilation)
     seg = -(-(nq + radius) // 16) * 16
-    return seg, 2 * PAD + dilation * seg, dilation * seg // 16
+    return seg, 2 * PAD + dilation * seg, dilation * seg // isa.lanes
 
 
 def ref_simd_ok(radius) -> bool:
-    """The explicit-SIMD reference kernel handles windows of at most VOTE_REACH taps each side."""
+    """The explicit-SIMD reference kernels handle windows of at most VOTE_REACH taps each side."""
     return radius <= VOTE_REACH
 
 
-def ref_conf_simd(D, R, w1, odi, odj, wq, scale, th, radius, dilation, nthreads=None):
-    """Reference-variant confidence (before the left-right step) on the AVX-512 kernels:
-    column-permuted NaN-padded copies of the prepared maps ``D``/``R`` (image layout, NaN =
-    invalid), the separable weight sums Σw (``ir_ref_den_h`` + ``ref_den_rows_v``, the same
-    float64 operations as ``kernels_numba.ref_den``), symmetric integer against-weights, merge.
-    Bitwise ``kernels_numba.ref_conf_sym`` of ``ref_den``."""
-    isa = irgen.AVX512
-    jit.require(isa, "simd-avx512")
-    nthreads = threads() if nthreads is None else nthreads
-    H, W = D.shape
-    seg, Wq, nt = ref_layout(W, dilation, radius)
-    maxdi = int(odi.max(initial=0))
-    n = H + maxdi
-    Dp = np.empty((n, Wq), np.float32)
-    Rp = np.empty((n, Wq), np.float32)
-    nb = nblocks(H, nthreads)
-    rng, _ = _ranges(n, nb)
-    run_blocks([lambda a=a, b=b: K.ref_permute_rows(D, R, Dp, Rp, a, b, PAD, dilation, seg)
-                for a, b in rng], nthreads)
-    rng, rows_per = _ranges(H, nb)
-    hs = np.zeros((H, Wq), np.float64)
-    den = np.empty((H, Wq), np.float64)
-    fh = jit.kernel("ref-den-h", tuple(float(x) for x in w1), isa).fn
-    run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, hs.ctypes.data, Wq)
-                for a, b in rng], nthreads)
-    run_blocks([lambda a=a, b=b: K.ref_den_rows_v(hs, w1, radius, dilation, den, a, b) for a, b in rng],
-               nthreads)
-    pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
-    fn = jit.kernel("ref-votes", pairs, isa).fn
-    buf = np.zeros((len(rng), rows_per + maxdi, Wq), np.int32)
-    pR, pD = Rp.ctypes.data, Dp.ctypes.data
-    t = [float(x) for x in th]
-    run_blocks([lambda k=k, a=a, b=b: fn(pR, pD, Wq, a, b, nt, buf[k].ctypes.data, Wq, *t)
-                for k, (a, b) in enumerate(rng)], nthreads)
-    out = np.empty((H, W), np.float32)
-    run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
-                                                  out, a, b) for a, b in rng], nthreads)
-    return out
+@dataclass
+class RefMaps:
+    """The explicit-SIMD reference pipeline's prepared maps (``ref_prep_simd``): ``D``/``R``
+    (H, W) float32, NaN = invalid; ``Dg``/``Rg`` the gamma kernel's edge-replicated copies (D0
+    = D with 0 for invalid; image pixel (0, 0) at (1, 1)); ``Dp``/``Rp`` the column-permuted
+    NaN-padded copies for the weight sums and against-votes (``ref_layout``: ``seg``, ``Wq``),
+    ``maxdi`` NaN rows below the image."""
+    D: np.ndarray
+    R: np.ndarray
+    Dg: np.ndarray
+    Rg: np.ndarray
+    Dp: np.ndarray
+    Rp: np.ndarray
+    seg: int
+    Wq: int
 
 
-def ref_prep(D, R, negate, nthreads=None):
-    """(D, R, D0) of the reference variant (``prep_ref_rows``) on the thread pool."""
+def ref_prep_simd(D, R, negate, radius, dilation, maxdi, nthreads=None) -> RefMaps:
+    """All prepared maps of the explicit-SIMD reference pipeline in one pass on the thread pool
+    (``kernels_numba.ref_prep_simd_rows``), in this thread's :func:`scratch` arrays (valid
+    until its next call)."""
     nthreads = threads() if nthreads is None else nthreads
     D, R = kernel_ready(D), kernel_ready(R)
     H, W = D.shape
-    Do, Ro, D0 = (np.empty((H, W), np.float32) for _ in range(3))
+    seg, Wq, _ = ref_layout(W, dilation, radius)
+    Do, Ro = (scratch("ref-" + k, (H, W), np.float32) for k in ("D", "R"))
+    Dg, Rg = (scratch("ref-" + k, (H + 2, W + 2 + PAD), np.float32) for k in ("Dg", "Rg"))
+    Dp, Rp = (scratch("ref-" + k, (H + maxdi, Wq), np.float32) for k in ("Dp", "Rp"))
     rng, _ = _ranges(H, nblocks(H, nthreads))
-    run_blocks([lambda a=a, b=b: K.prep_ref_rows(D, R, bool(negate), Do, Ro, D0, a, b) for a, b in rng],
-               nthreads)
-    return Do, Ro, D0
+    run_blocks([lambda a=a, b=b: K.ref_prep_simd_rows(D, R, bool(negate), Do, Ro, Dg, Rg, Dp, Rp, a, b, PAD,
+                                                      dilation, seg) for a, b in rng], nthreads)
+    return RefMaps(Do, Ro, Dg, Rg, Dp, Rp, seg, Wq)
 
 
-def ref_gamma3(D0, R, nthreads=None):
-    """Per-row sums of the reference gamma (3×3 window + centre, ``gamma_rows_clamped3``)."""
+def ref_gamma_simd(P: RefMaps, offsets, isa: Isa, nthreads=None):
+    """Per-row sums (rowsR, rowsD, rowsNR, rowsND) of the reference gamma for a window of
+    ``offsets`` within one pixel (``irgen_ref.ir_ref_gamma`` on the edge-replicated maps), the
+    numbers of ``kernels_numba.gamma_rows_clamped``."""
     nthreads = threads() if nthreads is None else nthreads
-    H, W = D0.shape
-    out = tuple(np.zeros(H, np.float64) for _ in range(4))
+    H, W = P.D.shape
+    fn = jit.kernel("ref-gamma", tuple(offsets), isa).fn
+    Wg = P.Dg.shape[1]
+    nt = -(-W // isa.lanes)
+    out = tuple(np.empty(H, np.float64) for _ in range(3))
+    pR, pD = P.Rg.ctypes.data + 4 * (Wg + 1), P.Dg.ctypes.data + 4 * (Wg + 1)
+    po = [o.ctypes.data for o in out]
     rng, _ = _ranges(H, nblocks(H, nthreads))
-    run_blocks([lambda a=a, b=b: K.gamma_rows_clamped3(D0, R, *out, a, b) for a, b in rng], nthreads)
+    run_blocks([lambda a=a, b=b: fn(pR, pD, Wg, a, b, nt, W, *po) for a, b in rng], nthreads)
+    return (*out, np.full(H, float(len(offsets) * W)))
+
+
+def ref_conf_simd(P: RefMaps, w1, odi, odj, wq, scale, th, radius, dilation, isa: Isa = irgen.AVX512,
+                  nthreads=None, laps=None):
+    """Reference-variant confidence (before the left-right step) on the explicit-SIMD kernels
+    for ``isa`` from the prepared maps ``P`` (:func:`ref_prep_simd`): the separable weight sums
+    Σw (``ir_ref_den_h`` + ``ir_ref_den_v``, the same float64 operations as
+    ``kernels_numba.ref_den``), symmetric integer against-weights (``ir_ref_votes``), merge.
+    Bitwise ``kernels_numba.ref_conf_sym`` of ``ref_den``. ``laps``: an optional
+    :class:`Laps` (stages "den", "votes", "merge")."""
+    jit.require(isa, "simd-" + isa.name)
+    laps = laps or Laps()
+    nthreads = threads() if nthreads is None else nthreads
+    D, R, Dp, Rp, seg, Wq = P.D, P.R, P.Dp, P.Rp, P.seg, P.Wq
+    H, W = D.shape
+    nt = ref_layout(W, dilation, radius, isa)[2]
+    maxdi = int(odi.max(initial=0))
+    assert Dp.shape[0] >= H + maxdi
+    nb = nblocks(H, nthreads)
+    rng, rows_per = _ranges(H, nb)
+    vpad = radius * dilation  # zero rows above and below hs: rows outside the image add +0
+    hs = scratch("ref-hs", (H + 2 * vpad, Wq), np.float64)
+    hs[:vpad] = 0.0
+    hs[H + vpad:] = 0.0
+    den = scratch("ref-den", (H, Wq), np.float64)
+    w1t = tuple(float(x) for x in w1)
+    fh = jit.kernel("ref-den-h", w1t, isa).fn
+    fv = jit.kernel("ref-den-v", (dilation, w1t), isa).fn
+    ph = hs.ctypes.data + vpad * Wq * 8
+    run_blocks([lambda a=a, b=b: fh(Rp.ctypes.data, Dp.ctypes.data, Wq, a, b, nt, ph, Wq)
+                for a, b in rng], nthreads)
+    run_blocks([lambda a=a, b=b: fv(ph, Wq, a, b, nt, den.ctypes.data, Wq) for a, b in rng], nthreads)
+    laps("den")
+    pairs = tuple((int(a), int(b) // dilation, int(w)) for a, b, w in zip(odi, odj, wq))
+    fns = [jit.kernel("ref-votes", g, isa).fn for g in irgen_ref.ref_vote_groups(pairs, isa)]
+    buf = scratch("ref-buf", (len(rng), rows_per + maxdi, Wq), np.int32)
+    buf.fill(0)
+    pR, pD = Rp.ctypes.data, Dp.ctypes.data
+    t = [float(x) for x in th]
+
+    def votes(k, a, b):
+        for fn in fns:
+            fn(pR, pD, Wq, a, b, nt, buf[k].ctypes.data, Wq, *t)
+
+    run_blocks([lambda k=k, a=a, b=b: votes(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
+    laps("votes")
+    out = np.empty((H, W), np.float32)
+    run_blocks([lambda a=a, b=b: K.ref_merge_rows(buf, rows_per, PAD, dilation, seg, D, R, den, scale,
+                                                  out, a, b) for a, b in rng], nthreads)
+    laps("merge")
     return out
 
 
@@ -289,8 +363,8 @@ def lr_warp_diff(DL, DR, nthreads=None):
     """``kernels_numba.lr_warp_diff`` (fused warp + difference, the same bits) on the pool."""
     nthreads = threads() if nthreads is None else nthreads
     H, W = DL.shape
-    diff = np.empty((H, W), np.float32)
-    valid = np.empty((H, W), np.bool_)
+    diff = scratch("lr-diff", (H, W), np.float32)
+    valid = scratch("lr-valid", (H, W), np.bool_)
     rng, _ = _ranges(H, nblocks(H, nthreads))
     run_blocks([lambda a=a, b=b: K.lr_warp_diff_rows(DL, DR, DL, diff, valid, a, b) for a, b in rng],
                nthreads)
