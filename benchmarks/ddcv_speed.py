@@ -8,7 +8,7 @@ noise, 5 % outliers, 5 % NaN; ``make_inputs``). Every backend is warmed up (JIT 
 and checked bitwise against the NumPy reference before timing. Printed:
 
 * host: CPU model, LLVM CPU name and vector features, the core clock measured with a scalar
-  dependent-add chain (``measure_ghz``), load average (``os.getloadavg``) at start and end;
+  dependent-add chain (``measure_ghz``), /proc/loadavg (``os.getloadavg``) at start and end;
 * the backend ``backend="numba"`` runs here for each kernel family (``dispatch.selected_backend``,
   ``variant="ddcv"`` and ``variant="ddcv-ref"``) and why;
 * per thread count, interleaved (one call of each per repeat): median and min wall time and
@@ -24,7 +24,6 @@ and checked bitwise against the NumPy reference before timing. Printed:
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import re
 import statistics
@@ -34,25 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
+from host import PORTS, available_cores, measure_ghz, uptime
+
 TARGET_DDCV = 9.13   # ms/MP, the paper's RTX 4090 figure
 TARGET_SCALING = 1.8
 TARGET_REF = 15.0    # ms/MP
-
-#: vector ALU ports per register width (bits) by LLVM CPU name: the microarchitecture model
-#: behind the bound (Intel server cores with AVX-512: 512-bit uops on ports 0+5, 256/128-bit
-#: on 0+1+5; Zen 2/3: four 256-bit FP/vector pipes; Zen 4: 256-bit pipes, 512-bit double-pumped)
-PORTS = {
-    **{c: {512: 2, 256: 3, 128: 3} for c in ("skylake-avx512", "cascadelake", "cooperlake",
-                                              "icelake-server", "icelake-client", "tigerlake",
-                                              "rocketlake", "sapphirerapids", "emeraldrapids",
-                                              "graniterapids")},
-    **{c: {256: 3, 128: 3} for c in ("haswell", "broadwell", "skylake", "alderlake", "raptorlake")},
-    "znver1": {256: 2, 128: 4},
-    **{c: {256: 4, 128: 4} for c in ("znver2", "znver3")},
-    "znver4": {512: 2, 256: 4, 128: 4},
-    "znver5": {512: 4, 256: 4, 128: 4},
-}
-
 
 def make_inputs(H, W, seed=0):
     rng = np.random.default_rng(seed)
@@ -76,75 +61,6 @@ def interleaved(fns, repeats):
             res[k][0].append(time.perf_counter() - t0)
             res[k][1].append(time.process_time() - c0)
     return {k: (statistics.median(w), min(w), statistics.median(c)) for k, (w, c) in res.items()}
-
-
-def _spin_kernel(op="addq $$1, %rax", clobber="~{rax}"):
-    """(ctypes fn(n), engine): n iterations of 100 dependent 1-cycle ``op`` (releases the GIL)."""
-    import llvmlite.binding as llvm
-
-    llvm.initialize_native_target()
-    llvm.initialize_native_asmprinter()
-    llvm.initialize_native_asmparser()
-    body = "\\0A".join([op] * 100)
-    ir = ("define void @spin(i64 %n) {\nentry:\n"
-          f'  call void asm sideeffect "movq $0, %rcx\\0A1:\\0A{body}\\0Adecq %rcx\\0Ajnz 1b", '
-          f'"r,~{{rcx}},{clobber},~{{cc}}"(i64 %n)\n  ret void\n}}\n')
-    tm = llvm.Target.from_triple(llvm.get_process_triple()).create_target_machine(
-        cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=2,
-        codemodel="jitdefault")  # one per engine (the engine owns it)
-    mod = llvm.parse_assembly(ir)
-    mod.triple = tm.triple
-    ee = llvm.create_mcjit_compiler(mod, tm)
-    ee.finalize_object()
-    return ctypes.CFUNCTYPE(None, ctypes.c_int64)(ee.get_function_address("spin")), ee
-
-
-def available_cores(nthreads, repeats=5):
-    """How many cores this process gets now: the throughput of ``nthreads`` concurrent scalar
-    spin loops over that of one (best of ``repeats``; other processes' load lowers it)."""
-    import threading
-
-    spin, _ee = _spin_kernel()
-    n = 1_000_000
-
-    def run(k):
-        ths = [threading.Thread(target=spin, args=(n,)) for _ in range(k)]
-        t0 = time.perf_counter()
-        for t in ths:
-            t.start()
-        for t in ths:
-            t.join()
-        return time.perf_counter() - t0
-
-    one = min(run(1) for _ in range(repeats))
-    many = min(run(nthreads) for _ in range(repeats))
-    return nthreads * one / many
-
-
-def measure_ghz(repeats=300):
-    """Core clock in GHz per register width: a loop of 100 dependent 1-cycle adds (scalar
-    ``add``, and ``vpaddd`` on xmm / ymm / zmm registers, whose clock the CPU may lower for
-    wide vectors), 2·10⁶ cycles a run (shorter than a scheduler time slice), best of
-    ``repeats`` runs. Returns {0: scalar, 128, 256, 512: GHz} (the widths
-    the host can run)."""
-    from confbench.methods.ddcv import jit
-
-    feats = set(jit.host_cpu()[1])
-    chains = {0: ("addq $$1, %rax", "~{rax}"), 128: ("vpaddd %xmm1, %xmm0, %xmm0", "~{xmm0},~{xmm1}")}
-    if "avx2" in feats:
-        chains[256] = ("vpaddd %ymm1, %ymm0, %ymm0", "~{ymm0},~{ymm1}")
-    if "avx512f" in feats:
-        chains[512] = ("vpaddd %zmm1, %zmm0, %zmm0", "~{zmm0},~{zmm1}")
-    out = {}
-    for width, (op, clob) in chains.items():
-        spin, _ee = _spin_kernel(op, clob)
-        n, best = 20_000, 0.0
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            spin(n)
-            best = max(best, 100 * n / (time.perf_counter() - t0) / 1e9)
-        out[width] = best
-    return out
 
 
 def tile_loop_ops(asm: str, loops: int = 1):
@@ -177,10 +93,6 @@ def isa_of_asm(asm: str) -> str:
     k = len(re.findall(r"%k[1-7]\b", asm))
     kind = "zmm (512-bit)" if z else "ymm (256-bit)" if y else "xmm/scalar"
     return f"{kind}; zmm {z}, ymm {y}, mask-register mentions {k}"
-
-
-def uptime():
-    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def _table(title, rows):
