@@ -38,10 +38,13 @@ def _inputs(h, w):
     return Inputs(disparity=d, left_image=rng.integers(0, 256, (h, w, 3), dtype=np.uint8))
 
 
-def _interleaved(fns, repeats):
+def _interleaved(fns, repeats, warm=None):
+    """{name: (median wall s, median process CPU s)} of calling each fn in turn ``repeats``
+    times, after one warm-up call each (``warm``: {name: fn} to warm up with instead, e.g. the
+    same model on a small frame: session creation and weight prepacking)."""
     res = {k: ([], []) for k in fns}
-    for f in fns.values():
-        f()  # warm-up: session creation, allocation
+    for f in (warm or fns).values():
+        f()
     for _ in range(repeats):
         for k, f in fns.items():
             c0, t0 = time.process_time(), time.perf_counter()
@@ -51,25 +54,134 @@ def _interleaved(fns, repeats):
     return {k: (statistics.median(w), statistics.median(c)) for k, (w, c) in res.items()}
 
 
-def speed(a, h, w):
-    from confbench.methods import get_method
+def window_shape(name, h, w):
+    """(H, W) of the window the confbench method feeds its graph for an h x w frame (rounded up
+    to the spec's multiple, plus the pad on each side), and whether ``tile="auto"`` tiles it."""
     from confbench.methods import onnx_models as om
 
-    inp = _inputs(h, w)
+    base = name.replace("-int8", "")
+    spec = om._spec(base, om.default_model_path(name))
+    m, p = max(1, int(spec["multiple"])), int(spec["pad"])
+    hm, wm = -(-h // m) * m, -(-w // m) * m
+    tiled = hm * wm > spec.get("auto_tile_pixels", om.AUTO_TILE_PIXELS)
+    return (hm + 2 * p, wm + 2 * p), tiled
+
+
+def host_peaks(repeats=200):
+    """Measured per-core peaks of this host (benchmarks/host.py): {"fp32": (GMAC/s, how),
+    "int8": (GMAC/s, how)}, the widest vector width the host has (and the best of the widths
+    measured), plus the clocks {width: GHz} and the LLVM cpu / feature list."""
+    import host
+
+    cpu, feats = host.host_cpu()
+    feats = set(feats)
+    widths = [b for b, f in ((256, "avx2"), (512, "avx512f")) if f in feats]
+    vnni = {512: "avx512vnni" in feats,
+            256: "avxvnni" in feats or {"avx512vnni", "avx512vl"} <= feats}
+    fp = {b: host.fp32_peak(b, repeats=repeats)[0] for b in widths}
+    i8 = {b: (host.int8_peak(b, vnni[b], repeats=repeats)[0],
+              "vpdpbusd" if vnni[b] else "vpmaddubsw+vpmaddwd+vpaddd")
+          for b in widths if b == 256 or "avx512bw" in feats}
+    bf = max(fp, key=fp.get)
+    bi = max(i8, key=lambda b: i8[b][0])
+    return {
+        "fp32": (fp[bf], f"vfmadd231ps {bf}-bit (" + ", ".join(f"{b}-bit {g:.1f}" for b, g in fp.items()) + ")"),
+        "int8": (i8[bi][0], f"{i8[bi][1]} {bi}-bit (" + ", ".join(f"{b}-bit {g[0]:.1f}" for b, g in i8.items()) + ")"),
+        "cpu": cpu, "feats": feats, "amx": sorted(f for f in feats if f.startswith("amx")),
+    }
+
+
+def print_host(peaks, ghz, cores):
+    from confbench.timing import cpu_model
+    import onnxruntime as ort
+
+    vec = sorted(f for f in peaks["feats"] if f.startswith(("avx", "fma", "amx", "sse4")))
+    print(f"host: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu {peaks['cpu']}; "
+          f"{os.cpu_count()} cpus; onnxruntime {ort.__version__}")
+    print(f"  ISA: {' '.join(vec)}")
+    print("  clock (dependent-add chains): " + ", ".join(
+        f"{'scalar' if b == 0 else f'{b}-bit'} {g:.2f} GHz" for b, g in ghz.items()))
+    print(f"  peak per core, GMAC/s: fp32 {peaks['fp32'][0]:.1f} [{peaks['fp32'][1]}]; "
+          f"int8 {peaks['int8'][0]:.1f} [{peaks['int8'][1]}]"
+          + (f"; AMX {'/'.join(peaks['amx'])} present, not measured (the int8 bound ignores it)" if peaks["amx"] else ""))
+    print(f"  cores available (2 concurrent spin loops / 1): {cores:.2f}", flush=True)
+
+
+def speed(a, h, w):
+    """Per model, precision and thread count: MACs/px, ms/MP (median wall and CPU), achieved
+    GMAC/s, the host's peak for that precision x threads, time / bound; then the targets."""
+    import host
+
+    from confbench.methods import get_method
+    from confbench.methods import onnx_models as om
+    from confbench.models.flops import count_macs
+
+    ghz = host.measure_ghz(100)
+    peaks = host_peaks()
+    print_host(peaks, ghz, host.available_cores(2))
+    inp, small = _inputs(h, w), _inputs(64, 96)
     mp = h * w / 1e6
+    threads = [int(t) for t in str(a.threads).split(",")]
+    rows = []
+    print(f"\n{h}x{w} frame ({mp:.3f} MP), {a.repeats} interleaved repeats after a warm-up on 64x96; ms/MP of the frame; "
+          "bound = fp32 MACs / fp32 peak + int8 MACs / int8 peak, peak per core x threads")
+    print(f"  {'model':10s} {'thr':>3s} {'MAC/px':>8s} {'fp32 %':>6s} {'wall':>9s} {'cpu':>9s} {'GMAC/s':>7s} "
+          f"{'peak':>6s} {'bound':>8s} {'wall/bd':>7s} {'cpu/bd1':>7s}")
     for name in a.models.split(","):
         names = [name] + ([f"{name}-int8"] if om.default_model_path(f"{name}-int8").is_file() else [])
-        ms = {n: get_method(n, threads=a.threads, providers=a.providers, tile=a.tile) for n in names}
-        st = _interleaved({n: (lambda m=m: m(inp)) for n, m in ms.items()}, a.repeats)
-        sess = om.get_session(om.default_model_path(name), a.threads, a.providers)
+        macs = {}
         for n in names:
-            wall, cpu = st[n]
-            extra = ""
-            if n != name:
-                extra = (f"  int8 speed-up {st[name][0] / wall:.2f}x (wall), "
-                         f"{st[name][1] / cpu:.2f}x (cpu)")
-            print(f"{n:10s} {1e3 * wall / mp:9.1f} ms/MP wall {1e3 * cpu / mp:9.1f} ms/MP cpu  "
-                  f"({h}x{w}, threads={a.threads}, provider={sess.get_providers()[0]}){extra}", flush=True)
+            (wh, ww), tiled = window_shape(n, h, w)
+            if tiled and a.tile is None:
+                print(f"  note: {n} tiles a {h}x{w} frame (tile='auto'); MACs counted for one untiled window")
+            macs[n] = count_macs(om.default_model_path(n), wh, ww).by_precision
+        for th in threads:
+            ms = {n: get_method(n, threads=th, providers=a.providers, tile=a.tile) for n in names}
+            st = _interleaved({n: (lambda m=m: m(inp)) for n, m in ms.items()}, a.repeats,
+                              warm={n: (lambda m=m: m(small)) for n, m in ms.items()})
+            for n in names:
+                wall, cpu = st[n]
+                fp, i8 = macs[n].get("fp32", 0), macs[n].get("int8", 0)
+                bound1 = fp / (peaks["fp32"][0] * 1e9) + i8 / (peaks["int8"][0] * 1e9)  # s, one core
+                bound = bound1 / th
+                peak = (fp + i8) / (bound * 1e9)  # the precision mix's peak GMAC/s on th cores
+                r = dict(model=n, threads=th, wall=wall, cpu=cpu, bound=bound, bound1=bound1,
+                         macs_px=(fp + i8) / (h * w))
+                rows.append(r)
+                print(f"  {n:10s} {th:3d} {(fp + i8) / (h * w):8.0f} {100 * fp / (fp + i8):6.1f} "
+                      f"{1e3 * wall / mp:9.1f} {1e3 * cpu / mp:9.1f} {(fp + i8) / wall / 1e9:7.1f} {peak:6.1f} "
+                      f"{1e3 * bound / mp:8.1f} {wall / bound:7.2f} {cpu / bound1:7.2f}", flush=True)
+    print("  (MAC/px: per frame pixel, of the padded window the method runs; fp32 %: share of MACs in "
+          "float32 kernels; wall, cpu, bound: ms/MP; wall/bd: median wall over the bound on thr cores; "
+          "cpu/bd1: median process CPU time over the one-core bound, steadier on a shared machine)")
+    targets(rows, mp)
+    return rows
+
+
+def targets(rows, mp):
+    """fp32 within 2x of its bound; int8 faster than fp32 (median wall, per thread count)."""
+    print("\ntargets:")
+    by = {(r["model"], r["threads"]): r for r in rows}
+    for (n, th), r in by.items():
+        if n.endswith("-int8"):
+            continue
+        ok = r["wall"] <= 2 * r["bound"]
+        print(f"  fp32 {n} within 2x of peak, {th} thread(s): wall {1e3 * r['wall'] / mp:.1f} ms/MP = "
+              f"{r['wall'] / r['bound']:.2f}x the bound {1e3 * r['bound'] / mp:.1f} (cpu {r['cpu'] / r['bound1']:.2f}x): "
+              + ("MET" if ok else "NOT met"))
+    for (n, th), r in by.items():
+        if not n.endswith("-int8") or (n[:-5], th) not in by:
+            continue
+        f = by[(n[:-5], th)]
+        ok = r["wall"] < f["wall"]
+        line = (f"  {n} faster than fp32, {th} thread(s): wall {1e3 * r['wall'] / mp:.1f} vs "
+                f"{1e3 * f['wall'] / mp:.1f} ms/MP ({f['wall'] / r['wall']:.2f}x; cpu {f['cpu'] / r['cpu']:.2f}x): "
+                + ("MET" if ok else "NOT met"))
+        line += (f"; bounds {1e3 * r['bound'] / mp:.1f} vs {1e3 * f['bound'] / mp:.1f} ms/MP: the bound allows at most "
+                 f"{f['bound'] / r['bound']:.2f}x")
+        print(line)
+    print("  AUC band of the int8 variants (within 1 % relative of fp32): not measured here; "
+          "tests/test_quantized.py and baselines/README.md")
 
 
 def audit(a, h, w):
@@ -138,9 +250,9 @@ def memory(a, h, w):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="375x1242", help="HxW")
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--threads", default="1,2", help="thread counts, e.g. 1,2 (--audit/--memory: the first)")
     ap.add_argument("--providers", default="cpu", help="cpu, cuda or onnxruntime provider names")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=2, help="timed calls per setting (median; default 2: ~3 min)")
     ap.add_argument("--tile", type=int, default=None)
     ap.add_argument("--models", default="ccnn,lgc,otb")
     ap.add_argument("--audit", default=None, metavar="MODEL")
@@ -148,15 +260,19 @@ def main(argv=None):
     ap.add_argument("--tiles", default="auto,none", help="--memory: tile settings (auto, none, pixels)")
     a = ap.parse_args(argv)
     h, w = (int(v) for v in a.size.lower().split("x"))
-    print(f"load avg at start: {os.getloadavg()[0]:.2f} (shared machine: wall times include waiting "
+    import host
+
+    print(f"at start: {host.uptime()} (shared machine: wall times include waiting "
           "for a core; CPU times and interleaved ratios are steadier)", flush=True)
+    if a.audit or a.memory:
+        a.threads = int(str(a.threads).split(",")[0])
     if a.audit:
         audit(a, h, w)
     elif a.memory:
         memory(a, h, w)
     else:
         speed(a, h, w)
-    print(f"load avg after: {os.getloadavg()[0]:.2f}")
+    print(f"at end: {host.uptime()}; cores available (2 concurrent spin loops / 1): {host.available_cores(2):.2f}")
     return 0
 
 
