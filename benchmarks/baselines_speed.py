@@ -1,16 +1,26 @@
-"""Time per megapixel of the ONNX baselines (fp32 and int8), and an audit of session settings.
+"""Time per megapixel of the ONNX baselines (fp32 and int8) against the host's arithmetic bound.
 
-    python benchmarks/baselines_speed.py [--size 375x1242] [--threads 1] [--repeats 3]
+    python benchmarks/baselines_speed.py [--size 375x1242] [--threads 1,2] [--repeats 2]
     python benchmarks/baselines_speed.py --models ccnn,otb --threads 2
     python benchmarks/baselines_speed.py --audit ccnn        # optimisation levels x threads x spinning
     python benchmarks/baselines_speed.py --memory lgc --size 1000x1000   # peak RSS, auto / untiled
 
 Default: each fp32 model and its int8 variant (``NAME-int8``, made by ``baselines/quantize.py``)
-run **interleaved** (one call of each per repeat, after one warm-up) through the confbench
-method (so padding, tiling and the session factory ``confbench/models/sessions.py`` are included).
-Printed: median wall time and median process CPU time (``time.process_time``, all threads;
-on a shared machine the wall time includes waiting for a core) in ms/MP, and the int8 speed-up
-(wall and CPU). Input: random disparities (5-60 px, 5 % NaN) and a random RGB image.
+run **interleaved** (one call of each per repeat, after a warm-up call on a 64x96 frame) through
+the confbench method (so padding, tiling and the session factory ``confbench/models/sessions.py``
+are included), at each thread count. Printed:
+
+* the host: date, CPU model, LLVM cpu, ISA, clocks (``benchmarks/host.py``), the measured per-core
+  peaks in GMAC/s (fp32: ``vfmadd231ps`` chains; int8: ``vpdpbusd`` with VNNI, else
+  ``vpmaddubsw``+``vpmaddwd``+``vpaddd``), and the cores available to this process;
+* per int8 model: which counted nodes onnxruntime runs as integer kernels (its optimised graph,
+  ``confbench/models/ort_precision.py``);
+* per model and thread count: MACs per frame pixel (``confbench/models/flops.py``, of the padded
+  window the method runs), median wall and process CPU time (``time.process_time``, all threads)
+  in ms/MP, achieved GMAC/s, the peak for its precision mix x threads, the bound (fp32 MACs /
+  fp32 peak + int8 MACs / int8 peak, in ms/MP) and wall / bound, CPU / one-core bound;
+* targets: fp32 within 2x of its bound; int8 faster than fp32 (median wall), each MET / NOT met
+  with the numbers. Input: random disparities (5-60 px, 5 % NaN) and a random RGB image.
 
 ``--audit MODEL``: the raw onnxruntime session (no confbench code) under each graph
 optimisation level, intra-op thread count and spinning policy, interleaved.
@@ -115,6 +125,7 @@ def speed(a, h, w):
     from confbench.methods import get_method
     from confbench.methods import onnx_models as om
     from confbench.models.flops import count_macs
+    from confbench.models.ort_precision import as_run, onnxruntime_int8_nodes
 
     ghz = host.measure_ghz(100)
     peaks = host_peaks()
@@ -134,7 +145,16 @@ def speed(a, h, w):
             (wh, ww), tiled = window_shape(n, h, w)
             if tiled and a.tile is None:
                 print(f"  note: {n} tiles a {h}x{w} frame (tile='auto'); MACs counted for one untiled window")
-            macs[n] = count_macs(om.default_model_path(n), wh, ww).by_precision
+            c = count_macs(om.default_model_path(n), wh, ww)
+            if n.endswith("-int8"):  # the precision each node runs at in onnxruntime, not the graph's format
+                run = as_run(c, onnxruntime_int8_nodes(om.default_model_path(n)))
+                fp_nodes = sorted(f"{x.name} ({x.op})" for x in run.nodes if x.precision == "fp32")
+                print(f"  {n}: onnxruntime runs {len(run.nodes) - len(fp_nodes)} of {len(run.nodes)} counted nodes as "
+                      f"integer kernels; float: {', '.join(fp_nodes) or 'none'} "
+                      f"({100 * run.by_precision.get('fp32', 0) / run.total:.1f} % of the MACs; graph format: "
+                      f"{100 * c.by_precision.get('fp32', 0) / c.total:.1f} %)")
+                c = run
+            macs[n] = c.by_precision
         for th in threads:
             ms = {n: get_method(n, threads=th, providers=a.providers, tile=a.tile) for n in names}
             st = _interleaved({n: (lambda m=m: m(inp)) for n, m in ms.items()}, a.repeats,
@@ -151,8 +171,8 @@ def speed(a, h, w):
                 print(f"  {n:10s} {th:3d} {(fp + i8) / (h * w):8.0f} {100 * fp / (fp + i8):6.1f} "
                       f"{1e3 * wall / mp:9.1f} {1e3 * cpu / mp:9.1f} {(fp + i8) / wall / 1e9:7.1f} {peak:6.1f} "
                       f"{1e3 * bound / mp:8.1f} {wall / bound:7.2f} {cpu / bound1:7.2f}", flush=True)
-    print("  (MAC/px: per frame pixel, of the padded window the method runs; fp32 %: share of MACs in "
-          "float32 kernels; wall, cpu, bound: ms/MP; wall/bd: median wall over the bound on thr cores; "
+    print("  (MAC/px: per frame pixel, of the padded window the method runs; fp32 %: share of MACs that "
+          "onnxruntime runs in float32 kernels; wall, cpu, bound: ms/MP; wall/bd: median wall over the bound on thr cores; "
           "cpu/bd1: median process CPU time over the one-core bound, steadier on a shared machine)")
     targets(rows, mp)
     return rows

@@ -155,3 +155,20 @@ def test_missing_input_size_is_an_error():
     m = _model([node], {"w": np.zeros((2, 3, 3, 3), np.float32)}, 3)
     with pytest.raises(ConfbenchError, match="no size given"):
         infer_shapes(m, {})
+
+
+@pytest.mark.parametrize("name", ["ccnn-int8", "lgc-int8", "otb-int8"])
+def test_onnxruntime_precision_of_the_int8_graphs(name):
+    """What onnxruntime runs: its integer operators counted in the optimised graph it writes;
+    every ConvTranspose runs float (its CPU provider has no integer ConvTranspose)."""
+    pytest.importorskip("onnxruntime")
+    from confbench.models.ort_precision import as_run, onnxruntime_int8_nodes
+
+    path = om.default_model_path(name)
+    int8 = onnxruntime_int8_nodes(path)
+    c = as_run(count_macs(path, 48, 80 if name != "ccnn-int8" else 88), int8)
+    counted = {n.name for n in c.nodes}
+    assert int8 <= counted, "an integer kernel outside the counted convolutions"
+    assert all(n.precision == "fp32" for n in c.nodes if n.op == "ConvTranspose")
+    assert {n.name for n in c.nodes if n.precision == "int8"} == int8
+    assert len(int8) >= len(counted) - 6
