@@ -39,6 +39,14 @@ DEFAULT_MODELS = ("ccnn", "lgc", "otb", "psmnet")
 #: costs most of the int8 gain (a 100-channel dequantisation per pixel) and the uint8 head's
 #: AUC stays within 1 % of fp32 on the shared frames (baselines/README.md); the U-Nets keep it
 QUANTISE_HEAD = {"ccnn"}
+#: models quantised with ``reduce_range`` (7-bit weights) and with their thin input convolutions
+#: quantised too. On x86 CPUs without VNNI onnxruntime's u8 x s8 kernels add pairs of products in
+#: 16 bits (``vpmaddubsw``, saturating at 2**15 - 1 < 2 * 255 * 127); with 7-bit weights a pair is
+#: at most 2 * 255 * 64 < 2**15 on every host. The thin convolutions must be in that set: left
+#: float here, onnxruntime (1.32) still fuses them between their DequantizeLinear input and the
+#: next QuantizeLinear into QLinearConv with 8-bit weights of its own (measured on lgc-int8, a
+#: non-VNNI host: AUC +10 % over fp32 without this, baselines/README.md)
+REDUCE_RANGE = {"lgc"}
 CROP = 256
 
 
@@ -52,7 +60,6 @@ def _calibration_feeds(name: str, n_crops: int, shared=None):
     fp32 = MODELS / f"{name}.onnx"
     spec = om._spec(name if name in om.DEFAULT_SPECS else "onnx", fp32)
     sess = ort.InferenceSession(str(fp32), providers=["CPUExecutionProvider"])
-    names = [i.name for i in sess.get_inputs()]
     frames = load_training_frames(shared)
     rng = np.random.default_rng(0)
     feeds = []
@@ -142,11 +149,12 @@ def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
     with tempfile.TemporaryDirectory() as td:
         pre = Path(td) / "pre.onnx"
         quant_pre_process(str(src), str(pre), skip_symbolic_shape=True)  # ONNX shape inference (symbolic fails on lgc)
-        keep_float = ([] if name in QUANTISE_HEAD else output_head(pre)) + thin_input_convs(pre)
+        keep_float = (([] if name in QUANTISE_HEAD else output_head(pre))
+                      + ([] if name in REDUCE_RANGE else thin_input_convs(pre)))
         quantize_static(str(pre), str(dst), _Reader(feeds), quant_format=QuantFormat.QDQ,
                         activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                         per_channel=True, calibrate_method=CalibrationMethod.MinMax,
-                        nodes_to_exclude=keep_float)
+                        nodes_to_exclude=keep_float, reduce_range=name in REDUCE_RANGE)
     side_src = src.with_suffix(".json")
     side = json.loads(side_src.read_text()) if side_src.exists() else {}
     side.update({
@@ -156,7 +164,9 @@ def quantize_model(name: str, n_crops: int = 3, shared=None) -> Path:
         "quantization": {
             "tool": f"onnxruntime.quantization.quantize_static (onnxruntime {onnxruntime.__version__})",
             "format": "QDQ", "activations": "uint8 asymmetric (per tensor)",
-            "weights": "int8 symmetric per output channel", "calibration": "MinMax",
+            "weights": ("int8 symmetric per output channel"
+                        + (", reduce_range (7-bit)" if name in REDUCE_RANGE else "")),
+            "calibration": "MinMax",
             "calibration_data": f"{n_crops} crops of {CROP}x{CROP} (or smaller) per training frame "
                                 "(baselines.data.TRAIN_FRAMES, SGBM input); no evaluation frame",
             "calibration_crops": len(feeds),
