@@ -197,8 +197,8 @@ def targets(rows, mp):
         line = (f"  {n} faster than fp32, {th} thread(s): wall {1e3 * r['wall'] / mp:.1f} vs "
                 f"{1e3 * f['wall'] / mp:.1f} ms/MP ({f['wall'] / r['wall']:.2f}x; cpu {f['cpu'] / r['cpu']:.2f}x): "
                 + ("MET" if ok else "NOT met"))
-        line += (f"; bounds {1e3 * r['bound'] / mp:.1f} vs {1e3 * f['bound'] / mp:.1f} ms/MP: the bound allows at most "
-                 f"{f['bound'] / r['bound']:.2f}x")
+        line += (f"; bounds {1e3 * r['bound'] / mp:.1f} vs {1e3 * f['bound'] / mp:.1f} ms/MP (fp32 bound / int8 bound "
+                 f"{f['bound'] / r['bound']:.2f}x; the speed-up exceeds it where fp32 runs further from its bound)")
         print(line)
     print("  AUC band of the int8 variants (within 1 % relative of fp32): not measured here; "
           "tests/test_quantized.py and baselines/README.md")

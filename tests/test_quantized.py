@@ -51,3 +51,26 @@ def test_int8_registration_mirrors_fp32():
         r = get_method(name).record
         assert r8.needs == r.needs and r8.family == r.family == "learned-onnx"
         assert "int8" in r8.description
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_int8_kernels_do_not_saturate(name):
+    """The default integer kernels give what onnxruntime's exact u8 x u8 path gives
+    (``session.x64quantprecision=1``; on VNNI CPUs both are exact). Fails where the u8 x s8
+    kernels of a CPU without VNNI saturate their 16-bit pair sums (``vpmaddubsw``): lgc-int8 with
+    8-bit weights differed by 0.025 on average on such a host (baselines/README.md)."""
+    import onnxruntime as ort
+
+    path = om.default_model_path(f"{name}-int8")
+    spec = om._spec(name, path)
+    x = om._prepare(_inputs(), spec, name)
+    p = int(spec["pad"])
+    x = np.pad(x, ((0, 0), (p, p), (p, p))) if p else x
+    outs = []
+    for exact in ("0", "1"):
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = 1
+        so.add_session_config_entry("session.x64quantprecision", exact)
+        s = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        outs.append(s.run(None, om._split_planes(x, spec, s))[0])
+    assert np.mean(np.abs(outs[0] - outs[1])) < 5e-3
