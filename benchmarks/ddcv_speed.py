@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host import PORTS, available_cores, measure_ghz, uptime
+from host import PORTS, available_cores, concurrent_throughput, measure_ghz, uptime
 
 TARGET_DDCV = 9.13   # ms/MP, the paper's RTX 4090 figure
 TARGET_SCALING = 1.8
@@ -328,9 +328,23 @@ def report_bounds(D, R, DR, cpu, ghz, threads, reps, res, choice, ref_choice, ms
     if len(threads) > 1:
         sc = res[threads[0]][("ddcv", b)][0] / res[nmax][("ddcv", b)][0]
         cores = available_cores(nmax)
+        from confbench.methods.ddcv.paper import ddcv_confidence
+
+        def one_thread_frame():
+            import numba
+            was = numba.get_num_threads()
+            numba.set_num_threads(1)  # numba's setting is per thread
+            try:
+                ddcv_confidence(D, R, backend=b)
+            finally:
+                numba.set_num_threads(was)
+        ceil = concurrent_throughput(one_thread_frame, nmax, repeats=max(3, reps // 2))
         print(f"  scaling {threads[0]}->{nmax} threads >= {TARGET_SCALING}x ({b}): {sc:.2f}x: "
               f"{'MET' if sc >= TARGET_SCALING else 'NOT met'}; {nmax} concurrent spin loops get {cores:.2f}x "
-              f"one now" + (" (other processes' load leaves less than the target)" if cores < TARGET_SCALING else ""))
+              f"one now" + (" (other processes' load leaves less than the target)" if cores < TARGET_SCALING else "")
+              + f"; {nmax} whole frames at once, one thread each, get {ceil:.2f}x one frame's throughput (the "
+              f"ceiling of any split of a frame on this host now)"
+              + (": the target is above it" if ceil < TARGET_SCALING else ""))
     rm = ms(res[nmax][("ddcv-ref", ref_choice)][0])
     line = f"  ddcv-ref <= {TARGET_REF} ms/MP median, {nmax} threads: measured {rm:.2f} ({ref_choice}): "
     line += "MET" if rm <= TARGET_REF else "NOT met"

@@ -93,6 +93,27 @@ def available_cores(nthreads, repeats=5):
     return nthreads * one / many
 
 
+def concurrent_throughput(fn, nthreads, repeats=5):
+    """Throughput of ``nthreads`` concurrent independent calls of ``fn`` (each on its own thread,
+    e.g. a whole frame on one thread) over that of one call alone, best of ``repeats`` each. For a
+    kernel that releases the GIL this is what the hardware gives ``nthreads`` copies of that
+    kernel's instruction mix now (shared caches, memory bandwidth, clocks, other processes): the
+    ceiling of any split of one call's work over ``nthreads`` threads."""
+    def run(k):
+        ths = [threading.Thread(target=fn) for _ in range(k)]
+        t0 = time.perf_counter()
+        for t in ths:
+            t.start()
+        for t in ths:
+            t.join()
+        return time.perf_counter() - t0
+
+    fn()
+    one = min(run(1) for _ in range(repeats))
+    many = min(run(nthreads) for _ in range(repeats))
+    return nthreads * one / many
+
+
 def _best_rate(fn, n, per_iter, repeats):
     """Best of ``repeats`` runs of fn(n): ``per_iter`` units per iteration, in units/ns (G/s)."""
     best = 0.0
