@@ -142,14 +142,20 @@ def run_backend(backend, D, R, spec):
     return runtime.paper_auto(D, R, spec)
 
 
+#: variant -> fn(backend, D, R) giving its default parameters' confidence map on one concrete
+#: backend; ddcv-ref's is registered by :mod:`.refvariant` (which imports this module)
+_RUNNERS = {"ddcv": lambda backend, D, R: run_backend(backend, D, R, paper_spec())[0]}
+
+
+def register_runner(variant, fn):
+    """Make ``fn(backend, D, R)`` the confidence map :func:`measure` times for ``variant``."""
+    _RUNNERS[_variant(variant)] = fn
+
+
 def run_variant(variant, backend, D, R):
     """The confidence map of ``variant``'s default parameters on one concrete backend (what
     :func:`measure` times)."""
-    if _variant(variant) == "ddcv":
-        return run_backend(backend, D, R, paper_spec())[0]
-    from .refvariant import ddcv_ref_confidence  # (refvariant imports this module)
-
-    return ddcv_ref_confidence(D, R, backend=backend)
+    return _RUNNERS[_variant(variant)](backend, D, R)
 
 
 def measure(backends, repeats=3, variant="ddcv"):

@@ -241,3 +241,5 @@ def quantile_nonneg(x: np.ndarray, valid: np.ndarray, q: float):
         d = b - a
         return (b - d * (1 - gamma)) if gamma >= 0.5 else (a + d * gamma)
 
+
+dispatch.register_runner("ddcv-ref", lambda backend, D, R: ddcv_ref_confidence(D, R, backend=backend))
