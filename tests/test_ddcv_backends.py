@@ -332,3 +332,34 @@ def test_ref_edge_values_every_backend():
     R = np.random.default_rng(3).normal(size=(H, W)).astype(np.float32)
     for kw in (dict(), dict(direction_factor=0.0), dict(gamma=0.0, direction_factor=0.0)):
         _check_ref(z + 5, R, **kw)
+
+
+@pytest.mark.skipif(not SIMD, reason="no explicit-SIMD backend runs on this host")
+@pytest.mark.parametrize("nthreads", [1, 2, 3])
+def test_paper_simd_scratch_reuse_independent_calls(nthreads):
+    """The explicit-SIMD paper pipeline keeps its intermediates (padded maps, vote buffers,
+    column counts) in per-thread scratch arrays reused across calls: consecutive calls with other
+    shapes, inputs and options (fused dilation-1 and unfused dilation-4 votes) each equal the
+    reference, results returned earlier are not modified by later calls, and scratch left dirty
+    (vote buffers not zero, maps garbage) does not leak into a result."""
+    from confbench.methods.ddcv import runtime
+    from confbench.methods.ddcv.params import kernel_ready
+
+    cases = [((21, 77), 1, dict()), ((9, 23), 2, dict(radius=2, dilation=4)),
+             ((33, 65), 3, dict(count_centre=True)), ((21, 77), 4, dict(radius=1)),
+             ((1, 31), 5, dict()), ((50, 131), 6, dict(radius=8))]
+    for b in SIMD:
+        isa = dispatch.SIMD_ISA[b]
+        kept = []
+        for shape, seed, kw in cases * 2:
+            for a in getattr(runtime._SCRATCH, "arrays", {}).values():
+                a.view(np.uint8).fill(0xA5)  # dirty scratch: must be overwritten or zeroed
+            D, R = _random(*shape, seed)
+            ref, g = ddcv_confidence(D, R, backend="numpy", return_gamma=True, **kw)
+            c, gb = runtime.paper_simd(kernel_ready(D), kernel_ready(R), paper_spec(**kw), isa, nthreads)
+            np.testing.assert_array_equal(c, ref, err_msg=f"{b} {shape} {kw} {nthreads} threads")
+            assert gb == g
+            assert not any(np.shares_memory(c, a) for a in runtime._SCRATCH.arrays.values())
+            kept.append((c, c.copy()))
+        for c, copy in kept:
+            np.testing.assert_array_equal(c, copy)

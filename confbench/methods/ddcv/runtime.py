@@ -121,12 +121,13 @@ def simd_ok(spec: PaperSpec) -> bool:
 
 
 def simd_prep(D, R, negate, pad_rows, isa: Isa, nthreads, nb):
-    """NaN-padded float32 copies (Dp, Rp), shape (H + pad_rows, Wp) for ``isa``'s tiles."""
+    """NaN-padded float32 copies (Dp, Rp), shape (H + pad_rows, Wp) for ``isa``'s tiles, in
+    this thread's :func:`scratch` arrays (valid until its next call; every element written)."""
     H, W = D.shape
     _, Wp = irgen.layout(W, isa)
     n = H + pad_rows
-    Dp = np.empty((n, Wp), np.float32)
-    Rp = np.empty((n, Wp), np.float32)
+    Dp = scratch("paper-Dp", (n, Wp), np.float32)
+    Rp = scratch("paper-Rp", (n, Wp), np.float32)
     rng, _ = _ranges(n, nb)
     run_blocks([lambda a=a, b=b: K.prep_paper_padded_rows(D, R, negate, Dp, Rp, a, b, PAD)
                 for a, b in rng], nthreads)
@@ -146,17 +147,30 @@ def simd_gamma(Dp, Rp, H, offsets, isa: Isa, nthreads, nb):
     return rowsR, rowsD
 
 
+def vote_buffers(H, Wp, maxdi, nb):
+    """(buf, rng, rows_per): the per-block uint16 vote buffers (blocks, rows_per + maxdi, Wp),
+    a :func:`scratch` array NOT zeroed here (each block's job zeroes its own buffer right before
+    its vote kernel, so the zeroing runs in parallel and leaves the buffer in that core's cache),
+    and the blocks' row ranges of the H image rows."""
+    rng, rows_per = _ranges(H, nb)
+    return scratch("paper-buf", (len(rng), rows_per + maxdi, Wp), np.uint16), rng, rows_per
+
+
 def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb):
-    """Vote buffers (blocks, rows_per + max di, Wp) uint16 and rows_per (``ir_votes``)."""
+    """Vote buffers (blocks, rows_per + max di, Wp) uint16 (this thread's :func:`scratch`,
+    valid until its next call) and rows_per (``ir_votes``)."""
     fn = jit.kernel("votes", offsets, isa, printed).fn
     Wp = Dp.shape[1]
     nt = (Wp - 2 * PAD) // isa.lanes
-    rng, rows_per = _ranges(H, nb)
-    buf = np.zeros((len(rng), rows_per + max(a for a, _ in offsets), Wp), np.uint16)
+    buf, rng, rows_per = vote_buffers(H, Wp, max(a for a, _ in offsets), nb)
     pR, pD = Rp.ctypes.data, Dp.ctypes.data
     g_lo, g_hi, mild, jump = (float(x) for x in th)
-    run_blocks([lambda k=k, a=a, b=b: fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi,
-                                         mild, jump) for k, (a, b) in enumerate(rng)], nthreads)
+
+    def job(k, a, b):
+        buf[k].fill(0)
+        fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi, mild, jump)
+
+    run_blocks([lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
     return buf, rows_per
 
 
@@ -168,16 +182,16 @@ def simd_votes_fused(Dp, Rp, H, W, spec: PaperSpec, th, isa: Isa, nthreads, nb):
     fn = jit.kernel("votes-fused", offsets, isa, spec.printed).fn
     Wp = Dp.shape[1]
     nt = (Wp - 2 * PAD) // isa.lanes
-    rng, rows_per = _ranges(H, nb)
     maxdi = max(a for a, _ in offsets)
-    buf = np.zeros((len(rng), rows_per + maxdi, Wp), np.uint16)
-    cs = np.empty((len(rng), Wp), np.int32)
-    out = np.empty((H, W), np.float32)
+    buf, rng, rows_per = vote_buffers(H, Wp, maxdi, nb)
+    cs = scratch("paper-cs", (len(rng), Wp), np.int32)
+    out = np.empty((H, W), np.float32)  # returned: never a scratch array
     pR, pD, po = Rp.ctypes.data, Dp.ctypes.data, out.ctypes.data
     g_lo, g_hi, mild, jump = (float(x) for x in th)
     cc = 1.0 if spec.count_centre else 0.0
 
     def job(k, a, b):
+        buf[k].fill(0)
         K.col_counts(Dp, a - 1, spec.radius, cs[k])
         fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi, mild, jump, cs[k].ctypes.data,
            po, W, maxdi if k else 0, cc, H)
