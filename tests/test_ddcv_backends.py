@@ -363,3 +363,45 @@ def test_paper_simd_scratch_reuse_independent_calls(nthreads):
             kept.append((c, c.copy()))
         for c, copy in kept:
             np.testing.assert_array_equal(c, copy)
+
+
+@pytest.mark.parametrize("nthreads", [1, 2, 3])
+def test_run_blocks_after_order_and_errors(nthreads):
+    """``runtime.run_blocks(after=...)``: every job runs once, never before the jobs it is
+    after (random short jobs, a chain and fan-ins); a job's exception reaches the caller; a
+    dependency on a later job is refused."""
+    import threading
+    import time
+
+    from confbench.methods.ddcv import runtime
+
+    rng = np.random.default_rng(nthreads)
+    n = 40
+    after = [tuple(int(d) for d in rng.choice(i, size=min(i, int(rng.integers(0, 4))), replace=False))
+             if i else () for i in range(n)]
+    after[n - 1] = tuple(range(n - 1))
+    lock, done, bad = threading.Lock(), [], []
+
+    def job(i):
+        def run():
+            with lock:
+                if not all(d in done for d in after[i]):
+                    bad.append(i)
+            time.sleep(float(rng.random()) * 1e-3)
+            with lock:
+                done.append(i)
+        return run
+
+    for _ in range(3):
+        done.clear()
+        runtime.run_blocks([job(i) for i in range(n)], nthreads, after)
+        assert sorted(done) == list(range(n)) and not bad
+
+    def boom():
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        runtime.run_blocks([lambda: None, boom, lambda: None, lambda: None], nthreads, [(), (0,), (1,), ()])
+    if nthreads > 1:
+        with pytest.raises(ValueError, match="earlier job"):
+            runtime.run_blocks([lambda: None, lambda: None], nthreads, [(1,), ()])

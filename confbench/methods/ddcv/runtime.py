@@ -4,7 +4,10 @@ portable auto-vectorised numba pipeline (``numba-auto``).
 Explicit-SIMD pipeline (paper variant, uniform weights, windows inside the kernels' reach),
 four passes, each in row blocks (``4 × threads`` of them) on one pool of
 ``numba.get_num_threads()`` workers: the IR kernels through ctypes (which releases the GIL),
-the numba ones compiled ``nogil``; idle workers block instead of spinning at a pass's end.
+the numba ones compiled ``nogil``; idle workers block instead of spinning. The passes run in
+two pool dispatches (prep + gamma, votes + merge; ``run_blocks(after=...)``: a job waits only
+for the jobs whose output it reads), and their intermediates are per-thread :func:`scratch`
+arrays reused across calls.
 
 1. prep: NaN-coded float32 copies of D and R padded with NaN (:data:`irgen.PAD` columns
    left and right, ``reach`` rows below; ``kernels_numba.prep_paper_padded_rows``);
@@ -18,6 +21,7 @@ in the reference's per-pixel order, the same float32 thresholds.
 """
 from __future__ import annotations
 
+import heapq
 import threading
 import time
 from dataclasses import dataclass
@@ -54,29 +58,61 @@ def _pool(n):
     return p
 
 
-def run_blocks(jobs, nthreads):
+def run_blocks(jobs, nthreads, after=None):
     """Run the callables ``jobs`` on ``nthreads`` threads: this one and ``nthreads - 1`` pool
-    workers take the next job from a shared queue until none is left (dynamic balance; the
-    calling thread works instead of waiting)."""
-    if nthreads <= 1 or len(jobs) <= 1:
-        for j in jobs:
+    workers take the first ready job (in list order) until none is left (dynamic balance; the
+    calling thread works instead of waiting). ``after[i]``: indices (all < i) of jobs that must
+    finish before job ``i`` starts, so that dependent passes share one pool dispatch (a short
+    job runs as soon as its inputs are done, on whichever thread is free, instead of waiting for
+    a barrier at the end of the previous pass); a worker with no ready job blocks until one
+    finishes. Without ``after`` every job is ready. The first exception a job raises is
+    re-raised here after the other threads stop taking jobs."""
+    n = len(jobs)
+    if nthreads <= 1 or n <= 1:
+        for j in jobs:  # list order respects ``after``
             j()
         return
-    queue = iter(jobs)
-    lock = threading.Lock()
+    after = [()] * n if after is None else [sorted(set(a)) for a in after]
+    left = [len(a) for a in after]
+    users = [[] for _ in range(n)]
+    for i, a in enumerate(after):
+        for d in a:
+            if not 0 <= d < i:
+                raise ValueError(f"run_blocks: job {i} after job {d} (must be an earlier job)")
+            users[d].append(i)
+    ready = [i for i in range(n) if left[i] == 0]  # a heap: the first ready job in list order
+    cond = threading.Condition()
+    state = {"taken": 0, "error": None}
 
     def work():
         while True:
-            with lock:
-                job = next(queue, None)
-            if job is None:
+            with cond:
+                while not ready and state["taken"] < n and state["error"] is None:
+                    cond.wait()
+                if not ready or state["error"] is not None:
+                    return
+                i = heapq.heappop(ready)
+                state["taken"] += 1
+            try:
+                jobs[i]()
+            except BaseException as e:
+                with cond:
+                    state["error"] = state["error"] or e
+                    cond.notify_all()
                 return
-            job()
+            with cond:
+                for u in users[i]:
+                    left[u] -= 1
+                    if left[u] == 0:
+                        heapq.heappush(ready, u)
+                cond.notify_all()
 
-    futures = [_pool(nthreads - 1).submit(work) for _ in range(min(nthreads, len(jobs)) - 1)]
+    futures = [_pool(nthreads - 1).submit(work) for _ in range(min(nthreads, n) - 1)]
     work()
     for f in futures:
         f.result()
+    if state["error"] is not None:
+        raise state["error"]
 
 
 class Laps:
@@ -120,22 +156,30 @@ def simd_ok(spec: PaperSpec) -> bool:
     return spec.weights == "uniform" and spec.reach <= VOTE_REACH and spec.gamma_reach <= PAD
 
 
-def simd_prep(D, R, negate, pad_rows, isa: Isa, nthreads, nb):
-    """NaN-padded float32 copies (Dp, Rp), shape (H + pad_rows, Wp) for ``isa``'s tiles, in
-    this thread's :func:`scratch` arrays (valid until its next call; every element written)."""
+def _prep_jobs(D, R, negate, pad_rows, isa: Isa, nb):
+    """(Dp, Rp, ranges, jobs) of the prep pass: this thread's :func:`scratch` arrays and one job
+    per row range of the H + pad_rows padded rows (``prep_paper_padded_rows``)."""
     H, W = D.shape
     _, Wp = irgen.layout(W, isa)
     n = H + pad_rows
     Dp = scratch("paper-Dp", (n, Wp), np.float32)
     Rp = scratch("paper-Rp", (n, Wp), np.float32)
     rng, _ = _ranges(n, nb)
-    run_blocks([lambda a=a, b=b: K.prep_paper_padded_rows(D, R, negate, Dp, Rp, a, b, PAD)
-                for a, b in rng], nthreads)
+    return Dp, Rp, rng, [lambda a=a, b=b: K.prep_paper_padded_rows(D, R, negate, Dp, Rp, a, b, PAD)
+                         for a, b in rng]
+
+
+def simd_prep(D, R, negate, pad_rows, isa: Isa, nthreads, nb):
+    """NaN-padded float32 copies (Dp, Rp), shape (H + pad_rows, Wp) for ``isa``'s tiles, in
+    this thread's :func:`scratch` arrays (valid until its next call; every element written)."""
+    Dp, Rp, _, jobs = _prep_jobs(D, R, negate, pad_rows, isa, nb)
+    run_blocks(jobs, nthreads)
     return Dp, Rp
 
 
-def simd_gamma(Dp, Rp, H, offsets, isa: Isa, nthreads, nb):
-    """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
+def _gamma_jobs(Dp, Rp, H, offsets, isa: Isa, nb):
+    """(rowsR, rowsD, ranges, jobs) of the gamma pass: one ``ir_gamma`` job per row range of the
+    H image rows; a job reads padded rows [r0, r1 + max di) of ``Dp``/``Rp``."""
     fn = jit.kernel("gamma", offsets, isa).fn
     Wp = Dp.shape[1]
     nt = (Wp - 2 * PAD) // isa.lanes
@@ -143,8 +187,40 @@ def simd_gamma(Dp, Rp, H, offsets, isa: Isa, nthreads, nb):
     rowsD = np.zeros(H, np.float64)
     pR, pD, po, qo = Rp.ctypes.data, Dp.ctypes.data, rowsR.ctypes.data, rowsD.ctypes.data
     rng, _ = _ranges(H, nb)
-    run_blocks([lambda a=a, b=b: fn(pR, pD, Wp, a, b, nt, po, qo) for a, b in rng], nthreads)
+    return rowsR, rowsD, rng, [lambda a=a, b=b: fn(pR, pD, Wp, a, b, nt, po, qo) for a, b in rng]
+
+
+def simd_gamma(Dp, Rp, H, offsets, isa: Isa, nthreads, nb):
+    """Per-row float64 gamma sums (rowsR, rowsD) of the NaN-padded maps (``ir_gamma``)."""
+    rowsR, rowsD, _, jobs = _gamma_jobs(Dp, Rp, H, offsets, isa, nb)
+    run_blocks(jobs, nthreads)
     return rowsR, rowsD
+
+
+def simd_prep_gamma(D, R, negate, pad_rows, offsets, isa: Isa, nthreads, nb):
+    """(Dp, Rp, rowsR, rowsD): :func:`simd_prep` and :func:`simd_gamma` in one pool dispatch,
+    each gamma block queued right after the last prep block it reads (padded rows
+    [r0, r1 + pad_rows), ``pad_rows`` >= the gamma window's max di) and run once those are done
+    (``run_blocks(after=...)``): no barrier between the passes, the short prep jobs spread over
+    the threads, and a block's padded rows are still in cache when its gamma runs."""
+    H = D.shape[0]
+    assert max((a for a, _ in offsets), default=0) <= pad_rows
+    Dp, Rp, prng, pjobs = _prep_jobs(D, R, negate, pad_rows, isa, nb)
+    rowsR, rowsD, grng, gjobs = _gamma_jobs(Dp, Rp, H, offsets, isa, nb)
+    jobs, after, pos = [], [], []
+    g = 0
+    for j, (a, b) in enumerate(prng):
+        pos.append(len(jobs))
+        jobs.append(pjobs[j])
+        after.append(())
+        while g < len(grng) and (grng[g][1] + pad_rows <= b or j == len(prng) - 1):
+            r0, r1 = grng[g]
+            jobs.append(gjobs[g])
+            after.append(tuple(pos[i] for i, (pa, pb) in enumerate(prng[:j + 1])
+                               if pa < r1 + pad_rows and pb > r0))
+            g += 1
+    run_blocks(jobs, nthreads, after)
+    return Dp, Rp, rowsR, rowsD
 
 
 def vote_buffers(H, Wp, maxdi, nb):
@@ -156,13 +232,33 @@ def vote_buffers(H, Wp, maxdi, nb):
     return scratch("paper-buf", (len(rng), rows_per + maxdi, Wp), np.uint16), rng, rows_per
 
 
-def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb):
+def _votes_then_merge(vote_jobs, rng, rows_per, BR, merge_jobs, nthreads):
+    """Run the vote jobs of the blocks ``rng`` and ``merge_jobs`` ({block k: job merging rows
+    from block k's first row on}) in one pool dispatch (``run_blocks(after=...)``): the merge
+    of block k is queued right after block k's votes and runs once every block whose buffer
+    (``BR`` rows from the block's first row) reaches block k's first row has its votes."""
+    jobs, after, pos = [], [], []
+    for k, vj in enumerate(vote_jobs):
+        pos.append(len(jobs))
+        jobs.append(vj)
+        after.append(())
+        if k in merge_jobs:
+            jobs.append(merge_jobs[k])
+            after.append(tuple(pos[bb] for bb in range(k + 1) if bb * rows_per + BR > rng[k][0]))
+    run_blocks(jobs, nthreads, after)
+
+
+def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb, merge=None):
     """Vote buffers (blocks, rows_per + max di, Wp) uint16 (this thread's :func:`scratch`,
-    valid until its next call) and rows_per (``ir_votes``)."""
+    valid until its next call) and rows_per (``ir_votes``). ``merge``: optionally
+    (W, radius, dilation, count_centre); then C (float32 (H, W), ``merge_votes_rows``, each
+    block's rows as soon as the buffers they read are complete, in the same pool dispatch)
+    is returned instead."""
     fn = jit.kernel("votes", offsets, isa, printed).fn
     Wp = Dp.shape[1]
     nt = (Wp - 2 * PAD) // isa.lanes
-    buf, rng, rows_per = vote_buffers(H, Wp, max(a for a, _ in offsets), nb)
+    maxdi = max(a for a, _ in offsets)
+    buf, rng, rows_per = vote_buffers(H, Wp, maxdi, nb)
     pR, pD = Rp.ctypes.data, Dp.ctypes.data
     g_lo, g_hi, mild, jump = (float(x) for x in th)
 
@@ -170,14 +266,24 @@ def simd_votes(Dp, Rp, H, offsets, th, printed, isa: Isa, nthreads, nb):
         buf[k].fill(0)
         fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi, mild, jump)
 
-    run_blocks([lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
-    return buf, rows_per
+    vote_jobs = [lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)]
+    if merge is None:
+        run_blocks(vote_jobs, nthreads)
+        return buf, rows_per
+    W, radius, dilation, count_centre = merge
+    out = np.empty((H, W), np.float32)  # returned: never a scratch array
+    merge_jobs = {k: (lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, radius, dilation,
+                                                          count_centre, out, a, b))
+                  for k, (a, b) in enumerate(rng)}
+    _votes_then_merge(vote_jobs, rng, rows_per, buf.shape[1], merge_jobs, nthreads)
+    return out
 
 
 def simd_votes_fused(Dp, Rp, H, W, spec: PaperSpec, th, isa: Isa, nthreads, nb):
     """C (float32 (H, W)) from the fused vote kernel (dilation 1: each row finalised in the
     kernel as soon as its votes are complete); the first ``reach`` rows of each block after
-    the first, which also get votes from the previous block, by ``merge_votes_rows``."""
+    the first, which also get votes from the previous block, by ``merge_votes_rows`` in the
+    same pool dispatch, as soon as the blocks they read have their votes."""
     offsets = spec.forward_pairs()
     fn = jit.kernel("votes-fused", offsets, isa, spec.printed).fn
     Wp = Dp.shape[1]
@@ -196,41 +302,36 @@ def simd_votes_fused(Dp, Rp, H, W, spec: PaperSpec, th, isa: Isa, nthreads, nb):
         fn(pR, pD, Wp, a, b, nt, buf[k].ctypes.data, Wp, g_lo, g_hi, mild, jump, cs[k].ctypes.data,
            po, W, maxdi if k else 0, cc, H)
 
-    run_blocks([lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)], nthreads)
-    run_blocks([lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, spec.radius, 1,
-                                                    spec.count_centre, out, a, min(b, a + maxdi))
-                for a, b in rng[1:]], nthreads)
-    return out
-
-
-def simd_merge(buf, rows_per, Dp, H, W, radius, dilation, count_centre, nthreads, nb):
-    """C (float32 (H, W)) from the vote buffers (``merge_votes_rows``)."""
-    out = np.empty((H, W), np.float32)
-    rng, _ = _ranges(H, nb)
-    run_blocks([lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, radius, dilation,
-                                                    count_centre, out, a, b) for a, b in rng], nthreads)
+    vote_jobs = [lambda k=k, a=a, b=b: job(k, a, b) for k, (a, b) in enumerate(rng)]
+    merge_jobs = {k: (lambda a=a, b=b: K.merge_votes_rows(buf, rows_per, PAD, Dp, H, W, spec.radius, 1,
+                                                          spec.count_centre, out, a, min(b, a + maxdi)))
+                  for k, (a, b) in enumerate(rng) if k}
+    _votes_then_merge(vote_jobs, rng, rows_per, buf.shape[1], merge_jobs, nthreads)
     return out
 
 
 def paper_simd(D, R, spec: PaperSpec, isa: Isa, nthreads=None):
     """Paper variant on the explicit-SIMD kernels for ``isa``: (conf, gamma). ``D``/``R``
-    C-contiguous float32 (``kernel_ready``); ``simd_ok(spec)`` must hold."""
+    C-contiguous float32 (``kernel_ready``); ``simd_ok(spec)`` must hold. Two pool dispatches:
+    prep + gamma (:func:`simd_prep_gamma`), then votes + C; the barrier between them is the
+    global gamma the vote thresholds need."""
     jit.require(isa, "simd-" + isa.name)
     nthreads = threads() if nthreads is None else nthreads
     H, W = D.shape
     nb = nblocks(H, nthreads)
     reach = max(spec.reach, int(spec.godi.max(initial=0)))
-    Dp, Rp = simd_prep(D, R, spec.negate, reach, isa, nthreads, nb)
     gamma = spec.gamma
     if gamma is None:
-        rowsR, rowsD = simd_gamma(Dp, Rp, H, spec.forward_pairs(gamma_window=True), isa, nthreads, nb)
+        Dp, Rp, rowsR, rowsD = simd_prep_gamma(D, R, spec.negate, reach, spec.forward_pairs(gamma_window=True),
+                                               isa, nthreads, nb)
         gamma = gamma_from_sums(float(np.sum(rowsR)), float(np.sum(rowsD)))
+    else:
+        Dp, Rp = simd_prep(D, R, spec.negate, reach, isa, nthreads, nb)
+    th = spec.thresholds(gamma)
     if spec.dilation == 1:
-        return simd_votes_fused(Dp, Rp, H, W, spec, spec.thresholds(gamma), isa, nthreads, nb), gamma
-    buf, rows_per = simd_votes(Dp, Rp, H, spec.forward_pairs(), spec.thresholds(gamma), spec.printed,
-                               isa, nthreads, nb)
-    out = simd_merge(buf, rows_per, Dp, H, W, spec.radius, spec.dilation, spec.count_centre,
-                     nthreads, nb)
+        return simd_votes_fused(Dp, Rp, H, W, spec, th, isa, nthreads, nb), gamma
+    out = simd_votes(Dp, Rp, H, spec.forward_pairs(), th, spec.printed, isa, nthreads, nb,
+                     merge=(W, spec.radius, spec.dilation, spec.count_centre))
     return out, gamma
 
 
