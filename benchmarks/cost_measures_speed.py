@@ -174,7 +174,7 @@ def matcher_stages(L, R, D, thr, rep):
         tot_old += a["median_s"]
         tot_new += b["median_s"]
         print(f"{name:34s} {a['median_s']:7.3f} {b['median_s']:7.3f} {a['median_s'] / b['median_s']:8.2f}"
-              + ("" if new is not None else "  (unchanged)"))
+              + ("" if new is not None else "  (one kernel timed: no former version kept)"))
     print(f"{'sum of stages':34s} {tot_old:7.3f} {tot_new:7.3f} {tot_old / tot_new:8.2f}  "
           f"({ms_per_megapixel(tot_new, L.shape):.0f} ms/MP now; target 1.5 s per frame)")
     if pool is not None:
@@ -226,16 +226,18 @@ def fused_section(inp, names, shape, rep, floor_ms):
     print(f"all {len(meths)} measures: reference kernels' statistics summed {old_sum:.0f} ms/MP; fused pass for all "
           f"{mp(tb):.0f} ms/MP ({old_sum / mp(tb):.1f}x); all {len(meths)} whole methods batched (the runner's "
           f"way) {mp(t):.0f} ms/MP  target 400: {'ok' if mp(t) <= 400 else 'over'}")
-    return per, mp(t)
+    return per, mp(t), len(meths)
 
 
-def targets(matcher_s, per, all_ms, floor_ms, D, threads):
-    """The issue's three targets, MET / NOT met, each with the read floor beside it."""
+def targets(matcher_s, per, all_ms, n_all, floor_ms, D, threads):
+    """The issue's three targets, MET / NOT met, each with the read floor beside it; ``matcher_s``:
+    (whole adcensus-sgm 8-path left-volume call, sum of its stages) in seconds, or None."""
     print(f"\ntargets (floor: one read of a float32 volume, D = {D} x 4 B per pixel, on {threads} thread(s): "
           f"{floor_ms:.0f} ms/MP = {D * 4 / floor_ms:.1f} GB/s)")
     if matcher_s is not None:
-        print(f"  AD-Census + 8-path SGM <= 1.5 s per KITTI frame (sum of the stages, left volume): "
-              f"{matcher_s:.2f} s: {'MET' if matcher_s <= 1.5 else 'NOT met'}")
+        whole, stages = matcher_s
+        print(f"  AD-Census + 8-path SGM <= 1.5 s per KITTI frame (the whole matcher, left volume): "
+              f"{whole:.2f} s: {'MET' if whole <= 1.5 else 'NOT met'} (its stages timed one by one sum to {stages:.2f} s)")
     if per:
         ok = [n for n, (w, _) in per.items() if w <= 100]
         below = [n for n, (_, r) in per.items() if r * floor_ms > 100]
@@ -243,7 +245,7 @@ def targets(matcher_s, per, all_ms, floor_ms, D, threads):
               + (f" ({', '.join(ok)})" if ok else "") + f"; the read floor alone is {floor_ms:.0f} ms/MP per volume read"
               + (f": {len(below)} of {len(per)} measures cannot meet it on this host ({', '.join(below)})"
                  if below else ": not forbidden by the floor"))
-        print(f"  all {len(per)} together <= 400 ms/MP: {all_ms:.0f}: {'MET' if all_ms <= 400 else 'NOT met'}; "
+        print(f"  all {n_all} together <= 400 ms/MP: {all_ms:.0f}: {'MET' if all_ms <= 400 else 'NOT met'}; "
               f"floor of reading the left and right volumes once each: {2 * floor_ms:.0f} ms/MP")
 
 
@@ -302,8 +304,10 @@ def main():
               f"{ms_per_megapixel(st['median_s'], L.shape):8.0f} {st['median_s'] / base['median_s']:7.1f} {rss:>11s}")
         if right and kind == "adcensus":
             vols = m
+        if kind == "adcensus-sgm" and extra.get("paths") == 8 and not right:
+            whole_sgm = st["median_s"]
         del m
-    matcher_s = None if a.measures_only else matcher_stages(L, R, D, thr, rep)
+    stages_s = None if a.measures_only else matcher_stages(L, R, D, thr, rep)
     inp = Inputs(disparity=vols.disparity, right_disparity=vols.right_disparity, left_image=L, right_image=R,
                  cost_volume=vols.cost_volume, right_cost_volume=vols.right_cost_volume)
     cv = vols.cost_volume
@@ -332,8 +336,8 @@ def main():
         rows.append((n, ms_per_megapixel(st["median_s"], L.shape), ms_per_megapixel(st["cpu_median_s"], L.shape)))
     for n, w, c in rows:
         print(f"{n:18s} {w:8.0f} {c:9.0f} {w / fl:8.1f}  {'ok' if w <= 100 else 'over'}")
-    per, all_ms = fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep, fl_t)
-    targets(matcher_s, per, all_ms, fl_t, D, thr)
+    per, all_ms, n_all = fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep, fl_t)
+    targets(None if a.measures_only else (whole_sgm, stages_s), per, all_ms, n_all, fl_t, D, thr)
     print(f"\nprocess peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB "
           f"(both adcensus volumes of {cv.nbytes / 2**20:.0f} MB each are held while the measures run)")
 
