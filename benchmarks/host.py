@@ -77,20 +77,7 @@ def available_cores(nthreads, repeats=5):
     """How many cores this process gets now: the throughput of ``nthreads`` concurrent scalar
     spin loops over that of one (best of ``repeats``; other processes' load lowers it)."""
     spin, _ee = spin_kernel()
-    n = 1_000_000
-
-    def run(k):
-        ths = [threading.Thread(target=spin, args=(n,)) for _ in range(k)]
-        t0 = time.perf_counter()
-        for t in ths:
-            t.start()
-        for t in ths:
-            t.join()
-        return time.perf_counter() - t0
-
-    one = min(run(1) for _ in range(repeats))
-    many = min(run(nthreads) for _ in range(repeats))
-    return nthreads * one / many
+    return concurrent_throughput(lambda: spin(1_000_000), nthreads, repeats)
 
 
 def concurrent_throughput(fn, nthreads, repeats=5):
