@@ -271,85 +271,25 @@ def wta_subpixel(vol, y0, y1, subpixel, out):
             out[y, x] = r if r > 0 else np.nan
 
 
-@nb.njit(cache=True, nogil=True, fastmath=_FM)
+@nb.njit(cache=True, nogil=True)
 def sgm_vertical_fused(C, S, P1, P2, dy, diagonals, scale):
     """The same as :func:`sgm_vertical` (bitwise: the same operations per element, the same
     order of the path sum), in one loop over (d, x) per row for all its paths: C and S are
     touched once per row instead of once per path, and each path's minimum over d is kept
-    while its row is computed (no separate pass over the previous row)."""
+    while its row is computed (no separate pass over the previous row). One band covering the
+    whole image of :func:`sgm_vertical_band` (no cut edge, every row in one call)."""
     D, H, W = C.shape
     npath = 3 if diagonals else 1
-    prev = np.empty((npath, D, W), np.float32)
-    cur = np.empty((npath, D, W), np.float32)
-    m = np.empty((npath, W), np.float32)
-    mn = np.empty((npath, W), np.float32)
-    y = 0 if dy > 0 else H - 1
-    for k in range(npath):
-        for x in range(W):
-            m[k, x] = INF
-        for d in range(D):
-            for x in range(W):
-                v = C[d, y, x]
-                prev[k, d, x] = v
-                m[k, x] = min(m[k, x], v)
-    for d in range(D):
-        for x in range(W):
-            S[d, y, x] += C[d, y, x] * (scale * npath)
-    y += dy
-    while 0 <= y < H:
-        for k in range(npath):
-            for x in range(W):
-                mn[k, x] = INF
-        for d in range(D):
-            dm = d - 1 if d > 0 else d
-            dp = d + 1 if d + 1 < D else d
-            c = C[d, y]
-            s = S[d, y]
-            p0, p0m, p0p, q0, m0, n0 = prev[0, d], prev[0, dm], prev[0, dp], cur[0, d], m[0], mn[0]
-            if npath == 1:
-                for x in range(W):
-                    mp = m0[x]
-                    b = min(p0[x], min(p0m[x], p0p[x]) + P1)
-                    v = c[x] + min(b, mp + P2) - mp
-                    q0[x] = v
-                    n0[x] = min(n0[x], v)
-                    s[x] += v * scale
-                continue
-            p1, p1m, p1p, q1, m1, n1 = prev[1, d], prev[1, dm], prev[1, dp], cur[1, d], m[1], mn[1]
-            p2, p2m, p2p, q2, m2, n2 = prev[2, d], prev[2, dm], prev[2, dp], cur[2, d], m[2], mn[2]
-            # x = 0: path dx = +1 starts (L = C); x = W-1: path dx = -1 starts
-            _vert3_edges(c, p0, p0m, p0p, m0, p1, p1m, p1p, m1, p2, p2m, p2p, m2, q0, q1, q2, n0, n1, n2,
-                         P1, P2, scale, W)
-            for x in range(1, W - 1):
-                mp = m0[x]
-                b = min(p0[x], min(p0m[x], p0p[x]) + P1)
-                v0 = c[x] + min(b, mp + P2) - mp
-                mp = m1[x - 1]
-                b = min(p1[x - 1], min(p1m[x - 1], p1p[x - 1]) + P1)
-                v1 = c[x] + min(b, mp + P2) - mp
-                mp = m2[x + 1]
-                b = min(p2[x + 1], min(p2m[x + 1], p2p[x + 1]) + P1)
-                v2 = c[x] + min(b, mp + P2) - mp
-                q0[x] = v0
-                q1[x] = v1
-                q2[x] = v2
-                n0[x] = min(n0[x], v0)
-                n1[x] = min(n1[x], v1)
-                n2[x] = min(n2[x], v2)
-            for x in range(W):  # the path sum as in sgm_vertical (separate loop: same contraction)
-                t = q0[x]
-                t += q1[x]
-                t += q2[x]
-                s[x] += t * scale
-        prev, cur = cur, prev
-        m, mn = mn, m
-        y += dy
+    state = np.empty((npath, D, W), np.float32)
+    state_m = np.empty((npath, W), np.float32)
+    sgm_vertical_band(C, S, P1, P2, dy, diagonals, scale, 0, W, 0, W, 0 if dy > 0 else H - 1, H, True,
+                      state, state_m)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=_FM, inline="always")
 def _vert3_edges(c, p0, p0m, p0p, m0, p1, p1m, p1p, m1, p2, p2m, p2p, m2, q0, q1, q2, n0, n1, n2,
                  P1, P2, scale, W):
-    """Columns 0 and W-1 of one (d, row) of :func:`sgm_vertical_fused` with three paths."""
+    """Columns 0 and W-1 of one (d, row) of :func:`sgm_vertical_band` with three paths."""
     for x in (0, W - 1):
         mp = m0[x]
         b = min(p0[x], min(p0m[x], p0p[x]) + P1)
@@ -428,7 +368,7 @@ def raw_costs_table(lp, rp, cl, cr, lut2, out, y0, y1, right_view):
 
 @nb.njit(cache=True, nogil=True, fastmath=_FM)
 def sgm_vertical_band(C, S, P1, P2, dy, diagonals, scale, e0, e1, o0, o1, y, nrows, first, state, state_m):
-    """Rows ``y, y + dy, ...`` (``nrows`` of them) of :func:`sgm_vertical_fused` on the columns
+    """Rows ``y, y + dy, ...`` (``nrows`` of them) of the vertical + diagonal SGM sweep on the columns
     ``e0:e1`` of the image only, adding to ``S`` at the columns ``o0:o1`` (e0 <= o0 <= o1 <= e1).
 
     ``state`` (npath, D, e1 - e0) and ``state_m`` (npath, e1 - e0), read and written in place:
@@ -438,7 +378,7 @@ def sgm_vertical_band(C, S, P1, P2, dy, diagonals, scale, e0, e1, o0, o1, y, nro
     path starts there), so where the band is cut from the image the values within ``r`` columns
     of the cut are not the whole image's after ``r`` rows: the caller keeps ``o0 - e0`` and
     ``e1 - o1`` >= the rows between two refreshes of those columns from the band that owns them.
-    The same operations per element as :func:`sgm_vertical_fused` (bitwise). The working rows
+    The same operations per element as :func:`sgm_vertical` (bitwise). The working rows
     are this kernel's own arrays and each loop runs over slices from 0 (LLVM does not vectorise
     the loops otherwise: a 1.5x slower kernel)."""
     D = C.shape[0]
