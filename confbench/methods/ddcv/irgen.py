@@ -120,6 +120,24 @@ def _tile_head(ir, tile_phis):
     ir.raw("  %tc = icmp slt i64 %t, %nt", "  br i1 %tc, label %tilebody, label %rowend", "tilebody:")
 
 
+def _qaligned_tile_head(ir, base, rows):
+    """Tile head of the q-aligned vote designs (paper and reference variant): the tile loop
+    carrying p's 2N-lane window (``%c0``, ``%c1``), the tile's column ``j``, q's (R, D) values
+    per row a, zeroed q accumulators per row, and the window widened to 3N lanes (zeros above)
+    for this tile's shifted sums. Returns (j, qv, qacc, win)."""
+    N = ir.isa.lanes
+    VI = f"<{N} x i32>"
+    _tile_head(ir, (("c0", VI, "zeroinitializer"), ("c1", VI, "zeroinitializer")))
+    j = ir.e(f"mul i64 %t, {N}")
+    qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
+    qacc = {a: "zeroinitializer" for a in rows}
+    lo = ", ".join(f"i32 {k}" for k in range(2 * N))
+    c01 = ir.e(f"shufflevector {VI} %c0, {VI} %c1, <{2 * N} x i32> <{lo}>")
+    idx = ", ".join(f"i32 {k if k < 2 * N else 2 * N}" for k in range(3 * N))
+    win = ir.e(f"shufflevector <{2 * N} x i32> {c01}, <{2 * N} x i32> zeroinitializer, <{3 * N} x i32> <{idx}>")
+    return j, qv, qacc, win
+
+
 def _row_head(ir):
     ir.raw("  br label %row", "row:", "  %i = phi i64 [%r0, %entry], [%inext, %rowlatch]",
            "  %ic = icmp slt i64 %i, %r1", "  br i1 %ic, label %rowbody, label %exit", "rowbody:")
@@ -383,14 +401,7 @@ def ir_votes_qaligned(offsets, printed, isa: Isa, fuse=False) -> str:
     N = isa.lanes
     VI = f"<{N} x i32>"
     th, base, bbase, rows = _vote_prologue(ir, offsets, fuse)
-    _tile_head(ir, (("c0", VI, "zeroinitializer"), ("c1", VI, "zeroinitializer")))
-    j = ir.e(f"mul i64 %t, {N}")
-    qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
-    qacc = {a: "zeroinitializer" for a in rows}
-    lo = ", ".join(f"i32 {k}" for k in range(2 * N))
-    c01 = ir.e(f"shufflevector {VI} %c0, {VI} %c1, <{2 * N} x i32> <{lo}>")
-    idx = ", ".join(f"i32 {k if k < 2 * N else 2 * N}" for k in range(3 * N))
-    win = ir.e(f"shufflevector <{2 * N} x i32> {c01}, <{2 * N} x i32> zeroinitializer, <{3 * N} x i32> <{idx}>")
+    j, qv, qacc, win = _qaligned_tile_head(ir, base, rows)
     for b in sorted({b for _, b in offsets}):
         pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
         ps = "zeroinitializer"

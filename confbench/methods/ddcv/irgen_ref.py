@@ -13,7 +13,7 @@ from __future__ import annotations
 import struct
 
 from .irgen import (_CMP, AVX512, PAD, Isa, _close_loops, _const, _IR, _map_rows, _part, _place,
-                    _rmw, _row_head, _tile_head)
+                    _qaligned_tile_head, _rmw, _row_head, _tile_head)
 
 
 _REF_ARGS = ("ptr noalias %R, ptr noalias %D, i64 %Wp, i64 %r0, i64 %r1, i64 %nt, ptr noalias %buf, "
@@ -122,14 +122,7 @@ def ir_ref_votes_qaligned(pairs, isa: Isa) -> str:
     N = isa.lanes
     VI = f"<{N} x i32>"
     th, base, bbase, rows = _ref_prologue(ir, pairs)
-    _tile_head(ir, (("c0", VI, "zeroinitializer"), ("c1", VI, "zeroinitializer")))
-    j = ir.e(f"mul i64 %t, {N}")
-    qv = {a: (ir.load(base[a][0], j, 0), ir.load(base[a][1], j, 0)) for a in rows}
-    qacc = {a: "zeroinitializer" for a in rows}
-    lo = ", ".join(f"i32 {k}" for k in range(2 * N))
-    c01 = ir.e(f"shufflevector {VI} %c0, {VI} %c1, <{2 * N} x i32> <{lo}>")
-    idx = ", ".join(f"i32 {k if k < 2 * N else 2 * N}" for k in range(3 * N))
-    win = ir.e(f"shufflevector <{2 * N} x i32> {c01}, <{2 * N} x i32> zeroinitializer, <{3 * N} x i32> <{idx}>")
+    j, qv, qacc, win = _qaligned_tile_head(ir, base, rows)
     for b in sorted({b for _, b, _ in pairs}):
         pr, pd = ir.load(base[0][0], j, -b), ir.load(base[0][1], j, -b)
         ps = "zeroinitializer"
