@@ -1,5 +1,6 @@
 """Registry behaviour: decorator registration, did-you-mean errors, entry-point plugins."""
 import sys
+import subprocess
 import textwrap
 
 import numpy as np
@@ -91,3 +92,16 @@ def test_example_plugin_file_registers(monkeypatch):
     d[2, 3] = 100
     c = get_method("example-smooth")(Inputs(disparity=d))
     assert c.shape == d.shape and c[2, 3] == c.min()
+
+
+def test_listing_the_methods_imports_no_optional_heavy_package():
+    """Every process (CLI call, pool or Dask worker) lists the registry: Pandora and xarray (~2 s
+    to import) are imported only when a Pandora measure runs."""
+    code = ("import sys; from confbench.methods.base import method_names; names = method_names(); "
+            "print(sorted(m for m in ('pandora', 'xarray', 'torch', 'tensorflow') if m in sys.modules)); "
+            "print('pandora-ambiguity' in names)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded, registered = r.stdout.split()[:-1], r.stdout.split()[-1]
+    assert " ".join(loaded) == "[]", r.stdout
+    import importlib.util
+    assert registered == str(importlib.util.find_spec("pandora") is not None)

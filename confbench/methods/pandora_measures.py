@@ -35,6 +35,8 @@ then ignores them rather than counting them as ambiguous). ``type_measure`` is
 """
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 
 from ..errors import InputError
@@ -47,20 +49,28 @@ _NOTE = ("Pandora (CNES) via its Python API; costs normalised by each volume's m
          "rescaled per image (1st-99th percentile) when normalization=True: comparable within an image, "
          "not across images (pooled AUC mixes scales)")
 
-try:  # optional dependency
-    import pandora  # noqa: F401
-    import xarray as xr
-    from pandora.cost_volume_confidence.ambiguity import Ambiguity
-    from pandora.cost_volume_confidence.risk import Risk
-    HAVE_PANDORA = True
-except ImportError:  # pragma: no cover - exercised where pandora is absent
-    HAVE_PANDORA = False
+#: found without importing it: pandora + xarray take ~2 s to import, paid only when a Pandora
+#: measure runs (the registry imports this module in every process)
+HAVE_PANDORA = all(importlib.util.find_spec(m) is not None for m in ("pandora", "xarray"))
+
+
+def _pandora():
+    """(xarray, Ambiguity, Risk), imported at first use; InputError when they cannot be."""
+    if not HAVE_PANDORA:
+        raise InputError("pandora is not installed; fix: pip install 'confbench[pandora]'")
+    try:
+        import xarray as xr
+        from pandora.cost_volume_confidence.ambiguity import Ambiguity
+        from pandora.cost_volume_confidence.risk import Risk
+    except ImportError as exc:
+        raise InputError(f"pandora is installed but does not import ({exc}); fix: "
+                         "pip install --force-reinstall 'confbench[pandora]'") from None
+    return xr, Ambiguity, Risk
 
 
 def to_pandora(cv):
     """(disp, cv, img_left, img_right) xarray datasets for Pandora from a confbench (D, H, W) volume."""
-    if not HAVE_PANDORA:
-        raise InputError("pandora is not installed; fix: pip install 'confbench[pandora]'")
+    xr = _pandora()[0]
     a = np.asarray(cv, dtype=np.float32)
     if a.ndim != 3 or a.shape[0] < 2:
         raise InputError(f"cost volume: expected (D, H, W) with D >= 2, got shape {a.shape}")
@@ -97,6 +107,7 @@ def _indicator(ds, suffix):
 def pandora_ambiguity(cv, eta_max: float = 0.7, eta_step: float = 0.01, normalization: bool = True):
     """1 - Pandora's ambiguity (higher = more confident), via ``Ambiguity.confidence_prediction``."""
     disp, cvd, il, ir = to_pandora(cv)
+    Ambiguity = _pandora()[1]
     amb = Ambiguity(confidence_method="ambiguity", eta_max=float(eta_max), eta_step=float(eta_step),
                     normalization=bool(normalization))
     _, out = amb.confidence_prediction(disp, il, ir, cvd)
@@ -106,6 +117,7 @@ def pandora_ambiguity(cv, eta_max: float = 0.7, eta_step: float = 0.01, normaliz
 def pandora_risk(cv, which: str = "max", eta_max: float = 0.7, eta_step: float = 0.01):
     """Minus Pandora's risk_max / risk_min (higher = more confident), via ``Risk.confidence_prediction``."""
     disp, cvd, il, ir = to_pandora(cv)
+    Risk = _pandora()[2]
     risk = Risk(confidence_method="risk", eta_max=float(eta_max), eta_step=float(eta_step))
     _, out = risk.confidence_prediction(disp, il, ir, cvd)
     return -_indicator(out, f"risk_{which}")
