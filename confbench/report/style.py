@@ -91,12 +91,12 @@ def rank01(values, mask):
     """Each masked pixel's rank in [0, 1] (0 elsewhere): how confidence and prior maps are shown,
     so maps of methods with different scales compare."""
     import numpy as np
-    from scipy.stats import rankdata
+    from ..metrics.ranks import average_ranks
 
     out = np.zeros(values.shape, np.float32)
     v = values[mask]
     if len(v):
-        out[mask] = (rankdata(v, method="average") - 1) / max(len(v) - 1, 1)   # ties share their mean rank
+        out[mask] = (average_ranks(v) - 1) / max(len(v) - 1, 1)   # ties share their mean rank
     return out
 
 

@@ -40,14 +40,14 @@ def prior_disparity_spearman(rel: np.ndarray, disp: np.ndarray, max_pixels: int 
     (larger = closer) on the pixels where both are finite; None with fewer than 100 such pixels or a
     constant map. A negative value suggests a prior of the wrong orientation. At most
     ``max_pixels`` pixels are used (a regular subsample, deterministic)."""
-    from scipy.stats import rankdata
+    from ..metrics.ranks import average_ranks
 
     both = np.flatnonzero(np.isfinite(rel) & np.isfinite(disp))
     if both.size < 100:
         return None
     if both.size > max_pixels:
         both = both[:: -(-both.size // max_pixels)]
-    a, b = rankdata(rel.ravel()[both]), rankdata(disp.ravel()[both])
+    a, b = average_ranks(rel.ravel()[both]), average_ranks(disp.ravel()[both])
     a -= a.mean()
     b -= b.mean()
     den = float(np.sqrt((a * a).sum() * (b * b).sum()))
