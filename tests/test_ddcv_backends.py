@@ -121,6 +121,37 @@ def test_qaligned_vote_design_on_avx512_equals_window_design(monkeypatch):
     np.testing.assert_array_equal(out, ref)
 
 
+@pytest.mark.parametrize("isa", [AVX512, AVX2], ids=["avx512", "avx2"])
+def test_object_code_cache_is_used_checked_and_equal(isa, tmp_path, monkeypatch):
+    """The kernels' object code is compiled once per host into the cache and loaded from it in a
+    later process (here: an emptied in-process cache); a damaged file is compiled again and
+    rewritten, never loaded; results are bitwise the NumPy reference's every time."""
+    from confbench.methods.ddcv import runtime
+
+    if jit.isa_missing(isa):
+        pytest.skip(f"host lacks {isa.name}")
+    monkeypatch.setenv("CONFBENCH_CACHE", str(tmp_path))
+    D, R = _random(23, 77, 5)
+    ref = ddcv_confidence(D, R, backend="numpy")
+    hows = []
+    for damage in (False, False, True):
+        monkeypatch.setattr(jit, "_CACHE", {})
+        if damage:
+            for f in (tmp_path / "ddcv-kernels").glob("*.o"):
+                b = bytearray(f.read_bytes())
+                b[len(b) // 2] ^= 0xFF
+                f.write_bytes(bytes(b))
+        out, _ = runtime.paper_simd(np.ascontiguousarray(D), np.ascontiguousarray(R), paper_spec(), isa)
+        np.testing.assert_array_equal(out, ref)
+        hows.append(sorted({k.how for k in jit._CACHE.values()}))
+        files = sorted((tmp_path / "ddcv-kernels").glob("*.o"))
+        assert len(files) == len(jit._CACHE) and all(jit._cached_object(f) is not None for f in files)
+    assert hows == [["compiled"], ["cached"], ["compiled"]]
+    k = next(iter(jit._CACHE.values()))
+    assert jit.object_path(k.ir, isa) in files and jit.object_path(k.ir + " ", isa) not in files
+    assert "zmm" in k.asm if isa is AVX512 else "ymm" in k.asm   # assembly still on demand
+
+
 def test_forced_backend_errors():
     D, R = _random(8, 20, 0)
     for b in SIMD:

@@ -42,6 +42,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from ..cachedir import cache_root
 from ..errors import ConfigError, DatasetError
 from ..frame import DispFile, Frame, MaskFile
 from .base import DatasetAdapter, register_dataset
@@ -324,12 +325,6 @@ def render_scene(kind: str, seed: int = 0, shape: Tuple[int, int] = (288, 384)) 
 
 # --------------------------------------------------------------------------- files
 
-def default_cache_root() -> Path:
-    """``$CONFBENCH_CACHE`` or ``~/.cache/confbench``."""
-    env = os.environ.get("CONFBENCH_CACHE")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "confbench"
-
-
 def _write_png(path: Path, img: np.ndarray) -> None:
     import cv2
 
@@ -409,7 +404,7 @@ def _complete(frame_dir: Path) -> bool:
 
 def ensure_sample(folder: Optional[Path] = None, frame_ids=SPLITS["all"]) -> Path:
     """Generate the missing frames of the sample into ``folder`` (default: the cache) and return it."""
-    folder = Path(folder) if folder is not None else default_cache_root() / FOLDER
+    folder = Path(folder) if folder is not None else cache_root() / FOLDER
     for fid in frame_ids:
         if not _complete(folder / fid):
             if (folder / fid).exists():

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Dict, List, Optional
 
 from ..atomic import atomic_write_stream
+from ..cachedir import cache_root
 from ..errors import ConfigError, FormatError, UnknownNameError
 from .sidecar import PACKAGE_MODELS_DIR  # models shipped inside the package (searched after the cache)
 
@@ -95,9 +96,7 @@ def model_dirs(cache_dir=None) -> List[Path]:
     env = os.environ.get("CONFBENCH_MODELS")
     if env:
         return [Path(p).expanduser() for p in env.split(os.pathsep) if p]
-    base = os.environ.get("CONFBENCH_CACHE")
-    root = Path(base).expanduser() if base else Path.home() / ".cache" / "confbench"
-    return [root / "models"]
+    return [cache_root() / "models"]
 
 
 def _find_local(entry: dict, cache_dir=None) -> Optional[Path]:

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...cachedir import cache_root
 from ...errors import ConfigError
 from . import jit, runtime
 from .irgen import AVX2, AVX512
@@ -120,9 +121,7 @@ def _variant(variant: str) -> str:
 
 def cache_path(variant: str = "ddcv") -> Path:
     """The JSON file of ``variant``'s measured choice on this host (see the module docstring)."""
-    root = os.environ.get("CONFBENCH_CACHE")
-    base = Path(root).expanduser() if root else Path.home() / ".cache" / "confbench"
-    return base / "ddcv-dispatch" / f"{VARIANTS[_variant(variant)]}{host_key()}.json"
+    return cache_root() / "ddcv-dispatch" / f"{VARIANTS[_variant(variant)]}{host_key()}.json"
 
 
 def synthetic_maps(H=375, W=1242, seed=0):
