@@ -23,6 +23,7 @@ processes on the loopback interface (closed again at the end of the run).
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from typing import Any, Callable, Iterable, Iterator, List, Optional, Tuple
 
 from .errors import ConfbenchError, ConfigError
@@ -66,6 +67,7 @@ class DaskExecutor:
         self.check_paths = list(check_paths)
         self.failures: List[Tuple[str, str]] = []
         self.connect_timeout = connect_timeout
+        self._open = None  # (client, cluster or None) kept after the tasks for summary_pool
 
     def describe(self) -> dict:
         return {"type": "dask", "scheduler": self.scheduler or "local cluster on 127.0.0.1",
@@ -91,24 +93,43 @@ class DaskExecutor:
         client = cluster = None
         futures: list = []
         try:
-            client, cluster = self._client()
+            client, cluster = self._open or self._client()
+            self._open = None
             self._check_workers_see(client, tasks)
             futures = client.map(_capped_call, [fn] * len(tasks), tasks, [self.threads] * len(tasks),
                                  pure=False, retries=self.retries)
             yield from self._collect(futures, tasks)
         except BaseException:  # Ctrl-C (KeyboardInterrupt), the generator closed early, an error
             _stop_now(client, cluster, futures)
-            client = cluster = None
             raise
-        finally:
-            if client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
+        self._open = (client, cluster)  # pooled on next (summary_pool), then closed (close)
         if self.failures:
             lines = "; ".join(f"{k}: {e}" for k, e in self.failures[:5])
             raise ConfbenchError(f"{len(self.failures)} task(s) failed on the cluster after {self.retries} "
                                  f"retries (finished tasks are saved; rerun to resume): {lines}")
+
+    @contextmanager
+    def summary_pool(self):
+        """A :class:`~confbench.results.dask_pool.DaskPool` on the client the tasks ran on (a new
+        one when no task ran); the client and local cluster are closed when the block ends."""
+        from .results.dask_pool import DaskPool
+
+        try:
+            if self._open is not None:
+                yield DaskPool(client=self._open[0])
+            else:
+                with DaskPool(workers=self.workers, scheduler=self.scheduler) as pool:
+                    yield pool
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close the client and local cluster kept after the tasks (nothing when none is open)."""
+        client, cluster = self._open or (None, None)
+        self._open = None
+        for part in (client, cluster):
+            if part is not None:
+                part.close()
 
     def _check_workers_see(self, client, tasks) -> None:
         paths = sorted(set(self.check_paths) | _task_paths(tasks))

@@ -74,9 +74,7 @@ def _summarize_on(executor, out, progress: bool, n_boot: int) -> None:
     if getattr(executor, "name", "serial") != "dask":
         summarize(out, progress=progress, n_boot=n_boot)
         return
-    from ..results.dask_pool import DaskPool
-
-    with DaskPool(workers=executor.workers, scheduler=executor.scheduler) as pool:
+    with executor.summary_pool() as pool:  # the cluster the tasks ran on, closed at the end
         summarize(out, progress=progress, n_boot=n_boot, pool=pool)
 
 
@@ -124,14 +122,18 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
                    desc="confbench run", dynamic_ncols=True, disable=None)  # a bar on a terminal only
     computed = {}
     try:
-        # closing(): on Ctrl-C or an error here the executor stops its workers now, not when the
-        # generator is garbage-collected
-        with closing(executor.map_unordered(run_task, todo)) as results:
-            _store(out, results, computed, bar)
+        try:
+            # closing(): on Ctrl-C or an error here the executor stops its workers now, not when
+            # the generator is garbage-collected
+            with closing(executor.map_unordered(run_task, todo)) as results:
+                _store(out, results, computed, bar)
+        finally:
+            if bar:
+                bar.close()
+        _summarize_on(executor, out, progress, cfg.n_boot)
     finally:
-        if bar:
-            bar.close()
-    _summarize_on(executor, out, progress, cfg.n_boot)
+        if hasattr(executor, "close"):  # a cluster kept for pooling ends with the run, whatever happened
+            executor.close()
     outcome = _outcome(out, plan, cfg, computed)
     meta.update(outcome.to_json())
     meta["status"] = "complete"
