@@ -177,20 +177,45 @@ def test_runner_batch_hook_shares_time_equally():
     assert alone == {}  # a single method computes alone
 
 
+def _self_pos(rng, T, H=10, W=33):
+    """A random self-matching volume (T+1, H, W) with +inf cells and its offset -t volume
+    (``neg[t, y, x] = pos[t, y, x + t]``, as adcensus.self_matching_volumes builds it)."""
+    from confbench.inputs import adcensus_kernels as AK
+    pos = (rng.random((T + 1, H, W)) * 2).astype(np.float32)
+    pos[rng.random(pos.shape) < 0.1] = np.inf
+    for t in range(T + 1):
+        pos[t, :, :t] = np.inf
+    pos[:, 4, 6] = 0.5  # a constant self curve
+    neg = np.empty_like(pos)
+    AK.left_to_right_volume(pos, neg, 0, T + 1)
+    return pos, neg
+
+
 @pytest.mark.parametrize("T", [3, 11, 40])
 def test_samm_rows_equals_samm(T):
     rng = np.random.default_rng(T)
     cv = _volume("smooth", D=24, H=10, W=33, seed=T)
     cv[np.isnan(cv)] = np.inf
     T = min(T, 32)
-    pos = (rng.random((T + 1, 10, 33)) * 2).astype(np.float32)
-    neg = (rng.random((T + 1, 10, 33)) * 2).astype(np.float32)
-    pos[rng.random(pos.shape) < 0.1] = np.inf
-    neg[rng.random(neg.shape) < 0.1] = np.inf
-    pos[:, 4, 6] = 0.5  # a constant self curve
+    pos, neg = _self_pos(rng, T)
     d1 = F.statistics(cv, dict(local=False, nb=False, exps=(), rmin=False))["d1"]
     want = np.empty((10, 33))
     K.samm(cv, pos, neg, d1, want)
-    got = np.empty((10, 33))
-    FK.samm_rows(cv, pos, neg, d1, 0, 10, got)
+    for y0, y1 in ((0, 10), (3, 7)):
+        got = np.full((10, 33), 7.0)
+        FK.samm_rows(cv, pos, d1, y0, y1, got)
+        assert got[y0:y1].tobytes() == want[y0:y1].tobytes()
+
+
+@pytest.mark.parametrize("T", [1, 5, 32])
+def test_dts_rows_equals_min_of_both_offsets(T):
+    """dts_rows from pos alone == the minimum over pos[1:] and neg[1:] (the former numpy path)."""
+    rng = np.random.default_rng(T + 100)
+    pos, neg = _self_pos(rng, T)
+    pos[1:, 2, :] = neg[1:, 2, :] = np.inf  # a row with no finite self cost
+    want = np.minimum(pos[1:].min(axis=0), neg[1:].min(axis=0)).astype(np.float32)
+    want[~np.isfinite(want)] = np.nan
+    got = np.empty(want.shape, np.float32)
+    FK.dts_rows(pos, 0, want.shape[0], got)
+    assert np.isnan(got[2]).all()
     assert got.tobytes() == want.tobytes()

@@ -47,8 +47,9 @@ Kernels (issue #24, all bitwise equal to the kernels they replaced, which stay i
 census by ``census_padded`` (replicate-padded image, neighbour by neighbour over contiguous x),
 raw costs by ``raw_costs_table`` (planar channels, one combined float32 table lut_ham[h] +
 lut_ad[s], vectorised index loop), the vertical and diagonal SGM paths by
-``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), and
-the self-matching ``neg`` volume as ``pos`` re-indexed. Outputs are unchanged, so the cache key's
+``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly); the
+self-matching measures read the offset +t volume only (``self_matching_pos``: the -t one is it
+re-indexed). Outputs are unchanged, so the cache key's
 version stays 1.
 
 Caching: like ``sgbm`` -- the disparities (left, right) are cached on disk
@@ -353,36 +354,38 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     return InputMaps(disparity=disp, right_disparity=rdisp, cost_volume=vol, right_cost_volume=rvol)
 
 
-def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
-    """Left-left (self) AD-Census cost volumes of one image, offsets 0..``max_offset``.
+def self_matching_pos(img, max_offset: int, params: Optional[dict] = None, threads: int = 1) -> np.ndarray:
+    """Left-left (self) AD-Census cost volume of one image at offsets 0..``max_offset``: float32
+    (T+1, H, W), ``pos[t, y, x]`` = cost of (y, x) vs (y, x - t) of the *same* image (cost units,
+    about [0, 2)), +inf where x - t < 0. Same census / AD / box pipeline (``params`` as for the
+    ``adcensus`` input, no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
 
-    Returns ``(pos, neg)``, float32 (T+1, H, W) with T = ``max_offset``:
-    ``pos[t, y, x]`` = cost of (y, x) vs (y, x - t) of the *same* image,
-    ``neg[t, y, x]`` = cost of (y, x) vs (y, x + t); +inf outside the image.
-    Same census / AD / box pipeline (``params`` as for the ``adcensus`` input,
-    no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
-
-    ``neg`` is ``pos`` re-indexed (``neg[t, y, x] = pos[t, y, x + t]``): the cost is symmetric
-    and the box window of slice t covers the same cells, so this equals computing it (bitwise,
-    tested). ``threads``: row bands / slices on a thread pool.
-    """
+    The offset -t curve is this one re-indexed, ``neg[t, y, x] = pos[t, y, x + t]`` (the cost is
+    symmetric and the box window of slice t covers the same cells; bitwise, tested), so the
+    measures read ``pos`` only. ``threads``: row bands / slices on a thread pool."""
     I = _prepare(img, "self-matching")
     H, W = I.shape[:2]
     p = resolve_params("adcensus", W, None, {k: v for k, v in (params or {}).items()})
     T = int(max(1, min(int(max_offset), W - 1)))
     luts = _luts(p)
     g = cv2.cvtColor(I, cv2.COLOR_RGB2GRAY)
-    c = _census(g, p["census_width"] // 2, p["census_height"] // 2)
-    radius = int(p["box_radius"])
     threads = max(1, int(threads))
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pos = _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), radius, False, pool, threads)
-        neg = np.empty_like(pos)
-        _parallel(pool, lambda a, b: _k.left_to_right_volume(pos, neg, a, b), T + 1, threads)
+        c = _census(g, p["census_width"] // 2, p["census_height"] // 2, pool, threads)
+        return _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), int(p["box_radius"]), False, pool, threads)
     finally:
         if pool is not None:
             pool.shutdown()
+
+
+def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
+    """``(pos, neg)``: :func:`self_matching_pos` and the offset -t volume ``neg[t, y, x]`` = cost of
+    (y, x) vs (y, x + t) (+inf outside the image), float32 (T+1, H, W) each, built as ``pos``
+    re-indexed (bitwise the right-view raw + box volume, tested)."""
+    pos = self_matching_pos(img, max_offset, params, threads)
+    neg = np.empty_like(pos)
+    _k.left_to_right_volume(pos, neg, 0, pos.shape[0])
     return pos, neg
 
 

@@ -246,12 +246,39 @@ def column_min(vol, y0, y1, out):
 
 
 @nb.njit(cache=True, nogil=True)
-def samm_rows(cv, llp, lln, d1, y0, y1, out):
+def dts_rows(pos, y0, y1, out):
+    """Rows y0:y1 of DTS from the self-matching volume ``pos`` (T+1, H, W) alone: out[y, x] = min over
+    t = 1..T of pos[t, y, x] and pos[t, y, x + t] (the offset -t cost, ``adcensus.self_matching_volumes``'
+    ``neg``), NaN where none is finite. The same values as the minimum over ``pos[1:]`` and ``neg[1:]``
+    (a minimum is exact in any order; ``pos`` holds no NaN: AD-Census costs of a uint8 image)."""
+    T1, H, W = pos.shape
+    for y in range(y0, y1):
+        o = out[y]
+        for x in range(W):
+            o[x] = INF
+        for t in range(1, T1):
+            r = pos[t, y]
+            for x in range(W):
+                v = r[x]
+                o[x] = v if v < o[x] else o[x]
+            rs = r[t:]
+            for x in range(W - t):
+                v = rs[x]
+                o[x] = v if v < o[x] else o[x]
+        for x in range(W):
+            if not o[x] < INF:
+                o[x] = np.nan
+
+
+@nb.njit(cache=True, nogil=True)
+def samm_rows(cv, pos, d1, y0, y1, out):
     """``cost_measures_kernels.samm`` (bitwise: the same float64 sums in the same order of d) for
-    rows y0:y1, with the row's self-matching curves first copied to one (2T+1, W) buffer
-    (``buf[T + t] = s(t)``) so the per-pixel look-ups at t = d - d1 stay in cache."""
+    rows y0:y1, from the self-matching volume ``pos`` (T+1, H, W) alone (the offset -t curve is
+    pos[t, y, x + t], +inf past the image's edge: the reference's ``lln``). The row's self curves
+    are first copied to one (2T+1, W) buffer (``buf[T + t] = s(t)``) so the look-ups at t = d - d1
+    stay in cache."""
     D, H, W = cv.shape
-    T = llp.shape[0] - 1
+    T = pos.shape[0] - 1
     buf = np.empty((2 * T + 1, W), np.float32)
     n = np.empty(W, np.float64)
     sa = np.empty(W, np.float64)
@@ -261,9 +288,15 @@ def samm_rows(cv, llp, lln, d1, y0, y1, out):
     sab = np.empty(W, np.float64)
     for y in range(y0, y1):
         for t in range(T + 1):
+            r, bp = pos[t, y], buf[T + t]
             for x in range(W):
-                buf[T + t, x] = llp[t, y, x]
-                buf[T - t, x] = lln[t, y, x] if t > 0 else llp[0, y, x]
+                bp[x] = r[x]
+            if t > 0:
+                bn, rs = buf[T - t], r[t:]
+                for x in range(W - t):  # two loops without a select: both vectorise
+                    bn[x] = rs[x]
+                for x in range(W - t, W):
+                    bn[x] = INF
         for x in range(W):
             n[x] = 0.0
             sa[x] = 0.0

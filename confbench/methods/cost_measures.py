@@ -278,11 +278,13 @@ def _self_params(params: Optional[dict]) -> dict:
     return p
 
 
-def self_volumes(img, max_offset: int, params: Optional[dict] = None):
-    """The image's self-matching volumes (pos, neg) for DTS / DSM / SAMM, on the fused pass's threads."""
-    from ..inputs.adcensus import self_matching_volumes
+def self_volumes(img, max_offset: int, params: Optional[dict] = None) -> np.ndarray:
+    """The image's self-matching volume ``pos`` (T+1, H, W) for DTS / DSM / SAMM
+    (:func:`confbench.inputs.adcensus.self_matching_pos`; the offset -t curve is it re-indexed),
+    on the fused pass's threads."""
+    from ..inputs.adcensus import self_matching_pos
 
-    return self_matching_volumes(img, max_offset, _self_params(params), threads=_fused.threads())
+    return self_matching_pos(img, max_offset, _self_params(params), threads=_fused.threads())
 
 
 def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None, volumes=None) -> np.ndarray:
@@ -290,7 +292,7 @@ def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None, vol
 
     Memoised on the image *content* (blake2b of its bytes), T and the cost
     parameters, so DSM's two maps and DTS on the same frame are computed once.
-    ``volumes``: the image's (pos, neg) from :func:`self_volumes` when the caller has them.
+    ``volumes``: the image's ``pos`` from :func:`self_volumes` when the caller has it.
     """
     a = np.ascontiguousarray(np.asarray(img))
     key = (hashlib.blake2b(a.tobytes(), digest_size=16).hexdigest(), a.shape, str(a.dtype), int(max_offset),
@@ -298,9 +300,9 @@ def distinctiveness_map(img, max_offset: int, params: Optional[dict] = None, vol
     if key in _SELF_CACHE:
         _SELF_CACHE.move_to_end(key)
         return _SELF_CACHE[key]
-    pos, neg = volumes if volumes is not None else self_volumes(a, max_offset, params)
-    dts = np.minimum(pos[1:].min(axis=0), neg[1:].min(axis=0)).astype(np.float32)
-    dts[~np.isfinite(dts)] = np.nan
+    pos = volumes if volumes is not None else self_volumes(a, max_offset, params)
+    dts = np.empty(pos.shape[1:], np.float32)
+    _fused._run(lambda y0, y1: _fk.dts_rows(pos, y0, y1, dts), pos.shape[1], _fused.threads())
     _SELF_CACHE[key] = dts
     while len(_SELF_CACHE) > _SELF_CACHE_SIZE:
         _SELF_CACHE.popitem(last=False)
@@ -338,15 +340,15 @@ def distinctive_similarity(cv, left, right, max_offset=None, eps: float = 1e-3, 
 
 def self_aware_matching(cv, left, max_offset=None, cost_params=None, st=None, volumes=None):
     """SAMM: correlation of the left-right curve with the left-left curve aligned at d1
-    (``volumes``: the left image's (pos, neg) from :func:`self_volumes` when the caller has them)."""
+    (``volumes``: the left image's ``pos`` from :func:`self_volumes` when the caller has it)."""
     cv = _volume(cv)
     T = _offset(cv, max_offset)
-    pos, neg = volumes if volumes is not None else self_volumes(left, T, cost_params)
+    pos = volumes if volumes is not None else self_volumes(left, T, cost_params)
     if pos.shape[1:] != cv.shape[1:]:
         raise InputError(f"samm: image {pos.shape[1:]} and cost volume {cv.shape} differ in size")
     st = _stats(cv, st)
     out = np.empty(cv.shape[1:], np.float64)
     d1 = st["d1"]
     # bitwise cost_measures_kernels.samm (the tests' reference), row bands on the fused pass's threads
-    _fused._run(lambda a, b: _fk.samm_rows(cv, pos, neg, d1, a, b, out), cv.shape[1], _fused.threads())
+    _fused._run(lambda a, b: _fk.samm_rows(cv, pos, d1, a, b, out), cv.shape[1], _fused.threads())
     return out.astype(np.float32)
