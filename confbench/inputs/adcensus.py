@@ -180,18 +180,29 @@ def _census(gray, half_w, half_h, pool=None, threads=1):
     return out
 
 
+def _lut2(luts) -> np.ndarray:
+    """The combined table of ``raw_costs_table``: lut2[h * AD_COLUMNS + s] = lut_ham[h] + lut_ad[s]
+    (float32 + float32: the reference kernel's own sum), +inf in the unused columns."""
+    ham, ad = luts
+    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
+    lut2[:, :ad.size] = ham[:, None] + ad[None, :]
+    return lut2.ravel()
+
+
+def _planar(left, right):
+    """int32 (3, H, W) channel planes of both images (one array when ``right is left``)."""
+    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
+    return lp, (lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32))
+
+
 def _raw(left, right, cl, cr, luts, D, right_view, pool, threads, out=None):
     """Raw AD-Census volume: ``adcensus_kernels.raw_costs_table`` (bitwise ``raw_costs``, the
-    tests' reference) on planar channels and the combined table of ``luts``."""
+    tests' reference) on planar channels and the combined table of ``luts``, in row bands."""
     H, W = left.shape[:2]
     if out is None:
         out = np.empty((D, H, W), np.float32)
-    ham, ad = luts
-    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
-    lut2[:, :ad.size] = ham[:, None] + ad[None, :]  # float32 + float32: the kernel's own sum
-    lut2 = lut2.ravel()
-    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
-    rp = lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32)
+    lut2 = _lut2(luts)
+    lp, rp = _planar(left, right)
     _parallel(pool, lambda a, b: _k.raw_costs_table(lp, rp, cl, cr, lut2, out, a, b, right_view),
               H, threads * 4 if threads > 1 else 1)
     return out
@@ -203,6 +214,20 @@ def _clipped_counts(n: int, r: int) -> np.ndarray:
     return (np.minimum(i + r, n - 1) - np.maximum(i - r, 0) + 1).astype(np.float32)
 
 
+def _box_slice(vol, d, radius, right_view, ry, cx, buf) -> None:
+    """In place: slice ``vol[d]`` -> its box mean (see :func:`box_mean_slices`); ``ry`` / ``cx``: the
+    clipped counts of the rows / of the W columns, ``buf``: float32 (H, W) scratch for the sums."""
+    W = vol.shape[2]
+    w = W - d
+    if w <= 0:
+        return
+    k = 2 * radius + 1
+    sub = vol[d, :, :w] if right_view else vol[d, :, d:]
+    s = cv2.boxFilter(sub, -1, (k, k), dst=buf[:, :w], normalize=False, borderType=cv2.BORDER_CONSTANT)
+    cw = cx if w == W else _clipped_counts(w, radius)
+    _k.divide_by_counts(s, ry, cw, sub)
+
+
 def box_mean_slices(vol: np.ndarray, radius: int, d0: int, d1: int, right_view: bool) -> None:
     """In place: each slice ``vol[d]`` (d0 <= d < d1) -> mean over a (2r+1)^2 window.
 
@@ -210,19 +235,13 @@ def box_mean_slices(vol: np.ndarray, radius: int, d0: int, d1: int, right_view: 
     the left view, x <= W-1-d for the right view, all rows): the mean is over the
     defined cells only; undefined cells stay +inf. Window sums by
     ``cv2.boxFilter`` (float32, zero outside the rectangle), divided by the
-    clipped cell count.
+    clipped cell count (``adcensus_kernels.divide_by_counts``).
     """
     D, H, W = vol.shape
-    k = 2 * radius + 1
-    ry = _clipped_counts(H, radius)[:, None]
+    ry, cx = _clipped_counts(H, radius), _clipped_counts(W, radius)
+    buf = np.empty((H, W), np.float32)
     for d in range(d0, d1):
-        w = W - d
-        if w <= 0:
-            continue
-        sub = vol[d, :, :w] if right_view else vol[d, :, d:]
-        s = cv2.boxFilter(sub, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        s /= ry * _clipped_counts(w, radius)[None, :]
-        sub[...] = s
+        _box_slice(vol, d, radius, right_view, ry, cx, buf)
 
 
 def _box(vol, radius, right_view, pool, threads):

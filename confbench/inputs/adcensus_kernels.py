@@ -365,6 +365,18 @@ def raw_costs_table(lp, rp, cl, cr, lut2, out, y0, y1, right_view):
                 o[j + off] = lut2[ix[j]]
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def divide_by_counts(s, ry, cx, out):
+    """out[y, x] = s[y, x] / (ry[y] * cx[x]) in float32 (the box mean's window sums over its clipped
+    cell counts: the float32 product, then the division, as numpy's ``s / (ry[:, None] * cx)``).
+    ``error_model="numpy"``: no division-by-zero check (the counts are >= 1), so the loop vectorises."""
+    H, w = s.shape
+    for y in range(H):
+        r, so, oo = ry[y], s[y], out[y]
+        for x in range(w):
+            oo[x] = so[x] / (r * cx[x])
+
+
 
 @nb.njit(cache=True, nogil=True, fastmath=_FM)
 def sgm_vertical_band(C, S, P1, P2, dy, diagonals, scale, e0, e1, o0, o1, y, nrows, first, state, state_m):
