@@ -131,9 +131,11 @@ def test_sgm_horizontal_equals_the_serial_minimum_kernel():
 
     import numba as nb
 
-    f = K.sgm_horizontal.py_func
+    f, g = K.sgm_horizontal.py_func, K.sgm_horizontal_row.py_func
+    row = nb.njit(nogil=True, fastmath=K._FM)(
+        types.FunctionType(g.__code__, {**vars(K), "_sgm_step": _serial_min_step()}, g.__name__))
     ref = nb.njit(nogil=True, fastmath=K._FM)(
-        types.FunctionType(f.__code__, {**vars(K), "_sgm_step": _serial_min_step()}, f.__name__))
+        types.FunctionType(f.__code__, {**vars(K), "sgm_horizontal_row": row}, f.__name__))
     rng = np.random.default_rng(7)
     P1, P2, sc = np.float32(0.5), np.float32(1.5), np.float32(1 / 8)
     for D, H, W in [(17, 5, 33), (1, 3, 9), (8, 2, 16), (40, 3, 47), (192, 2, 260)]:
@@ -141,10 +143,12 @@ def test_sgm_horizontal_equals_the_serial_minimum_kernel():
         C[rng.random(C.shape) < 0.1] = 0.5
         for d in range(D):
             C[d, :, :d] = np.inf
-        S0, S1 = np.empty_like(C), np.empty_like(C)
+        S0, S1, S2 = np.empty_like(C), np.empty_like(C), np.empty_like(C)
         K.sgm_horizontal(C, S0, P1, P2, sc, 0, H)
         ref(C, S1, P1, P2, sc, 0, H)
         assert S0.tobytes() == S1.tobytes()
+        A._horizontal(C, S2, P1, P2, sc, 0, H)  # the matcher's (OpenCV transposes)
+        assert S2.tobytes() == S0.tobytes()
 
 
 @pytest.mark.parametrize("D,H,W,threads,halo", [(17, 13, 29, 2, 3), (5, 40, 64, 2, 4), (8, 70, 200, 3, 5),

@@ -262,10 +262,29 @@ def _sgm(C, p, pool, threads):
     diag = int(p["paths"]) == 8
     scale = np.float32(1.0 / int(p["paths"]))
     S = np.empty_like(C)
-    _parallel(pool, lambda a, b: _k.sgm_horizontal(C, S, P1, P2, scale, a, b), H, threads)
+    _parallel(pool, lambda a, b: _horizontal(C, S, P1, P2, scale, a, b), H, threads)
     _vertical(C, S, P1, P2, 1, diag, scale, pool, threads)
     _vertical(C, S, P1, P2, -1, diag, scale, pool, threads)
     return S
+
+
+def _horizontal(C, S, P1, P2, scale, y0, y1):
+    """Rows y0:y1 of the two horizontal paths, ``adcensus_kernels.sgm_horizontal`` (bitwise: the same
+    recurrence, ``sgm_horizontal_row``, on the same values) with the row's (D, W) <-> (W, D)
+    transposes by ``cv2.transpose`` (SIMD; the kernel's element-by-element transposes were half of
+    its time)."""
+    D, H, W = C.shape
+    ct = np.empty((W, D), np.float32)
+    acc = np.empty((W, D), np.float32)
+    prev = np.full(D + 2, np.inf, np.float32)
+    cur = np.full(D + 2, np.inf, np.float32)
+    for y in range(y0, y1):
+        cv2.transpose(C[:, y, :], ct)
+        _k.sgm_horizontal_row(ct, acc, P1, P2, scale, prev, cur)
+        out = S[:, y, :]
+        r = cv2.transpose(acc, out)
+        if not np.shares_memory(r, out):  # OpenCV made its own array: copy it in
+            out[...] = r
 
 
 #: rows between two refreshes of a column band's halo (= the halo's width, in columns)

@@ -125,41 +125,53 @@ def _sgm_step(prev, cur, cost, P1, P2):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=_FM)
+def sgm_horizontal_row(ct, acc, P1, P2, scale, prev, cur):
+    """One row of :func:`sgm_horizontal` in the (W, D) layout: ``acc[x] = scale * (L_left->right(x) +
+    L_right->left(x))`` from the row's costs ``ct[x]`` (both float32 (W, D), disparities contiguous).
+    ``prev`` / ``cur``: float32 (D + 2,) scratch whose ends hold +inf (the step's guards)."""
+    W, D = ct.shape
+    for d in range(D):
+        prev[d + 1] = ct[0, d]
+        acc[0, d] = ct[0, d]
+    for x in range(1, W):
+        _sgm_step(prev, cur, ct[x], P1, P2)
+        for d in range(D):
+            acc[x, d] = cur[d + 1]
+            prev[d + 1] = cur[d + 1]
+    for d in range(D):
+        prev[d + 1] = ct[W - 1, d]
+        acc[W - 1, d] += ct[W - 1, d]
+    for x in range(W - 2, -1, -1):
+        _sgm_step(prev, cur, ct[x], P1, P2)
+        for d in range(D):
+            acc[x, d] += cur[d + 1]
+            prev[d + 1] = cur[d + 1]
+    for x in range(W):
+        for d in range(D):
+            acc[x, d] = acc[x, d] * scale
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FM)
 def sgm_horizontal(C, S, P1, P2, scale, y0, y1):
     """Rows y0:y1: S = scale * (L_left->right + L_right->left).
 
     Per row the (D, W) slab is transposed to (W, D) so the recurrence along x
-    runs over contiguous disparities.
+    runs over contiguous disparities (:func:`sgm_horizontal_row`), and back. The matcher
+    transposes with OpenCV instead (``adcensus._horizontal``, bitwise this kernel).
     """
     D, H, W = C.shape
-    inf = INF
     ct = np.empty((W, D), np.float32)
     acc = np.empty((W, D), np.float32)
-    prev = np.full(D + 2, inf, np.float32)
-    cur = np.full(D + 2, inf, np.float32)
+    prev = np.full(D + 2, INF, np.float32)
+    cur = np.full(D + 2, INF, np.float32)
     for y in range(y0, y1):
         for d in range(D):
             for x in range(W):
                 ct[x, d] = C[d, y, x]
-        for d in range(D):
-            prev[d + 1] = ct[0, d]
-            acc[0, d] = ct[0, d]
-        for x in range(1, W):
-            _sgm_step(prev, cur, ct[x], P1, P2)
-            for d in range(D):
-                acc[x, d] = cur[d + 1]
-                prev[d + 1] = cur[d + 1]
-        for d in range(D):
-            prev[d + 1] = ct[W - 1, d]
-            acc[W - 1, d] += ct[W - 1, d]
-        for x in range(W - 2, -1, -1):
-            _sgm_step(prev, cur, ct[x], P1, P2)
-            for d in range(D):
-                acc[x, d] += cur[d + 1]
-                prev[d + 1] = cur[d + 1]
+        sgm_horizontal_row(ct, acc, P1, P2, scale, prev, cur)
         for d in range(D):
             for x in range(W):
-                S[d, y, x] = acc[x, d] * scale
+                S[d, y, x] = acc[x, d]
 
 
 @nb.njit(cache=True, nogil=True, fastmath=_FM)
