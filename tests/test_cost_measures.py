@@ -164,6 +164,24 @@ def _images(h=6, w=16, seed=0):
     return (rng.integers(0, 256, (h, w, 3)).astype(np.uint8), rng.integers(0, 256, (h, w, 3)).astype(np.uint8))
 
 
+def test_zsad_row_bands_equal_one_band():
+    """zsad on row bands (the method runs them on threads) == one band over the image, bitwise."""
+    import cv2
+
+    from confbench.methods import cost_measures_kernels as K
+    L, R = _images(h=23, w=40, seed=3)
+    gl = cv2.cvtColor(L, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    gr = cv2.cvtColor(R, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    disp = np.random.default_rng(4).uniform(0, 9, gl.shape)
+    disp[3, 3] = np.nan
+    want = np.empty(gl.shape)
+    K.zsad(gl, gr, disp, 2, 0, gl.shape[0], want)
+    got = np.full(gl.shape, 5.0)
+    for y0, y1 in ((0, 4), (4, 5), (5, 23)):
+        K.zsad(gl, gr, disp, 2, y0, y1, got)
+    assert got.tobytes() == want.tobytes()
+
+
 def test_zsad_bruteforce():
     import cv2
     L, R = _images(seed=1)

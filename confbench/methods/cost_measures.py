@@ -262,7 +262,8 @@ def zero_mean_sad(left, right, disparity, radius: int = 2):
     if gl.shape != disp.shape or gr.shape != disp.shape:
         raise InputError(f"zsad: images {gl.shape}/{gr.shape} and disparity {disp.shape} differ in size")
     out = np.empty(disp.shape, np.float64)
-    _k.zsad(gl, gr, disp, int(radius), out)
+    r = int(radius)
+    _fused._run(lambda y0, y1: _k.zsad(gl, gr, disp, r, y0, y1, out), disp.shape[0], _fused.threads())
     return (-out).astype(np.float32)
 
 

@@ -320,13 +320,14 @@ def samm(cv, llp, lln, d1, out):
 
 
 @nb.njit(cache=True, nogil=True)
-def zsad(gl, gr, disp, radius, out):
-    """Mean zero-mean absolute difference of the (2r+1)^2 windows at left (y, x) and
-    right (y, x - d), d = round(disparity). The window is clipped to the cells where
-    both the left and the right pixel are inside the image; the means are over that
-    same clipped window. Invalid (NaN) disparity or x - d < 0 -> NaN."""
+def zsad(gl, gr, disp, radius, y0, y1, out):
+    """Rows y0:y1: mean zero-mean absolute difference of the (2r+1)^2 windows at left (y, x) and
+    right (y, x - d), d = round(disparity) (grey levels, float64). The window is clipped to the
+    cells where both the left and the right pixel are inside the image; the means are over that
+    same clipped window. Invalid (NaN) disparity or x - d < 0 -> NaN. Each pixel is computed on
+    its own, so row bands on threads give the same values."""
     H, W = gl.shape
-    for y in range(H):
+    for y in range(y0, y1):
         ya = max(0, y - radius)
         yb = min(H, y + radius + 1)
         for x in range(W):
