@@ -47,9 +47,10 @@ Kernels (issue #24, all bitwise equal to the kernels they replaced, which stay i
 census by ``census_padded`` (replicate-padded image, neighbour by neighbour over contiguous x),
 raw costs by ``raw_costs_table`` (planar channels, one combined float32 table lut_ham[h] +
 lut_ad[s], vectorised index loop), the vertical and diagonal SGM paths by
-``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly); the
-self-matching measures read the offset +t volume only (``self_matching_pos``: the -t one is it
-re-indexed). Outputs are unchanged, so the cache key's
+``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), the
+horizontal paths by ``sgm_horizontal_row`` between ``cv2.transpose`` calls (``_horizontal``), the
+box mean's division by ``divide_by_counts``; the self-matching measures read the offset +t volume
+only (``self_matching_pos``: the -t one is it re-indexed). Outputs are unchanged, so the cache key's
 version stays 1.
 
 Caching: like ``sgbm`` -- the disparities (left, right) are cached on disk
