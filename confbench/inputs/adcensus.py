@@ -47,8 +47,10 @@ Kernels (issue #24, all bitwise equal to the kernels they replaced, which stay i
 census by ``census_padded`` (replicate-padded image, neighbour by neighbour over contiguous x),
 raw costs by ``raw_costs_table`` (planar channels, one combined float32 table lut_ham[h] +
 lut_ad[s], vectorised index loop), the vertical and diagonal SGM paths by
-``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), and
-the self-matching ``neg`` volume as ``pos`` re-indexed. Outputs are unchanged, so the cache key's
+``sgm_vertical_fused`` (all paths of a row in one loop, each path's minimum kept on the fly), the
+horizontal paths by ``sgm_horizontal_row`` between ``cv2.transpose`` calls (``_horizontal``), the
+box mean's division by ``divide_by_counts``; the self-matching measures read the offset +t volume
+only (``self_matching_pos``: the -t one is it re-indexed). Outputs are unchanged, so the cache key's
 version stays 1.
 
 Caching: like ``sgbm`` -- the disparities (left, right) are cached on disk
@@ -179,18 +181,29 @@ def _census(gray, half_w, half_h, pool=None, threads=1):
     return out
 
 
+def _lut2(luts) -> np.ndarray:
+    """The combined table of ``raw_costs_table``: lut2[h * AD_COLUMNS + s] = lut_ham[h] + lut_ad[s]
+    (float32 + float32: the reference kernel's own sum), +inf in the unused columns."""
+    ham, ad = luts
+    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
+    lut2[:, :ad.size] = ham[:, None] + ad[None, :]
+    return lut2.ravel()
+
+
+def _planar(left, right):
+    """int32 (3, H, W) channel planes of both images (one array when ``right is left``)."""
+    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
+    return lp, (lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32))
+
+
 def _raw(left, right, cl, cr, luts, D, right_view, pool, threads, out=None):
     """Raw AD-Census volume: ``adcensus_kernels.raw_costs_table`` (bitwise ``raw_costs``, the
-    tests' reference) on planar channels and the combined table of ``luts``."""
+    tests' reference) on planar channels and the combined table of ``luts``, in row bands."""
     H, W = left.shape[:2]
     if out is None:
         out = np.empty((D, H, W), np.float32)
-    ham, ad = luts
-    lut2 = np.full((ham.size, _k.AD_COLUMNS), np.inf, np.float32)
-    lut2[:, :ad.size] = ham[:, None] + ad[None, :]  # float32 + float32: the kernel's own sum
-    lut2 = lut2.ravel()
-    lp = np.ascontiguousarray(np.moveaxis(left, 2, 0), dtype=np.int32)
-    rp = lp if right is left else np.ascontiguousarray(np.moveaxis(right, 2, 0), dtype=np.int32)
+    lut2 = _lut2(luts)
+    lp, rp = _planar(left, right)
     _parallel(pool, lambda a, b: _k.raw_costs_table(lp, rp, cl, cr, lut2, out, a, b, right_view),
               H, threads * 4 if threads > 1 else 1)
     return out
@@ -202,6 +215,20 @@ def _clipped_counts(n: int, r: int) -> np.ndarray:
     return (np.minimum(i + r, n - 1) - np.maximum(i - r, 0) + 1).astype(np.float32)
 
 
+def _box_slice(vol, d, radius, right_view, ry, cx, buf) -> None:
+    """In place: slice ``vol[d]`` -> its box mean (see :func:`box_mean_slices`); ``ry`` / ``cx``: the
+    clipped counts of the rows / of the W columns, ``buf``: float32 (H, W) scratch for the sums."""
+    W = vol.shape[2]
+    w = W - d
+    if w <= 0:
+        return
+    k = 2 * radius + 1
+    sub = vol[d, :, :w] if right_view else vol[d, :, d:]
+    s = cv2.boxFilter(sub, -1, (k, k), dst=buf[:, :w], normalize=False, borderType=cv2.BORDER_CONSTANT)
+    cw = cx if w == W else _clipped_counts(w, radius)
+    _k.divide_by_counts(s, ry, cw, sub)
+
+
 def box_mean_slices(vol: np.ndarray, radius: int, d0: int, d1: int, right_view: bool) -> None:
     """In place: each slice ``vol[d]`` (d0 <= d < d1) -> mean over a (2r+1)^2 window.
 
@@ -209,19 +236,13 @@ def box_mean_slices(vol: np.ndarray, radius: int, d0: int, d1: int, right_view: 
     the left view, x <= W-1-d for the right view, all rows): the mean is over the
     defined cells only; undefined cells stay +inf. Window sums by
     ``cv2.boxFilter`` (float32, zero outside the rectangle), divided by the
-    clipped cell count.
+    clipped cell count (``adcensus_kernels.divide_by_counts``).
     """
     D, H, W = vol.shape
-    k = 2 * radius + 1
-    ry = _clipped_counts(H, radius)[:, None]
+    ry, cx = _clipped_counts(H, radius), _clipped_counts(W, radius)
+    buf = np.empty((H, W), np.float32)
     for d in range(d0, d1):
-        w = W - d
-        if w <= 0:
-            continue
-        sub = vol[d, :, :w] if right_view else vol[d, :, d:]
-        s = cv2.boxFilter(sub, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        s /= ry * _clipped_counts(w, radius)[None, :]
-        sub[...] = s
+        _box_slice(vol, d, radius, right_view, ry, cx, buf)
 
 
 def _box(vol, radius, right_view, pool, threads):
@@ -242,10 +263,29 @@ def _sgm(C, p, pool, threads):
     diag = int(p["paths"]) == 8
     scale = np.float32(1.0 / int(p["paths"]))
     S = np.empty_like(C)
-    _parallel(pool, lambda a, b: _k.sgm_horizontal(C, S, P1, P2, scale, a, b), H, threads)
+    _parallel(pool, lambda a, b: _horizontal(C, S, P1, P2, scale, a, b), H, threads)
     _vertical(C, S, P1, P2, 1, diag, scale, pool, threads)
     _vertical(C, S, P1, P2, -1, diag, scale, pool, threads)
     return S
+
+
+def _horizontal(C, S, P1, P2, scale, y0, y1):
+    """Rows y0:y1 of the two horizontal paths, ``adcensus_kernels.sgm_horizontal`` (bitwise: the same
+    recurrence, ``sgm_horizontal_row``, on the same values) with the row's (D, W) <-> (W, D)
+    transposes by ``cv2.transpose`` (SIMD; the kernel's element-by-element transposes were half of
+    its time)."""
+    D, H, W = C.shape
+    ct = np.empty((W, D), np.float32)
+    acc = np.empty((W, D), np.float32)
+    prev = np.full(D + 2, np.inf, np.float32)
+    cur = np.full(D + 2, np.inf, np.float32)
+    for y in range(y0, y1):
+        cv2.transpose(C[:, y, :], ct)
+        _k.sgm_horizontal_row(ct, acc, P1, P2, scale, prev, cur)
+        out = S[:, y, :]
+        r = cv2.transpose(acc, out)
+        if not np.shares_memory(r, out):  # OpenCV made its own array: copy it in
+            out[...] = r
 
 
 #: rows between two refreshes of a column band's halo (= the halo's width, in columns)
@@ -353,36 +393,38 @@ def compute_adcensus(left, right, kind: str = "adcensus", ndisp: Optional[float]
     return InputMaps(disparity=disp, right_disparity=rdisp, cost_volume=vol, right_cost_volume=rvol)
 
 
-def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
-    """Left-left (self) AD-Census cost volumes of one image, offsets 0..``max_offset``.
+def self_matching_pos(img, max_offset: int, params: Optional[dict] = None, threads: int = 1) -> np.ndarray:
+    """Left-left (self) AD-Census cost volume of one image at offsets 0..``max_offset``: float32
+    (T+1, H, W), ``pos[t, y, x]`` = cost of (y, x) vs (y, x - t) of the *same* image (cost units,
+    about [0, 2)), +inf where x - t < 0. Same census / AD / box pipeline (``params`` as for the
+    ``adcensus`` input, no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
 
-    Returns ``(pos, neg)``, float32 (T+1, H, W) with T = ``max_offset``:
-    ``pos[t, y, x]`` = cost of (y, x) vs (y, x - t) of the *same* image,
-    ``neg[t, y, x]`` = cost of (y, x) vs (y, x + t); +inf outside the image.
-    Same census / AD / box pipeline (``params`` as for the ``adcensus`` input,
-    no SGM), used by the distinctiveness measures (DTS, DSM, SAMM).
-
-    ``neg`` is ``pos`` re-indexed (``neg[t, y, x] = pos[t, y, x + t]``): the cost is symmetric
-    and the box window of slice t covers the same cells, so this equals computing it (bitwise,
-    tested). ``threads``: row bands / slices on a thread pool.
-    """
+    The offset -t curve is this one re-indexed, ``neg[t, y, x] = pos[t, y, x + t]`` (the cost is
+    symmetric and the box window of slice t covers the same cells; bitwise, tested), so the
+    measures read ``pos`` only. ``threads``: row bands / slices on a thread pool."""
     I = _prepare(img, "self-matching")
     H, W = I.shape[:2]
     p = resolve_params("adcensus", W, None, {k: v for k, v in (params or {}).items()})
     T = int(max(1, min(int(max_offset), W - 1)))
     luts = _luts(p)
     g = cv2.cvtColor(I, cv2.COLOR_RGB2GRAY)
-    c = _census(g, p["census_width"] // 2, p["census_height"] // 2)
-    radius = int(p["box_radius"])
     threads = max(1, int(threads))
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pos = _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), radius, False, pool, threads)
-        neg = np.empty_like(pos)
-        _parallel(pool, lambda a, b: _k.left_to_right_volume(pos, neg, a, b), T + 1, threads)
+        c = _census(g, p["census_width"] // 2, p["census_height"] // 2, pool, threads)
+        return _box(_raw(I, I, c, c, luts, T + 1, False, pool, threads), int(p["box_radius"]), False, pool, threads)
     finally:
         if pool is not None:
             pool.shutdown()
+
+
+def self_matching_volumes(img, max_offset: int, params: Optional[dict] = None, threads: int = 1):
+    """``(pos, neg)``: :func:`self_matching_pos` and the offset -t volume ``neg[t, y, x]`` = cost of
+    (y, x) vs (y, x + t) (+inf outside the image), float32 (T+1, H, W) each, built as ``pos``
+    re-indexed (bitwise the right-view raw + box volume, tested)."""
+    pos = self_matching_pos(img, max_offset, params, threads)
+    neg = np.empty_like(pos)
+    _k.left_to_right_volume(pos, neg, 0, pos.shape[0])
     return pos, neg
 
 
