@@ -19,8 +19,13 @@ are included), at each thread count. Printed:
   window the method runs), median wall and process CPU time (``time.process_time``, all threads)
   in ms/MP, achieved GMAC/s, the peak for its precision mix x threads, the bound (fp32 MACs /
   fp32 peak + int8 MACs / int8 peak, in ms/MP) and wall / bound, CPU / one-core bound;
+* per fp32 model at 1 thread (skip with ``--no-profile``): onnxruntime's profiler's kernel times
+  grouped by node kind (``confbench/models/ort_profile.py``: e.g. ``Conv 3x3``, ``Conv 1x1, Cout <= 4``,
+  ``Concat``, the NCHWc ``Reorder*`` nodes), each with its MACs per pixel, achieved GMAC/s and its
+  time over its MACs at the fp32 peak;
 * targets: fp32 within 2x of its bound; int8 faster than fp32 (median wall), each MET / NOT met
-  with the numbers. Input: random disparities (5-60 px, 5 % NaN) and a random RGB image.
+  with the numbers; per fp32 model, what its MAC-counted kernels alone take over the bound (if
+  that exceeds 2, the target is out of reach of those kernels whatever else is done). Input: random disparities (5-60 px, 5 % NaN) and a random RGB image.
 
 ``--audit MODEL``: the raw onnxruntime session (no confbench code) under each graph
 optimisation level, intra-op thread count and spinning policy, interleaved.
@@ -165,7 +170,7 @@ def speed(a, h, w):
                 bound1 = fp / (peaks["fp32"][0] * 1e9) + i8 / (peaks["int8"][0] * 1e9)  # s, one core
                 bound = bound1 / th
                 peak = (fp + i8) / (bound * 1e9)  # the precision mix's peak GMAC/s on th cores
-                r = dict(model=n, threads=th, wall=wall, cpu=cpu, bound=bound, bound1=bound1,
+                r = dict(model=n, threads=th, wall=wall, cpu=cpu, bound=bound, bound1=bound1, peak_fp32=peaks["fp32"][0],
                          macs_px=(fp + i8) / (h * w))
                 rows.append(r)
                 print(f"  {n:10s} {th:3d} {(fp + i8) / (h * w):8.0f} {100 * fp / (fp + i8):6.1f} "
@@ -174,14 +179,57 @@ def speed(a, h, w):
     print("  (MAC/px: per frame pixel, of the padded window the method runs; fp32 %: share of MACs that "
           "onnxruntime runs in float32 kernels; wall, cpu, bound: ms/MP; wall/bd: median wall over the bound on thr cores; "
           "cpu/bd1: median process CPU time over the one-core bound, steadier on a shared machine)")
-    targets(rows, mp)
+    prof = {} if a.no_profile else node_profiles(a, h, w, peaks)
+    targets(rows, mp, prof)
     return rows
 
 
-def targets(rows, mp):
-    """fp32 within 2x of its bound; int8 faster than fp32 (median wall, per thread count)."""
+def model_feeds(name, h, w):
+    """The feed dict the confbench method gives its graph for the benchmark's h x w frame (one
+    untiled window: padded to the spec's multiple, plus its pad)."""
+    from confbench.methods import onnx_models as om
+    from confbench.models.sessions import get_session
+
+    spec = om._spec(name.replace("-int8", ""), om.default_model_path(name))
+    x = om._prepare(_inputs(h, w), spec, name)
+    m, p = max(1, int(spec["multiple"])), int(spec["pad"])
+    hm, wm = -(-h // m) * m, -(-w // m) * m
+    x = np.pad(x, ((0, 0), (p, p + hm - h), (p, p + wm - w)))
+    return om._split_planes(x, spec, get_session(om.default_model_path(name), 1))
+
+
+def node_profiles(a, h, w, peaks):
+    """Per fp32 model, one thread: onnxruntime's per-node kernel times grouped by kind
+    (``confbench/models/ort_profile.py``), printed with each kind's MACs, achieved GMAC/s and its
+    time over its MACs at the fp32 peak. Returns {model: (kinds, run seconds)}."""
+    from confbench.methods import onnx_models as om
+    from confbench.models.ort_profile import by_kind, profile_nodes
+
+    mp = h * w / 1e6
+    pk = peaks["fp32"][0]
+    print(f"\nper node kind, fp32, 1 thread, one profiled run after a warm-up (onnxruntime's profiler: wall "
+          f"time per kernel; ms/MP of the frame; x peak = time over the kind's MACs at {pk:.1f} GMAC/s)")
+    out = {}
+    for name in a.models.split(","):
+        nodes, run_s = profile_nodes(om.default_model_path(name), model_feeds(name, h, w), threads=1)
+        kinds = by_kind(nodes)
+        out[name] = (kinds, run_s)
+        tot = sum(v[0] for v in kinds.values())
+        print(f"  {name}: run {1e3 * run_s / mp:.0f} ms/MP, kernels {1e3 * tot / mp:.0f}")
+        for k, (sec, macs, cnt) in kinds.items():
+            g = f"{macs / sec / 1e9:7.1f} {sec / (macs / (pk * 1e9)):6.2f}" if macs else f"{'':7s} {'':6s}"
+            print(f"    {k:26s} {cnt:3d} nodes {1e3 * sec / mp:8.0f} ms/MP {100 * sec / tot:5.1f} %  "
+                  f"{macs / (h * w):9.0f} MAC/px {g}", flush=True)
+    print("  (columns: nodes, time, share of the kernels' time, MACs per frame pixel, achieved GMAC/s, x peak)")
+    return out
+
+
+def targets(rows, mp, prof=None):
+    """fp32 within 2x of its bound; int8 faster than fp32 (median wall, per thread count). With
+    ``prof`` (:func:`node_profiles`): whether onnxruntime's convolution kernels alone allow 2x."""
     print("\ntargets:")
     by = {(r["model"], r["threads"]): r for r in rows}
+    pk = rows[0]["peak_fp32"] if rows else float("nan")
     for (n, th), r in by.items():
         if n.endswith("-int8"):
             continue
@@ -189,6 +237,20 @@ def targets(rows, mp):
         print(f"  fp32 {n} within 2x of peak, {th} thread(s): wall {1e3 * r['wall'] / mp:.1f} ms/MP = "
               f"{r['wall'] / r['bound']:.2f}x the bound {1e3 * r['bound'] / mp:.1f} (cpu {r['cpu'] / r['bound1']:.2f}x): "
               + ("MET" if ok else "NOT met"))
+    for n, (kinds, run_s) in (prof or {}).items():
+        counted = {k: v for k, v in kinds.items() if v[1]}
+        sec, macs = sum(v[0] for v in counted.values()), sum(v[1] for v in counted.values())
+        best = max(counted, key=lambda k: counted[k][1] / counted[k][0])
+        big = max(counted, key=lambda k: counted[k][1])
+        r = by.get((n, 1))
+        floor = sec / (r["bound1"]) if r else float("nan")
+        rate = {k: v[1] / v[0] / 1e9 for k, v in counted.items()}
+        kinds_s = f"the bulk ({big}, {100 * counted[big][1] / macs:.0f} % of the MACs) at {rate[big]:.1f} GMAC/s" + (
+            "" if best == big else f", the fastest kind ({best}) at {rate[best]:.1f}")
+        print(f"    {n} (profile, 1 thread): its MAC-counted nodes alone take {floor:.2f}x the one-core bound "
+              f"({macs / sec / 1e9:.1f} GMAC/s of {pk:.1f}); {kinds_s}: "
+              + ("2x is out of reach of these onnxruntime kernels on this host even if every other node took no time"
+                 if floor > 2 else "these kernels alone would allow 2x"))
     for (n, th), r in by.items():
         if not n.endswith("-int8") or (n[:-5], th) not in by:
             continue
@@ -275,6 +337,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=2, help="timed calls per setting (median; default 2: ~3 min)")
     ap.add_argument("--tile", type=int, default=None)
     ap.add_argument("--models", default="ccnn,lgc,otb")
+    ap.add_argument("--no-profile", action="store_true", help="skip the per-node-kind profile (fp32, 1 thread)")
     ap.add_argument("--audit", default=None, metavar="MODEL")
     ap.add_argument("--memory", default=None, metavar="MODEL")
     ap.add_argument("--tiles", default="auto,none", help="--memory: tile settings (auto, none, pixels)")

@@ -57,6 +57,26 @@ def resolve_providers(providers) -> list:
     return out + ["CPUExecutionProvider"]
 
 
+def session_options(threads: int = 0, profile_prefix=None):
+    """The ``onnxruntime.SessionOptions`` of every confbench session (module docstring).
+
+    ``profile_prefix``: turn on onnxruntime's per-node profiling, writing ``<prefix>_<date>.json``
+    (used by :mod:`confbench.models.ort_profile`; never by the methods)."""
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = int(threads or 0)
+    so.inter_op_num_threads = 1
+    so.enable_cpu_mem_arena = False
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    so.log_severity_level = 3
+    if profile_prefix:
+        so.enable_profiling = True
+        so.profile_file_prefix = str(profile_prefix)
+    return so
+
+
 def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"):
     """A cached ``onnxruntime.InferenceSession`` for the model file ``path``.
 
@@ -72,15 +92,9 @@ def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"
     with _LOCK:
         sess = _SESSIONS.get(key)
         if sess is None:
-            so = ort.SessionOptions()
-            so.intra_op_num_threads = int(threads or 0)
-            so.inter_op_num_threads = 1
-            so.enable_cpu_mem_arena = False
-            so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-            so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-            so.log_severity_level = 3
             try:
-                sess = ort.InferenceSession(str(path), sess_options=so, providers=list(provs))
+                sess = ort.InferenceSession(str(path), sess_options=session_options(threads),
+                                            providers=list(provs))
             except Exception as exc:  # onnxruntime raises its own exception types
                 raise FormatError(path, f"cannot be loaded as an {what} by onnxruntime "
                                         f"({type(exc).__name__}: {str(exc)[:300]})") from None
