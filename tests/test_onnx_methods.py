@@ -98,6 +98,40 @@ def test_tiled_equals_untiled(name, shape, tile):
     np.testing.assert_allclose(tiled, full, atol=1e-5, rtol=0)
 
 
+@pytest.mark.parametrize("name", ["ccnn", "ccnn-int8"])
+def test_ccnn_auto_tiling_equals_one_window(name):
+    """CCNN's default tiles a frame above 384x384 px (for speed: the tiles reuse one arena); its
+    valid convolutions see the same pixels per output, so the tiles give the one window's floats."""
+    inp = _inputs(400, 520, seed=5, nan_frac=0.05)
+    spec = om._spec("ccnn", om.default_model_path(name))
+    assert 400 * 520 > spec["auto_tile_pixels"] and spec["auto_tile"] < 520
+    auto = _m(name)(inp)
+    one = _m(name, tile=None)(inp)
+    np.testing.assert_allclose(auto, one, atol=1e-6, rtol=0)
+
+
+def test_release_options_go_to_the_last_window_only():
+    """run_model gives ``release`` (the arena shrink) to the last window's run only, and to the one
+    window of an untiled call."""
+    class Rec:
+        def __init__(self):
+            self.calls = []
+
+        def get_inputs(self):
+            return [type("I", (), {"name": "disparity"})()]
+
+        def run(self, outputs, feed, run_options=None):
+            self.calls.append(run_options)
+            return [feed["disparity"][:, :1]]
+
+    spec = dict(inputs=["disparity"], normalisation="raw", pad=0, multiple=1, radius=4)
+    x = np.zeros((1, 50, 70), np.float32)
+    for tile, n in ((None, 1), (24, 4 * 5)):  # 24-px tiles, 16-px cores over 50 x 70
+        rec, token = Rec(), object()
+        om.run_model(rec, x, spec, tile=tile, release=token)
+        assert len(rec.calls) == n and rec.calls[-1] is token and all(c is None for c in rec.calls[:-1])
+
+
 def test_tile_too_small():
     with pytest.raises(ConfigError):
         _m("otb", tile=100)(_inputs(200, 240))

@@ -20,12 +20,14 @@ Conventions applied here, before the network sees the data:
   need H, W multiples of ``multiple`` = 16: the input is zero-padded at the
   bottom/right and the output cropped back;
 * **tiling** (``tile`` param, pixels; default ``"auto"``: images above 1.5 MP run in
-  1024-px tiles (LGC: above 0.5 MP in 672-px tiles, for < 1 GB at 1 MP), smaller ones in one
-  window; ``None`` never tiles): bounded memory; tiles overlap by
-  ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
+  1024-px tiles (LGC: above 0.5 MP in 672-px tiles, for < 1 GB at 1 MP; CCNN: above 384x384 px
+  in 384-px tiles, for speed), smaller ones in one window; ``None`` never tiles): bounded memory;
+  tiles overlap by ``overlap`` >= the receptive-field radius (default from the sidecar: 4 for
   CCNN, 80 for LGC/OTB whose measured receptive-field extent is 63 px) and
   window offsets are multiples of ``multiple``, so the tiled output equals the
-  untiled one (up to float rounding; tested to 1e-5).
+  untiled one (up to float rounding; tested to 1e-5; CCNN's valid convolutions give the same
+  floats per pixel, tested equal). The windows of one call reuse the session's memory arena,
+  which is shrunk after the last one (``per_call_arena``, ``confbench/models/sessions.py``).
 
 Output: float32 (H, W) confidence in [0, 1], higher = more likely correct
 (|d - GT| <= 3 px for CCNN/LGC; the proxy target for OTB). Values at invalid
@@ -42,14 +44,18 @@ import numpy as np
 from ..errors import ConfbenchError, ConfigError, FormatError, InputError, MissingInputError
 from ..frame import Inputs
 from ..checksum import sha256_file
-from ..models.sessions import get_session, resolve_providers  # noqa: F401  (re-exported)
+from ..models.sessions import get_session, release_options, resolve_providers  # noqa: F401  (re-exported)
 from ..models.sidecar import default_model_path, read_sidecar
 from .base import register_method
 
 
 #: conventions used when a model has no sidecar JSON (per confbench method)
 DEFAULT_SPECS = {
-    "ccnn": dict(inputs=["disparity"], normalisation="raw", pad=4, multiple=1, radius=4),
+    "ccnn": dict(inputs=["disparity"], normalisation="raw", pad=4, multiple=1, radius=4,
+                 # tiles of one call reuse the session's arena (confbench/models/sessions.py): with an
+                 # overlap of only 2 x 4 px, tiling costs ~2 % more MACs and saves the page faults
+                 # of all but the first tile (-10 % CPU on 375x1242, benchmarks/baselines_speed.py)
+                 auto_tile_pixels=384 * 384, auto_tile=384),
     "lgc": dict(inputs=["disparity", "left_image"], normalisation="raw", pad=0, multiple=16, radius=80,
                 # ~1.9 GB of activations per MP in one window: tile above 0.5 MP so that a 1 MP frame
                 # peaks below 1 GB (benchmarks/baselines_speed.py --memory lgc --size 1000x1000)
@@ -127,11 +133,12 @@ def _split_planes(x: np.ndarray, spec: dict, sess) -> dict:
     return feed
 
 
-def _run_window(sess, x: np.ndarray, spec: dict) -> np.ndarray:
+def _run_window(sess, x: np.ndarray, spec: dict, run_options=None) -> np.ndarray:
     """Run on one (C, h, w) window: zero-pad by ``pad``, crop the output to (h, w)."""
     p = int(spec["pad"])
     xp = np.pad(x, ((0, 0), (p, p), (p, p))) if p else x
-    out = sess.run(None, _split_planes(xp, spec, sess))[0]
+    feed = _split_planes(xp, spec, sess)
+    out = (sess.run(None, feed, run_options) if run_options is not None else sess.run(None, feed))[0]
     out = np.asarray(out, np.float32).reshape(out.shape[-2:])
     h, w = x.shape[1:]
     if out.shape == (h, w):
@@ -147,8 +154,12 @@ AUTO_TILE_PIXELS = 1_500_000
 AUTO_TILE = 1024
 
 
-def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int] = None):
-    """Run a model over the (C, H, W) input, optionally in tiles; returns float32 (H, W)."""
+def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int] = None, release=None):
+    """Run a model over the (C, H, W) input, optionally in tiles; returns float32 (H, W).
+
+    ``release``: onnxruntime ``RunOptions`` given to the last window's run only (the methods pass
+    :func:`confbench.models.sessions.release_options`: the tiles reuse the session's arena, which
+    is shrunk when the call's last window has run)."""
     C, H, W = x.shape
     m = max(1, int(spec["multiple"]))
     Hm, Wm = -(-H // m) * m, -(-W // m) * m
@@ -158,7 +169,7 @@ def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int]
         limit, size = spec.get("auto_tile_pixels", AUTO_TILE_PIXELS), spec.get("auto_tile", AUTO_TILE)
         tile = size if Hm * Wm > limit else None
     if not tile or (tile >= Hm and tile >= Wm):
-        return _run_window(sess, x, spec)[:H, :W]
+        return _run_window(sess, x, spec, release)[:H, :W]
     R = int(spec["radius"] if overlap is None else overlap)
     R = -(-R // m) * m
     T = max(m, (int(tile) // m) * m)
@@ -172,7 +183,8 @@ def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int]
         for x0 in range(0, Wm, core):
             x1 = min(Wm, x0 + core)
             wx0, wx1 = max(0, x0 - R), min(Wm, x1 + R)
-            o = _run_window(sess, x[:, wy0:wy1, wx0:wx1], spec)
+            last = y1 == Hm and x1 == Wm
+            o = _run_window(sess, x[:, wy0:wy1, wx0:wx1], spec, release if last else None)
             out[y0:y1, x0:x1] = o[y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0]
     return out[:H, :W]
 
@@ -203,9 +215,9 @@ def _make(method: str):
                                     "or pass model=<your .onnx>)")
         spec = _spec(method, path, normalisation=normalisation, pad=pad, multiple=multiple,
                      inputs=list(input_names) if input_names else None)
-        sess = get_session(path, threads, providers)
+        sess = get_session(path, threads, providers, per_call_arena=True)
         x = _prepare(inputs, spec, method)
-        return run_model(sess, x, spec, tile=tile, overlap=overlap)
+        return run_model(sess, x, spec, tile=tile, overlap=overlap, release=release_options())
 
     def info(**params):
         d = model_info(method, params.get("model"))

@@ -5,7 +5,12 @@ Settings, the same for CNN baselines, SEDNet's head, stereo networks and monocul
 * ``threads``: intra-op threads (0 = onnxruntime's default, all cores); inter-op threads 1;
 * no CPU memory arena: activations of a full-resolution CNN are returned after each call
   instead of being kept by onnxruntime's allocator (bounded peak RSS across frames of
-  different sizes);
+  different sizes). ``per_call_arena=True`` (the CNN confidence methods, which run a frame as
+  several tiles) turns the arena on, and the caller passes :func:`release_options` to the last
+  ``run`` of each call: the tiles of one call reuse the same pages (fresh pages cost the kernel
+  a fault and zeroing each: with the arena off, ~20 % of CCNN's CPU time on a 375x1242 frame on
+  a 2-vCPU Xeon VM, ``benchmarks/baselines_speed.py``) and the arena is shrunk after the call,
+  so nothing is kept between calls either;
 * graph optimisation level: ``ORT_ENABLE_ALL`` (onnxruntime's default; set explicitly). Audited
   with ``python benchmarks/baselines_speed.py --audit ccnn``: ALL (which adds the NCHWc layout
   transformer on AVX-512 CPUs) needed ~30 % less CPU than EXTENDED / BASIC / DISABLE;
@@ -16,8 +21,8 @@ Settings, the same for CNN baselines, SEDNet's head, stereo networks and monocul
 * execution providers: :func:`resolve_providers` (a requested provider that is not available
   is an error, never a silent CPU fallback).
 
-Sessions are cached per (resolved path, mtime, size, threads, providers), so a changed model
-file is reloaded and a repeated call is free. Errors name the file.
+Sessions are cached per (resolved path, mtime, size, threads, providers, per_call_arena), so a
+changed model file is reloaded and a repeated call is free. Errors name the file.
 """
 from __future__ import annotations
 
@@ -57,17 +62,18 @@ def resolve_providers(providers) -> list:
     return out + ["CPUExecutionProvider"]
 
 
-def session_options(threads: int = 0, profile_prefix=None):
+def session_options(threads: int = 0, profile_prefix=None, per_call_arena: bool = False):
     """The ``onnxruntime.SessionOptions`` of every confbench session (module docstring).
 
-    ``profile_prefix``: turn on onnxruntime's per-node profiling, writing ``<prefix>_<date>.json``
-    (used by :mod:`confbench.models.ort_profile`; never by the methods)."""
+    ``per_call_arena``: the CPU memory arena on (see the module docstring); ``profile_prefix``:
+    turn on onnxruntime's per-node profiling, writing ``<prefix>_<date>.json`` (used by
+    :mod:`confbench.models.ort_profile`; never by the methods)."""
     import onnxruntime as ort
 
     so = ort.SessionOptions()
     so.intra_op_num_threads = int(threads or 0)
     so.inter_op_num_threads = 1
-    so.enable_cpu_mem_arena = False
+    so.enable_cpu_mem_arena = bool(per_call_arena)
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     so.add_session_config_entry("session.intra_op.allow_spinning", "0")
     so.log_severity_level = 3
@@ -77,10 +83,21 @@ def session_options(threads: int = 0, profile_prefix=None):
     return so
 
 
-def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"):
+def release_options():
+    """``onnxruntime.RunOptions`` that shrink the session's CPU arena when the run ends: pass them
+    to the last ``run`` of a call on a ``per_call_arena`` session (its memory is returned then)."""
+    import onnxruntime as ort
+
+    ro = ort.RunOptions()
+    ro.add_run_config_entry("memory.enable_memory_arena_shrinkage", "cpu:0")
+    return ro
+
+
+def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model", per_call_arena: bool = False):
     """A cached ``onnxruntime.InferenceSession`` for the model file ``path``.
 
-    ``what`` names the model in errors (e.g. "SEDNet head ONNX model")."""
+    ``what`` names the model in errors (e.g. "SEDNet head ONNX model"); ``per_call_arena``: see the
+    module docstring (the caller must then end each call with a run given :func:`release_options`)."""
     import onnxruntime as ort
 
     path = Path(path)
@@ -88,12 +105,12 @@ def get_session(path, threads: int = 0, providers=None, what: str = "ONNX model"
         raise FormatError(path, f"{what} file not found")
     provs = tuple(resolve_providers(providers))
     st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, int(threads or 0), provs)
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, int(threads or 0), provs, bool(per_call_arena))
     with _LOCK:
         sess = _SESSIONS.get(key)
         if sess is None:
             try:
-                sess = ort.InferenceSession(str(path), sess_options=session_options(threads),
+                sess = ort.InferenceSession(str(path), sess_options=session_options(threads, per_call_arena=per_call_arena),
                                             providers=list(provs))
             except Exception as exc:  # onnxruntime raises its own exception types
                 raise FormatError(path, f"cannot be loaded as an {what} by onnxruntime "
