@@ -207,8 +207,9 @@ def node_profiles(a, h, w, peaks):
 
     mp = h * w / 1e6
     pk = peaks["fp32"][0]
-    print(f"\nper node kind, fp32, 1 thread, one profiled run after a warm-up (onnxruntime's profiler: wall "
-          f"time per kernel; ms/MP of the frame; x peak = time over the kind's MACs at {pk:.1f} GMAC/s)")
+    print(f"\nper node kind, fp32, 1 thread, one untiled window, one profiled run after a warm-up whose memory it "
+          f"reuses (no page faults; onnxruntime's profiler: wall time per kernel; ms/MP of the frame; x peak = time "
+          f"over the kind's MACs at {pk:.1f} GMAC/s)")
     out = {}
     for name in a.models.split(","):
         nodes, run_s = profile_nodes(om.default_model_path(name), model_feeds(name, h, w), threads=1)

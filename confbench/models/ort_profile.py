@@ -5,8 +5,11 @@
     for kind, (seconds, macs, count) in by_kind(nodes).items(): ...
 
 :func:`profile_nodes` builds a session with the settings of every confbench session
-(:func:`confbench.models.sessions.session_options`) plus onnxruntime's profiler, runs ``feeds``
-once to warm up and ``runs`` more times, and returns the kernel times of the last run, each named
+(:func:`confbench.models.sessions.session_options`, ``per_call_arena`` on and never shrunk) plus
+onnxruntime's profiler, runs ``feeds`` once to warm up and ``runs`` more times, and returns the
+kernel times of the last run (which reuses the warm-up run's memory: the times exclude the
+first-touch page faults that a call on fresh memory pays; the difference to a method's CPU time
+is that cost and the Python around the session), each named
 back to the node of the model file it comes from (onnxruntime renames what it fuses: an NCHWc
 convolution is named after its output, ``<tensor>_nchwc``, with any fused activation in front;
 a fused integer node ``<name>_token_<n>``). The MACs of each counted node are those of
@@ -94,7 +97,7 @@ def profile_nodes(path, feeds: dict, threads: int = 1, runs: int = 1) -> Tuple[L
     kinds = {n.name: node_kind(n, inits) for n in model.graph.node if n.op_type in COUNTED_OPS}
     find = _origin_finder(model, macs)
     with tempfile.TemporaryDirectory() as tmp:
-        sess = ort.InferenceSession(str(path), session_options(threads, os.path.join(tmp, "prof")),
+        sess = ort.InferenceSession(str(path), session_options(threads, os.path.join(tmp, "prof"), per_call_arena=True),
                                     providers=["CPUExecutionProvider"])
         for _ in range(1 + max(1, int(runs))):
             sess.run(None, feeds)
