@@ -208,15 +208,20 @@ def node_profiles(a, h, w, peaks):
     mp = h * w / 1e6
     pk = peaks["fp32"][0]
     print(f"\nper node kind, fp32, 1 thread, one untiled window, one profiled run after a warm-up whose memory it "
-          f"reuses (no page faults; onnxruntime's profiler: wall time per kernel; ms/MP of the frame; x peak = time "
-          f"over the kind's MACs at {pk:.1f} GMAC/s)")
+          f"reuses (no page faults); onnxruntime's profiler's wall time per kernel x the run's CPU / wall (the share "
+          f"of the run this process had a core for), in ms/MP of the frame; x peak = that time over the kind's MACs "
+          f"at {pk:.1f} GMAC/s")
     out = {}
     for name in a.models.split(","):
-        nodes, run_s = profile_nodes(om.default_model_path(name), model_feeds(name, h, w), threads=1)
+        nodes, run_s, cpu_s = profile_nodes(om.default_model_path(name), model_feeds(name, h, w), threads=1)
+        share = min(1.0, cpu_s / run_s)
+        for n in nodes:
+            n.seconds *= share
         kinds = by_kind(nodes)
-        out[name] = (kinds, run_s)
+        out[name] = (kinds, cpu_s)
         tot = sum(v[0] for v in kinds.values())
-        print(f"  {name}: run {1e3 * run_s / mp:.0f} ms/MP, kernels {1e3 * tot / mp:.0f}")
+        print(f"  {name}: run {1e3 * run_s / mp:.0f} ms/MP wall, {1e3 * cpu_s / mp:.0f} CPU (x {share:.2f}), "
+              f"kernels {1e3 * tot / mp:.0f}")
         for k, (sec, macs, cnt) in kinds.items():
             g = f"{macs / sec / 1e9:7.1f} {sec / (macs / (pk * 1e9)):6.2f}" if macs else f"{'':7s} {'':6s}"
             print(f"    {k:26s} {cnt:3d} nodes {1e3 * sec / mp:8.0f} ms/MP {100 * sec / tot:5.1f} %  "

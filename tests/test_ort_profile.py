@@ -18,12 +18,12 @@ def test_every_counted_node_is_profiled_once(name):
     feeds = {"disparity": (rng.random((1, 1, h, w)) * 50).astype(np.float32)}
     if name == "lgc":
         feeds["left_image"] = (rng.random((1, 3, h, w)) * 255).astype(np.float32)
-    nodes, run_s = profile_nodes(om.default_model_path(name), feeds, threads=1)
+    nodes, run_s, cpu_s = profile_nodes(om.default_model_path(name), feeds, threads=1)
     counted = count_macs(om.default_model_path(name), h, w)
     origins = [n.origin for n in nodes if n.origin]
     assert sorted(origins) == sorted(n.name for n in counted.nodes)
     assert sum(n.macs for n in nodes) == counted.total
-    assert run_s > 0 and all(n.seconds >= 0 for n in nodes)
+    assert run_s > 0 and cpu_s > 0 and all(n.seconds >= 0 for n in nodes)
     kinds = by_kind(nodes)
     assert sum(v[2] for v in kinds.values()) == len(nodes)
     assert sum(v[1] for v in kinds.values()) == counted.total

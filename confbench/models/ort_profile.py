@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Tuple
@@ -79,9 +80,11 @@ def _origin_finder(model, counted):
     return find
 
 
-def profile_nodes(path, feeds: dict, threads: int = 1, runs: int = 1) -> Tuple[List[NodeTime], float]:
-    """(kernel times of the last of ``runs`` profiled runs, that run's wall seconds) for the
-    model file ``path`` on ``feeds`` ({input name: float32 array}), after one warm-up run."""
+def profile_nodes(path, feeds: dict, threads: int = 1, runs: int = 1) -> Tuple[List[NodeTime], float, float]:
+    """(kernel times of the last of ``runs`` profiled runs, that run's wall seconds, the process
+    CPU seconds of that run) for the model file ``path`` on ``feeds`` ({input name: float32
+    array}), after one warm-up run. At one thread, CPU / wall is the share of the run the
+    process had a core for (the profiler's wall times scaled by it estimate CPU time per kernel)."""
     import onnx
     import onnxruntime as ort
 
@@ -100,7 +103,9 @@ def profile_nodes(path, feeds: dict, threads: int = 1, runs: int = 1) -> Tuple[L
         sess = ort.InferenceSession(str(path), session_options(threads, os.path.join(tmp, "prof"), per_call_arena=True),
                                     providers=["CPUExecutionProvider"])
         for _ in range(1 + max(1, int(runs))):
+            c0, t0 = time.process_time(), time.perf_counter()
             sess.run(None, feeds)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
         events = json.loads(Path(sess.end_profiling()).read_text())
     last = max((e for e in events if e.get("cat") == "Session" and e.get("name") == "model_run"),
                key=lambda e: e["ts"])
@@ -112,7 +117,7 @@ def profile_nodes(path, feeds: dict, threads: int = 1, runs: int = 1) -> Tuple[L
         op = e["args"]["op_name"]
         origin = find(name)
         out.append(NodeTime(name, op, origin, kinds.get(origin, op), e["dur"] / 1e6, macs.get(origin, 0)))
-    return out, last["dur"] / 1e6
+    return out, last["dur"] / 1e6, cpu * (last["dur"] / 1e6) / wall
 
 
 def by_kind(nodes: List[NodeTime]) -> Dict[str, Tuple[float, int, int]]:
