@@ -78,7 +78,7 @@ def window_shape(name, h, w):
     spec = om._spec(base, om.default_model_path(name))
     m, p = max(1, int(spec["multiple"])), int(spec["pad"])
     hm, wm = -(-h // m) * m, -(-w // m) * m
-    tiled = hm * wm > spec.get("auto_tile_pixels", om.AUTO_TILE_PIXELS)
+    tiled = bool(om.windows((h, w), spec, "auto"))
     return (hm + 2 * p, wm + 2 * p), tiled
 
 

@@ -154,38 +154,52 @@ AUTO_TILE_PIXELS = 1_500_000
 AUTO_TILE = 1024
 
 
-def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int] = None, release=None):
-    """Run a model over the (C, H, W) input, optionally in tiles; returns float32 (H, W).
-
-    ``release``: onnxruntime ``RunOptions`` given to the last window's run only (the methods pass
-    :func:`confbench.models.sessions.release_options`: the tiles reuse the session's arena, which
-    is shrunk when the call's last window has run)."""
-    C, H, W = x.shape
+def windows(hw, spec: dict, tile=None, overlap: Optional[int] = None):
+    """The windows run_model runs for an (H, W) frame: ``[]`` for one untiled window, else a list of
+    ((y0, y1, x0, x1) the core a window fills, (wy0, wy1, wx0, wx1) the window) in pixels of the
+    frame padded to the spec's multiple. ``tile="auto"``: the spec's ``auto_tile`` above its
+    ``auto_tile_pixels`` (default AUTO_TILE above AUTO_TILE_PIXELS)."""
     m = max(1, int(spec["multiple"]))
-    Hm, Wm = -(-H // m) * m, -(-W // m) * m
-    if (Hm, Wm) != (H, W):
-        x = np.pad(x, ((0, 0), (0, Hm - H), (0, Wm - W)))
-    if tile == "auto":  # bounded memory on large images; normal frames run in one window (fastest)
+    Hm, Wm = (-(-v // m) * m for v in hw)
+    if tile == "auto":  # bounded memory on large images (CCNN: also speed, see DEFAULT_SPECS)
         limit, size = spec.get("auto_tile_pixels", AUTO_TILE_PIXELS), spec.get("auto_tile", AUTO_TILE)
         tile = size if Hm * Wm > limit else None
     if not tile or (tile >= Hm and tile >= Wm):
-        return _run_window(sess, x, spec, release)[:H, :W]
+        return []
     R = int(spec["radius"] if overlap is None else overlap)
     R = -(-R // m) * m
     T = max(m, (int(tile) // m) * m)
     core = T - 2 * R
     if core < m:
         raise ConfigError(f"tile {tile} too small for overlap {R} (multiple {m}): need tile >= {2 * R + m}")
-    out = np.empty((Hm, Wm), np.float32)
+    out = []
     for y0 in range(0, Hm, core):  # loop over tiles, not pixels
         y1 = min(Hm, y0 + core)
-        wy0, wy1 = max(0, y0 - R), min(Hm, y1 + R)
         for x0 in range(0, Wm, core):
             x1 = min(Wm, x0 + core)
-            wx0, wx1 = max(0, x0 - R), min(Wm, x1 + R)
-            last = y1 == Hm and x1 == Wm
-            o = _run_window(sess, x[:, wy0:wy1, wx0:wx1], spec, release if last else None)
-            out[y0:y1, x0:x1] = o[y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0]
+            out.append(((y0, y1, x0, x1), (max(0, y0 - R), min(Hm, y1 + R), max(0, x0 - R), min(Wm, x1 + R))))
+    return out
+
+
+def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int] = None, release=None):
+    """Run a model over the (C, H, W) input, optionally in tiles (:func:`windows`); returns
+    float32 (H, W).
+
+    ``release``: onnxruntime ``RunOptions`` given to the last window's run only (the methods pass
+    :func:`confbench.models.sessions.release_options` for tiled calls: the tiles reuse the
+    session's arena, which is shrunk when the call's last window has run)."""
+    C, H, W = x.shape
+    m = max(1, int(spec["multiple"]))
+    Hm, Wm = -(-H // m) * m, -(-W // m) * m
+    if (Hm, Wm) != (H, W):
+        x = np.pad(x, ((0, 0), (0, Hm - H), (0, Wm - W)))
+    wins = windows((H, W), spec, tile, overlap)
+    if not wins:
+        return _run_window(sess, x, spec, release)[:H, :W]
+    out = np.empty((Hm, Wm), np.float32)
+    for k, ((y0, y1, x0, x1), (wy0, wy1, wx0, wx1)) in enumerate(wins):
+        o = _run_window(sess, x[:, wy0:wy1, wx0:wx1], spec, release if k == len(wins) - 1 else None)
+        out[y0:y1, x0:x1] = o[y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0]
     return out[:H, :W]
 
 
@@ -215,9 +229,12 @@ def _make(method: str):
                                     "or pass model=<your .onnx>)")
         spec = _spec(method, path, normalisation=normalisation, pad=pad, multiple=multiple,
                      inputs=list(input_names) if input_names else None)
-        sess = get_session(path, threads, providers, per_call_arena=True)
+        # tiles: one arena for the call's windows; one window: no arena (one run has nothing to
+        # reuse, and onnxruntime's arena rounds its memory up)
+        tiled = bool(windows(inputs.shape, spec, tile, overlap))
+        sess = get_session(path, threads, providers, per_call_arena=tiled)
         x = _prepare(inputs, spec, method)
-        return run_model(sess, x, spec, tile=tile, overlap=overlap, release=release_options())
+        return run_model(sess, x, spec, tile=tile, overlap=overlap, release=release_options() if tiled else None)
 
     def info(**params):
         d = model_info(method, params.get("model"))
