@@ -101,10 +101,9 @@ def _info(**params) -> dict:
 def ccnn_official(inputs: Inputs, model=None, checkpoint=None, threads: int = 0, providers=None, tile="auto",
                   overlap: Optional[int] = None):
     """The official CCNN's confidence (raw-pixel disparity, zero-padded by 4), float32 (H, W) in [0, 1]."""
-    from .onnx_models import _prepare, _spec, get_session, run_model
+    from .onnx_models import _prepare, _spec, run_file
 
     path = resolve_weights(model, checkpoint)
     spec = _spec("ccnn", path, normalisation="raw", pad=4)
-    sess = get_session(path, threads, providers)
-    return run_model(sess, _prepare(inputs, spec, "ccnn"), spec, tile=tile, overlap=overlap)
+    return run_file(path, _prepare(inputs, spec, "ccnn"), spec, threads, providers, tile, overlap)
 

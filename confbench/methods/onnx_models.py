@@ -203,6 +203,17 @@ def run_model(sess, x: np.ndarray, spec: dict, tile=None, overlap: Optional[int]
     return out[:H, :W]
 
 
+def run_file(path, x: np.ndarray, spec: dict, threads=0, providers=None, tile="auto",
+             overlap: Optional[int] = None) -> np.ndarray:
+    """:func:`run_model` of the model file ``path`` through the session factory: a tiled call
+    runs on the ``per_call_arena`` session (its windows share one arena, shrunk after the last),
+    a one-window call on the arena-less one (one run has nothing to reuse, and onnxruntime's
+    arena rounds its memory up)."""
+    tiled = bool(windows(x.shape[1:], spec, tile, overlap))
+    sess = get_session(path, threads, providers, per_call_arena=tiled)
+    return run_model(sess, x, spec, tile=tile, overlap=overlap, release=release_options() if tiled else None)
+
+
 def model_info(method: str, model=None) -> dict:
     """Model path, sha256 and the provenance sidecar, for run.json."""
     path = Path(model) if model else default_model_path(method)
@@ -229,12 +240,7 @@ def _make(method: str):
                                     "or pass model=<your .onnx>)")
         spec = _spec(method, path, normalisation=normalisation, pad=pad, multiple=multiple,
                      inputs=list(input_names) if input_names else None)
-        # tiles: one arena for the call's windows; one window: no arena (one run has nothing to
-        # reuse, and onnxruntime's arena rounds its memory up)
-        tiled = bool(windows(inputs.shape, spec, tile, overlap))
-        sess = get_session(path, threads, providers, per_call_arena=tiled)
-        x = _prepare(inputs, spec, method)
-        return run_model(sess, x, spec, tile=tile, overlap=overlap, release=release_options() if tiled else None)
+        return run_file(path, _prepare(inputs, spec, method), spec, threads, providers, tile, overlap)
 
     def info(**params):
         d = model_info(method, params.get("model"))
