@@ -5,11 +5,12 @@ Settings, the same for CNN baselines, SEDNet's head, stereo networks and monocul
 * ``threads``: intra-op threads (0 = onnxruntime's default, all cores); inter-op threads 1;
 * no CPU memory arena: activations of a full-resolution CNN are returned after each call
   instead of being kept by onnxruntime's allocator (bounded peak RSS across frames of
-  different sizes). ``per_call_arena=True`` (the CNN confidence methods, which run a frame as
-  several tiles) turns the arena on, and the caller passes :func:`release_options` to the last
+  different sizes). ``per_call_arena=True`` (the CNN confidence methods' tiled calls,
+  ``confbench/methods/onnx_models.py`` ``run_file``; CCNN tiles frames above 384x384 px) turns the
+  arena on, and the caller passes :func:`release_options` to the last
   ``run`` of each call: the tiles of one call reuse the same pages (fresh pages cost the kernel
-  a fault and zeroing each: with the arena off, ~20 % of CCNN's CPU time on a 375x1242 frame on
-  a 2-vCPU Xeon VM, ``benchmarks/baselines_speed.py``) and the arena is shrunk after the call,
+  a fault and zeroing each: with the arena off a 375x1242 CCNN call took 109k minor faults and
+  ~1 s/MP of system time, ~20 % of its CPU time, on a 2-vCPU Xeon VM) and the arena is shrunk after the call,
   so nothing is kept between calls either;
 * graph optimisation level: ``ORT_ENABLE_ALL`` (onnxruntime's default; set explicitly). Audited
   with ``python benchmarks/baselines_speed.py --audit ccnn``: ALL (which adds the NCHWc layout
