@@ -135,6 +135,20 @@ def read_floor(cv, threads, rep):
     return st["median_s"]
 
 
+def first_touch(nbytes: int, rep: int) -> float:
+    """Median wall seconds to allocate ``nbytes`` of fresh memory with NumPy (its default
+    huge-page advice) and write every page once, on one thread: what a call that returns fresh
+    volumes pays on top of its arithmetic (page faults and the kernel's zeroing)."""
+    from confbench.timing import time_call
+
+    def touch():
+        a = np.empty(nbytes // 4, np.float32)
+        a[...] = 0.0
+
+    _, st = time_call(touch, warmup=1, repeats=max(rep, 3))
+    return st["median_s"]
+
+
 def matcher_stages(L, R, D, thr, rep):
     """adcensus-sgm (8 paths, left volume) stage by stage, each stage's old kernel vs the current one
     on the same data (old = the kernel before issue #24, kept as the tests' reference)."""
@@ -232,13 +246,16 @@ def fused_section(inp, names, shape, rep, floor_ms):
 
 def targets(matcher_s, per, all_ms, n_all, floor_ms, D, threads):
     """The issue's three targets, MET / NOT met, each with the read floor beside it; ``matcher_s``:
-    (whole adcensus-sgm 8-path left-volume call, sum of its stages) in seconds, or None."""
+    (whole adcensus-sgm 8-path left-volume call, sum of its stages, (MB of fresh volumes the call
+    writes, their first-touch seconds)) in seconds, or None."""
     print(f"\ntargets (floor: one read of a float32 volume, D = {D} x 4 B per pixel, on {threads} thread(s): "
           f"{floor_ms:.0f} ms/MP = {D * 4 / floor_ms:.1f} GB/s)")
     if matcher_s is not None:
-        whole, stages = matcher_s
+        whole, stages, (fresh_mb, touch_s) = matcher_s
         print(f"  AD-Census + 8-path SGM <= 1.5 s per KITTI frame (the whole matcher, left volume): "
-              f"{whole:.2f} s: {'MET' if whole <= 1.5 else 'NOT met'} (its stages timed one by one sum to {stages:.2f} s)")
+              f"{whole:.2f} s: {'MET' if whole <= 1.5 else 'NOT met'} (its stages timed one by one sum to {stages:.2f} s; "
+              f"the call writes {fresh_mb:.0f} MB of fresh volumes, raw costs and SGM sums: first touch of that much "
+              f"fresh memory alone, one thread, {touch_s:.2f} s here)")
     if per:
         ok = [n for n, (w, _) in per.items() if w <= 100]
         below = [n for n, (_, r) in per.items() if r * floor_ms > 100]
@@ -309,6 +326,8 @@ def main():
             whole_sgm = st["median_s"]
         del m
     stages_s = None if a.measures_only else matcher_stages(L, R, D, thr, rep)
+    fresh = 2 * D * L.shape[0] * L.shape[1] * 4  # the 8-path call's raw + SGM volumes, float32
+    touch = None if a.measures_only else (fresh / 2**20, first_touch(fresh, rep))
     inp = Inputs(disparity=vols.disparity, right_disparity=vols.right_disparity, left_image=L, right_image=R,
                  cost_volume=vols.cost_volume, right_cost_volume=vols.right_cost_volume)
     cv = vols.cost_volume
@@ -338,7 +357,7 @@ def main():
     for n, w, c in rows:
         print(f"{n:18s} {w:8.0f} {c:9.0f} {w / fl:8.1f}  {'ok' if w <= 100 else 'over'}")
     per, all_ms, n_all = fused_section(inp, [n for n in names if n in cm.COST_MEASURES], L.shape, rep, fl_t)
-    targets(None if a.measures_only else (whole_sgm, stages_s), per, all_ms, n_all, fl_t, D, thr)
+    targets(None if a.measures_only else (whole_sgm, stages_s, touch), per, all_ms, n_all, fl_t, D, thr)
     print(f"\nprocess peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB "
           f"(both adcensus volumes of {cv.nbytes / 2**20:.0f} MB each are held while the measures run)")
 
