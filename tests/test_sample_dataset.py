@@ -166,3 +166,24 @@ def test_incomplete_frame_is_regenerated(tmp_path, monkeypatch):
     assert sorted(os.listdir(tmp_path)) == ["motorcycle"]
     S.ensure_sample(tmp_path, ["motorcycle"])  # complete now: not regenerated
     assert made == ["motorcycle"]
+
+
+def test_a_frame_another_process_just_finished_is_not_removed(tmp_path, monkeypatch):
+    """Two processes on a fresh cache: the frame the other one renames in between this one's check
+    and its clean-up is kept (the same folder, not deleted and regenerated under a reader)."""
+    real_complete = S._complete
+    other = {}
+
+    def complete(d):
+        if not other:  # this process's first check: missing; the other process then finishes
+            S._write_frame(tmp_path, "planes")
+            (tmp_path / "planes" / "in-use").write_text("")  # marks the other process's folder
+            other["done"] = True
+            return False
+        return real_complete(d)
+
+    monkeypatch.setattr(S, "_complete", complete)
+    S.ensure_sample(tmp_path, ["planes"])
+    assert real_complete(tmp_path / "planes")
+    assert (tmp_path / "planes" / "in-use").exists()
+    assert sorted(os.listdir(tmp_path)) == ["planes"]

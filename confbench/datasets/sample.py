@@ -407,7 +407,9 @@ def ensure_sample(folder: Optional[Path] = None, frame_ids=SPLITS["all"]) -> Pat
     folder = Path(folder) if folder is not None else cache_root() / FOLDER
     for fid in frame_ids:
         if not _complete(folder / fid):
-            if (folder / fid).exists():
+            # checked again: another process may have renamed its complete frame in meanwhile
+            # (it may be reading it); only a broken folder is removed
+            if (folder / fid).exists() and not _complete(folder / fid):
                 shutil.rmtree(folder / fid, ignore_errors=True)
             _write_frame(folder, fid)
     return folder
