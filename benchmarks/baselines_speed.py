@@ -192,16 +192,17 @@ def model_feeds(name, h, w):
 
     spec = om._spec(name.replace("-int8", ""), om.default_model_path(name))
     x = om._prepare(_inputs(h, w), spec, name)
-    m, p = max(1, int(spec["multiple"])), int(spec["pad"])
-    hm, wm = -(-h // m) * m, -(-w // m) * m
-    x = np.pad(x, ((0, 0), (p, p + hm - h), (p, p + wm - w)))
+    (wh, ww), _ = window_shape(name, h, w)
+    p = int(spec["pad"])
+    x = np.pad(x, ((0, 0), (p, wh - h - p), (p, ww - w - p)))
     return om._split_planes(x, spec, get_session(om.default_model_path(name), 1))
 
 
 def node_profiles(a, h, w, peaks):
     """Per fp32 model, one thread: onnxruntime's per-node kernel times grouped by kind
     (``confbench/models/ort_profile.py``), printed with each kind's MACs, achieved GMAC/s and its
-    time over its MACs at the fp32 peak. Returns {model: (kinds, run seconds)}."""
+    time over its MACs at the fp32 peak. Returns {model: :func:`~confbench.models.ort_profile.by_kind` of
+    its kernels}."""
     from confbench.methods import onnx_models as om
     from confbench.models.ort_profile import by_kind, profile_nodes
 
@@ -217,8 +218,7 @@ def node_profiles(a, h, w, peaks):
         share = min(1.0, cpu_s / run_s)
         for n in nodes:
             n.seconds *= share
-        kinds = by_kind(nodes)
-        out[name] = (kinds, cpu_s)
+        kinds = out[name] = by_kind(nodes)
         tot = sum(v[0] for v in kinds.values())
         print(f"  {name}: run {1e3 * run_s / mp:.0f} ms/MP wall, {1e3 * cpu_s / mp:.0f} CPU (x {share:.2f}), "
               f"kernels {1e3 * tot / mp:.0f}")
@@ -243,7 +243,7 @@ def targets(rows, mp, prof=None):
         print(f"  fp32 {n} within 2x of peak, {th} thread(s): wall {1e3 * r['wall'] / mp:.1f} ms/MP = "
               f"{r['wall'] / r['bound']:.2f}x the bound {1e3 * r['bound'] / mp:.1f} (cpu {r['cpu'] / r['bound1']:.2f}x): "
               + ("MET" if ok else "NOT met"))
-    for n, (kinds, run_s) in (prof or {}).items():
+    for n, kinds in (prof or {}).items():
         counted = {k: v for k, v in kinds.items() if v[1]}
         sec, macs = sum(v[0] for v in counted.values()), sum(v[1] for v in counted.values())
         best = max(counted, key=lambda k: counted[k][1] / counted[k][0])
