@@ -148,7 +148,7 @@ class Kernel:
     fn: object
     ir: str
     isa: Isa
-    engine: object  # keeps the machine code alive
+    engine: object  # (engine, module); _ENGINES keeps them for the life of the process
     how: str = "compiled"  # or "cached": the object code came from the disk cache
 
     @functools.cached_property
