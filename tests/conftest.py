@@ -29,9 +29,16 @@ def shared_data() -> Path:
 def _isolated_caches(tmp_path_factory):
     """No test writes into (or reads from) the developer's ~/.cache/confbench or model folders:
     the package's own variable points its cache (generated sample, model cache) at a temporary
-    folder; a model named by the environment is not picked up."""
+    folder; a model named by the environment is not picked up. The xdist workers of one run
+    share that folder (the sample is generated once, DDCV's dispatch measured once: with
+    numba's cache cold each worker's measurement took about a minute); the package's own
+    locks and atomic renames make that sharing safe, as for a user's pool of processes."""
     mp = pytest.MonkeyPatch()
-    base = tmp_path_factory.mktemp("confbench-cache")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = tmp_path_factory.getbasetemp().parent / "confbench-cache"
+        base.mkdir(exist_ok=True)
+    else:
+        base = tmp_path_factory.mktemp("confbench-cache")
     mp.setenv("CONFBENCH_CACHE", str(base))
     mp.delenv("CONFBENCH_MODELS", raising=False)
     mp.delenv("CONFBENCH_RELDEPTH_MODEL", raising=False)

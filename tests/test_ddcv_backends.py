@@ -207,6 +207,40 @@ def test_measured_choice_is_cached_per_host(monkeypatch, tmp_path):
     assert set(d) >= {"backend", "isa", "cpu", "how", "ms_per_mp"}
 
 
+_RACER = """
+import json, sys, time
+from confbench.methods.ddcv import dispatch
+log = sys.argv[1]
+def measure(backends, variant="ddcv"):
+    with open(log, "a") as f:
+        f.write("measure\\n")
+    time.sleep(1.0)  # long enough for the other process to reach the lock
+    return {b: float(i + 1) for i, b in enumerate(backends)}
+dispatch.measure = measure
+print(json.dumps(dispatch.selected_backend().as_dict()))
+"""
+
+
+def test_processes_starting_at_once_measure_the_dispatch_once(tmp_path):
+    """Two processes on a fresh cache (a pool's workers on a fresh install): one measures, the
+    other waits on the lock and reads its choice; fails if both time the candidates."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != dispatch.ENV}
+    env["CONFBENCH_CACHE"] = str(tmp_path / "cache")
+    log = tmp_path / "log"
+    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(log)], env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert log.read_text().splitlines() == ["measure"]
+    assert sorted(o["how"] for o in outs) == ["cached", "measured"]
+    assert outs[0]["backend"] == outs[1]["backend"] == dispatch.candidates()[0]
+    assert outs[0]["ms_per_mp"] == outs[1]["ms_per_mp"]
+
+
 def test_dispatch_candidates_agree_bitwise():
     spec = paper_spec()
     D, R = dispatch.synthetic_maps(40, 90)

@@ -17,13 +17,15 @@ needs AVX-512 F/BW/VL, ``simd-avx2`` needs AVX2; x86-64 only) and the portable `
    a digest of the kernel sources: each candidate runs the variant's default parameters on a
    seeded synthetic 375×1242 frame (KITTI size; interleaved, best of 3 wall times, ms per
    megapixel; ddcv-ref without the left-right step); the outputs must be bitwise equal; the
-   fastest wins.
+   fastest wins. Processes that start at once (a pool's workers on a fresh install) take turns
+   on a lock file beside the cache file: one measures, the others read its choice.
 
 :func:`selected_backend` returns the :class:`Choice` (backend, ISA, how it was chosen, the
 measured times) for the run records.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -36,6 +38,7 @@ import numpy as np
 
 from ...cachedir import cache_root
 from ...errors import ConfigError
+from ...filelock import exclusive
 from . import jit, runtime
 from .irgen import AVX2, AVX512
 from .params import BACKENDS, paper_spec
@@ -177,18 +180,39 @@ def measure(backends, repeats=3, variant="ddcv"):
     return {b: round(1e3 * s / (D.size / 1e6), 3) for b, s in best.items()}
 
 
-def _measured_choice(variant) -> Choice:
-    from ...atomic import atomic_write_json
-
-    path = cache_path(variant)
-    cpu = jit.host_cpu()[0]
+def _cached_choice(path, variant):
+    """The choice stored at ``path`` if it names a backend this host can run, else None."""
     try:
         rec = json.loads(path.read_text())
         if rec.get("backend") in candidates():
-            return Choice(rec["backend"], isa_of(rec["backend"]), cpu, "cached", str(path), rec["ms_per_mp"],
-                          variant)
+            return Choice(rec["backend"], isa_of(rec["backend"]), jit.host_cpu()[0], "cached", str(path),
+                          rec["ms_per_mp"], variant)
     except (OSError, ValueError, KeyError):
         pass
+    return None
+
+
+def _measured_choice(variant) -> Choice:
+    """The cached choice, else one measured now under a lock on the cache file's ``.lock``
+    beside it: of several processes starting at once, one measures and the others wait for its
+    result (timings taken side by side would disturb each other, and each would pay the
+    compilation of every candidate)."""
+    path = cache_path(variant)
+    choice = _cached_choice(path, variant)
+    if choice is not None:
+        return choice
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(exclusive(path.with_suffix(".lock")))
+        except OSError:  # a read-only cache: measured unlocked; storing it fails below and says so
+            pass
+        return _cached_choice(path, variant) or _measure_and_store(path, variant)
+
+
+def _measure_and_store(path, variant) -> Choice:
+    from ...atomic import atomic_write_json
+
+    cpu = jit.host_cpu()[0]
     ms = measure(candidates(), variant=variant)
     best = min(ms, key=ms.get)
     rec = {"backend": best, "ms_per_mp": ms, "cpu": cpu, "features": list(jit.host_cpu()[1]),
