@@ -347,12 +347,14 @@ def main(argv=None):
     ap.add_argument("--audit", default=None, metavar="MODEL")
     ap.add_argument("--memory", default=None, metavar="MODEL")
     ap.add_argument("--tiles", default="auto,none", help="--memory: tile settings (auto, none, pixels)")
-    a = ap.parse_args(argv)
-    h, w = (int(v) for v in a.size.lower().split("x"))
     import host
 
+    host.allocator_arg(ap)
+    a = ap.parse_args(argv)
+    h, w = (int(v) for v in a.size.lower().split("x"))
     print(f"at start: {host.uptime()} (shared machine: wall times include waiting "
           "for a core; CPU times and interleaved ratios are steadier)", flush=True)
+    print(host.use_allocator(a.allocator), flush=True)
     if a.audit or a.memory:
         a.threads = int(str(a.threads).split(",")[0])
     if a.audit:

@@ -10,7 +10,9 @@ Times, in the confbench on ``PYTHONPATH``, on the frame of ``cost_measures_speed
   methods batched"): the shared batch hook once, then every method, the self-matching memo cleared.
 
 Prints the median of ``--repeats`` calls after one warm-up, wall seconds and CPU seconds
-(``time.process_time``: every thread of the process), and /proc/loadavg. On a machine shared with
+(``time.process_time``: every thread of the process), the allocator policy (``--allocator``:
+``reuse``, the default as in ``confbench run``, or ``system``: fresh pages every call) and
+/proc/loadavg. On a machine shared with
 other work compare CPU figures of runs interleaved in time (A, B, A, B), not single runs.
 """
 from __future__ import annotations
@@ -40,7 +42,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("label", help="printed at the start of the line (e.g. the commit)")
     ap.add_argument("--repeats", type=int, default=3)
+    import host
+
+    host.allocator_arg(ap)
     a = ap.parse_args()
+    alloc = host.use_allocator(a.allocator)
 
     import numba
 
@@ -75,7 +81,7 @@ def main():
     t24 = median_call(together, a.repeats)
     print(f"{a.label}: {what}; adcensus-sgm 8 paths, left volume: wall {sgm[0]:.2f} s, CPU {sgm[1]:.2f} s | "
           f"all {len(meths)} measures batched: wall {t24[0] / mp * 1e3:.0f} ms/MP, CPU {t24[1] / mp * 1e3:.0f} ms/MP | "
-          f"load average {os.getloadavg()[0]:.1f}", flush=True)
+          f"{alloc} | load average {os.getloadavg()[0]:.1f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -276,6 +276,9 @@ def main():
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--measures-only", action="store_true", help="skip the matcher timings (the volume is computed once)")
     ap.add_argument("--child", nargs=4, metavar=("KIND", "THREADS", "D", "WITH_RIGHT"), help=argparse.SUPPRESS)
+    import host
+
+    host.allocator_arg(ap)
     a = ap.parse_args()
     if a.child:
         child(a.child[0], int(a.child[1]), int(a.child[2]), a.child[3] == "1")
@@ -296,6 +299,7 @@ def main():
     numba.set_num_threads(min(thr, numba.config.NUMBA_NUM_THREADS))
     print(f"frame: {what}, {L.shape[1]}x{L.shape[0]} ({mp:.3f} MP), D = {D}; CPU: {cpu_model()}, ISA: {isa()}, "
           f"{os.cpu_count()} cores; threads = {thr}; load average {os.getloadavg()[0]:.1f}")
+    print(host.use_allocator(a.allocator))
 
     _, base = time_call(lambda: compute_matcher("sgbm", L, R, params=dict(num_disparities=D),
                                                 with_right=False, with_stack=False), warmup=1, repeats=rep)

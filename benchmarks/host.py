@@ -10,6 +10,7 @@ Shared by the benchmarks (``ddcv_speed.py``, ``baselines_speed.py``); one implem
   in GMAC/s (giga multiply-accumulates per second), from independent accumulator chains;
 * :data:`PORTS`: vector ALU ports per register width by LLVM CPU name (a model of the
   microarchitecture, printed where it is used);
+* :func:`allocator_arg` / :func:`use_allocator`: ``--allocator`` as ``confbench run`` has it;
 * :func:`host_cpu`, :func:`uptime`.
 """
 from __future__ import annotations
@@ -188,3 +189,23 @@ def int8_peak(width, vnni, groups=None, repeats=60):
 def uptime():
     """The 1, 5 and 15-minute run-queue averages of /proc/loadavg, as one string."""
     return "/proc/loadavg " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def allocator_arg(ap):
+    """Add ``--allocator`` to a benchmark's parser: :mod:`confbench.allocator`'s policies, default
+    ``reuse`` as in ``confbench run`` (timed calls after the warm-up reuse its freed blocks, as
+    the frames after a run's first do); ``system`` gives fresh pages to every call."""
+    from confbench.allocator import POLICIES
+
+    ap.add_argument("--allocator", choices=POLICIES, default="reuse",
+                    help="reuse (default, as confbench run) or system (fresh pages every call)")
+
+
+def use_allocator(policy: str) -> str:
+    """Put ``policy`` in force in this process; returns the line the benchmark prints."""
+    from confbench.allocator import apply
+
+    rec = apply(policy)
+    extra = (f", blocks up to {rec['mmap_threshold_bytes'] >> 20} MiB reused" if rec["policy"] == "reuse" else
+             f" (asked {rec['requested']}: {rec['note']})" if "requested" in rec else "")
+    return f"allocator: {rec['policy']} ({rec['allocator']}{extra})"

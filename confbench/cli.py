@@ -82,6 +82,10 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     ex.add_argument("--workers", type=int, default=None, help="workers for --executor processes/dask (setting it alone implies processes)")
     ex.add_argument("--threads-per-worker", type=int, default=1)
     ex.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
+    ex.add_argument("--allocator", choices=["reuse", "system"], default="reuse",
+                    help="reuse (default): the computing processes keep freed large blocks for the next frame "
+                         "(glibc; no fresh pages per frame, the process keeps its peak memory); system: the C "
+                         "allocator's defaults. Results are identical; recorded in run.json")
     ex.add_argument("--repeats", type=int, default=None, help="timed repeats per method and frame (default 1)")
     ex.add_argument("--warmup", type=int, default=None, help="untimed warm-up calls per method and process (default 1)")
     ex.add_argument("--cache-dir", default=None, help="where computed inputs/priors are cached (default: <out>/cache)")
@@ -101,7 +105,8 @@ def _executor_from_args(args):
     if args.workers and name == "serial":
         name = "processes"
     return make_executor(name, workers=args.workers or (2 if name != "serial" else 1),
-                         threads_per_worker=args.threads_per_worker, scheduler=args.scheduler)
+                         threads_per_worker=args.threads_per_worker, scheduler=args.scheduler,
+                         allocator=args.allocator)
 
 
 def default_out(cfg) -> Path:

@@ -32,15 +32,19 @@ from .errors import ConfbenchError, ConfigError
 _CAPPED = {"n": None}
 
 
-def _capped_call(fn: Callable, task: Any, threads: int):
-    """Runs inside a worker: cap threads once per process, run the task, label the host."""
+def _capped_call(fn: Callable, task: Any, threads: int, allocator: str = "reuse"):
+    """Runs inside a worker: cap threads once per process, put the allocator policy in force,
+    run the task, label the host."""
     import platform
+
+    from . import allocator as _allocator
 
     if _CAPPED["n"] != threads:
         from .threads import cap_threads
 
         cap_threads(threads)
         _CAPPED["n"] = threads
+    _allocator.apply(allocator)
     res = fn(task)
     if isinstance(res, dict):
         res.setdefault("meta", {})["worker_host"] = platform.node()
@@ -55,7 +59,8 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, workers: Optional[int] = None, threads_per_worker: int = 1, scheduler: Optional[str] = None,
-                 retries: int = 2, check_paths: Iterable[str] = (), connect_timeout: str = "20s"):
+                 retries: int = 2, check_paths: Iterable[str] = (), connect_timeout: str = "20s",
+                 allocator: str = "reuse"):
         try:
             import distributed  # noqa: F401
         except ModuleNotFoundError as exc:
@@ -67,12 +72,21 @@ class DaskExecutor:
         self.check_paths = list(check_paths)
         self.failures: List[Tuple[str, str]] = []
         self.connect_timeout = connect_timeout
+        from . import allocator as _allocator
+
+        self.allocator = _allocator.check_policy(allocator)
         self._open = None  # (client, cluster or None) kept after the tasks for summary_pool
 
     def describe(self) -> dict:
         return {"type": "dask", "scheduler": self.scheduler or "local cluster on 127.0.0.1",
                 "workers": None if self.scheduler else self.workers, "threads_per_worker": self.threads,
-                "retries": self.retries}
+                "retries": self.retries, "allocator": self._allocator_record()}
+
+    def _allocator_record(self) -> dict:
+        from . import allocator as _allocator
+
+        rec = _allocator.record(self.allocator)
+        return {**rec, "where": "each worker; as on this host"} if self.scheduler else rec
 
     def _client(self):
         from distributed import Client, LocalCluster
@@ -97,6 +111,7 @@ class DaskExecutor:
             self._open = None
             self._check_workers_see(client, tasks)
             futures = client.map(_capped_call, [fn] * len(tasks), tasks, [self.threads] * len(tasks),
+                                 [self.allocator] * len(tasks),
                                  pure=False, retries=self.retries)
             yield from self._collect(futures, tasks)
         except BaseException:  # Ctrl-C (KeyboardInterrupt), the generator closed early, an error

@@ -8,27 +8,38 @@ results folder, so every executor gives the same files (timings aside).
 * ``processes``: a local process pool of N workers; each worker's numeric
   libraries are capped at ``threads_per_worker`` threads so workers do not
   oversubscribe the cores.
+
+Every executor puts its ``allocator`` policy (:mod:`confbench.allocator`, default ``reuse``) in
+force in the processes that compute, and ``describe()`` records it.
 """
 from __future__ import annotations
 
 from typing import Any, Callable, Iterable, Iterator, Tuple
 
+from . import allocator as _allocator
 from .errors import ConfigError
 from .threads import THREAD_VARS, cap_threads  # noqa: F401  (THREAD_VARS: public)
 
 class SerialExecutor:
+    """The tasks in this process, in order; ``allocator``: the policy put in force here."""
     name = "serial"
 
+    def __init__(self, allocator: str = "reuse"):
+        self.allocator = _allocator.check_policy(allocator)
+
     def map_unordered(self, fn: Callable, tasks: Iterable) -> Iterator[Tuple[Any, Any]]:
+        _allocator.apply(self.allocator)
         for t in tasks:
             yield t, fn(t)
 
     def describe(self) -> dict:
-        return {"type": "serial"}
+        """Also puts the allocator policy in force (the driver describes the run before its tasks)."""
+        return {"type": "serial", "allocator": _allocator.apply(self.allocator)}
 
 
-def _init_worker(threads: int) -> None:
+def _init_worker(threads: int, allocator: str = "reuse") -> None:
     cap_threads(threads)
+    _allocator.apply(allocator)
 
 
 class ProcessExecutor:
@@ -41,10 +52,11 @@ class ProcessExecutor:
 
     name = "processes"
 
-    def __init__(self, workers: int = 2, threads_per_worker: int = 1, retries: int = 2):
+    def __init__(self, workers: int = 2, threads_per_worker: int = 1, retries: int = 2, allocator: str = "reuse"):
         if workers < 1:
             raise ConfigError("--workers must be >= 1")
         self.workers, self.threads, self.retries = workers, threads_per_worker, retries
+        self.allocator = _allocator.check_policy(allocator)
         #: number of fresh pools started after a worker died
         self.restarts = 0
 
@@ -78,7 +90,7 @@ class ProcessExecutor:
         ctx = mp.get_context("spawn")
         lost = []
         with ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(self.threads,)) as pool:
+                                 initargs=(self.threads, self.allocator)) as pool:
             running = {}
             try:
                 while True:
@@ -126,7 +138,7 @@ class ProcessExecutor:
 
     def describe(self) -> dict:
         return {"type": "processes", "workers": self.workers, "threads_per_worker": self.threads,
-                "retries": self.retries}
+                "retries": self.retries, "allocator": _allocator.record(self.allocator)}
 
 
 def _stop_pool(pool, grace: float = 3.0) -> None:
@@ -147,15 +159,17 @@ def _stop_pool(pool, grace: float = 3.0) -> None:
                 p.join(grace)
 
 
-def make_executor(name: str = "serial", workers: int = 1, threads_per_worker: int = 1, scheduler: str = None):
+def make_executor(name: str = "serial", workers: int = 1, threads_per_worker: int = 1, scheduler: str = None,
+                  allocator: str = "reuse"):
     if name == "serial":
-        return SerialExecutor()
+        return SerialExecutor(allocator)
     if name == "processes":
-        return ProcessExecutor(workers, threads_per_worker)
+        return ProcessExecutor(workers, threads_per_worker, allocator=allocator)
     if name == "dask":
         try:
             from .dask_executor import DaskExecutor
         except ModuleNotFoundError as exc:
             raise ConfigError(f"--executor dask needs the [distributed] extra: pip install 'confbench[distributed]' ({exc})")
-        return DaskExecutor(workers=workers, threads_per_worker=threads_per_worker, scheduler=scheduler)
+        return DaskExecutor(workers=workers, threads_per_worker=threads_per_worker, scheduler=scheduler,
+                            allocator=allocator)
     raise ConfigError(f"unknown executor '{name}' (serial, processes, dask)")

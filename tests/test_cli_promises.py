@@ -4,6 +4,7 @@ file including curves.npz, config bindings (`input =`, `all_inputs`) of methods 
 and the adcensus / psmnet inputs through the runner.
 """
 import json
+import platform
 
 import numpy as np
 import pandas as pd
@@ -119,18 +120,28 @@ def _exec_base(ds):
 def serial_run(ds, tmp_path_factory):
     out = tmp_path_factory.mktemp("serial") / "serial"
     assert main(_exec_base(ds) + ["--out", str(out)]) == 0
-    assert json.loads((out / "run.json").read_text())["executor"]["type"] == "serial"
+    ex = json.loads((out / "run.json").read_text())["executor"]
+    assert ex["type"] == "serial" and ex["allocator"]["policy"] == _REUSE, ex
     return out
+
+
+_REUSE = "reuse" if platform.libc_ver()[0] == "glibc" else "system"
 
 
 @pytest.mark.parametrize("flags, kind", [(["--workers", "2"], "processes"),
                                          (["--executor", "processes", "--workers", "2"], "processes"),
-                                         (["--executor", "dask", "--workers", "2"], "dask")])
+                                         (["--executor", "dask", "--workers", "2"], "dask"),
+                                         (["--allocator", "system"], "serial")])
 def test_executors_equal_serial_on_every_file(ds, serial_run, tmp_path, capsys, flags, kind):
     _cli(_exec_base(ds) + flags + ["--out", str(tmp_path / kind)], capsys)
     _all_equal(serial_run, tmp_path / kind)
     ex = json.loads((tmp_path / kind / "run.json").read_text())["executor"]
-    assert ex["type"] == kind and ex.get("workers") == 2, ex   # the CLI wiring: what was asked for ran
+    assert ex["type"] == kind and ex.get("workers", 2) == 2, ex   # the CLI wiring: what was asked for ran
+    if "--allocator" in flags and _REUSE == "reuse":  # this process runs "reuse" since serial_run: says so
+        assert ex["allocator"]["requested"] == "system" and ex["allocator"]["policy"] == "reuse", ex
+        assert "earlier in this process" in ex["allocator"]["note"]
+    else:
+        assert ex["allocator"]["policy"] == _REUSE, ex
 
 
 # ------------------------------------------------------------------ bindings
