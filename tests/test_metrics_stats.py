@@ -105,3 +105,24 @@ def test_paired_bootstrap_and_wilcoxon():
     frames = _frames(rng, n=4)
     rp = paired_bootstrap(frames, frames, protocol=get_protocol("default"), n_boot=50)
     assert rp["lo"] == rp["hi"] == 0.0
+
+
+@pytest.mark.parametrize("conf, kw", [(True, {}), (True, {"ties": "sort"}), (False, {}),
+                                     (False, {"optimum": "closed-form", "metric": "bad", "tau": 3.0})],
+                         ids=["fast", "slow", "optimum-sorted", "optimum-closed-form"])
+def test_replicates_computed_once_per_distinct_draw_are_every_replicate_bit_for_bit(conf, kw):
+    """3 frames have 10 distinct draws: the 300 replicates (computed per distinct draw) equal,
+    bit for bit, each replicate computed on its own (fast, slow and closed-form paths); fails if a
+    draw is mapped to another's value."""
+    from confbench.metrics.stats import _pooled_reps
+
+    rng = np.random.default_rng(11)
+    frames = [(e, c if conf else None, g) for e, c, g in _frames(rng, n=3, m=120)]
+    p = get_protocol("default", **kw)
+    counts = frame_counts(3, 300, seed=4)
+    assert len(np.unique(counts, axis=0)) == 10
+    _, reps = _pooled_reps(frames, p, counts)
+    alone = [_pooled_reps(frames, p, w[None])[1][0] for w in counts[:len(reps)]]   # one draw: nothing to share
+    assert len(reps) == len(alone) == (100 if kw.get("ties") == "sort" else 300)
+    assert len(set(reps.tolist())) > 3
+    assert reps.tolist() == [float(a) for a in alone]

@@ -21,7 +21,7 @@ AUC differences (``nan`` with fewer than 1 non-zero difference).
 """
 from __future__ import annotations
 
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -201,6 +201,17 @@ def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
     return curve_area(cur, p.density_steps, p.thresholds, p.density_zero) * p.scale
 
 
+def _per_distinct_draw(stat: Callable[[np.ndarray], np.ndarray], counts: np.ndarray) -> np.ndarray:
+    """``stat(counts)`` (one value per row of frame weights) computed once per distinct row: F
+    frames have C(2F-1, F) distinct draws (35 for 4 frames, 462 for 6), so a small run's 1000
+    replicates repeat few; each row's value depends on that row alone, so the result is the same
+    bits as computing every row."""
+    uniq, inv = np.unique(counts, axis=0, return_inverse=True)
+    if len(uniq) == len(counts):
+        return stat(counts)
+    return np.asarray(stat(uniq))[inv.reshape(-1)]
+
+
 def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.ndarray]:
     ones = np.ones(len(frames), dtype=np.int64)
     optimum = all(f[1] is None and (len(f) < 4 or f[3] is None) for f in frames)
@@ -216,12 +227,14 @@ def _pooled_reps(frames, p: Protocol, counts: np.ndarray) -> Tuple[float, np.nda
             ns.append(v.size)
         sums, ns = np.array(sums), np.array(ns, dtype=np.float64)
         cf = lambda w: optimal_bad_auc_closed_form(float(w @ sums / (w @ ns))) * p.scale  # noqa: E731
-        return cf(ones), np.array([cf(w) for w in counts])
+        return cf(ones), _per_distinct_draw(lambda c: np.array([cf(w) for w in c]), counts)
     if _fast_ok(p) or optimum:   # the optimum does not depend on ties
         s = _Sorted(frames, p)
-        reps = np.concatenate([s.aucs(counts[i:i + 250]) for i in range(0, len(counts), 250)])
+        reps = _per_distinct_draw(lambda c: np.concatenate([s.aucs(c[i:i + 250]) for i in range(0, len(c), 250)]),
+                                  counts)
         return s.auc(ones), reps
-    return _slow_auc(frames, p, ones), np.array([_slow_auc(frames, p, w) for w in counts[:SLOW_MAX_BOOT]])
+    return _slow_auc(frames, p, ones), _per_distinct_draw(lambda c: np.array([_slow_auc(frames, p, w) for w in c]),
+                                                          counts[:SLOW_MAX_BOOT])
 
 
 def bootstrap_pooled(frames, protocol, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED,
