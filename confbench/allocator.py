@@ -5,9 +5,8 @@ blocks are freed) with fresh pages from the system and unmaps them when the bloc
 Every frame of a run allocates such blocks again: a KITTI frame's cost volume (341 MB), every
 layer's activations in onnxruntime (its memory arena is off, see
 :mod:`confbench.models.sessions`). Each page of them is then faulted in and zeroed by the
-kernel again, frame after frame: 16 s of system time in the 71 s default run on a 2-vCPU Xeon
-VM, 2.4 s with the blocks reused (measured with ``/usr/bin/time``; the figures and command are
-in docs/performance.md).
+kernel again, frame after frame (``benchmarks/default_run.py`` prints the system time of the
+default run per policy; figures in docs/performance.md).
 
 Policies:
 
