@@ -279,8 +279,11 @@ def machine() -> dict:
             mem = int(f.readline().split()[1]) / 2 ** 20
     except OSError:
         pass
+    from confbench.allocator import record
+
     return {"cpu": cpu_model(), "cores": os.cpu_count(), "ram_gib": round(mem, 1), "python": sys.version.split()[0],
-            "date": time.strftime("%Y-%m-%d %H:%M %Z"), "load_at_start": os.getloadavg()}
+            "date": time.strftime("%Y-%m-%d %H:%M %Z"), "load_at_start": os.getloadavg(),
+            "allocator": record("reuse")}   # the executors' default policy, in force in every run below
 
 
 def git_rev() -> Optional[str]:
@@ -515,7 +518,9 @@ def write_tables(info: dict, results: Path, F_max: int) -> None:
          "`sweep.csv`, `runs.csv`, `method_ms.csv`, `raw/<run>/summary.csv` (+ `per_frame.csv` for the small runs).", "",
          "## Machine", "",
          f"{m['cpu']}, {m['cores']} cores, {m['ram_gib']} GiB RAM, Python {m['python']} (per-run readings of "
-         "/proc/loadavg: `runs.csv`).", "",
+         "/proc/loadavg: `runs.csv`)." + (f" Allocator policy of every run: {m['allocator']['policy']} "
+                                          f"({m['allocator']['allocator']}; `--allocator`, confbench/allocator.py)."
+                                          if "allocator" in m else ""), "",
          "## What was run", "",
          f"* Data: {F_max} synthetic frames of {SHAPE[0]} x {SHAPE[1]} in the `folder` layout, made from {N_BASES} "
          "base scenes (`render_scene` at half size, upsampled x2, GT x2). Frame i uses base i % 6: its images, "
