@@ -26,6 +26,7 @@ import os
 from contextlib import contextmanager
 from typing import Any, Callable, Iterable, Iterator, List, Optional, Tuple
 
+from . import allocator as _allocator
 from .errors import ConfbenchError, ConfigError
 
 
@@ -36,8 +37,6 @@ def _capped_call(fn: Callable, task: Any, threads: int, allocator: str = "reuse"
     """Runs inside a worker: cap threads once per process, put the allocator policy in force,
     run the task, label the host."""
     import platform
-
-    from . import allocator as _allocator
 
     if _CAPPED["n"] != threads:
         from .threads import cap_threads
@@ -72,8 +71,6 @@ class DaskExecutor:
         self.check_paths = list(check_paths)
         self.failures: List[Tuple[str, str]] = []
         self.connect_timeout = connect_timeout
-        from . import allocator as _allocator
-
         self.allocator = _allocator.check_policy(allocator)
         self._open = None  # (client, cluster or None) kept after the tasks for summary_pool
 
@@ -83,8 +80,6 @@ class DaskExecutor:
                 "retries": self.retries, "allocator": self._allocator_record()}
 
     def _allocator_record(self) -> dict:
-        from . import allocator as _allocator
-
         rec = _allocator.record(self.allocator)
         return {**rec, "where": "each worker; as on this host"} if self.scheduler else rec
 
