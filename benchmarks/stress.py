@@ -286,6 +286,16 @@ def machine() -> dict:
             "allocator": record("reuse")}   # the executors' default policy, in force in every run below
 
 
+def without_work_dir(obj, work: Path):
+    """``obj`` (the run record) with this machine's ``--work`` folder written ``<work>`` in every
+    string (committed results name no absolute path of the machine that made them)."""
+    if isinstance(obj, dict):
+        return {k: without_work_dir(v, work) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [without_work_dir(v, work) for v in obj]
+    return obj.replace(str(work), "<work>") if isinstance(obj, str) else obj
+
+
 def git_rev() -> Optional[str]:
     from confbench.run import git_revision
 
@@ -408,6 +418,7 @@ def main(argv=None) -> int:
         for name in list(info["runs"]):
             shutil.rmtree(runs_dir / name, ignore_errors=True)
     results.mkdir(parents=True, exist_ok=True)
+    info = without_work_dir(info, work)
     (results / "stress.json").write_text(json.dumps(info, indent=1, default=str))
     (results / "stress.partial.json").unlink(missing_ok=True)
     write_tables(info, results, args.frames)
