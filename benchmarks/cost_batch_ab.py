@@ -12,8 +12,8 @@ Times, in the confbench on ``PYTHONPATH``, on the frame of ``cost_measures_speed
 Prints the median of ``--repeats`` calls after one warm-up, wall seconds and CPU seconds
 (``time.process_time``: every thread of the process), the allocator policy (``--allocator``:
 ``reuse``, the default as in ``confbench run``, or ``system``: fresh pages every call) and
-/proc/loadavg. On a machine shared with
-other work compare CPU figures of runs interleaved in time (A, B, A, B), not single runs.
+/proc/loadavg. On a machine shared with other work compare CPU figures of runs interleaved in
+time (A, B, A, B), not single runs.
 """
 from __future__ import annotations
 

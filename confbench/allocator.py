@@ -26,7 +26,6 @@ dynamic threshold once set, so ``system`` after ``reuse`` in one process records
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import platform
 import threading
 
@@ -48,7 +47,7 @@ def _glibc():
     if name != "glibc":
         return None, f"{platform.system()} C library ({name or 'not glibc'})"
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc = ctypes.CDLL(None)  # the symbols already loaded in this process, glibc's among them
         libc.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
         return libc, f"glibc {version}"
     except (OSError, AttributeError) as exc:

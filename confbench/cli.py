@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
 
+from .allocator import POLICIES
 from .config import config_from_args, parse_pred, split_csv  # noqa: F401  (parse_pred: predict)
 from .errors import ConfbenchError, ConfigError
 
@@ -82,7 +83,7 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     ex.add_argument("--workers", type=int, default=None, help="workers for --executor processes/dask (setting it alone implies processes)")
     ex.add_argument("--threads-per-worker", type=int, default=1)
     ex.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
-    ex.add_argument("--allocator", choices=["reuse", "system"], default="reuse",
+    ex.add_argument("--allocator", choices=POLICIES, default="reuse",
                     help="reuse (default): the computing processes keep freed large blocks for the next frame "
                          "(glibc; no fresh pages per frame, the process keeps its peak memory); system: the C "
                          "allocator's defaults. Results are identical; recorded in run.json")

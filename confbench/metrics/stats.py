@@ -203,8 +203,8 @@ def _slow_auc(frames, p: Protocol, w: np.ndarray) -> float:
 
 def _per_distinct_draw(stat: Callable[[np.ndarray], np.ndarray], counts: np.ndarray) -> np.ndarray:
     """``stat(counts)`` (one value per row of frame weights) computed once per distinct row: F
-    frames have C(2F-1, F) distinct draws (35 for 4 frames, 462 for 6), so a small run's 1000
-    replicates repeat few; each row's value depends on that row alone, so the result is the same
+    frames have C(2F-1, F) distinct draws (35 for 4 frames, 462 for 6), so most of a small run's
+    1000 replicates repeat an earlier draw; each row's value depends on that row alone, so the result is the same
     bits as computing every row."""
     uniq, inv = np.unique(counts, axis=0, return_inverse=True)
     if len(uniq) == len(counts):
