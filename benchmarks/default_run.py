@@ -53,19 +53,21 @@ def main():
     ap.add_argument("--allocators", default="reuse,system", help="policies, the first is the baseline")
     a = ap.parse_args()
     from confbench.allocator import check_policy
-    from confbench.timing import cpu_model
-
-    import host
 
     policies = [check_policy(p) for p in a.allocators.split(",")]
     tmp = Path(tempfile.mkdtemp(prefix="confbench-default-run-"))
     try:
-        return _timed(a, policies, tmp, host, cpu_model)
+        return _timed(a, policies, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _timed(a, policies, tmp, host, cpu_model):
+def _timed(a, policies, tmp):
+    """The runs of :func:`main` in the temporary folder ``tmp``; the exit status."""
+    import host
+
+    from confbench.timing import cpu_model
+
     env = {**os.environ, "CONFBENCH_CACHE": str(tmp / "cache")}
     print(f"host: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {cpu_model()}; LLVM cpu "
           f"{host.host_cpu()[0]}; {os.cpu_count()} cores; {platform.libc_ver()[0]} {platform.libc_ver()[1]}; "
