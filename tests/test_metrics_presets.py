@@ -138,7 +138,7 @@ def test_default_preset_is_pooled_exact_epe():
 def test_get_protocol_and_serialisation():
     assert set(PRESETS) == {"default", "sednet", "poggi", "laf"}
     p = get_protocol("sednet", ties="sort")
-    assert p.ties == "sort" and p.max_disp == 192 and PRESETS["sednet"].ties == "exact"
+    assert p.ties == "sort" and p.max_disp == 192 and PRESETS["sednet"].ties == "numpy-argsort"
     d = json.loads(json.dumps(p.to_dict()))
     assert Protocol.from_dict(d) == p
     assert get_protocol(d) == p
@@ -157,7 +157,7 @@ def test_get_protocol_and_serialisation():
 
 def test_describe_states_conventions():
     for name, must in {"default": ["pooled", "expected value", "x 100", "coverage"],
-                       "sednet": ["GT < 192", "linspace", "expected value", "D1"],
+                       "sednet": ["GT < 192", "linspace", "numpy's default np.argsort", "D1", "read as disparity 0"],
                        "laf": ["per image", "-confidence <=", "1/20 ... 1 only", "closed form", "read as disparity 0"],
                        "poggi": ["per image", "percentile", "bad-3", "fraction", "-|error|"]}.items():
         text = get_protocol(name).describe()

@@ -85,10 +85,12 @@ def test_holes_zero_counts_holes_as_gt_errors():
 
 def sednet_argsort_reference(frames, maxdisp=192):
     """generate_statistic.py's --conf path: pooled 0 < GT < maxdisp, conf -> -conf, default
-    argsort, prefixes int(linspace(0, N, 21)), np.average, trapz dx = 1/20 x 100."""
+    argsort, prefixes int(linspace(0, N, 21)), np.average, trapz dx = 1/20 x 100; the map as given
+    (a hole, NaN here, is the 0 px it would be in the tensor the script reads)."""
     E, C = [], []
     for gt, disp, conf in frames:
-        m = (gt < maxdisp) & (gt > 0) & np.isfinite(disp)
+        disp = np.nan_to_num(disp, nan=0.0)
+        m = (gt < maxdisp) & (gt > 0)
         E.append(np.abs(gt[m] - disp[m]))
         C.append(conf[m])
     e, c = np.concatenate(E), np.concatenate(C)
@@ -103,8 +105,8 @@ def test_numpy_argsort_reproduces_the_scripts_order_on_ties():
     for gt, disp, conf in frames:
         gt[gt >= 192] = 0
     ref = sednet_argsort_reference(frames)
-    r_np = _acc(frames, get_protocol("sednet", ties="numpy-argsort"))
-    r_ex = _acc(frames, get_protocol("sednet"))
+    r_np = _acc(frames, get_protocol("sednet"))                 # as shipped: the script's order
+    r_ex = _acc(frames, get_protocol("sednet", ties="exact"))
     r_so = _acc(frames, get_protocol("sednet", ties="sort"))
     assert r_np["auc"] == pytest.approx(ref, abs=1e-9)
     assert r_ex["ties_at_cuts"] > 0 and r_np["ties_at_cuts"] == r_ex["ties_at_cuts"]

@@ -5,8 +5,11 @@ tests/golden/reference_scripts/ holds the output files of LAF-Net's ``evaluate.p
 unmodified on the small inputs stored beside them (``inputs.npz``), and PROVENANCE.md (commit,
 command, versions); benchmarks/reference_checks/make_goldens.py regenerates them (needs torch).
 Here confbench evaluates the same inputs through ``confbench.evaluate`` (the run's path) and must
-print what the scripts printed, to the digits they print.
+equal the scripts' own values: at full precision where the script keeps them (its globals, captured
+after it ran, ``*_values.json``), else to the digits it prints. Every preset is used as shipped (no
+other protocol setting).
 """
+import json
 import re
 from pathlib import Path
 
@@ -33,6 +36,8 @@ def test_provenance_names_repository_commit_command_and_versions():
     assert sorted(p.name for p in GOLD.glob("*.txt")) == sorted(
         [f"laf_{m}.txt" for m in METHODS] + [f"sednet_{m}.txt" for m in METHODS]
         + [f"poggi_{m}.txt" for m in METHODS] + [f"poggi_{m}_log.txt" for m in METHODS])
+    assert sorted(p.name for p in GOLD.glob("*_values.json")) == sorted(
+        [f"laf_{m}_values.json" for m in METHODS] + [f"poggi_{m}_values.json" for m in METHODS])
     assert "github.com/mattpoggi/self-adapting-confidence" in text
 
 
@@ -41,21 +46,28 @@ def _digits(s: str) -> float:
     return 0.5 * 10.0 ** -len(s.split(".")[1]) if "." in s else 0.5
 
 
+def _values(name: str) -> dict:
+    """The script's own figures at full precision (its globals after it ran, capture.py)."""
+    return json.loads((GOLD / f"{name}_values.json").read_text())
+
+
 @pytest.mark.parametrize("m", METHODS)
-def test_laf_preset_equals_evaluate_py(z, m):
+def test_laf_preset_as_shipped_equals_evaluate_py(z, m):
+    """``protocol="laf"`` with no other setting: the script's Avg. AUC, Opt. AUC, Avg. bad3 and each
+    image's AUC to 1e-6 AUC points (x100), and its printed lines to their digits."""
+    v = _values(f"laf_{m}")
     out = (GOLD / f"laf_{m}.txt").read_text()
-    per = re.findall(r"^AUC ([0-9.]+)$", out, re.M)
-    avg = re.search(r"^Avg\. AUC: ([0-9.]+)$", out, re.M).group(1)
-    opt = re.search(r"^Opt\. AUC: ([0-9.]+)$", out, re.M).group(1)
-    assert len(per) == len(FIDS)
+    assert float(re.search(r"^Avg\. AUC: ([0-9.]+)$", out, re.M).group(1)) == pytest.approx(100 * v["avg_AUC"], abs=5e-7)
     conf = lambda f: z[f"{f}/conf/{m}"]  # noqa: E731
     r = cb.evaluate([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], [conf(f) for f in FIDS],
                     protocol="laf")
-    assert abs(r["auc"] - float(avg)) <= _digits(avg) + 1e-9, (r["auc"], avg)
-    assert abs(r["opt_auc"] - float(opt)) <= _digits(opt) + 1e-9, (r["opt_auc"], opt)
-    for f, s in zip(FIDS, per):   # and every image on its own (the script prints 2 decimals)
+    assert abs(r["auc"] - 100 * v["avg_AUC"]) <= 1e-6, (r["auc"], v["avg_AUC"])
+    assert abs(r["opt_auc"] - 100 * v["opt_AUC"]) <= 1e-6, (r["opt_auc"], v["opt_AUC"])
+    assert abs(r["mean"] - v["avg_b3"]) <= 1e-12, (r["mean"], v["avg_b3"])
+    assert len(v["AUCs"]) == len(FIDS)
+    for f, a, o in zip(FIDS, v["AUCs"], v["opts"]):   # and every image on its own
         one = cb.evaluate(z[f"{f}/disp"], z[f"{f}/gt"], conf(f), protocol="laf")
-        assert abs(one["auc"] - float(s)) <= _digits(s) + 1e-9, (f, one["auc"], s)
+        assert abs(one["auc"] - 100 * a) <= 1e-6 and abs(one["opt_auc"] - 100 * o) <= 1e-6, (f, one["auc"], a)
 
 
 def _sednet_table(text):
@@ -68,24 +80,28 @@ def _sednet_table(text):
 
 
 @pytest.mark.parametrize("m", METHODS)
-def test_sednet_preset_equals_generate_statistic_py(z, m):
+def test_sednet_preset_as_shipped_equals_generate_statistic_py(z, m):
+    """``protocol="sednet"`` with no other setting: the script's AUC(EPE), AUC(D1) and optimum (it
+    prints 15-17 significant digits) to 1e-5 AUC points; its Pearson coefficient and |EPE-S| figures
+    (``uncertainty_stats``, which adds statistics and changes no AUC) to its printed digits."""
     text = (GOLD / f"sednet_{m}.txt").read_text()
     rows = _sednet_table(text)
     s_auc, s_d1, s_r = rows["s"][:3]
     opt_auc = rows["gt_error"][0]
     frames = ([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], [z[f"{f}/sednet_negS/{m}"] for f in FIDS])
-    p = get_protocol("sednet", holes="zero", ties="numpy-argsort", uncertainty_stats=True)
-    r = cb.evaluate(*frames, protocol=p)
+    r = cb.evaluate(*frames, protocol="sednet")
     # the script averages in float32: its AUC agrees to ~1e-5 AUC points, not to its 15 printed digits
-    assert r["auc"] == pytest.approx(float(s_auc), abs=2e-5), (r["auc"], s_auc)
-    assert r["opt_auc"] == pytest.approx(float(opt_auc), abs=2e-5)
-    assert r["auc_d1"] == pytest.approx(float(s_d1), abs=2e-5), (r["auc_d1"], s_d1)
-    assert abs(r["pearson"] - float(s_r)) <= _digits(s_r) + 1e-9
+    assert abs(r["auc"] - float(s_auc)) <= 1e-5, (r["auc"], s_auc)
+    assert abs(r["opt_auc"] - float(opt_auc)) <= 1e-5, (r["opt_auc"], opt_auc)
+    assert abs(r["auc_d1"] - float(s_d1)) <= 1e-5, (r["auc_d1"], s_d1)
+    st = cb.evaluate(*frames, protocol=get_protocol("sednet", uncertainty_stats=True))
+    assert st["auc"] == r["auc"]
+    assert abs(st["pearson"] - float(s_r)) <= _digits(s_r) + 1e-9
     mean, std = re.search(r"\|\s+\|EPE-S\|\s+\|\s+([0-9.]+)\s+\|\s+([0-9.]+)", text).groups()
-    assert abs(r["abs_epe_minus_s_mean"] - float(mean)) <= _digits(mean) + 1e-9
-    assert abs(r["abs_epe_minus_s_std"] - float(std)) <= _digits(std) + 1e-9
+    assert abs(st["abs_epe_minus_s_mean"] - float(mean)) <= _digits(mean) + 1e-9
+    assert abs(st["abs_epe_minus_s_std"] - float(std)) <= _digits(std) + 1e-9
     inl = re.search(r"inliers pct: ([0-9.]+)", text).group(1)
-    assert abs(r["inlier_share_soft"] - float(inl)) <= _digits(inl) + 1e-9
+    assert abs(st["inlier_share_soft"] - float(inl)) <= _digits(inl) + 1e-9
 
 
 def test_sednet_tie_rules_differ_on_these_inputs(z):
@@ -94,23 +110,32 @@ def test_sednet_tie_rules_differ_on_these_inputs(z):
     m = "ddcv"
     frames = ([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], [z[f"{f}/sednet_negS/{m}"] for f in FIDS])
     s_auc = float(_sednet_table((GOLD / f"sednet_{m}.txt").read_text())["s"][0])
-    exact = cb.evaluate(*frames, protocol=get_protocol("sednet", holes="zero"))["auc"]
+    exact = cb.evaluate(*frames, protocol=get_protocol("sednet", ties="exact"))["auc"]
     assert abs(exact - s_auc) > 0.1
 
 
 @pytest.mark.parametrize("m", METHODS)
-def test_poggi_preset_equals_bologna_auc_py(z, m):
-    """Bologna's AUC.py (mattpoggi/self-adapting-confidence) prints 3 decimals of fractions and logs
-    each image's AUC and optimum; confbench's `poggi` preset on the confidence the script read."""
+def test_poggi_preset_as_shipped_equals_bologna_auc_py(z, m):
+    """Bologna's AUC.py (mattpoggi/self-adapting-confidence) prints 3 decimals; its own float64
+    avg_AUC, opt_AUC, avg_badt ("Avg. bad3") and per-image lists were kept by capture.py. confbench's
+    ``protocol="poggi"`` with no other setting, on the confidence the script read, equals them to 1e-9."""
+    v = _values(f"poggi_{m}")
     out = (GOLD / f"poggi_{m}.txt").read_text()
     bad, opt, avg = re.search(r"Avg\. bad3: ([0-9.]+)% \t& Opt\. AUC: ([0-9.]+) \t& Avg\. AUC: ([0-9.]+)", out).groups()
-    log = [line.split(",") for line in (GOLD / f"poggi_{m}_log.txt").read_text().split()]
-    assert len(log) == len(FIDS)
+    assert (f"{100 * v['avg_badt']:2.3f}", f"{v['opt_AUC']:.3f}", f"{v['avg_AUC']:.3f}") == (bad, opt, avg)
     conf = [z[f"{f}/poggi_conf/{m}"] for f in FIDS]
-    p = get_protocol("poggi", holes="zero")   # the script reads holes as 0 px, like the PNGs it was given
-    r = cb.evaluate([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], conf, protocol=p)
-    assert abs(r["auc"] - float(avg)) <= _digits(avg) + 1e-9, (r["auc"], avg)
-    assert abs(r["opt_auc"] - float(opt)) <= _digits(opt) + 1e-9, (r["opt_auc"], opt)
-    for f, c, (a, o) in zip(FIDS, conf, log):
-        one = cb.evaluate(z[f"{f}/disp"], z[f"{f}/gt"], c, protocol=p)
-        assert abs(one["auc"] - float(a)) <= _digits(a) + 1e-9 and abs(one["opt_auc"] - float(o)) <= _digits(o) + 1e-9
+    r = cb.evaluate([z[f"{f}/disp"] for f in FIDS], [z[f"{f}/gt"] for f in FIDS], conf, protocol="poggi")
+    assert abs(r["auc"] - v["avg_AUC"]) <= 1e-9, (r["auc"], v["avg_AUC"])
+    assert abs(r["opt_auc"] - v["opt_AUC"]) <= 1e-9, (r["opt_auc"], v["opt_AUC"])
+    assert abs(r["mean"] - v["avg_badt"]) <= 1e-9, (r["mean"], v["avg_badt"])
+    assert len(v["AUCs"]) == len(FIDS)
+    for f, c, a, o, b in zip(FIDS, conf, v["AUCs"], v["opts"], v["badts"]):
+        one = cb.evaluate(z[f"{f}/disp"], z[f"{f}/gt"], c, protocol="poggi")
+        assert abs(one["auc"] - a) <= 1e-9 and abs(one["opt_auc"] - o) <= 1e-9 and abs(one["mean"] - b) <= 1e-9
+
+
+def test_the_exact_tie_forms_are_one_flag_away(z):
+    """`default` keeps exact ties and confbench's hole rule; the presets take them with one setting."""
+    assert get_protocol("default").ties == "exact" and get_protocol("default").holes == "intersect"
+    assert get_protocol("sednet").ties == "numpy-argsort" and get_protocol("sednet", ties="exact").ties == "exact"
+    assert get_protocol("poggi").holes == get_protocol("laf").holes == get_protocol("sednet").holes == "zero"

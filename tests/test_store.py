@@ -19,7 +19,7 @@ METHODS = ("ddcv", "lrc", "var", "da")      # tie-heavy (ddcv, lrc), continuous 
 TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 PROTOCOLS = {
     "default": "default",
-    "sednet": "sednet",
+    "sednet": {"base": "sednet", "ties": "exact"},   # as shipped it sorts ties like the script (as "sort" below)
     "poggi": "poggi",
     "laf": "laf",
     "extra": {"base": "default", "extra_metrics": ["bad2", "d1"], "baselines": True},

@@ -7,6 +7,8 @@ like a KITTI PNG, four confidence measures with many ties) and writes into tests
 
     inputs.npz                 what both scripts were given (and what the test gives confbench)
     laf_<method>.txt           evaluate.py's stdout (per-image AUC, Avg. AUC, Opt. AUC)
+    laf_<method>_values.json   the same figures at full precision (the script's globals, capture.py)
+    poggi_<method>_values.json AUC.py's avg_AUC / opt_AUC / avg_badt and per-image lists, likewise
     sednet_<method>.txt        generate_statistic.py's statistic/test/statistic.txt
     PROVENANCE.md              repository, commit, command, library versions
 
@@ -41,6 +43,10 @@ GOLD = ROOT / "tests" / "golden" / "reference_scripts"
 WORK = Path(os.environ.get("REFCHECK", "/tmp/refcheck-golden"))
 REPO = Path(os.environ["SEDNET_REPO"])
 METHODS = ("da", "med", "var", "ddcv")
+#: capture.py runs a script unmodified and keeps these globals at full precision (its prints round)
+CAPTURE = Path(__file__).resolve().parent / "capture.py"
+LAF_VALUES = "avg_AUC,opt_AUC,avg_b3,AUCs,opts,b3s"
+POGGI_VALUES = "avg_AUC,opt_AUC,avg_badt,AUCs,opts,badts"
 SHAPE = (96, 128)
 
 
@@ -125,7 +131,8 @@ def run_laf(z, fids):
     for m in METHODS:
         np.savez(laf / f"conf_{m}.npz", **{str(i): z[f"{f}/conf/{m}"] for i, f in enumerate(fids)})
         env["CONF_NPZ"] = str(laf / f"conf_{m}.npz")
-        r = subprocess.run([sys.executable, "-m", "LAF.evaluate"], cwd=run, env=env, capture_output=True, text=True)
+        r = subprocess.run([sys.executable, str(CAPTURE), str(GOLD / f"laf_{m}_values.json"), LAF_VALUES,
+                            "--module", "LAF.evaluate"], cwd=run, env=env, capture_output=True, text=True)
         if r.returncode:
             raise SystemExit(r.stderr[-3000:])
         (GOLD / f"laf_{m}.txt").write_text(r.stdout)
@@ -192,7 +199,8 @@ def run_poggi(z, fids):
             z[f"{f}/poggi_conf/{m}"] = q.astype(np.float32) / (256. * 256. - 1)   # what the script reads
     env = dict(os.environ, PYTHONPATH=str(pg))
     for m in METHODS:
-        r = subprocess.run([sys.executable, "AUC.py", "--gt_path", "gt", "--disp_path", "disp", "--conf_path", "conf",
+        r = subprocess.run([sys.executable, str(CAPTURE), str(GOLD / f"poggi_{m}_values.json"), POGGI_VALUES,
+                            "--path", "AUC.py", "--gt_path", "gt", "--disp_path", "disp", "--conf_path", "conf",
                             "--conf_name", m, "--dataset", "list.txt", "--logfile", f"log_{m}.txt"],
                            cwd=pg, env=env, capture_output=True, text=True)
         if r.returncode:
@@ -230,9 +238,12 @@ Produced by `benchmarks/reference_checks/make_goldens.py` (its docstring has the
   (`<frame>/gt`, `<frame>/disp` with NaN holes = 0 px in the PNGs, `<frame>/conf/<m>`, and for SEDNet
   `<frame>/sednet_u/<m>` = uncert_est and `<frame>/sednet_negS/<m>` = -S, the script's own
   S = torch.exp(torch.cat(uncert_est)), computed by the same call on the same concatenated tensor)
-- outputs: `laf_<m>.txt` = evaluate.py's stdout; `sednet_<m>.txt` = the script's statistic/test/statistic.txt
+- outputs: `laf_<m>.txt` = evaluate.py's stdout; `sednet_<m>.txt` = the script's statistic/test/statistic.txt;
+  `laf_<m>_values.json` / `poggi_<m>_values.json` = the scripts' own globals at full precision (float64 repr),
+  read after the unmodified script ran under `benchmarks/reference_checks/capture.py` (runpy: `--module
+  LAF.evaluate`, `--path AUC.py`), since both print only 2-6 (LAF) or 3 (AUC.py) decimals
 - Bologna's `AUC.py`: https://github.com/mattpoggi/self-adapting-confidence, commit {poggi_commit}, run unmodified as
-  `python AUC.py --gt_path gt --disp_path disp --conf_path conf --conf_name <m> --dataset list.txt --logfile log_<m>.txt`
+  `python capture.py ... --path AUC.py --gt_path gt --disp_path disp --conf_path conf --conf_name <m> --dataset list.txt --logfile log_<m>.txt`
   on the same GT / disparity PNGs and a uint16 PNG of each confidence (min-max to 0..65535;
   `<frame>/poggi_conf/<m>` = that PNG / 65535 as the script reads it); `poggi_<m>.txt` = its stdout,
   `poggi_<m>_log.txt` = its per-image log (progressbar2 {md.version('progressbar2')})

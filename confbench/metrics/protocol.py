@@ -7,17 +7,18 @@ footers. Named presets (:data:`PRESETS`):
 * ``"default"``: confbench's own, the paper's figure: density-EPE AUC × 100,
   pooled over all pixels of a dataset, 20 steps, expected curve under random
   tie breaking, all GT pixels, holes intersected (coverage reported);
-* ``"sednet"``: lly00412/SEDNet ``generate_statistic.py``: pooled,
-  0 < GT < 192, sorted prefixes with its ``linspace`` prefix truncation,
-  × 100, plus the D1 curve and the closed-form optimal D1-AUC. The script
-  sorts with numpy's default (unstable) argsort, so on tied confidences its
-  number depends on the numpy version; the preset uses exact ties (the
-  expected value over tie orders, what an order-free script would give);
-  ``ties="numpy-argsort"`` reproduces the script's own order bit for bit for
-  the installed numpy;
-* ``"poggi"``: mattpoggi/self-adapting-confidence ``AUC.py``: per image,
-  bad-3, percentile thresholds (``conf >= percentile``), mean of per-image
-  AUCs as a fraction;
+* ``"sednet"``: lly00412/SEDNet ``generate_statistic.py`` as shipped: pooled,
+  0 < GT < 192, input holes read as 0 px (the script reads the maps it is
+  given), sorted prefixes with its ``linspace`` prefix truncation, × 100,
+  plus the D1 curve and the closed-form optimal D1-AUC. The script sorts
+  with numpy's default (unstable) argsort, so on tied confidences its number
+  depends on the numpy version; the preset does the same
+  (``ties="numpy-argsort"``: the script's own order for the installed
+  numpy); ``ties="exact"`` gives the expected value over tie orders (what an
+  order-free script would give) and ``holes="intersect"`` confbench's rule;
+* ``"poggi"``: mattpoggi/self-adapting-confidence ``AUC.py`` as shipped: per
+  image, bad-3, GT > 0, input holes read as 0 px (its PNGs), percentile
+  thresholds (``conf >= percentile``), mean of per-image AUCs as a fraction;
 * ``"laf"``: LAF-Net's ``evaluate.py`` (Kim et al., CVPR 2019; copied into
   SEDNet's and DPS-Confidence's repositories): per image, bad-3 (``>``),
   GT > 0, no max-disparity cut, input holes read as 0 px, thresholds
@@ -306,10 +307,10 @@ class Protocol:
 
 PRESETS: Dict[str, Protocol] = {
     "default": Protocol(name="default"),
-    "sednet": Protocol(name="sednet", metric="epe", pooling="pooled", ties="exact", prefix="sednet",
-                       min_disp=0.0, max_disp=192.0, scale=100.0, d1_auc=True),
+    "sednet": Protocol(name="sednet", metric="epe", pooling="pooled", ties="numpy-argsort", prefix="sednet",
+                       min_disp=0.0, max_disp=192.0, holes="zero", scale=100.0, d1_auc=True),
     "poggi": Protocol(name="poggi", metric="bad", tau=3.0, pooling="per-image", thresholds="percentile",
-                      scale=1.0),
+                      holes="zero", scale=1.0),
     "laf": Protocol(name="laf", metric="bad", tau=3.0, pooling="per-image", thresholds="neg-percentile",
                     min_disp=0.0, max_disp=None, holes="zero", scale=100.0, density_zero="omit",
                     optimum="closed-form"),
