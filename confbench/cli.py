@@ -192,13 +192,36 @@ def _print_skips(pf, outcome) -> None:
 
 
 def cmd_table(args) -> int:
-    from .report.tables import write_tables
+    """Print tables rendered from a saved run; write files only where ``--out`` says (the run
+    folder is only read, so a read-only folder works)."""
+    from .atomic import atomic_write_text
+    from .results import read_results, read_statistics
 
-    paths, rendered = write_tables(args.run, compare_paper=args.compare_paper)
+    if args.paper:
+        from .report.paper_table import render_paper_table
+
+        meta, _, sm, _ = read_results(args.run)
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
+        text = render_paper_table(meta, sm, read_statistics(args.run), methods, args.format)
+        if args.out:
+            atomic_write_text(Path(args.out), text)
+            print(f"written: {args.out}", file=sys.stderr)
+        else:
+            print(text, end="")
+        return 0
+    if args.methods:
+        raise ConfigError("--methods selects the columns of --paper; without --paper every method is shown")
+    from .report.tables import render_tables, write_tables
+
+    if args.out:
+        paths, rendered = write_tables(args.run, compare_paper=args.compare_paper, dest=args.out)
+        print("written: " + ", ".join(str(p) for p in paths.values()), file=sys.stderr)
+    else:
+        meta, pf, sm, _ = read_results(args.run)
+        rendered = render_tables(meta, sm, pf, read_statistics(args.run), args.compare_paper)
     for which in ("2", "3"):
         if args.which in (which, "all"):
             print(rendered[f"table{which}"][args.format])
-    print("written: " + ", ".join(str(p) for p in paths.values()), file=sys.stderr)
     return 0
 
 
@@ -411,10 +434,19 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="evaluate methods on datasets and write a results folder")
     _add_run_args(r)
     r.set_defaults(func=cmd_run)
-    t = sub.add_parser("table", help="Tables II/III (Markdown, LaTeX, CSV) from a results folder")
-    t.add_argument("run")
-    t.add_argument("--which", choices=["2", "3", "all"], default="all")
-    t.add_argument("--format", choices=["md", "tex", "csv"], default="md")
+    t = sub.add_parser("table", help="Tables II/III (Markdown, LaTeX, CSV) from a results folder (read only)",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    t.add_argument("run", help="a results folder written by 'confbench run'")
+    t.add_argument("--paper", action="store_true",
+                   help="Table II in the paper's shape (EPE, CCNN, LGC, OTB, SEDNet, DDCV, optimal; each column "
+                        "the method it names, its weights in the notes), ready for a paper")
+    t.add_argument("--methods", default=None, help="with --paper: these method labels as the columns, in this order")
+    t.add_argument("--which", choices=["2", "3", "all"], default="all", help="which table to print (not with --paper)")
+    t.add_argument("--format", choices=["md", "tex", "csv"], default="md",
+                   help="md: Markdown; tex: booktabs LaTeX (notes as text below the tabular); csv: the numbers")
+    t.add_argument("--out", default=None,
+                   help="write here instead of only printing: with --paper a file, else a folder for every "
+                        "table file (nothing is written into the run folder)")
     t.add_argument("--compare-paper", action="store_true", help="put the paper's published figures beside, labelled")
     t.set_defaults(func=cmd_table)
     pl = sub.add_parser("plot", help="ROC and confidence-map figures from a results folder")

@@ -81,8 +81,10 @@ def test_run_table_plot(dataset, tmp_path, capsys):
     capsys.readouterr()
     for f in ("tables/table2.md", "plots/roc.png"):
         (out / f).unlink()
-    assert main(["table", str(out), "--format", "tex"]) == 0
-    assert r"\toprule" in capsys.readouterr().out and (out / "tables" / "table2.md").exists()
+    assert main(["table", str(out), "--format", "tex"]) == 0          # prints; writes nothing into the run
+    assert r"\toprule" in capsys.readouterr().out and not (out / "tables" / "table2.md").exists()
+    assert main(["table", str(out), "--out", str(tmp_path / "tabs")]) == 0
+    assert (tmp_path / "tabs" / "table2.md").exists() and not (out / "tables" / "table2.md").exists()
     assert main(["plot", str(out)]) == 0
     assert (out / "plots" / "roc.png").exists()
 

@@ -49,10 +49,10 @@ def _per_frame():
 def test_display_names_and_configured_order():
     meta = _meta()
     assert [display_name(meta, m) for m in ("ddcv", "otb", "sednet-head", "da")] == \
-        ["DDCV", "O(1)/OTB", "SEDNet head (trained here)", "DA"]
+        ["DDCV", "O(1)/OTB (trained here)", "SEDNet head (trained here)", "DA"]
     md = render_table2(meta, _summary())["md"]
     header = [l for l in md.splitlines() if l.startswith("| dataset")][0]
-    assert header.index("O(1)/OTB") < header.index("DDCV") < header.index("SEDNet (files)") < header.index("DA")
+    assert header.index("O(1)/OTB (trained here)") < header.index("DDCV") < header.index("SEDNet (files)") < header.index("DA")
     csv = render_table2(meta, _summary())["csv"]
     assert csv.splitlines()[0].split(",")[6:] == ["otb", "ddcv", "sednet", "sednet-head", "da", "optimal"]
 

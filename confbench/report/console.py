@@ -2,10 +2,12 @@
 terminal, and a short Table III; the full tables are in ``RUN/tables/`` (pure functions of the
 stored results, like every renderer).
 
-Table II columns: the input's EPE, then the paper's methods as far as the run has them (CCNN,
-LGC, OTB, SEDNet, DDCV), the best of the other methods (its name in a last column), and the
-optimum. Lower is better; ``*`` marks the best of a row, ``†`` a best not shown significantly
-better than the runner-up (stored statistics).
+Table II columns: the input's EPE, then the paper's methods (CCNN, LGC, OTB, SEDNet, DDCV), each
+filled only by the method that is that entry (:mod:`.columns`: ``-`` when the run has none, e.g.
+SEDNet without SEDNet's own maps), the best of the other methods (its name in a last column), and
+the optimum; below it, one line per column saying which method and weights fill it. Lower is
+better; ``*`` marks the best of a row, ``†`` a best not shown significantly better than the
+runner-up (stored statistics).
 """
 from __future__ import annotations
 
@@ -13,11 +15,9 @@ import math
 from typing import Dict, List
 
 from ..results.statistics import best_two
+from .columns import paper_columns
 from .tables import DAGGER, SIM_NOTE, code_name, display_name, fmt_num
 
-#: the paper's Table II methods, by the code names that stand for them (first present wins)
-PAPER_COLUMNS = (("CCNN", ("ccnn", "ccnn-official")), ("LGC", ("lgc",)), ("OTB", ("otb",)),
-                 ("SEDNet", ("sednet", "sednet-head")), ("DDCV", ("ddcv",)))
 WIDTH = 100
 
 
@@ -25,21 +25,24 @@ def _cell(v) -> str:
     return fmt_num(v) if v is not None and isinstance(v, float) and math.isfinite(v) else "-"
 
 
-def _columns(meta: dict, present: List[str]):
-    cols = []
-    for title, codes in PAPER_COLUMNS:
-        label = next((m for c in codes for m in present if code_name(meta, m) == c), None)
-        if label is not None:
-            cols.append((title, label))
-    return cols
+def _wrapped(text: str, indent: str = "  ") -> List[str]:
+    import textwrap
+
+    return textwrap.wrap(text, WIDTH, subsequent_indent=indent, break_on_hyphens=False)
+
+
+def _short_name(meta: dict, label: str) -> str:
+    name = display_name(meta, label)
+    return name if len(name) <= 12 else code_name(meta, label)[:12]
 
 
 def console_table2(meta: dict, summary, stats=None) -> str:
     """Table II, one line per (dataset, input), at most :data:`WIDTH` columns."""
     ok = summary[(summary.n_frames > 0)]
     present = [m for m in dict.fromkeys(ok.method) if m != "optimal"]
-    cols = _columns(meta, present)
-    shown = {label for _, label in cols}
+    pcols = paper_columns(meta, present, keep_empty=True)
+    cols = [(c.title, c.label) for c in pcols]
+    shown = {label for _, label in cols if label}
     sig = stats.significance if stats is not None else {}
     head = ["dataset / input", "EPE"] + [t for t, _ in cols] + ["best other", "", "optimal"]
     rows = []
@@ -52,9 +55,10 @@ def console_table2(meta: dict, summary, stats=None) -> str:
         t = sig.get((str(ds), str(inp)), {})
         mark = lambda m: ("*" + (DAGGER if t and t.get("best") == m and not t.get("significant") else "")  # noqa: E731
                           if m == best else "")
-        cells = [f"{ds} / {inp}"[:24], fmt_num(epe)] + [_cell(by.get(label)) + mark(label) for _, label in cols]
+        cells = [f"{ds} / {inp}"[:24], fmt_num(epe)] + [_cell(by.get(label)) + mark(label) if label else "-"
+                                                        for _, label in cols]
         cells += [(_cell(others[other]) + mark(other)) if other else "-",
-                  display_name(meta, other)[:12] if other else "", _cell(by.get("optimal"))]
+                  _short_name(meta, other) if other else "", _cell(by.get("optimal"))]
         rows.append(cells)
     widths = [max(len(str(r[i])) for r in [head] + rows) for i in range(len(head))]
     line = lambda cells: "  ".join(str(c).ljust(w) if i == 0 or i == len(head) - 2 else str(c).rjust(w)  # noqa: E731
@@ -63,6 +67,7 @@ def console_table2(meta: dict, summary, stats=None) -> str:
     what = {"epe": "EPE", "d1": "D1"}.get(proto.get("metric", "epe"), f"bad-{proto.get('tau', 3):g}")
     title = f"Table II: density-{what} AUC x{proto.get('scale', 100):g}, lower is better (* best, {DAGGER} not significant)"
     out = [title[:WIDTH], line(head)] + [line(r) for r in rows]
+    out += _wrapped("Columns: " + " · ".join(c.short for c in pcols) + " (weights: tables/table2.md)")
     if meta.get("reldepth_simulated"):
         out.append(f"DDCV's prior: {SIM_NOTE.upper()}")
     return "\n".join(out)

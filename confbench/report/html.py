@@ -25,6 +25,7 @@ from .html_frames import ranking_blocks
 from .html_maps import maps_section
 from .html_provenance import human, provenance
 from .html_svg import dot_plot, family_key, roc_panels, styles_of
+from .columns import paper_columns
 from .html_tables import headline_table2, significance_notes, table3, wide_tables
 from .page_assets import CSS, JS
 from .ranking import groups
@@ -52,6 +53,8 @@ def _headline(meta: dict, sm, stats) -> str:
              "Provenance). Bold: best of the row; each AUC's interval below it (statistics.json)."]
     notes += _interval_lines(meta, stats) + significance_notes(meta, stats)
     notes += [f"{DDAGGER} {TRAINED_NOTE}: {t}" for t in trained]
+    present = [m for m in dict.fromkeys(sm[sm.n_frames > 0].method) if m != "optimal"]
+    notes += ["Columns: " + " · ".join(c.note for c in paper_columns(meta, present, keep_empty=True)) + "."]
     return (f"<h2 id=\"table2\">Table II — {e(_auc_title(proto, None))} per input network (lower is better)</h2>"
             + headline_table2(meta, sm, stats) + _notes(notes))
 

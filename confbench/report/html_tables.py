@@ -1,7 +1,8 @@
 """The report's tables (pure functions of summary.csv, per_frame.csv and statistics.json).
 
 * :func:`headline_table2`: Table II in the paper's shape: one row per (dataset, input network),
-  the paper's methods (CCNN, LGC, OTB, SEDNet, DDCV: those the run has), the best of the other
+  the paper's methods (CCNN, LGC, OTB, SEDNet, DDCV; each filled only by the method that is that
+  entry, else '-': :mod:`.columns`, whose notes the page prints below it), the best of the other
   methods and the optimum, each AUC with its bootstrap interval; best per row bold, † when the
   stored test does not show it beats the runner-up, ‡ on inputs possibly trained on the data;
 * :func:`wide_tables`: every method as a ROW, one column per (dataset, input) (a few per table,
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Optional, Tuple
 
-from .console import _columns
+from .columns import paper_columns
 from .html_base import DECIMALS, auc_decimals, chunks, e, finite, interval, num, row_keys, table
 from .ranking import groups, ranked
 from .tables import DAGGER, DDAGGER, display_name, family, method_order, table3_frame, trained_on
@@ -46,10 +47,10 @@ def headline_table2(meta: dict, sm, stats) -> str:
     dec = auc_decimals(meta)
     gs = groups(sm)
     present = [m for m in dict.fromkeys(sm[sm.n_frames > 0].method) if m != "optimal"]
-    cols = _columns(meta, present)
-    shown = {label for _, label in cols}
+    cols = [(c.title, c.label) for c in paper_columns(meta, present, keep_empty=True)]
+    shown = {label for _, label in cols if label}
     heads = ["dataset", "input network", "frames", "input EPE (px)"]
-    heads += [f"{e(t)}<br><small>{e(display_name(meta, label))}</small>" if display_name(meta, label) != t
+    heads += [f"{e(t)}<br><small>{e(display_name(meta, label))}</small>" if label and display_name(meta, label) != t
               else e(t) for t, label in cols]
     heads += ["best of the others", "optimal"]
     rows = []
@@ -62,7 +63,8 @@ def headline_table2(meta: dict, sm, stats) -> str:
                  (num(by["optimal"].n_frames if "optimal" in by else None, 0, "n_frames"), {"data-m": "optimal"}),
                  (num(g.input_epe.iloc[0], DECIMALS["epe"], "input_epe"), {"data-m": str(g.method.iloc[0])})]
         for _, label in cols:
-            cells.append(auc_cell(meta, stats, ds, inp, label, by[label].auc if label in by else None, dec, best))
+            cells.append(auc_cell(meta, stats, ds, inp, label, by[label].auc if label in by else None, dec, best)
+                         if label else ("-", None))
         if other:
             html_, a = auc_cell(meta, stats, ds, inp, other, by[other].auc, dec, best)
             cells.append((html_ + f'<br><span class="mname">{e(display_name(meta, other))}</span>', a))

@@ -28,6 +28,7 @@ from ..atomic import atomic_write_text
 from ..results.folder import method_order
 from ..results.statistics import best_two, extra_criteria
 from . import paper
+from .columns import code_name, training, weights
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -38,8 +39,9 @@ DAGGER = "†"
 DDAGGER = "‡"
 
 #: display names of registry methods (tables and figures; CSVs keep the code names)
-DISPLAY_NAMES = {"ddcv": "DDCV", "ddcv-ref": "DDCV (authors' code)", "ccnn": "CCNN", "lgc": "LGC-Net",
-                 "otb": "O(1)/OTB", "sednet-head": "SEDNet head (trained here)", "sednet": "SEDNet (files)",
+DISPLAY_NAMES = {"ddcv": "DDCV", "ddcv-ref": "DDCV (authors' variant)", "ccnn": "CCNN (trained here)",
+                 "ccnn-official": "CCNN (official weights)", "lgc": "LGC-Net (trained here)",
+                 "otb": "O(1)/OTB (trained here)", "sednet-head": "SEDNet head (trained here)", "sednet": "SEDNet (files)",
                  "precomputed": "precomputed", "onnx": "ONNX model", "optimal": "optimal"}
 
 
@@ -62,10 +64,6 @@ def _fmt_pm(est, half) -> str:
         return s
     dec = len(s.split(".")[1]) if "." in s else 0
     return f"{s} ± {half:.{dec}f}"
-
-
-def code_name(meta: dict, label: str) -> str:
-    return (meta.get("methods", {}).get(label) or {}).get("name", label)
 
 
 def family(meta: dict, label: str) -> str:
@@ -232,6 +230,17 @@ def _ties_note(meta: dict, summary) -> List[str]:
             f"(SEDNet's unstable argsort) gets an order-dependent AUC for them; {how}."]
 
 
+def weights_notes(meta: dict, methods) -> List[str]:
+    """One line per method that ran weights: the model file, its sha256 and, if trained here, how."""
+    out = []
+    for m in methods:
+        w = weights(meta, m)
+        if w:
+            t = training(meta, m)
+            out.append(f"Weights of {display_name(meta, m)}: {w}" + (f"; {t}" if t else "") + ".")
+    return out
+
+
 def _auc_title(proto: dict, criterion: Optional[str]) -> str:
     scale = proto.get("scale", 100.0)
     if criterion:
@@ -328,6 +337,7 @@ def render_table2(meta: dict, summary, stats=None, compare_paper: bool = False, 
                          f"entry is not shown to beat the runner-up: {'; '.join(untested)}.")
     notes = _interval_note(meta, intervals, sig_notes) + _ties_note(meta, summary)
     notes += [f"{DDAGGER} {inp}: {TRAINED_NOTE} ({note})." for inp, note in trained_notes.items()]
+    notes += weights_notes(meta, methods)
     if paper_rows:
         notes += _paper_notes(body)
     table = f"### {title}\n\n" + _md(headers, body, bold) + "\n\n"
