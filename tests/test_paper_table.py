@@ -79,7 +79,7 @@ def test_console_and_paper_table_keep_the_head_out_of_sednet():
     head = text.splitlines()[1].split()
     assert head[:8] == ["dataset", "/", "input", "EPE", "CCNN", "LGC", "OTB", "SEDNet"]
     row = text.splitlines()[2].split()
-    assert row[4:10] == ["60.5", "-", "-", "-", "65.0", "50.2*"] and "sednet-head" in row   # CCNN = ccnn-official
+    assert row[5:11] == ["60.5", "-", "-", "-", "65.0", "50.2*"] and "sednet-head" in row   # CCNN = ccnn-official
     assert "SEDNet: - (no SEDNet sigma maps; sednet-head is not SEDNet)" in " ".join(text.split())
     md = render_paper_table(meta, sm)
     table_rows = [line for line in md.splitlines() if line.startswith("| KITTI")]
