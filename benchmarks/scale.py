@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from confbench.results.compare import TIMING_COLUMNS
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -117,10 +119,10 @@ def main(argv=None) -> int:
             continue
         times[name] = time.perf_counter() - t0
         folders[name] = out
-    base = pd.read_csv(folders["serial"] / "per_frame.csv").drop(columns=["time_ms", "cpu_ms", "ms_per_mp", "host"], errors="ignore")
+    base = pd.read_csv(folders["serial"] / "per_frame.csv").drop(columns=list(TIMING_COLUMNS), errors="ignore")
     print(f"\n{'executor':<16} {'wall s':>8} {'frames/s':>9} {'speed-up':>9}  per_frame.csv")
     for name in times:
-        other = pd.read_csv(folders[name] / "per_frame.csv").drop(columns=["time_ms", "cpu_ms", "ms_per_mp", "host"], errors="ignore")
+        other = pd.read_csv(folders[name] / "per_frame.csv").drop(columns=list(TIMING_COLUMNS), errors="ignore")
         same = "identical" if other.equals(base) else "DIFFERENT"
         print(f"{name:<16} {times[name]:8.1f} {n_tasks / times[name]:9.3f} {times['serial'] / times[name]:9.2f}x  {same}")
 

@@ -56,7 +56,7 @@ N_BASES = 6
 BASE_KINDS = ("planes", "sphere", "boxes")
 DATA_VERSION = 2               # bump when the generator changes (invalidates the cache)
 CNN_METHODS = ("ccnn", "lgc", "otb")
-TIMING_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp", "host")
+from confbench.results.compare import TIMING_COLUMNS  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tests" / "helpers"))
 from stress_data import HALF, NETWORKS, SHAPE, _upsample_scene, degrade, right_view_disparity, sparse_gt, stack_from  # noqa: E402,F401

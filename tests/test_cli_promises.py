@@ -15,7 +15,7 @@ from confbench.io.pfm import read_pfm, write_pfm
 
 from synth import make_folder_dataset
 
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
+from confbench.results.compare import TIMING_COLUMNS as TIMING  # noqa: E402
 Q = ["--no-plots", "--quiet"]
 
 

@@ -15,7 +15,7 @@ from confbench.dask_executor import DaskExecutor  # noqa: E402
 from synth import make_folder_dataset  # noqa: E402
 from helpers import ctrl_c  # noqa: E402  (tests/ is on sys.path: no insert)
 
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
+from confbench.results.compare import TIMING_COLUMNS as TIMING  # noqa: E402
 
 
 def cfg_for(root):

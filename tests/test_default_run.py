@@ -20,7 +20,7 @@ import pytest
 
 from confbench.cli import main
 
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
+from confbench.results.compare import TIMING_COLUMNS as TIMING  # noqa: E402
 
 
 @pytest.fixture(scope="module")

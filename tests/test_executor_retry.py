@@ -15,7 +15,7 @@ from confbench.executors import ProcessExecutor
 from synth import make_folder_dataset
 from helpers import ctrl_c  # noqa: E402  (tests/ is on sys.path: no insert)
 
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
+from confbench.results.compare import TIMING_COLUMNS as TIMING  # noqa: E402
 MARKER_ENV = "CONFBENCH_TEST_POOL_KILL_MARKER"
 
 

@@ -14,7 +14,7 @@ from confbench.methods import register_method
 
 from synth import make_folder_dataset
 
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
+from confbench.results.compare import TIMING_COLUMNS as TIMING  # noqa: E402
 
 
 def _random_conf(inputs, seed: int = 0):

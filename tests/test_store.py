@@ -16,7 +16,6 @@ from confbench.results import store
 from synth import make_folder_dataset
 
 METHODS = ("ddcv", "lrc", "var", "da")      # tie-heavy (ddcv, lrc), continuous (var), in between (da)
-TIMING = ["time_ms", "cpu_ms", "ms_per_mp"]
 PROTOCOLS = {
     "default": "default",
     "sednet": {"base": "sednet", "ties": "exact"},   # as shipped it sorts ties like the script (as "sort" below)

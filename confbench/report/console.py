@@ -80,7 +80,8 @@ def console_table3(meta: dict, per_frame, limit: int = WIDTH) -> str:
     df = table3_frame(meta, None, per_frame)
     items = [f"{display_name(meta, r.method)} {fmt_num(r.ms_per_mp)}" for r in df.itertuples()
              if not r.untimed and isinstance(r.ms_per_mp, float) and math.isfinite(r.ms_per_mp)]
-    lines, cur = [], "Table III: ms per megapixel (median):"
+    first = "" if (meta.get("timing") or {}).get("warmup", 1) else " (warm-up 0: first calls included)"
+    lines, cur = [], f"Table III: ms per megapixel (median){first}:"
     for it in items:
         if len(cur) + 3 + len(it) > limit:
             lines.append(cur)

@@ -399,6 +399,8 @@ def table3_frame(meta: dict, summary, per_frame) -> "pd.DataFrame":
         pre = why is not None
         row = {"method": m, "display": display_name(meta, m), "family": fam, "untimed": why or "",
                "ms_per_mp": np.nan if pre else float(g.ms_per_mp.median()), "frames_timed": 0 if pre else int(len(g)),
+               "ms_per_mp_min": np.nan if pre else float(g.ms_per_mp.min()),
+               "ms_per_mp_max": np.nan if pre else float(g.ms_per_mp.max()),
                "megapixels": float((g.height * g.width).median() / 1e6)}
         for ds, gd in g.groupby("dataset", sort=True):
             row[f"ms/MP {ds}"] = np.nan if pre else float(gd.ms_per_mp.median())
@@ -412,12 +414,13 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False) -
     mach = meta.get("machine", {})
     device = mach.get("cpu", "?")
     ds_cols = [c for c in df.columns if c.startswith("ms/MP ")]
-    headers = ["method", "family", "time / MP (ms)", "frames timed"] + ds_cols
+    headers = ["method", "family", "time / MP (ms)", "min-max over frames", "frames timed"] + ds_cols
     body, bold = [], []
     for _, r in df.iterrows():
         pre = bool(r.get("untimed"))
         t = r["untimed"] if pre else fmt_num(r["ms_per_mp"])
-        cells = [r["display"], r["family"], t, str(r["frames_timed"])] + \
+        spread = "-" if pre else f"{fmt_num(r['ms_per_mp_min'])}-{fmt_num(r['ms_per_mp_max'])}"
+        cells = [r["display"], r["family"], t, spread, str(r["frames_timed"])] + \
                 [r["untimed"] if pre else fmt_num(r[c]) for c in ds_cols]
         if compare_paper:
             pm = paper.paper_method(code_name(meta, r["method"]))
@@ -432,7 +435,10 @@ def render_table3(meta: dict, summary, per_frame, compare_paper: bool = False) -
     t = meta.get("timing", {})
     title = (f"Table III — time per megapixel of the confidence estimation alone (ms, median over frames; "
              f"{t.get('warmup', '?')} warm-up, {t.get('repeats', '?')} timed repeat(s) per frame) on {device}")
-    foot = [f"Timing excludes {t.get('excludes', 'file I/O')}. Threads: {mach.get('threads', {})}. "
+    foot = [f"Timing excludes {t.get('excludes', 'file I/O')}; first calls excluded: "
+            f"{t.get('first_calls_excluded', 'not recorded (a run made before 2026-12-25)')}. "
+            f"Isolation: {t.get('isolation', 'not recorded (other tasks may have computed beside a timed call)')}. "
+            f"Threads: {mach.get('threads', {})}. "
              f"onnxruntime providers available: {mach.get('onnxruntime_providers', [])}.",
              "'frames timed' counts the (dataset, input, frame) evaluations whose time enters the median. "
              "Methods of family 'precomputed' read their maps from files, and methods marked 'input network' "

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 #: columns that legitimately differ between two runs of the same configuration
-TIMING_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp", "shared_ms", "shared_with", "host")
+TIMING_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp", "time_min_ms", "time_max_ms", "shared_ms", "shared_with", "host")
 KEY = ["dataset", "input", "frame", "method"]
 
 

@@ -21,7 +21,7 @@ from .records import OPTIMAL, curve_results, scalar_results
 
 PER_FRAME_COLUMNS = ["dataset", "input", "frame", "method", "family", "status", "reason", "height", "width",
                      "n_gt", "n_eval", "coverage", "input_epe", "input_bad3", "input_d1", "auc", "opt_auc",
-                     "ratio", "time_ms", "cpu_ms", "ms_per_mp", "input_file", "optional_used"]
+                     "ratio", "time_ms", "cpu_ms", "ms_per_mp", "time_min_ms", "time_max_ms", "input_file", "optional_used"]
 SUMMARY_COLUMNS = ["dataset", "input", "method", "family", "n_frames", "n_skipped", "n_pixels", "coverage",
                    "input_epe", "input_bad3", "input_d1", "auc", "opt_auc", "ratio", "ms_per_mp"]
 

@@ -168,11 +168,24 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
         "manifest": [{"dir": t.relpath(), "dataset": t.dataset, "input": t.input_name, "frame": t.frame.frame_id,
                       "methods": [m.label for m in t.methods]} for t in plan.tasks],
         "machine": machine_info(),
-        "timing": {"warmup": cfg.warmup, "repeats": cfg.repeats, "statistic": "median of repeats",
-                   "excludes": "file I/O, input matching, relative-depth inference"},
+        "timing": timing_record(cfg.warmup, cfg.repeats),
         "reldepth_simulated": is_simulated(plan.reldepth),
         "kernels": _kernel_records(plan),
     }
+
+
+def timing_record(warmup: int, repeats: int) -> dict:
+    """How the run timed its methods (run.json ``timing``; Table III's title and footer say it)."""
+    from ..timing import GATE
+
+    first = ("compiles, cache loads, onnxruntime session creation and the first touch of fresh buffers: "
+             f"{warmup} untimed warm-up call(s) per (process, method, parameters, frame size) before the timed ones"
+             if warmup > 0 else "NOTHING: warm-up 0, so each process's first call of a method at a frame size "
+             "(compile, session creation, first touch) is in its time; pass --warmup 1 for times to cite")
+    return {"warmup": warmup, "repeats": repeats, "statistic": "median of repeats",
+            "excludes": "file I/O, input matching, relative-depth inference",
+            "first_calls_excluded": first, "isolation": GATE.describe(),
+            "spread": "per frame: time_min_ms / time_max_ms over the repeats; Table III: min-max of ms/MP over frames"}
 
 
 def _kernel_records(plan: Plan) -> dict:

@@ -31,7 +31,8 @@ from ..results.records import OPTIMAL, FrameResult, MethodResult, TaskResult, cu
 from .plan import Task
 from .sources import get_prior, get_source
 
-#: warm-up is paid once per (process, method label, parameters)
+#: warm-up is paid once per (process, method label, parameters, frame size): the timed calls then
+#: exclude compiles, cache loads, session creation and the first touch of buffers of that size
 _WARM: set = set()
 
 
@@ -76,8 +77,11 @@ def run_task(task: Task) -> TaskResult:
     todo = [m for m in task.methods if m.label in task.todo]
     base = {"dataset": task.dataset, "input": task.input_name, "frame": task.frame.frame_id}
     meta = {"host": platform.node(), "pid": os.getpid()}
+    from ..timing import GATE
+
     try:
-        return _evaluate(task, todo, base, meta)
+        with GATE.computing():   # no other task's method is timed while this one computes
+            return _evaluate(task, todo, base, meta)
     except _Stop as stop:
         return _stopped(task, todo, base, meta, stop)
 
@@ -171,7 +175,7 @@ def _run_batches(task: Task, todo, inputs: Inputs) -> Dict[str, dict]:
     fused pass over the cost volume); returns per method label its equal share of the hook's time
     (wall and CPU, ms). A hook that raises is ignored: its methods then compute alone and report
     their own errors."""
-    from ..timing import time_call
+    from ..timing import GATE, time_call
 
     groups: Dict[object, list] = {}
     for mp in todo:
@@ -182,15 +186,17 @@ def _run_batches(task: Task, todo, inputs: Inputs) -> Dict[str, dict]:
     for hook, mps in groups.items():
         if len(mps) < 2:
             continue
-        wkey = ("batch", getattr(hook, "__qualname__", repr(hook)))
+        wkey = ("batch", getattr(hook, "__qualname__", repr(hook)), inputs.disparity.shape)
         try:
             _, t = time_call(lambda: hook(inputs, [mp.method for mp in mps]),
-                             warmup=0 if wkey in _WARM else min(max(task.warmup, 0), 1), repeats=1)
+                             warmup=0 if wkey in _WARM else min(max(task.warmup, 0), 1), repeats=1,
+                             exclusive=GATE.timing)
         except Exception:  # the methods run alone and say what is wrong
             continue
         _WARM.add(wkey)
         for mp in mps:
             shares[mp.label] = {"wall": t["median_s"] * 1e3 / len(mps), "cpu": t["cpu_median_s"] * 1e3 / len(mps),
+                                "min": t["min_s"] * 1e3 / len(mps), "max": t["max_s"] * 1e3 / len(mps),
                                 "n": len(mps)}
     return shares
 
@@ -202,7 +208,7 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     from ..metrics.pooling import frame_result
     from ..metrics.protocol import select_pixels
     from ..results.store import method_payload
-    from ..timing import time_call
+    from ..timing import GATE, time_call
 
     m = mp.method
     row = {**common, "method": mp.label, "family": m.family,
@@ -213,10 +219,10 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
         why = problems.get(missing[0], "not provided by this input/dataset")
         row.update(status="unavailable", reason=f"needs '{missing[0]}': {why}")
         return res, None
-    wkey = (mp.label, repr(sorted(m.params.items())))
+    wkey = (mp.label, repr(sorted(m.params.items())), inputs.disparity.shape)
     try:
         conf, t = time_call(lambda: m(inputs), warmup=0 if wkey in _WARM else max(task.warmup, 0),
-                            repeats=max(task.repeats, 1))
+                            repeats=max(task.repeats, 1), exclusive=GATE.timing)
     except MissingInputError as exc:
         row.update(status="unavailable", reason=str(exc))
         return res, None
@@ -228,10 +234,11 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     sel = select_pixels(gt, masks, inputs.disparity, oriented, task.protocol_obj)
     fr = frame_result(sel.err, sel.conf, task.protocol_obj, gt=sel0.gt)
     mpx = inputs.disparity.size / 1e6
-    extra = share or {"wall": 0.0, "cpu": 0.0}
+    extra = share or {"wall": 0.0, "cpu": 0.0, "min": 0.0, "max": 0.0}
     wall = t["median_s"] * 1e3 + extra["wall"]
     row.update(status="ok", reason="", **scalar_results(fr), time_ms=wall,
-               cpu_ms=t["cpu_median_s"] * 1e3 + extra["cpu"], ms_per_mp=wall / mpx)
+               cpu_ms=t["cpu_median_s"] * 1e3 + extra["cpu"], ms_per_mp=wall / mpx,
+               time_min_ms=t["min_s"] * 1e3 + extra["min"], time_max_ms=t["max_s"] * 1e3 + extra["max"])
     if share is not None:
         row.update(shared_ms=share["wall"], shared_with=share["n"])
     res.curves = curve_results(fr)

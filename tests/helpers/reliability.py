@@ -80,8 +80,6 @@ def quiet_fd2(enabled: bool = True):
         os.close(saved)
         os.close(null)
 
-TIME_COLUMNS = ("time_ms", "cpu_ms", "ms_per_mp")
-
 
 # =============================================================================== seeds
 
