@@ -88,7 +88,11 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
                          "(glibc; no fresh pages per frame, the process keeps its peak memory); system: the C "
                          "allocator's defaults. Results are identical; recorded in run.json")
     ex.add_argument("--repeats", type=int, default=None, help="timed repeats per method and frame (default 1)")
-    ex.add_argument("--warmup", type=int, default=None, help="untimed warm-up calls per method and process (default 1)")
+    ex.add_argument("--warmup", type=int, default=None,
+                    help="untimed warm-up calls per (process, method, frame size) before the timed ones (default 1)")
+    ex.add_argument("--no-timing-isolation", action="store_true",
+                    help="let timed calls overlap other tasks (faster with --workers; Table III then says its "
+                         "times are not isolated). Default: no method is timed while another task computes")
     ex.add_argument("--cache-dir", default=None, help="where computed inputs/priors are cached (default: <out>/cache)")
     ex.add_argument("--no-plots", action="store_true")
     ex.add_argument("--compare-paper", action="store_true", help="print the paper's published figures beside the tables")

@@ -148,3 +148,9 @@ def test_run_json_says_how_timing_was_done():
     assert "warm-up" in rec["first_calls_excluded"] and "frame size" in rec["first_calls_excluded"]
     assert "no other confbench task on this host computes" in rec["isolation"]
     assert "NOTHING" in timing_record(0, 1)["first_calls_excluded"]
+
+
+def test_isolation_can_be_turned_off_and_says_so():
+    from confbench.run.driver import timing_record
+
+    assert "NOT isolated (--no-timing-isolation)" in timing_record(1, 1, isolate=False)["isolation"]

@@ -307,9 +307,11 @@ def _run_flags(cfg: RunConfig, args, over_file: bool) -> List[str]:
     new = {"repeats": args.repeats, "warmup": args.warmup, "cache_dir": args.cache_dir or None,
            "skip_missing": True if args.skip_missing else None,
            "sanity_check": False if getattr(args, "no_sanity_check", False) else None,
-           "keep_going": True if getattr(args, "keep_going", False) else None}
+           "keep_going": True if getattr(args, "keep_going", False) else None,
+           "isolate_timing": False if getattr(args, "no_timing_isolation", False) else None}
     flags = {"repeats": "--repeats", "warmup": "--warmup", "cache_dir": "--cache-dir", "skip_missing": "--skip-missing",
-             "sanity_check": "--no-sanity-check", "keep_going": "--keep-going"}
+             "sanity_check": "--no-sanity-check", "keep_going": "--keep-going",
+             "isolate_timing": "--no-timing-isolation"}
     for key, v in new.items():
         if v is None:
             continue

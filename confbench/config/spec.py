@@ -31,8 +31,9 @@ TOML layout::
     datasets = ["KITTI 2015"]         # optional: restrict to these dataset labels
 
     [timing]
-    warmup = 1
+    warmup = 1                        # untimed calls per (process, method, frame size) first
     repeats = 1
+    isolate = true                    # no method timed while another task computes (host-wide)
 
     [statistics]
     n_boot = 1000                     # bootstrap resamples for intervals and significance
@@ -106,6 +107,9 @@ class RunConfig:
     cache_dir: Optional[str] = None
     warmup: int = 1
     repeats: int = 1
+    #: time each method only while no other task computes (confbench.timing.TimingGate); False lets
+    #: timed calls overlap other tasks (throughput; Table III then says its times are not isolated)
+    isolate_timing: bool = True
     save_maps: int = 1
     skip_missing: bool = False
     methods_auto: bool = False
@@ -126,7 +130,7 @@ class RunConfig:
     def fingerprint(self) -> str:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
-        for k in ("out", "cache_dir", "warmup", "repeats", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
+        for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -217,13 +221,14 @@ def load_config(path) -> RunConfig:
 
     store_mode = check_mode(str(store.get("mode", DEFAULT_STORE)), f"{where}: [store] mode")
     timing = raw.get("timing", {})
-    extra = sorted(set(timing) - {"warmup", "repeats"}) if isinstance(timing, dict) else ["(not a table)"]
+    extra = sorted(set(timing) - {"warmup", "repeats", "isolate"}) if isinstance(timing, dict) else ["(not a table)"]
     if extra:
-        raise ConfigError(f"{where}: unknown [timing] key(s) {extra}; known: ['repeats', 'warmup']")
+        raise ConfigError(f"{where}: unknown [timing] key(s) {extra}; known: ['isolate', 'repeats', 'warmup']")
     return RunConfig(datasets=datasets, inputs=inputs, methods=methods, methods_auto=methods_auto,
                      reldepth=raw.get("reldepth", "auto"), protocol=raw.get("protocol", "default"),
                      out=raw.get("out"), cache_dir=raw.get("cache_dir"),
                      warmup=int(timing.get("warmup", 1)), repeats=int(timing.get("repeats", 1)),
+                     isolate_timing=_bool(timing.get("isolate", True), "[timing] isolate", where),
                      save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
                      keep_going=_bool(raw.get("keep_going", False), "keep_going", where),

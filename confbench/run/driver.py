@@ -168,13 +168,13 @@ def _run_meta(cfg: RunConfig, plan: Plan, protocol, executor) -> dict:
         "manifest": [{"dir": t.relpath(), "dataset": t.dataset, "input": t.input_name, "frame": t.frame.frame_id,
                       "methods": [m.label for m in t.methods]} for t in plan.tasks],
         "machine": machine_info(),
-        "timing": timing_record(cfg.warmup, cfg.repeats),
+        "timing": timing_record(cfg.warmup, cfg.repeats, cfg.isolate_timing),
         "reldepth_simulated": is_simulated(plan.reldepth),
         "kernels": _kernel_records(plan),
     }
 
 
-def timing_record(warmup: int, repeats: int) -> dict:
+def timing_record(warmup: int, repeats: int, isolate: bool = True) -> dict:
     """How the run timed its methods (run.json ``timing``; Table III's title and footer say it)."""
     from ..timing import GATE
 
@@ -184,7 +184,9 @@ def timing_record(warmup: int, repeats: int) -> dict:
              "(compile, session creation, first touch) is in its time; pass --warmup 1 for times to cite")
     return {"warmup": warmup, "repeats": repeats, "statistic": "median of repeats",
             "excludes": "file I/O, input matching, relative-depth inference",
-            "first_calls_excluded": first, "isolation": GATE.describe(),
+            "first_calls_excluded": first,
+            "isolation": GATE.describe() if isolate else ("NOT isolated (--no-timing-isolation): other tasks may "
+                                                          "have computed beside a timed call"),
             "spread": "per frame: time_min_ms / time_max_ms over the repeats; Table III: min-max of ms/MP over frames"}
 
 

@@ -77,10 +77,12 @@ def run_task(task: Task) -> TaskResult:
     todo = [m for m in task.methods if m.label in task.todo]
     base = {"dataset": task.dataset, "input": task.input_name, "frame": task.frame.frame_id}
     meta = {"host": platform.node(), "pid": os.getpid()}
+    import contextlib
+
     from ..timing import GATE
 
-    try:
-        with GATE.computing():   # no other task's method is timed while this one computes
+    try:   # no other task's method is timed while this one computes
+        with GATE.computing() if task.isolate_timing else contextlib.nullcontext():
             return _evaluate(task, todo, base, meta)
     except _Stop as stop:
         return _stopped(task, todo, base, meta, stop)
@@ -190,7 +192,7 @@ def _run_batches(task: Task, todo, inputs: Inputs) -> Dict[str, dict]:
         try:
             _, t = time_call(lambda: hook(inputs, [mp.method for mp in mps]),
                              warmup=0 if wkey in _WARM else min(max(task.warmup, 0), 1), repeats=1,
-                             exclusive=GATE.timing)
+                             exclusive=GATE.timing if task.isolate_timing else None)
         except Exception:  # the methods run alone and say what is wrong
             continue
         _WARM.add(wkey)
@@ -222,7 +224,7 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     wkey = (mp.label, repr(sorted(m.params.items())), inputs.disparity.shape)
     try:
         conf, t = time_call(lambda: m(inputs), warmup=0 if wkey in _WARM else max(task.warmup, 0),
-                            repeats=max(task.repeats, 1), exclusive=GATE.timing)
+                            repeats=max(task.repeats, 1), exclusive=GATE.timing if task.isolate_timing else None)
     except MissingInputError as exc:
         row.update(status="unavailable", reason=str(exc))
         return res, None

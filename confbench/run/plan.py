@@ -66,6 +66,7 @@ class Task:
     todo: List[str] = field(default_factory=list)
     warmup: int = 1
     repeats: int = 1
+    isolate_timing: bool = True
     save_maps: bool = False
     sanity_check: bool = True
     #: the store mode (:mod:`confbench.results.store`)
@@ -357,7 +358,7 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
             for i, fr in enumerate(frames[d.key]):
                 t = Task(dataset=d.key, frame=fr, input_spec=spec, methods=mine, reldepth=reldepth,
                          protocol=pdict, cache_dir=cache_dir, warmup=cfg.warmup, repeats=cfg.repeats,
-                         save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
+                         isolate_timing=cfg.isolate_timing, save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
                          store=cfg.store)
                 task_keys(t, source, prior)
                 tasks.append(t)

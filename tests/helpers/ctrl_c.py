@@ -118,7 +118,9 @@ def check_ctrl_c(tmp_path: Path, executor: str) -> None:
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "confbench.cli", "run", "--dataset", "folder", "--root", str(ds),
            "--inputs", "sgbm", "--methods", "_block", "--reldepth", "none",
-           "--executor", executor, "--workers", "2", "--out", str(out), "--no-plots"]
+           "--executor", executor, "--workers", "2", "--out", str(out), "--no-plots",
+           # two tasks must run their (blocking) method at once: timed calls are exclusive by default
+           "--no-timing-isolation"]
     rc, err, workers = _interrupt(cmd, env, log, out)
     assert rc == 130, err[-2000:]
     assert "interrupted; finished work is saved" in err
