@@ -19,7 +19,7 @@ _REFUSED_OVER_CONFIG = (("--dataset", "dataset"), ("--root", "root"), ("--inputs
                         ("--methods", "methods"))
 _PROTOCOL_FLAGS = (("--pooling", "pooling"), ("--ties", "ties"), ("--mask", "mask"), ("--max-disp", "max_disp"),
                    ("--holes", "holes"), ("--density-steps", "density_steps"))
-_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str}
+_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str, "crop": str}
 
 
 def split_csv(s: Optional[str]) -> List[str]:
@@ -91,7 +91,7 @@ def protocol_from_args(args, base):
 
 
 def parse_pred(text: str, args=None) -> dict:
-    """``NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate][:pattern=P]`` -> a ``files`` input spec.
+    """``NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate][:pattern=P][:crop=C]`` -> a ``files`` input spec.
     Options not given per prediction come from --pred-format / --pred-scale / --pred-invalid / --negate."""
     if "=" not in text:
         raise ConfigError(f"--pred expects NAME=DIR[:fmt=...][:scale=...][:negate], got '{text}'")

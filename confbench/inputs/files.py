@@ -11,6 +11,8 @@ Spec keys (``make_input({...})``)::
     name        label in tables (default "files")
     root        folder of left-view predictions (required)
     fmt, scale, invalid, negate, pattern     decoding / naming (FileLayout)
+    crop        undo a network's padding: none (default), auto, top-right, split, split-bottom,
+                bottom-right (:mod:`confbench.inputs.padding`; applied to the right view too)
     result_name MiddEval3 ``disp0<result_name>.pfm`` when a folder holds several
     right_root, right_pattern   right-view predictions, same naming and decoding
     stack_root  folder of ``<frame_id>_stack.npy`` or ``<frame_id>_s0..s3.*``
@@ -63,7 +65,8 @@ class FileSource(InputSource):
     def __init__(self, name: Optional[str] = None, root=None, *, fmt: str = "auto", scale: float = 1.0,
                  invalid=None, negate: bool = False, pattern: Optional[str] = None,
                  result_name: Optional[str] = None, right_root=None, right_pattern: Optional[str] = None,
-                 stack_root=None, cost_root=None, cost_orientation: str = "cost"):
+                 stack_root=None, cost_root=None, cost_orientation: str = "cost", crop: str = "none"):
+        from .padding import check_choice
         from .predictions import FileLayout
 
         self.name = name or "files"
@@ -75,7 +78,8 @@ class FileSource(InputSource):
             if r is not None and not Path(r).is_dir():
                 raise ConfigError(f"input '{self.name}': {label} {r} does not exist or is not a folder")
         opts = dict(fmt=fmt, scale=scale, invalid=invalid, negate=negate)
-        self.options = dict(opts, pattern=pattern, result_name=result_name)
+        self.crop = check_choice(crop, f"input '{self.name}'")
+        self.options = dict(opts, pattern=pattern, result_name=result_name, crop=crop)
         self.layout = FileLayout(self.root, pattern=pattern, name=result_name, kind="disparity", **opts)
         self.right_root = Path(right_root) if right_root is not None else None
         self.right_layout = None
@@ -105,14 +109,31 @@ class FileSource(InputSource):
             out["cost_volume"] = self.cost_layout.find(frame)
         return out
 
+    def uncrop(self, d: np.ndarray, frame: Frame, shape, path) -> np.ndarray:
+        """``d`` with the network's padding removed (``crop``); a size it does not explain raises
+        InputError naming the file, both sizes and, when it is padding, the option that fixes it."""
+        from .padding import advice, choose, unpad
+
+        if shape is None or tuple(d.shape) == tuple(shape):
+            return d
+        if self.crop == "auto":
+            if frame.gt is None:
+                raise InputError(f"{path}: crop=auto needs the frame's GT to choose; name the convention "
+                                 f"(crop=top-right | split | split-bottom | bottom-right)")
+            conv, _ = choose(d, frame.load_gt(), str(path))
+            return unpad(d, shape, conv, str(path))
+        if self.crop != "none":
+            return unpad(d, shape, self.crop, str(path))
+        raise InputError(f"{path}: prediction is {_hw(d.shape)} but frame {frame.dataset}/{frame.frame_id} "
+                         f"is {_hw(shape)} (its left image / GT); predictions must be at the frame's resolution"
+                         + advice(d.shape, shape))
+
     def _read(self, layout, frame: Frame, shape, checks: Optional[dict] = None) -> Tuple[np.ndarray, Path]:
         path = layout.find(frame)
         d, seen = layout.read_checked(path)
         if checks is not None:
             checks.update(seen)
-        if shape is not None and tuple(d.shape) != tuple(shape):
-            raise InputError(f"{path}: {layout.kind} is {_hw(d.shape)} but frame {frame.dataset}/{frame.frame_id} "
-                             f"is {_hw(shape)} (its left image / GT); predictions must be at the frame's resolution")
+        d = self.uncrop(d, frame, shape, path)
         if not np.isfinite(d).any():
             raise InputError(f"{path}: {layout.kind} for frame {frame.frame_id} has no valid pixel (all NaN, "
                              f"non-finite or <= 0 after decoding with fmt={layout.fmt}, scale={layout.scale}, "

@@ -353,6 +353,7 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
     tasks = []
     for d in cfg.datasets:
         for spec in _inputs_of(cfg, d):
+            spec = {**spec, **checks.resolved.get((d.key, spec["name"]), {})}   # e.g. crop=auto settled
             source = get_source(spec)
             mine = [m for m in methods if m.bound_input in (None, spec["name"])]
             for i, fr in enumerate(frames[d.key]):

@@ -56,13 +56,16 @@ def sign_warning(share: float) -> Optional[str]:
 
 
 def size_problem(pred_shape, gt_shape, where: str) -> Optional[str]:
+    from ..inputs.padding import advice
+
     if tuple(pred_shape) == tuple(gt_shape):
         return None
     (h, w), (gh, gw) = pred_shape, gt_shape
     hint = (" (a crop, e.g. KITTI's 352x1216: pad it back to the frame's size, as the KITTI devkit does "
             "with zeros = invalid)" if h <= gh and w <= gw else "")
+    pad = advice(pred_shape, gt_shape)
     return (f"{where}: prediction is {h}x{w} but the frame (its GT) is {gh}x{gw}{hint}; predictions must be at "
-            f"the frame's resolution")
+            f"the frame's resolution" + (pad or " (--skip-missing skips such frames)"))
 
 
 def median_ratio(pred: np.ndarray, gt: np.ndarray) -> Optional[tuple]:
@@ -113,6 +116,8 @@ class Checks:
     enabled: Dict[str, bool] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
     overrides: List[str] = field(default_factory=list)
+    #: (dataset key, input name) -> spec keys the checks settled (``crop=auto`` -> the convention)
+    resolved: Dict[tuple, dict] = field(default_factory=dict)
 
 
 def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Checks:
@@ -151,9 +156,10 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                     (pred, seen), gt = src.layout.read_checked(path), fr.load_gt()
                 except ConfbenchError:
                     continue  # reported with its file when the frame is evaluated
+                pred = _uncropped(src, pred, gt, fr, spec, d.key, path, out)
                 problem = size_problem(pred.shape, gt.shape, str(path))
                 if problem and not (cfg.skip_missing or d.skip_missing):
-                    raise InputError(f"input '{spec['name']}': {problem} (--skip-missing skips such frames)")
+                    raise InputError(f"input '{spec['name']}': {problem}")
                 if problem:
                     continue  # --skip-missing: the frame is skipped, with this reason, when evaluated
                 msg = sign_problem(seen.get("negative_share", 0.0), str(path)) or \
@@ -166,6 +172,21 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                 out.overrides.append(f"input '{spec['name']}' accepted although {msg.split(': ', 1)[1].split(';')[0]} "
                                      f"({d.key}/{fr.frame_id})")
     return out
+
+
+def _uncropped(src, pred, gt, frame, spec, ds_key, path, out: Checks):
+    """The preflight's map with the input's padding removed; ``crop=auto`` is settled here, on the
+    first checked frame, once for the (dataset, input), and said (run.json notes)."""
+    from ..inputs.padding import choose, padded, unpad
+
+    crop = out.resolved.get((ds_key, spec["name"]), {}).get("crop", spec.get("crop", "none"))
+    if crop == "none" or tuple(pred.shape) == tuple(gt.shape) or padded(pred.shape, gt.shape) is None:
+        return pred
+    if crop == "auto":
+        crop, why = choose(pred, gt, f"input '{spec['name']}': {path}")
+        out.resolved[(ds_key, spec["name"])] = {"crop": crop}
+        out.notes.append(f"input '{spec['name']}' on {ds_key}: {why}")
+    return unpad(pred, gt.shape, crop, str(path))
 
 
 def preflight_prior(prior, frames: Dict[str, list], methods: List[str]) -> None:
