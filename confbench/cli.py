@@ -7,7 +7,7 @@
     confbench report RUN
     confbench methods
     confbench datasets [check --dataset X --root R]
-    confbench models [list | fetch NAME | convert NAME --checkpoint DIR | --tflite FILE]
+    confbench models [list | fetch NAME | convert NAME --checkpoint DIR | --tflite FILE | convert sednet FILE.pth --list LIST]
     confbench predict --onnx MODEL --dataset X --root R --out DIR
     confbench prior-sweep [--dataset sample] [--strengths 0,0.25,...]
 """
@@ -21,7 +21,7 @@ from typing import List, Optional, Tuple
 
 from .allocator import POLICIES
 from .config import config_from_args, parse_pred, split_csv  # noqa: F401  (parse_pred: predict)
-from .errors import ConfbenchError, ConfigError
+from .errors import TRUST_FLAG, ConfbenchError, ConfigError
 
 
 # ----------------------------------------------------------------------------- run
@@ -447,11 +447,19 @@ def build_parser() -> argparse.ArgumentParser:
     mo = sub.add_parser("models", help="list, fetch or convert models")
     mo.add_argument("action", nargs="?", choices=["list", "fetch", "convert"], default="list")
     mo.add_argument("name", nargs="?")
+    mo.add_argument("file", nargs="?", help="convert sednet: SEDNet's test_outputs_<epoch>.pth")
     mo.add_argument("--sha256", default=None, help="expected checksum (for entries without a known one)")
     mo.add_argument("--checkpoint", default=None, help="convert ccnn-official: the official TF checkpoint (folder or prefix)")
     mo.add_argument("--tflite", default=None, help="convert pydnet++: the optimized_pydnet++.tflite file")
     mo.add_argument("--tf2onnx-python", default=None, help="convert pydnet++: a python with tf2onnx + tensorflow-cpu")
-    mo.add_argument("--out-dir", default=None, help="convert: write here instead of the model cache")
+    mo.add_argument("--out-dir", "--out", dest="out_dir", default=None,
+                    help="convert: write here (default: the model cache; sednet: ./<file stem>_log_sigma)")
+    mo.add_argument("--list", default=None, help="convert sednet: the test file list the SEDNet run used")
+    mo.add_argument("--datapath", default=None, help="convert sednet: dataset root, to remove KITTI padding")
+    mo.add_argument("--disp-out", default=None, help="convert sednet: also write the disparities here")
+    mo.add_argument(TRUST_FLAG, action="store_true",
+                    help="convert sednet: load with torch.load(weights_only=False), running the file's pickle "
+                         "(only a file you trust; recorded in the output)")
     mo.set_defaults(func=cmd_models)
     pr = sub.add_parser("predict", help="run a user's ONNX stereo network over a dataset and write disparity maps")
     _add_predict_args(pr)

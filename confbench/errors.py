@@ -82,3 +82,19 @@ class MissingInputError(ConfbenchError):
         if why:
             msg += f": {why}"
         super().__init__(msg)
+
+
+#: the command-line flag with which a user says a file may run code when read (``UnsafeFileError``)
+TRUST_FLAG = "--trust-checkpoint"
+
+
+class UnsafeFileError(FormatError):
+    """A file would run code when read (a pickle asking for a callable outside the allow-list):
+    refused before anything in it is executed. ``wanted`` is the ``module.qualname`` it asked for.
+    """
+
+    def __init__(self, path, wanted: str, flag: str = TRUST_FLAG):
+        self.wanted = wanted
+        super().__init__(path, f"refused: its pickle asks for {wanted}, outside the allow-list of data "
+                               f"types (a pickle's globals can run code when loaded); if you trust this "
+                               f"file, rerun with {flag}")

@@ -86,7 +86,7 @@ def test_pth_converter_unbatches_and_removes_kitti_padding(tmp_path):
     file: the dict torch.load returns (lists of (B, H, W) maps) is unbatched in test-list order and
     cropped by each left image's size (rows from the top, columns from the right)."""
 
-    from baselines.sednet_pth_to_npy import convert_saved
+    from confbench.models.sednet_outputs import convert_saved
 
     rng = np.random.default_rng(0)
     h, w, H, W = 5, 7, 8, 10

@@ -6,11 +6,14 @@
 * ``pydnet++ --tflite FILE [--tf2onnx-python PY]``: the PyDNet++ TFLite file
   -> ``pydnet++.onnx`` (tf2onnx run in ``PY``, a Python with tf2onnx and
   tensorflow-cpu, then TFLite's hybrid convolutions emulated;
-  :mod:`confbench.reldepth.pydnet_convert`), found by ``--reldepth auto``.
+  :mod:`confbench.reldepth.pydnet_convert`), found by ``--reldepth auto``;
+* ``sednet FILE.pth --list LIST [--datapath DIR] [--disp-out DIR] [--trust-checkpoint]``: SEDNet's
+  saved test outputs -> one log σ ``.npy`` per frame of its test list, for the ``sednet`` method
+  (:mod:`confbench.models.sednet_outputs`; read without running code from the file, no torch).
 
-Files go to the model cache: the first folder of ``$CONFBENCH_MODELS``, else
-``$CONFBENCH_CACHE/models`` or ``~/.cache/confbench/models`` (``--out-dir``
-overrides). Nothing is downloaded.
+Model files go to the model cache: the first folder of ``$CONFBENCH_MODELS``, else
+``$CONFBENCH_CACHE/models`` or ``~/.cache/confbench/models``; SEDNet's maps to
+``./<FILE stem>_log_sigma``. ``--out`` (``--out-dir``) overrides. Nothing is downloaded.
 """
 from __future__ import annotations
 
@@ -20,7 +23,23 @@ from typing import Optional
 
 from ..errors import ConfigError
 
-CONVERTIBLE = ("ccnn-official", "pydnet++")
+CONVERTIBLE = ("ccnn-official", "pydnet++", "sednet")
+
+
+def convert_sednet(pth, listfile, out_dir=None, datapath=None, disp_out=None, trust: bool = False) -> Path:
+    """``confbench models convert sednet``: SEDNet's ``test_outputs_<epoch>.pth`` -> log σ maps; returns the folder."""
+    if not pth:
+        raise ConfigError("models convert sednet needs the file: confbench models convert sednet "
+                          "test_outputs_<epoch>.pth --list LIST (SEDNet's main.py --save_test writes it)")
+    if not listfile:
+        raise ConfigError(f"models convert sednet {pth}: needs --list FILE, the test file list the SEDNet run "
+                          f"used (its maps are matched to its lines in order)")
+    from .sednet_outputs import convert
+
+    out = Path(out_dir) if out_dir else Path(f"{Path(pth).stem}_log_sigma")
+    n = convert(pth, listfile, out, datapath, disp_out, trust=trust)
+    print(f"wrote {n} log-sigma maps (sednet kind=log_sigma) to {out}", file=sys.stderr)
+    return out
 
 
 def convert_model(name: str, checkpoint=None, tflite=None, tf2onnx_python: Optional[str] = None,
@@ -64,6 +83,12 @@ def cmd_convert(args) -> int:
     """CLI handler (``confbench models convert NAME ...``)."""
     if not args.name:
         raise ConfigError(f"models convert needs a model name: {', '.join(CONVERTIBLE)}")
+    if args.name == "sednet":
+        print(convert_sednet(getattr(args, "file", None) or getattr(args, "checkpoint", None),
+                             getattr(args, "list", None), getattr(args, "out_dir", None),
+                             getattr(args, "datapath", None), getattr(args, "disp_out", None),
+                             trust=getattr(args, "trust_checkpoint", False)))
+        return 0
     p = convert_model(args.name, checkpoint=getattr(args, "checkpoint", None), tflite=getattr(args, "tflite", None),
                       tf2onnx_python=getattr(args, "tf2onnx_python", None), out_dir=getattr(args, "out_dir", None))
     print(p)
