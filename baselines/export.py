@@ -25,6 +25,9 @@ from pathlib import Path
 
 import torch
 
+from confbench.errors import TRUST_FLAG, ConfbenchError
+from confbench.io.checkpoint import load_checkpoint as safe_load
+
 from .models import CCNN, LGC, OTB
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,14 +93,16 @@ def export_model(model: torch.nn.Module, name: str, out: Path, opset: int = 17) 
     return out
 
 
-def load_checkpoint(name: str, path: Path):
-    ck = torch.load(path, map_location="cpu", weights_only=False)
+def load_checkpoint(name: str, path: Path, trust: bool = False):
+    """The model ``name`` with the weights of the training checkpoint ``path`` (``baselines.train``),
+    and the checkpoint; read without running code from it unless ``trust``."""
+    ck = safe_load(path, trust=trust, backend="torch")
     m = {"ccnn": CCNN, "lgc": LGC, "otb": OTB}[name]()
     m.load_state_dict(ck["state"])
     return m, ck
 
 
-def write_sidecar(name: str, onnx_path: Path, ck: dict, opset: int = 17) -> dict:
+def write_sidecar(name: str, onnx_path: Path, ck: dict, opset: int = 17, trust: bool = False) -> dict:
     tr, meta = ck["train"], ck["meta"]
     side = {
         "name": name,
@@ -118,7 +123,7 @@ def write_sidecar(name: str, onnx_path: Path, ck: dict, opset: int = 17) -> dict
         "final_training_loss": tr.get("final_loss_ema"),
         "final_training_loss_note": "exponential moving average (0.98) of the batch loss at the end",
         "paper_training": PAPER[name], "deviations": DEVIATIONS[name],
-        "opset": opset, "torch": torch.__version__,
+        "opset": opset, "torch": torch.__version__, "checkpoint_trusted": bool(trust),
         "sha256": hashlib.sha256(onnx_path.read_bytes()).hexdigest(),
     }
     onnx_path.with_suffix(".json").write_text(json.dumps(side, indent=2) + "\n")
@@ -130,11 +135,17 @@ def main(argv=None):
     ap.add_argument("model", choices=["ccnn", "lgc", "otb"])
     ap.add_argument("--checkpoint", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument(TRUST_FLAG, action="store_true", help="load the checkpoint with torch.load(weights_only=False), "
+                                                          "running its pickle: only a file you trust (recorded)")
     a = ap.parse_args(argv)
     out = a.out or MODELS_DIR / f"{a.model}.onnx"
-    m, ck = load_checkpoint(a.model, a.checkpoint)
+    try:
+        m, ck = load_checkpoint(a.model, a.checkpoint, trust=a.trust_checkpoint)
+    except ConfbenchError as exc:
+        print(f"export: error: {exc}", file=sys.stderr)
+        return 1
     export_model(m, a.model, out)
-    side = write_sidecar(a.model, out, ck)
+    side = write_sidecar(a.model, out, ck, trust=a.trust_checkpoint)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, sha256 {side['sha256'][:16]}..., "
           f"{side['iterations']} iterations)")
     return 0

@@ -50,6 +50,9 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from confbench.errors import TRUST_FLAG, ConfbenchError
+from confbench.io.checkpoint import load_checkpoint
+
 ROOT = Path(__file__).resolve().parents[1]
 CACHE_DIR = ROOT / "baselines" / "data_cache"
 CKPT_DIR = ROOT / "baselines" / "checkpoints"
@@ -205,8 +208,11 @@ def load_training_data(shared: Optional[Path] = None, maxdisp: float = MAXDISP,
 # ----------------------------------------------------------------------------- training
 def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool = False,
           pixels: int = PIXELS_PER_ITER, shared: Optional[Path] = None, max_iters: Optional[int] = None,
-          feature_scale: float = FEATURE_SCALE):
+          feature_scale: float = FEATURE_SCALE, trust: bool = False):
     """Train for ``minutes`` of wall time (resuming ``ckpt`` unless ``fresh``); saves every 30 s.
+
+    The checkpoint resumed is read without running code from it unless ``trust``
+    (``--trust-checkpoint``, then recorded as ``config["trusted_checkpoint"]``).
 
     ``feature_scale`` preconditions the first layer: SEDNet's features
     ((a - b) / maxdisp)^2 are ~1e-5 for 1-px disagreements, so the network is
@@ -222,8 +228,10 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
     state = {"iteration": 0, "history": [], "seconds": 0.0}
     rng = np.random.default_rng(SEED)
     torch.manual_seed(SEED)
+    trusted = bool(trust)
     if ckpt.exists() and not fresh:
-        ck = torch.load(ckpt, map_location="cpu", weights_only=False)
+        ck = load_checkpoint(ckpt, trust=trust, backend="torch")
+        trusted = trusted or bool(ck["config"].get("trusted_checkpoint"))
         feature_scale = ck["config"].get("feature_scale", 1.0)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
@@ -248,7 +256,7 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "state": state,
                     "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                     "config": {"lr": lr, "pixels": pixels, "maxdisp": MAXDISP, "input": how,
-                               "feature_scale": float(feature_scale),
+                               "feature_scale": float(feature_scale), "trusted_checkpoint": trusted,
                                "frames": [d["name"] for d in data]}}, tmp)
         tmp.replace(ckpt)
 
@@ -342,10 +350,10 @@ def onnx_from_state(state_dict: dict, path: Path, opset: int = 17) -> None:
     onnx.save(model, str(path))
 
 
-def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
-    """Export the checkpoint to ONNX plus a JSON sidecar; returns the sidecar dict."""
-    torch = _torch()
-    ck = torch.load(ckpt, map_location="cpu", weights_only=False)
+def export(ckpt: Path = CKPT, out: Path = MODEL_OUT, trust: bool = False) -> dict:
+    """Export the checkpoint to ONNX plus a JSON sidecar; returns the sidecar dict. The checkpoint
+    is read without running code from it unless ``trust`` (recorded as ``checkpoint_trusted``)."""
+    ck = load_checkpoint(ckpt, trust=trust, backend="torch")
     onnx_from_state(fold_feature_scale(ck["model"], ck["config"].get("feature_scale", 1.0)), out)
     sha = hashlib.sha256(out.read_bytes()).hexdigest()
     st, cfg = ck["state"], ck["config"]
@@ -380,6 +388,7 @@ def export(ckpt: Path = CKPT, out: Path = MODEL_OUT) -> dict:
                      f"frame per iteration, "
                      f"torch.set_num_threads(1), seed {SEED}",
         "feature_scale": cfg.get("feature_scale", 1.0),
+        "checkpoint_trusted": bool(trust or cfg.get("trusted_checkpoint")),
         "feature_scale_note": "trained on features * feature_scale; folded into fc1.weight at export, "
                               "so the ONNX model takes SEDNet's unscaled features",
         "iterations": st["iteration"],
@@ -473,16 +482,24 @@ def main(argv=None) -> int:
     e = sub.add_parser("export", help="export the checkpoint to ONNX + JSON sidecar")
     e.add_argument("--ckpt", type=Path, default=CKPT)
     e.add_argument("--out", type=Path, default=MODEL_OUT)
+    for p in (t, e):
+        p.add_argument(TRUST_FLAG, action="store_true", help="load --ckpt with torch.load(weights_only=False), "
+                                                             "running its pickle: only a file you trust (recorded)")
     v = sub.add_parser("evaluate", help="AUC of the exported head on training and KITTI frames")
     v.add_argument("--model", type=Path, default=MODEL_OUT)
     v.add_argument("--shared", type=Path, default=None)
     a = ap.parse_args(argv)
-    if a.cmd == "train":
-        train(a.minutes, lr=a.lr, ckpt=a.ckpt, fresh=a.fresh, pixels=a.pixels, shared=a.shared)
-    elif a.cmd == "export":
-        export(a.ckpt, a.out)
-    else:
-        evaluate(a.model, a.shared)
+    try:
+        if a.cmd == "train":
+            train(a.minutes, lr=a.lr, ckpt=a.ckpt, fresh=a.fresh, pixels=a.pixels, shared=a.shared,
+                  trust=a.trust_checkpoint)
+        elif a.cmd == "export":
+            export(a.ckpt, a.out, trust=a.trust_checkpoint)
+        else:
+            evaluate(a.model, a.shared)
+    except ConfbenchError as exc:
+        print(f"sednet_head: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -41,6 +41,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from confbench.errors import TRUST_FLAG, ConfbenchError
+from confbench.io.checkpoint import load_checkpoint
+
 from . import data as D
 from .models import CCNN, LGC, OTB
 
@@ -124,7 +127,7 @@ class Patches:
         return _t(x), _t(self.labels[idx].reshape(n, 1, 1, 1))
 
 
-def _make(name, ccnn_path=None):
+def _make(name, ccnn_path=None, trust: bool = False):
     if name == "ccnn":
         m = CCNN()
         return m, {"main": torch.optim.Adam(m.parameters(), lr=1e-3)}
@@ -133,7 +136,7 @@ def _make(name, ccnn_path=None):
         return m, {"main": torch.optim.Adam(m.parameters(), lr=1e-4)}
     m = LGC()
     if ccnn_path:
-        ck = torch.load(ccnn_path, map_location="cpu", weights_only=False)
+        ck = load_checkpoint(ccnn_path, trust=trust, backend="torch")
         m.local.load_state_dict(ck["state"])
     return m, {"confnet": torch.optim.Adam(m.glob.parameters(), lr=1e-4),
                "fusion": torch.optim.Adam(m.fusion.parameters(), lr=1e-4)}
@@ -156,6 +159,9 @@ def main(argv=None):
     ap.add_argument("--save-every", type=float, default=120.0, help="seconds")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(TRUST_FLAG, action="store_true",
+                    help="load --ccnn and the checkpoint resumed with torch.load(weights_only=False), running "
+                         "their pickles: only files you trust (recorded in the checkpoint's meta)")
     a = ap.parse_args(argv)
     if a.schedule == "official":
         if a.model != "ccnn":
@@ -169,10 +175,14 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
 
-    model, opts = _make(a.model, a.ccnn)
+    try:
+        model, opts = _make(a.model, a.ccnn, a.trust_checkpoint)
+        ck = load_checkpoint(a.out, trust=a.trust_checkpoint, backend="torch") if a.out.exists() else None
+    except ConfbenchError as exc:
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 1
     state = {"iteration": 0, "elapsed_s": 0.0, "losses": [], "stage_iters": {}}
-    if a.out.exists():
-        ck = torch.load(a.out, map_location="cpu", weights_only=False)
+    if ck is not None:
         model.load_state_dict(ck["state"])
         for k, o in opts.items():
             o.load_state_dict(ck["opts"][k])
@@ -205,7 +215,8 @@ def main(argv=None):
 
     meta = {"model": a.model, "frames": [f.name for f in frames], "sgbm": D.SGBM_PARAMS,
             "ndisp": {f.name: f.ndisp for f in frames}, "excluded": D.EXCLUDED,
-            "target_iterations": a.iterations, "lr_drop_at": a.lr_drop_at}
+            "target_iterations": a.iterations, "lr_drop_at": a.lr_drop_at,
+            "trusted_checkpoints": bool(a.trust_checkpoint) or bool((ck or {}).get("meta", {}).get("trusted_checkpoints"))}
 
     def save():
         tmp = a.out.with_suffix(".tmp")

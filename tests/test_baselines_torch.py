@@ -11,6 +11,7 @@ pytest.importorskip("onnx")
 
 from baselines import data as D  # noqa: E402  (TRAIN_FRAMES)
 from baselines.models import CCNN, LGC, OTB, ConfNet  # noqa: E402
+from confbench.io.checkpoint import load_checkpoint  # noqa: E402
 
 from conftest import need_shared  # noqa: E402
 
@@ -78,10 +79,10 @@ def test_training_resumes(tmp_path):
 
     out = tmp_path / "c.pt"
     main(["ccnn", "--out", str(out), "--minutes", "0.02", "--save-every", "1"])
-    ck = torch.load(out, weights_only=False)
+    ck = load_checkpoint(out, backend="torch")  # the training layout loads without trust
     it1, el1 = ck["train"]["iteration"], ck["train"]["elapsed_s"]
     assert it1 > 0 and el1 >= 1.2
     main(["ccnn", "--out", str(out), "--minutes", "0.04"])
-    ck2 = torch.load(out, weights_only=False)
+    ck2 = load_checkpoint(out, backend="torch")
     assert ck2["train"]["iteration"] > it1 and ck2["train"]["elapsed_s"] >= 2.4
     assert ck2["meta"]["frames"] == [f"{a}/{b}" for a, b in D.TRAIN_FRAMES]

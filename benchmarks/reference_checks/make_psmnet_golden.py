@@ -23,13 +23,14 @@ sys.path.insert(0, str(ROOT))
 from baselines.psmnet import PSMNetWithConfidence, distribution_stats, load_psmnet, normalise, pad_for_psmnet, predict_torch  # noqa: E402
 
 from confbench.datasets.sample import render_scene  # noqa: E402
+from confbench.io.checkpoint import load_checkpoint  # noqa: E402
 
 GOLD = ROOT / "tests" / "golden" / "psmnet_torch"
 ckpt = Path(sys.argv[1] if len(sys.argv) > 1 else ROOT.parent / "shared/models/psmnet-kitti2015/pretrained_model_KITTI2015.tar")
 torch.set_num_threads(2)
 s = render_scene("planes", seed=5, shape=(128, 256))
 left, right = s["left"], s["right"]
-ck = torch.load(str(ckpt), map_location="cpu", weights_only=False)
+ck = load_checkpoint(ckpt, backend="torch")  # no code from the file runs (issue #38)
 net = load_psmnet(ck, align_corners=True)
 L, top = pad_for_psmnet(normalise(left))
 R, _ = pad_for_psmnet(normalise(right))
