@@ -379,11 +379,11 @@ def bias_report(checkpoint, kitti_root, frame_id: str = "000046_10", threads: in
     from confbench.io.disparity import read_disparity
     from confbench.io.images import read_image
 
+    ck = load_checkpoint(checkpoint, trust=trust, backend="torch")
     root = Path(kitti_root) / "training"
     left = read_image(root / "image_2" / f"{frame_id}.png")
     right = read_image(root / "image_3" / f"{frame_id}.png")
     gt = read_disparity(root / "disp_occ_0" / f"{frame_id}.png", fmt="kitti")
-    ck = load_checkpoint(checkpoint, trust=trust, backend="torch")
     ok = np.isfinite(gt) & (gt > 0)
     rows = []
     for ac in (True, False):

@@ -222,6 +222,7 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
     """
     torch = _torch()
     torch.set_num_threads(1)
+    ck = load_checkpoint(ckpt, trust=trust, backend="torch") if ckpt.exists() and not fresh else None
     data, how = load_training_data(shared)
     model = build_model()
     opt = torch.optim.Adam(model.parameters(), lr=lr)
@@ -229,8 +230,7 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
     rng = np.random.default_rng(SEED)
     torch.manual_seed(SEED)
     trusted = bool(trust)
-    if ckpt.exists() and not fresh:
-        ck = load_checkpoint(ckpt, trust=trust, backend="torch")
+    if ck is not None:
         trusted = trusted or bool(ck["config"].get("trusted_checkpoint"))
         feature_scale = ck["config"].get("feature_scale", 1.0)
         model.load_state_dict(ck["model"])

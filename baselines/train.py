@@ -172,15 +172,14 @@ def main(argv=None):
         ap.error("give --minutes, --iterations or --schedule")
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
-    signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGINT, _on_signal)
-
     try:
         model, opts = _make(a.model, a.ccnn, a.trust_checkpoint)
         ck = load_checkpoint(a.out, trust=a.trust_checkpoint, backend="torch") if a.out.exists() else None
     except ConfbenchError as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 1
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
     state = {"iteration": 0, "elapsed_s": 0.0, "losses": [], "stage_iters": {}}
     if ck is not None:
         model.load_state_dict(ck["state"])

@@ -59,7 +59,10 @@ def load_checkpoint(path, trust: bool = False, backend: str = "auto"):
     torch = (_torch_or_none("torch", path, f"{TRUST_FLAG} (torch.load with weights_only=False)") if trust
              else _torch_or_none(backend, path))
     if trust:
-        return torch.load(str(path), map_location="cpu", weights_only=False)
+        try:
+            return torch.load(str(path), map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise FormatError(path, f"torch.load(weights_only=False) could not read it ({_last_line(exc)})") from None
     check_torch_file(path)
     if torch is None:
         return read_torch_file(path)
@@ -67,9 +70,13 @@ def load_checkpoint(path, trust: bool = False, backend: str = "auto"):
         with torch.serialization.safe_globals(list(SAFE_GLOBALS)):
             return torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch's own checks disagreeing with ours: say so, never load anyway
-        last = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise FormatError(path, f"torch.load(weights_only=True) refused it ({last[:200]}); "
+        raise FormatError(path, f"torch.load(weights_only=True) refused it ({_last_line(exc)}); "
                                 f"if you trust this file, rerun with {TRUST_FLAG}") from None
+
+
+def _last_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return (text.splitlines()[-1] if text else type(exc).__name__)[:200]
 
 
 def load_record(path, trust: bool) -> dict:
