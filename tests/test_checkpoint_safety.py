@@ -8,6 +8,7 @@ without torch (files built with ``pickle`` / ``zipfile`` only, torch hidden), th
 with ``pytest.importorskip("torch")``. Known layouts load without trust and to the same numbers.
 """
 import argparse
+import ast
 import json
 import sys
 
@@ -280,3 +281,53 @@ def test_known_layouts_load_without_trust_to_the_same_numbers(tmp_path):
     assert list(a) == list(b) and len(a) > 400
     for k in b:
         np.testing.assert_array_equal(a[k], b[k].numpy(), err_msg=k)
+
+
+# --------------------------------------------------------------------------- every reader parses
+
+#: where a call that can run a file's code may appear, and why it is safe there
+ALLOWED_CALLS = {
+    ("torch.load", "confbench/io/checkpoint.py"): "the one loader: weights_only=True after the allow-list scan, "
+                                                  "weights_only=False only with --trust-checkpoint",
+    ("pickle.Unpickler", "confbench/io/torchfile.py"): "subclassed with an allow-list find_class",
+    ("pickle.loads", "confbench/run/driver.py"): "round-trips the process's own method objects (picklable?)",
+}
+UNSAFE = {"torch.load", "pickle.load", "pickle.loads", "pickle.Unpickler", "yaml.load", "yaml.unsafe_load",
+          "marshal.load", "marshal.loads", "shelve.open", "dill.load", "dill.loads", "joblib.load", "eval", "exec",
+          "register_custom_ops_library"}
+
+
+def _calls(path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Call):
+            f = node.func
+            if isinstance(f, ast.Name):
+                yield f.id, node
+            elif isinstance(f, ast.Attribute):
+                yield (f"{f.value.id}.{f.attr}" if isinstance(f.value, ast.Name) else f"<expr>.{f.attr}"), node
+        elif isinstance(node, ast.ClassDef):
+            for b in node.bases:
+                if isinstance(b, ast.Attribute) and isinstance(b.value, ast.Name):
+                    yield f"{b.value.id}.{b.attr}", node
+
+
+def test_no_reader_unpickles_evaluates_or_loads_numpy_pickles():
+    """Source scan of confbench/, baselines/ and benchmarks/: the calls that could run a file's code
+    appear only where :data:`ALLOWED_CALLS` says, and no ``np.load`` turns ``allow_pickle`` on."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    found, pickled_numpy = set(), []
+    for top in ("confbench", "baselines", "benchmarks"):
+        for p in sorted((root / top).rglob("*.py")):
+            rel = p.relative_to(root).as_posix()
+            for name, node in _calls(p):
+                if name in UNSAFE or name.endswith(".register_custom_ops_library"):
+                    found.add((name, rel))
+                if name in ("np.load", "numpy.load"):
+                    for kw in node.keywords:
+                        if kw.arg == "allow_pickle" and not (isinstance(kw.value, ast.Constant) and kw.value.value is False):
+                            pickled_numpy.append(f"{rel}:{node.lineno}")
+    assert found <= set(ALLOWED_CALLS), sorted(found - set(ALLOWED_CALLS))
+    assert set(ALLOWED_CALLS) <= found, f"stale entries: {sorted(set(ALLOWED_CALLS) - found)}"
+    assert not pickled_numpy, pickled_numpy
