@@ -8,7 +8,9 @@ target and ``os.replace`` it.
 Modules: :mod:`.pfm` (PFM), :mod:`.png` (KITTI uint16 and scaled integer
 PNG/TIFF), :mod:`.arrays` (npy/npz/float TIFF), :mod:`.images` (RGB images),
 :mod:`.masks` (bool masks), :mod:`.disparity` (format dispatch + disparity
-conventions), :mod:`.files` (whole-file reads, atomic writes, scale checks).
+conventions), :mod:`.files` (whole-file reads, atomic writes, scale checks),
+:mod:`.checkpoint` (the one loader of torch files: nothing in them runs unless trusted) and
+:mod:`.torchfile` (its torch-free, allow-listed reader); these two are imported where used.
 """
 from __future__ import annotations
 

@@ -24,7 +24,7 @@ import pickle
 import zipfile
 from collections import OrderedDict
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict
 
 import numpy as np
 
@@ -272,11 +272,3 @@ def check_torch_file(path) -> None:
     for one whose pickles ask only for :data:`ALLOWED` names."""
     _read(path, with_data=False)
 
-
-def unsafe_global(path) -> Optional[str]:
-    """The first global outside :data:`ALLOWED` that ``path``'s pickles ask for, else ``None``."""
-    try:
-        check_torch_file(path)
-    except UnsafeFileError as exc:
-        return exc.wanted
-    return None
