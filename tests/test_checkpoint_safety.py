@@ -122,6 +122,14 @@ def test_reader_checks_views_and_refuses_state_on_its_stand_ins(tmp_path):
 
 # --------------------------------------------------------------------------- with torch
 
+def _torch():
+    return pytest.importorskip("torch", reason=(
+        "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; "
+        "without it the torch-free reader's refusals and the installed sednet conversion are covered above "
+        "(test_torch_free_reader_refuses_before_the_file_is_created, test_installed_convert_sednet_*); the "
+        "baselines' loaders need torch to run at all"))
+
+
 def _evil_torch(torch, tmp_path, container):
     """``container``: "zip" / "legacy" (written by torch.save) or "pickle" (a plain pickle)."""
     evil, target = tmp_path / f"evil-{container}.pth", tmp_path / "CREATED"
@@ -169,7 +177,7 @@ LOADERS = ["sednet-module", "sednet-installed", "psmnet", "psmnet-bias", "export
 @pytest.mark.parametrize("container", ["zip", "legacy", "pickle"])
 @pytest.mark.parametrize("loader", LOADERS)
 def test_every_loader_refuses_a_file_that_runs_code(tmp_path, capsys, loader, container):
-    torch = pytest.importorskip("torch")
+    torch = _torch()
     evil, target = _evil_torch(torch, tmp_path, container)
     assert _run(loader, evil, tmp_path) == 1
     _one_refusal_line(capsys.readouterr().err, evil)
@@ -179,7 +187,7 @@ def test_every_loader_refuses_a_file_that_runs_code(tmp_path, capsys, loader, co
 
 @pytest.mark.parametrize("container", ["zip", "legacy", "pickle"])
 def test_trust_flag_loads_the_file_it_names(tmp_path, container):
-    torch = pytest.importorskip("torch")
+    torch = _torch()
     evil, target = _evil_torch(torch, tmp_path, container)
     for backend in ("torch", "numpy", "auto"):
         with pytest.raises(UnsafeFileError):
@@ -200,7 +208,7 @@ def _with_namespace(torch, path, obj):
 
 
 def test_sednet_outputs_trusted_through_both_commands_are_recorded(tmp_path, capsys):
-    torch = pytest.importorskip("torch")
+    torch = _torch()
     from baselines.sednet_pth_to_npy import main
 
     maps = _maps(2, 5, 7)
@@ -220,7 +228,7 @@ def test_sednet_outputs_trusted_through_both_commands_are_recorded(tmp_path, cap
 
 
 def test_psmnet_export_train_and_sednet_head_trusted_are_recorded(tmp_path, capsys):
-    torch = pytest.importorskip("torch")
+    torch = _torch()
     pytest.importorskip("onnx")
     from baselines import export, psmnet, sednet_head, train
     from baselines.models import CCNN
@@ -258,7 +266,7 @@ def test_psmnet_export_train_and_sednet_head_trusted_are_recorded(tmp_path, caps
 def test_known_layouts_load_without_trust_to_the_same_numbers(tmp_path):
     """The helper's zip and torch.save's files read by torch (weights only) and by the torch-free
     reader give the same values; so does the authors' PSMNet checkpoint (legacy container)."""
-    torch = pytest.importorskip("torch")
+    torch = _torch()
     maps = _maps(3)
     write_torch_zip(tmp_path / "h.pth", {"uncert_est": [maps[:2], maps[2:]]})
     by_torch = torch.load(tmp_path / "h.pth", weights_only=True)["uncert_est"]
