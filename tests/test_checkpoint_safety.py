@@ -339,3 +339,19 @@ def test_no_reader_unpickles_evaluates_or_loads_numpy_pickles():
     assert found <= set(ALLOWED_CALLS), sorted(found - set(ALLOWED_CALLS))
     assert set(ALLOWED_CALLS) <= found, f"stale entries: {sorted(set(ALLOWED_CALLS) - found)}"
     assert not pickled_numpy, pickled_numpy
+
+
+def test_psmnet_checkpoint_through_the_safe_loader_gives_the_committed_golden():
+    """The authors' checkpoint, read by load_psmnet (now through load_checkpoint, weights only),
+    predicts the committed torch golden (tests/golden/psmnet_torch) with both align_corners."""
+    _torch()
+    if not PSMNET.is_file():
+        pytest.skip(f"the PSMNet checkpoint is not here: {PSMNET}")
+    from pathlib import Path
+
+    from baselines.psmnet import load_psmnet, predict_torch
+
+    g = np.load(Path(__file__).resolve().parent / "golden" / "psmnet_torch" / "golden.npz")
+    for align_corners, key in ((True, "torch_disparity"), (False, "wrong_disparity")):
+        d = predict_torch(load_psmnet(PSMNET, align_corners=align_corners), g["left"], g["right"], threads=1)
+        np.testing.assert_allclose(d, g[key], atol=1e-4, rtol=0, err_msg=key)
