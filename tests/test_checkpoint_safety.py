@@ -110,8 +110,12 @@ def test_reader_checks_views_and_refuses_state_on_its_stand_ins(tmp_path):
     write_torch_zip(tmp_path / "view.pth", {"u": [_maps(1)]}, stride=[80, 100, 1])  # row stride past the storage
     with pytest.raises(FormatError, match="reaches element"):
         read_torch_file(tmp_path / "view.pth")
-    from helpers.torchzip import _zip
+    from helpers.torchzip import _tensor, _zip
 
+    a = _maps(1)
+    _zip(tmp_path / "short.pth", b"\x80\x02" + _tensor("0", a) + b".", [("0", a.tobytes()[:8])])
+    with pytest.raises(FormatError, match="holds 8 bytes"):
+        read_torch_file(tmp_path / "short.pth")
     _zip(tmp_path / "build.pth", b"\x80\x02ctorch\nFloatStorage\n}b.")   # BUILD on a storage type
     with pytest.raises(FormatError, match="set the state"):
         read_torch_file(tmp_path / "build.pth")

@@ -20,6 +20,7 @@ themselves. bfloat16 and complex storages, and the storage views of torch < 0.4,
 """
 from __future__ import annotations
 
+import os
 import pickle
 import zipfile
 from collections import OrderedDict
@@ -169,7 +170,8 @@ def _read_zip(path, zf: zipfile.ZipFile, with_data: bool):
         member = f"{prefix}data/{key}"
         if member not in names:
             raise FormatError(path, f"storage '{key}' is missing from the archive")
-        raw = zf.read(member)
+        with zf.open(member) as fh:  # no more than the storage's own size is decompressed
+            raw = fh.read(st.numel * st.dtype.itemsize)
         arrays[key] = _flat(path, key, raw, st, order)
     return obj, arrays
 
@@ -196,6 +198,7 @@ def _read_legacy(path, fh, with_data: bool):
     if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
         raise FormatError(path, "malformed legacy storage key list")
     order = "little" if not isinstance(info, dict) or info.get("little_endian", True) else "big"
+    size = os.fstat(fh.fileno()).st_size
     arrays = {}
     for key in keys:
         st = storages.get(key)
@@ -204,7 +207,10 @@ def _read_legacy(path, fh, with_data: bool):
         count = int.from_bytes(fh.read(8), order)
         if count != st.numel:
             raise FormatError(path, f"storage '{key}' holds {count} elements, {st.numel} expected")
-        arrays[key] = _flat(path, key, fh.read(st.numel * st.dtype.itemsize), st, order)
+        need, left = st.numel * st.dtype.itemsize, size - fh.tell()
+        if need > left:  # checked before reading: a forged count must not allocate
+            raise FormatError(path, f"storage '{key}' needs {need} bytes, the file has {left} left")
+        arrays[key] = _flat(path, key, fh.read(need), st, order)
     return obj, arrays
 
 
