@@ -119,6 +119,9 @@ def test_reader_checks_views_and_refuses_state_on_its_stand_ins(tmp_path):
     _zip(tmp_path / "build.pth", b"\x80\x02ctorch\nFloatStorage\n}b.")   # BUILD on a storage type
     with pytest.raises(FormatError, match="set the state"):
         read_torch_file(tmp_path / "build.pth")
+    (tmp_path / "forged.pth").write_bytes(b"\x80\x05\x96" + (1 << 40).to_bytes(8, "little") + b"x.")
+    with pytest.raises(FormatError, match="bytearray8"):   # a 1 TiB bytearray announced: never allocated
+        read_torch_file(tmp_path / "forged.pth")
     (tmp_path / "junk.pth").write_bytes(b"not a torch file")
     with pytest.raises(FormatError, match="not a readable torch file"):
         read_torch_file(tmp_path / "junk.pth")
@@ -359,3 +362,30 @@ def test_psmnet_checkpoint_through_the_safe_loader_gives_the_committed_golden():
     for align_corners, key in ((True, "torch_disparity"), (False, "wrong_disparity")):
         d = predict_torch(load_psmnet(PSMNET, align_corners=align_corners), g["left"], g["right"], threads=1)
         np.testing.assert_allclose(d, g[key], atol=1e-4, rtol=0, err_msg=key)
+
+
+@pytest.mark.parametrize("container", ["zip", "pickle"])
+def test_mutated_files_give_confbench_errors_only(tmp_path, container):
+    """confbench.io's contract for bad bytes: 300 byte-flipped / truncated copies of a valid file
+    (zip: the helper's; pickle: a protocol-2 pickle of plain data) are read or refused with a
+    FormatError (UnsafeFileError included), never another exception, and never run anything."""
+    import pickle
+
+    src = tmp_path / "ok.pth"
+    if container == "zip":
+        write_torch_zip(src, {"uncert_est": [_maps(2, 4, 5)], "disp_est": [_maps(1, 4, 5)]})
+    else:
+        src.write_bytes(pickle.dumps({"a": [1, 2.5, "x", (3, b"y")]}, protocol=2))
+    raw, rng = src.read_bytes(), np.random.default_rng(0)
+    for i in range(300):
+        b = bytearray(raw)
+        for j in rng.integers(0, len(b), rng.integers(1, 6)):
+            b[j] = int(rng.integers(0, 256))
+        if i % 5 == 0:
+            b = b[: int(rng.integers(1, len(b)))]
+        p = tmp_path / f"m{i}.pth"
+        p.write_bytes(bytes(b))
+        try:
+            read_torch_file(p)
+        except FormatError:
+            pass

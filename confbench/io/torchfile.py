@@ -20,9 +20,11 @@ themselves. bfloat16 and complex storages, and the storage views of torch < 0.4,
 """
 from __future__ import annotations
 
-import os
+import io
 import pickle
+import pickletools
 import zipfile
+import zlib
 from collections import OrderedDict
 from pathlib import Path
 from typing import Dict
@@ -30,12 +32,14 @@ from typing import Dict
 import numpy as np
 
 from ..errors import FormatError, UnsafeFileError
+from .files import read_bytes
 
 #: torch's typed storage class name -> NumPy dtype (little-endian; swapped for big-endian files)
 STORAGE_DTYPES = {"FloatStorage": "<f4", "DoubleStorage": "<f8", "HalfStorage": "<f2", "LongStorage": "<i8",
                   "IntStorage": "<i4", "ShortStorage": "<i2", "CharStorage": "<i1", "ByteStorage": "<u1",
                   "BoolStorage": "<b1"}
 LEGACY_MAGIC = 0x1950A86A20F9469CFC6C
+_MAX_PICKLE = 1 << 30
 LEGACY_PROTOCOL = 1001
 
 
@@ -141,8 +145,15 @@ class _Unpickler(pickle.Unpickler):
         return self._storages.setdefault(key, _Storage(key, typ.dtype, numel))
 
 
-def _load(fh, path, storages):
+def _load(fh: io.BytesIO, path, storages):
+    """One pickle from ``fh``: first walked opcode by opcode (``pickletools.genops`` builds
+    nothing and checks each declared length against the bytes present, so a forged length cannot
+    make the unpickler allocate it), then unpickled with the allow-list."""
+    start = fh.tell()
     try:
+        for _ in pickletools.genops(fh):
+            pass
+        fh.seek(start)
         return _Unpickler(fh, path, storages).load()
     except (UnsafeFileError, FormatError):
         raise
@@ -159,8 +170,10 @@ def _archive(path, zf: zipfile.ZipFile):
 
 def _read_zip(path, zf: zipfile.ZipFile, with_data: bool):
     prefix, storages = _archive(path, zf), {}
-    with zf.open(prefix + "data.pkl") as fh:
-        obj = _load(fh, path, storages)
+    info = zf.getinfo(prefix + "data.pkl")
+    if info.file_size > _MAX_PICKLE:
+        raise FormatError(path, f"data.pkl is {info.file_size} bytes, over the {_MAX_PICKLE}-byte limit")
+    obj = _load(io.BytesIO(zf.read(info)), path, storages)
     if not with_data:
         return obj, {}
     names = set(zf.namelist())
@@ -198,7 +211,7 @@ def _read_legacy(path, fh, with_data: bool):
     if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
         raise FormatError(path, "malformed legacy storage key list")
     order = "little" if not isinstance(info, dict) or info.get("little_endian", True) else "big"
-    size = os.fstat(fh.fileno()).st_size
+    size = len(fh.getbuffer())
     arrays = {}
     for key in keys:
         st = storages.get(key)
@@ -237,6 +250,10 @@ def _resolve(obj, arrays, memo):
     return out
 
 
+#: what the zip module raises for a damaged or unsupported archive (encrypted: RuntimeError)
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, ValueError, RuntimeError)
+
+
 def _read(path, with_data: bool):
     p = Path(path)
     try:
@@ -244,18 +261,15 @@ def _read(path, with_data: bool):
     except OSError as exc:
         raise FormatError(p, f"cannot read the file ({exc.strerror or exc})") from None
     with fh:
-        if zipfile.is_zipfile(fh):
-            fh.seek(0)
-            try:
-                zf = zipfile.ZipFile(fh)
-            except zipfile.BadZipFile as exc:
-                raise FormatError(p, f"a damaged zip ({exc})") from None
-            with zf:
-                obj, arrays = _read_zip(p, zf, with_data)
-        else:
-            fh.seek(0)
-            obj, arrays = _read_legacy(p, fh, with_data)
-    return obj, arrays
+        try:
+            is_zip = zipfile.is_zipfile(fh)
+            if is_zip:
+                fh.seek(0)
+                with zipfile.ZipFile(fh) as zf:
+                    return _read_zip(p, zf, with_data)
+        except _ZIP_ERRORS as exc:
+            raise FormatError(p, f"a damaged zip ({type(exc).__name__}: {str(exc)[:160]})") from None
+    return _read_legacy(p, io.BytesIO(read_bytes(p)), with_data)
 
 
 def read_torch_file(path):
