@@ -389,3 +389,24 @@ def test_mutated_files_give_confbench_errors_only(tmp_path, container):
             read_torch_file(p)
         except FormatError:
             pass
+
+
+def test_every_element_type_reads_as_torch_reads_it_or_says_torch_is_needed(tmp_path):
+    """Typed storages (float16/32/64, ints, bool, complex, bfloat16 -> float32 exactly) and the
+    untyped storage + dtype layout of torch 2 (uint16/32): the torch-free reader equals torch's
+    weights-only load; float8 (no NumPy type) is a one-line FormatError without torch, read with it."""
+    torch = _torch()
+    x = torch.randn(3, 4, generator=torch.Generator().manual_seed(0))
+    obj = {"f16": x.half(), "f64": x.double().t(), "i8": (x * 9).to(torch.int8), "b": x > 0,
+           "c64": torch.complex(x, -x), "bf16": x.bfloat16().t(), "u16": (x.abs() * 99).to(torch.uint16),
+           "u32": (x.abs() * 99).to(torch.uint32)[1:]}
+    torch.save(obj, tmp_path / "t.pth")
+    a, b = load_checkpoint(tmp_path / "t.pth", backend="numpy"), load_checkpoint(tmp_path / "t.pth", backend="torch")
+    for k in obj:
+        ref = b[k].float().numpy() if k == "bf16" else b[k].numpy()
+        assert a[k].dtype == ref.dtype and a[k].shape == ref.shape, k
+        np.testing.assert_array_equal(a[k], ref, err_msg=k)
+    torch.save({"f8": torch.zeros(2, dtype=torch.float8_e4m3fn)}, tmp_path / "f8.pth")
+    with pytest.raises(FormatError, match="float8_e4m3fn has no NumPy equivalent; install torch"):
+        load_checkpoint(tmp_path / "f8.pth", backend="numpy")
+    assert load_checkpoint(tmp_path / "f8.pth", backend="torch")["f8"].dtype == torch.float8_e4m3fn
