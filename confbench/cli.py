@@ -39,9 +39,14 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g.add_argument("--limit", type=int, default=None, help="evaluate only the first N frames")
     g.add_argument("--inputs", default=None, help="built-in input disparity sources, comma-separated, or 'none' "
                                                   "(default: sgbm,bm; none when --pred is given)")
-    g.add_argument("--pred", action="append", default=[], metavar="NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate]",
+    g.add_argument("--pred", action="append", default=[],
+                   metavar="NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate][:pattern=P][:crop=C]",
                    help="a folder of predicted disparities to evaluate as input NAME (repeatable); options after "
-                        "the folder apply to this input only")
+                        "the folder apply to this input only: fmt (auto, pfm, kitti, png, npy), scale, invalid "
+                        "(raw value meaning no disparity), negate, pattern (file name per frame with the "
+                        "placeholders {id} = frame id, {scene} = its last part, {res} = MiddEval3 resolution, "
+                        "e.g. pattern={id}_pred.png), crop (undo a network's padding: auto, top-right, split, "
+                        "split-bottom, bottom-right); docs/data.md")
     g.add_argument("--pred-right", action="append", default=[], metavar="NAME=DIR",
                    help="right-view disparities of input NAME (so left-right measures such as lrc run on it)")
     g.add_argument("--pred-format", default=None, help="format of every --pred: auto, pfm, kitti, png, npy")
@@ -67,21 +72,33 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
                    help="exit 0 although some method failed on some frame (failures listed in the table footer)")
     pr = p.add_argument_group("protocol")
     pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi, laf")
-    pr.add_argument("--pooling", choices=["pooled", "per-image"], default=None)
-    pr.add_argument("--ties", choices=["exact", "sort", "numpy-argsort"], default=None)
-    pr.add_argument("--mask", choices=["all", "noc"], default=None)
-    pr.add_argument("--max-disp", type=float, default=None)
-    pr.add_argument("--holes", choices=["intersect", "fill", "zero"], default=None)
+    pr.add_argument("--pooling", choices=["pooled", "per-image"], default=None,
+                    help="pooled: one curve over all pixels of a dataset; per-image: the mean of per-frame AUCs "
+                         "(default: the protocol's)")
+    pr.add_argument("--ties", choices=["exact", "sort", "numpy-argsort"], default=None,
+                    help="tied confidences: exact = expected value over tie orders, sort = pixel order, "
+                         "numpy-argsort = SEDNet's script's order (default: the protocol's; sednet: numpy-argsort)")
+    pr.add_argument("--mask", choices=["all", "noc"], default=None,
+                    help="evaluated GT pixels: all, or non-occluded only where the dataset has the mask "
+                         "(default: all)")
+    pr.add_argument("--max-disp", type=float, default=None,
+                    help="evaluate only GT disparities below this (px; default: the protocol's, none for default)")
+    pr.add_argument("--holes", choices=["intersect", "fill", "zero"], default=None,
+                    help="input holes: intersect = evaluate where the input is valid (coverage reported), fill = "
+                         "KITTI devkit fill, zero = a hole is 0 px (default: the protocol's; intersect for default)")
     pr.add_argument("--metric", default=None,
                     help="error criteria, comma-separated: epe, bad<tau> (bad3, bad0.5), d1; the first is the "
                          "primary one (auc column), the others add auc_<name> columns, e.g. epe,bad3,d1")
-    pr.add_argument("--density-steps", type=int, default=None)
+    pr.add_argument("--density-steps", type=int, default=None,
+                    help="density points 0, 1/N, ..., 1 of the ROC curve (default: the protocol's, 20)")
     ex = p.add_argument_group("execution")
     ex.add_argument("--out", default=None, help="results folder (default: confbench-runs/<datasets>-<config hash>)")
     ex.add_argument("--force", action="store_true", help="recompute every result even where a stored one is current")
-    ex.add_argument("--executor", choices=["serial", "processes", "dask"], default="serial")
+    ex.add_argument("--executor", choices=["serial", "processes", "dask"], default="serial",
+                    help="where tasks run: this process, a local process pool, or a Dask cluster (default: serial)")
     ex.add_argument("--workers", type=int, default=None, help="workers for --executor processes/dask (setting it alone implies processes)")
-    ex.add_argument("--threads-per-worker", type=int, default=1)
+    ex.add_argument("--threads-per-worker", type=int, default=1,
+                    help="threads each worker's numeric libraries use (numba, onnxruntime, OpenCV; default 1)")
     ex.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
     ex.add_argument("--allocator", choices=POLICIES, default="reuse",
                     help="reuse (default): the computing processes keep freed large blocks for the next frame "
@@ -94,7 +111,7 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
                     help="let timed calls overlap other tasks (faster with --workers; Table III then says its "
                          "times are not isolated). Default: no method is timed while another task computes")
     ex.add_argument("--cache-dir", default=None, help="where computed inputs/priors are cached (default: <out>/cache)")
-    ex.add_argument("--no-plots", action="store_true")
+    ex.add_argument("--no-plots", action="store_true", help="do not draw the ROC figure (plots/roc.png, .pdf)")
     ex.add_argument("--compare-paper", action="store_true", help="print the paper's published figures beside the tables")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -361,24 +378,30 @@ def _add_predict_args(parser) -> None:
     parser.add_argument("--onnx", required=True, help="the ONNX stereo network (left/right images in, disparity out)")
     parser.add_argument("--dataset", required=True, help="dataset adapter name (see `confbench datasets`)")
     parser.add_argument("--root", default=None, help="dataset root folder")
-    parser.add_argument("--split", default=None)
+    parser.add_argument("--split", default=None, help="dataset split, e.g. training, Q, H (default: the adapter's)")
     parser.add_argument("--out", required=True, help="output folder: <out>/<frame_id>.<fmt>")
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="generic")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="generic",
+                        help="the network family's input conventions (normalisation, padding, output; default generic)")
     parser.add_argument("--input-size", default=None, help="HxW the network is fed (dynamic models), e.g. 480x640")
-    parser.add_argument("--pad-multiple", type=int, default=None)
+    parser.add_argument("--pad-multiple", type=int, default=None,
+                        help="pad the images to a multiple of this (the output is cropped back; default: the preset's)")
     parser.add_argument("--fit", choices=["pad", "resize"], default=None,
                         help="fixed-size models: pad when the image fits, or always resize")
-    parser.add_argument("--normalize", choices=NORMALIZATIONS, default=None)
-    parser.add_argument("--channel-order", choices=["rgb", "bgr"], default=None)
-    parser.add_argument("--output-channel", type=int, default=None)
+    parser.add_argument("--normalize", choices=NORMALIZATIONS, default=None,
+                        help="input normalisation (default: the preset's)")
+    parser.add_argument("--channel-order", choices=["rgb", "bgr"], default=None,
+                        help="channel order the network expects (default: the preset's)")
+    parser.add_argument("--output-channel", type=int, default=None,
+                        help="which output of the network is the disparity (default: the preset's, 0)")
     parser.add_argument("--output-scale", type=float, default=None, help="multiply the raw output (-1: RAFT-style)")
     parser.add_argument("--init-model", default=None, help="CREStereo: the no-flow model for the half-size pass")
-    parser.add_argument("--format", dest="fmt", choices=sorted(OUT_FORMATS), default="pfm")
-    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--format", dest="fmt", choices=sorted(OUT_FORMATS), default="pfm",
+                        help="output file format (default pfm)")
+    parser.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
     parser.add_argument("--provider", action="append", default=None, help="onnxruntime execution provider (repeatable)")
     parser.add_argument("--overwrite", action="store_true", help="redo frames whose output exists")
     parser.add_argument("--skip-missing", action="store_true", help="use only the complete frames of the dataset")
-    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _parse_size(text) -> Optional[Tuple[int, int]]:
@@ -454,8 +477,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--compare-paper", action="store_true", help="put the paper's published figures beside, labelled")
     t.set_defaults(func=cmd_table)
     pl = sub.add_parser("plot", help="ROC and confidence-map figures from a results folder")
-    pl.add_argument("run")
-    pl.add_argument("--no-maps", action="store_true")
+    pl.add_argument("run", help="a results folder written by 'confbench run'")
+    pl.add_argument("--no-maps", action="store_true", help="only the ROC figure, no confidence-map figures")
     pl.add_argument("--plot-methods", default=None, help="methods to draw, comma-separated, e.g. ddcv,ccnn,otb")
     pl.add_argument("--per-frame", action="store_true", help="also one ROC figure per (dataset, input, frame)")
     pl.set_defaults(func=cmd_plot)
@@ -463,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_subcommands(sub)  # confbench compare RUN_A RUN_B ..., confbench report RUN
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
-    s.add_argument("run")
+    s.add_argument("run", help="a results folder written by 'confbench run'")
     s.add_argument("--workers", type=int, default=None,
                    help="pool the curves as a Dask job on a local cluster of N worker processes")
     s.add_argument("--scheduler", default=None, help="pool the curves on a running Dask cluster (tcp://HOST:8786)")
@@ -471,18 +494,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stored frames one worker reads per pass (Dask pooling; default 32)")
     s.set_defaults(func=cmd_summarize)
     m = sub.add_parser("methods", help="list confidence methods by family")
-    m.add_argument("--json", action="store_true")
+    m.add_argument("--json", action="store_true", help="every method's full record as JSON")
     m.add_argument("--markdown", action="store_true", help="the docs/methods.md page, generated from the registry")
     m.set_defaults(func=cmd_methods)
     d = sub.add_parser("datasets", help="list datasets, or check a layout")
-    d.add_argument("action", nargs="?", choices=["list", "check"], default="list")
-    d.add_argument("--dataset")
-    d.add_argument("--root")
-    d.add_argument("--split")
+    d.add_argument("action", nargs="?", choices=["list", "check"], default="list",
+                   help="list the adapters, or check a dataset's layout (default list; --dataset with --root checks)")
+    d.add_argument("--dataset", help="dataset adapter name (kitti2015, middlebury, eth3d, folder, ...)")
+    d.add_argument("--root", help="the dataset's root folder")
+    d.add_argument("--split", help="dataset split, e.g. training, Q, H (default: the adapter's)")
     d.set_defaults(func=cmd_datasets)
     mo = sub.add_parser("models", help="list, fetch or convert models")
-    mo.add_argument("action", nargs="?", choices=["list", "fetch", "convert"], default="list")
-    mo.add_argument("name", nargs="?")
+    mo.add_argument("action", nargs="?", choices=["list", "fetch", "convert"], default="list",
+                    help="list the registry and the model cache, fetch a model, or convert one (default list)")
+    mo.add_argument("name", nargs="?", help="the model: a registry name, or ccnn-official / pydnet++ / sednet to convert")
     mo.add_argument("file", nargs="?", help="convert sednet: SEDNet's test_outputs_<epoch>.pth")
     mo.add_argument("--sha256", default=None, help="expected checksum (for entries without a known one)")
     mo.add_argument("--checkpoint", default=None, help="convert ccnn-official: the official TF checkpoint (folder or prefix)")
@@ -502,8 +527,10 @@ def build_parser() -> argparse.ArgumentParser:
     pr.set_defaults(func=cmd_predict)
     sw = sub.add_parser("prior-sweep", help="DDCV AUC as a simulated prior degrades")
     _add_run_args(sw, sweep=True)
-    sw.add_argument("--strengths", default="0,0.25,0.5,0.75,1,1.5,2")
-    sw.add_argument("--sweep-methods", default="ddcv,ddcv-ref", help="prior-guided methods to sweep")
+    sw.add_argument("--strengths", default="0,0.25,0.5,0.75,1,1.5,2",
+                    help="simulated prior degradations to sweep, comma-separated (0 = the GT's own depth order; "
+                         "default 0,0.25,0.5,0.75,1,1.5,2)")
+    sw.add_argument("--sweep-methods", default="ddcv,ddcv-ref", help="prior-guided methods to sweep (default ddcv,ddcv-ref)")
     sw.set_defaults(func=cmd_prior_sweep)
     return p
 

@@ -59,16 +59,17 @@ def add_subcommands(sub) -> None:
     c.add_argument("--allow-protocol-mismatch", action="store_true",
                    help="compare runs whose protocols differ (the table says so)")
     c.add_argument("--match", choices=["entry", "method"], default="entry",
-                   help="match (dataset, input, method) entries, or methods alone (one dataset/input per run)")
-    c.add_argument("--format", choices=["md", "csv"], default="md")
+                   help="match (dataset, input, method) entries, or methods alone (one dataset/input per run; "
+                        "default entry)")
+    c.add_argument("--format", choices=["md", "csv"], default="md", help="table format (default md)")
     c.add_argument("--out", default=None, help="also write the table to this file")
     c.add_argument("--n-boot", type=int, default=1000, help="bootstrap resamples (default 1000)")
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     c.add_argument("--cells", action="store_true",
                    help="only whether the runs' CSVs and curves are equal cell by cell (timings left out)")
     c.set_defaults(func=cmd_compare)
     r = sub.add_parser("report", help="one static HTML page (tables, ROC, maps, per-frame results) of a run")
-    r.add_argument("run")
+    r.add_argument("run", help="a results folder written by 'confbench run'")
     r.add_argument("--out", default=None, help="page path (default: RUN/report.html)")
     r.add_argument("--plot-methods", default=None, help="methods the ROC panels draw by default, comma-separated (default: the best 3 "
                    "of each panel, DDCV and the optimum; the page's checkboxes show any other)")
