@@ -7,6 +7,8 @@ The Python API (the CLI is built on the same calls)::
     d = cb.read_disparity("preds/000046_10.png", fmt="kitti")      # float32 px, NaN = invalid
     gt = cb.read_disparity("kitti2015/training/disp_occ_0/000046_10.png")
     conf = cb.methods.get("ddcv", sigma=3)                          # a configured method
+    cb.methods.get("da")(d)                                         # on a disparity map alone, or on
+    conf(cb.Inputs(disparity=d, reldepth=prior))                    # the maps it needs
     cb.evaluate(d, gt, my_confidence, protocol="poggi")["auc"]      # one frame, or lists of frames
     cb.run(cb.load_config("my.toml"), "runs/mine")                  # a whole benchmark -> results folder
     meta, per_frame, summary, curves = cb.read_results("runs/mine")
@@ -24,6 +26,7 @@ _LAZY = {
     "read_results": ("confbench.results", "read_results"),
     "load_config": ("confbench.config", "load_config"),
     "get_protocol": ("confbench.metrics.protocol", "get_protocol"),
+    "Inputs": ("confbench.frame", "Inputs"),
 }
 
 __all__ = ["__version__", "methods", "datasets", *_LAZY]

@@ -17,8 +17,9 @@ def evaluate(disparity, gt, confidence, *, protocol: Union[str, Mapping, object]
     sequences of them for several frames (pooled or averaged as the protocol says).
     ``higher_is_better=False`` for uncertainties (negated first). ``masks``: named (H, W) bool
     masks per frame for protocols with ``mask != "all"`` (a dict, or a sequence of dicts).
-    Returns the protocol's figures: ``auc``, ``opt_auc``, ``ratio``, ``curve``, ``opt_curve``,
-    ... (AUCs scaled by the protocol, curves unscaled) plus ``protocol`` (its text).
+    Returns an :class:`Evaluation` (a dict) of the protocol's figures: ``auc``, ``opt_auc``,
+    ``ratio``, ``curve``, ``opt_curve``, ... (AUCs scaled by the protocol, curves unscaled), plus
+    ``protocol`` (its text), ``protocol_name`` and ``unit`` (what the AUC is measured in).
 
     >>> import numpy as np, confbench as cb
     >>> gt = np.full((4, 5), 10.0, np.float32); disp = gt + np.arange(20).reshape(4, 5) / 10
@@ -44,7 +45,36 @@ def evaluate(disparity, gt, confidence, *, protocol: Union[str, Mapping, object]
     if auc is not None and opt:
         res["ratio"] = float(auc) / float(opt)
     res["protocol"] = p.describe()
-    return res
+    res["protocol_name"] = p.name
+    res["unit"] = auc_unit(p)
+    return Evaluation(res)
+
+
+def auc_unit(p) -> str:
+    """What an AUC of protocol ``p`` is measured in, e.g. ``"density-EPE AUC x100 (px)"`` or
+    ``"density-bad-3 AUC (fraction of pixels)"``."""
+    what = {"epe": "EPE", "d1": "D1"}.get(p.metric, f"bad-{p.tau:g}")
+    base = "px" if p.metric == "epe" else "fraction of pixels"
+    scale = "" if p.scale == 1 else f" x{p.scale:g}"
+    return f"density-{what} AUC{scale} ({base}{scale})"
+
+
+class Evaluation(dict):
+    """:func:`evaluate`'s figures: a dict (``r["auc"]``) that also says what its numbers are:
+    ``r.auc``, ``r.unit`` (e.g. "density-EPE AUC x100 (px x100)"), ``r.protocol_name``, and a
+    repr that shows them together."""
+
+    def __getattr__(self, name):
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __repr__(self) -> str:
+        auc = self.get("auc")
+        shown = f"{auc:.6g}" if isinstance(auc, (int, float)) else repr(auc)
+        return (f"Evaluation(auc={shown} [{self.get('unit')}], opt_auc={self.get('opt_auc')!r}, "
+                f"protocol={self.get('protocol_name')!r}, n_frames={self.get('n_frames')!r})")
 
 
 def _as_frames(disparity, gt, confidence, masks):

@@ -326,6 +326,8 @@ def cmd_methods(args) -> int:
 def cmd_datasets(args) -> int:
     from .datasets import dataset_names, get_dataset
 
+    if args.action == "list" and args.dataset and args.root:
+        args.action = "check"          # `datasets --dataset D --root R` checks that layout
     if args.action == "check":
         if not args.dataset:
             raise ConfigError("datasets check needs --dataset")

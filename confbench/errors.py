@@ -88,6 +88,16 @@ class MissingInputError(ConfbenchError):
 TRUST_FLAG = "--trust-checkpoint"
 
 
+class RunFailedError(ConfbenchError):
+    """A run that finished but did not succeed (a method failed, a task was lost, ...): the
+    message is the one line ``confbench run`` prints; ``out`` is the results folder, which keeps
+    every finished result."""
+
+    def __init__(self, message: str, out):
+        self.out = out
+        super().__init__(message)
+
+
 class UnsafeFileError(FormatError):
     """A file would run code when read (a pickle asking for a callable outside the allow-list):
     refused before anything in it is executed. ``wanted`` is the ``module.qualname`` it asked for.

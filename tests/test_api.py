@@ -67,3 +67,28 @@ def test_python_dash_m_confbench():
 def test_unknown_attribute_is_an_attribute_error():
     with pytest.raises(AttributeError):
         cb.no_such_thing  # noqa: B018
+
+
+def test_a_method_called_on_a_disparity_map_and_the_message_when_it_needs_more():
+    import confbench as cb
+    from confbench.errors import MissingInputError
+
+    d = (np.random.default_rng(0).random((20, 30)) * 10).astype(np.float32)
+    assert cb.methods.get("da")(d).shape == d.shape
+    with pytest.raises(MissingInputError, match=r"needs 'reldepth': not in the Inputs given .*"
+                                                r"confbench\.Inputs\(disparity=\.\.\., reldepth=\.\.\.\)"):
+        cb.methods.get("ddcv")(d)
+    assert cb.methods.get("ddcv")(cb.Inputs(disparity=d, reldepth=d.copy())).shape == d.shape
+
+
+def test_evaluate_says_its_unit_and_protocol():
+    import confbench as cb
+
+    rng = np.random.default_rng(1)
+    gt = np.full((30, 40), 10.0, np.float32)
+    d = gt + rng.normal(0, 2, gt.shape).astype(np.float32)
+    r = cb.evaluate(d, gt, -np.abs(d - gt))
+    p = cb.evaluate(d, gt, -np.abs(d - gt), protocol="poggi")
+    assert r["auc"] == r.auc and r.unit == "density-EPE AUC x100 (px x100)" and r.protocol_name == "default"
+    assert p.unit == "density-bad-3 AUC (fraction of pixels)" and p.protocol_name == "poggi"
+    assert "density-EPE AUC x100" in repr(r) and "protocol='poggi'" in repr(p)

@@ -49,7 +49,12 @@ def test_expected_failures_are_one_line_errors(dataset, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1 and "did you mean 'ddcv'" in err[0] and err[0].startswith("confbench: error:")
     assert main(["table", str(tmp_path / "nothing")]) == 1
+    assert "no such folder; give the results folder 'confbench run' wrote" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["table", str(tmp_path / "empty")]) == 1
     assert "not a complete confbench results folder" in capsys.readouterr().err
+    assert main(["datasets", "--dataset", "kitti2015", "--root", str(tmp_path / "missing")]) == 1   # checks
+    assert "does not exist" in capsys.readouterr().err
     assert main(["run", "--dataset", "kitti2015", "--root", str(tmp_path / "missing")]) == 1
     assert "does not exist" in capsys.readouterr().err
     assert main(["run", "--dataset", "nope"]) == 1

@@ -363,14 +363,19 @@ def _fails_on_f001(inputs):
 
 
 def test_a_method_failing_on_a_frame_is_recorded_and_retried(dataset, tmp_path, monkeypatch):
-    out = runner.run(make_cfg(dataset, methods=("da", "_test_fails_on_f001")), tmp_path / "run",
-                     progress=False, log=None)
+    from confbench.errors import RunFailedError
+
+    cfg = make_cfg(dataset, methods=("da", "_test_fails_on_f001"))
+    with pytest.raises(RunFailedError, match=r"1 method result\(s\) failed.*f001") as exc:   # cb.run raises
+        runner.run(cfg, tmp_path / "run", progress=False, log=None)
+    out = exc.value.out
+    assert runner.run(cfg, tmp_path / "run", progress=False, log=None, check=False) == out
     meta, pf, _, _ = results.read_results(out)
     bad = pf[(pf.method == "_test_fails_on_f001") & (pf.frame == "f001")]
     assert list(bad.status) == ["failed"] and "ValueError: boom on f001" in bad.reason.iloc[0]
     assert len(meta["failures"]) == 1 and "f001" in meta["failures"][0]
     calls = _counting(monkeypatch)
-    runner.run(make_cfg(dataset, methods=("da", "_test_fails_on_f001")), out, progress=False, log=None)
+    runner.run(cfg, out, progress=False, log=None, check=False)
     assert calls == [("f001", ("_test_fails_on_f001",))]  # a failure is not a result: retried
 
 

@@ -142,12 +142,21 @@ class ConfidenceMethod:
 
     def check_inputs(self, inputs: Inputs) -> None:
         missing = sorted(set(self.needs) - inputs.available())
-        if missing:
-            raise MissingInputError(self.name, missing[0],
-                                    f"not provided for {inputs.dataset}/{inputs.frame_id} "
-                                    f"(input '{inputs.input_name}')")
+        if not missing:
+            return
+        if inputs.dataset or inputs.frame_id:
+            raise MissingInputError(self.name, missing[0], f"not provided for {inputs.dataset}/{inputs.frame_id} "
+                                                           f"(input '{inputs.input_name}')")
+        given = ", ".join(f"{n}=..." for n in ["disparity", *missing] if ":" not in n)
+        raise MissingInputError(self.name, missing[0], f"not in the Inputs given (a method called directly gets only "
+                                                       f"what they hold: confbench.Inputs({given}); needs: "
+                                                       f"{', '.join(sorted(self.needs))})")
 
     def __call__(self, inputs: Inputs) -> np.ndarray:
+        """The confidence map (float32, the input's shape); ``inputs`` is an :class:`Inputs` or, for
+        a method that needs only the disparity, the disparity map itself (float px, NaN invalid)."""
+        if isinstance(inputs, np.ndarray):
+            inputs = Inputs(disparity=np.asarray(inputs, np.float32))
         self.check_inputs(inputs)
         conf = self.func(inputs, **self.params)
         conf = np.asarray(conf)

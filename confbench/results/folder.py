@@ -319,6 +319,9 @@ def read_results(out) -> Results:
     import pandas as pd
 
     out = Path(out)
+    if not out.is_dir():
+        raise ConfigError(f"{out}: no such folder; give the results folder 'confbench run' wrote (it prints it on "
+                          f"its last line, 'results: ...'; by default under confbench-runs/)")
     for n in [RUN_FILE, "per_frame.csv", "summary.csv", "curves.npz"]:
         if not (out / n).exists():
             raise ConfigError(f"{out}: not a complete confbench results folder ({n} missing); "

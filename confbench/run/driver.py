@@ -59,10 +59,18 @@ def check_picklable(plan: Plan, executor) -> None:
                               f"confbench.methods), or use --executor serial") from None
 
 
-def run(cfg: RunConfig, out, **kwargs) -> Path:
+def run(cfg: RunConfig, out, *, check: bool = True, **kwargs) -> Path:
     """Run (or resume) the benchmark described by ``cfg`` into folder ``out``; returns ``out``
-    (keyword arguments: :func:`run_benchmark`; the outcome is in run.json)."""
-    run_benchmark(cfg, out, **kwargs)
+    (keyword arguments: :func:`run_benchmark`; the outcome is in run.json). A run that did not
+    succeed (what makes ``confbench run`` exit 1: a failed method without ``keep_going``, a lost
+    task without ``skip_missing``) raises :class:`~confbench.errors.RunFailedError` naming the
+    problem; its ``out`` keeps every finished result. ``check=False`` returns the folder anyway."""
+    from ..errors import RunFailedError
+
+    outcome = run_benchmark(cfg, out, **kwargs)
+    problem = outcome.error(out) if check else None
+    if problem:
+        raise RunFailedError(problem, Path(out))
     return Path(out)
 
 
