@@ -54,7 +54,10 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g.add_argument("--pred-invalid", type=float, default=None, help="raw value marking invalid pixels in --pred files")
     g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
     if not sweep:
-        g.add_argument("--methods", default=None, help="confidence methods, comma-separated (default: every method whose inputs are available)")
+        g.add_argument("--methods", default=None,
+                       help="confidence methods, comma-separated; family:F adds a family's methods (e.g. "
+                            "family:hand-crafted; families: `confbench methods`); auto or default: every method "
+                            "whose inputs are available")
         g.add_argument("--param", action="append", default=[], metavar="METHOD.KEY=VALUE",
                        help="set a method parameter, e.g. ddcv.sigma=3 (repeatable; checked before any work)")
         g.add_argument("--bind", action="append", default=[], metavar="METHOD=INPUT",
@@ -282,8 +285,15 @@ def cmd_methods(args) -> int:
         sys.stdout.write(methods_markdown())
         return 0
 
+    fams = FAMILIES
+    if args.family:
+        if args.family not in FAMILIES:
+            raise ConfigError(f"--family {args.family!r}: not a method family (families: {', '.join(FAMILIES)})")
+        fams = (args.family,)
     rows = []
     for n in method_names():
+        if METHODS.get(n).family not in fams:
+            continue
         try:
             m = get_method(n)
             rows.append(m.describe())
@@ -292,7 +302,13 @@ def cmd_methods(args) -> int:
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
         return 0
-    for fam in FAMILIES:
+    if args.brief:
+        for fam in fams:
+            names = [r["name"] for r in rows if r["family"] == fam]
+            if names:
+                print(f"{fam} ({len(names)}): " + ", ".join(names))
+        return 0
+    for fam in fams:
         fr = [r for r in rows if r["family"] == fam]
         if not fr:
             continue
@@ -497,6 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_summarize)
     m = sub.add_parser("methods", help="list confidence methods by family")
     m.add_argument("--json", action="store_true", help="every method's full record as JSON")
+    m.add_argument("--family", default=None,
+                   help="only this family (prior-guided, learned-onnx, hand-crafted, cost-volume, precomputed, other)")
+    m.add_argument("--brief", action="store_true", help="one line per family: its method names")
     m.add_argument("--markdown", action="store_true", help="the docs/methods.md page, generated from the registry")
     m.set_defaults(func=cmd_methods)
     d = sub.add_parser("datasets", help="list datasets, or check a layout")

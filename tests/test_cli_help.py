@@ -34,3 +34,22 @@ def test_the_walk_sees_every_subcommand():
     for sub in ("run", "table", "plot", "compare", "report", "summarize", "methods", "datasets", "models",
                 "predict", "prior-sweep"):
         assert f"confbench {sub}" in wheres, sub
+
+
+def test_methods_accepts_a_family_and_lists_one(capsys):
+    from confbench.config.flags import expand_families
+    from confbench.errors import ConfigError
+    from confbench.methods import METHODS
+
+    picked = expand_families(["ddcv", "family:hand-crafted"])
+    assert picked[0] == "ddcv" and len(picked) == 16
+    assert all(METHODS.get(m).family == "hand-crafted" for m in picked[1:])
+    try:
+        expand_families(["family:handcrafted"])
+        raise AssertionError("accepted an unknown family")
+    except ConfigError as exc:
+        assert "did you mean 'family:hand-crafted'" in str(exc)
+    from confbench.cli import main
+
+    assert main(["methods", "--family", "prior-guided", "--brief"]) == 0
+    assert capsys.readouterr().out.strip() == "prior-guided (2): ddcv, ddcv-ref"

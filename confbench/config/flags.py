@@ -274,6 +274,34 @@ def _config_from_flags(args, params) -> RunConfig:
     return _config_from_flags_given(args, params)
 
 
+def expand_families(names: List[str]) -> List[str]:
+    """``family:F`` entries of ``--methods`` -> the family's methods that run without user
+    parameters (as ``auto`` picks them, in registry order); other names stay as they are."""
+    if not any(n.startswith("family:") for n in names):
+        return names
+    from ..methods import METHODS, method_names
+    from ..methods.base import FAMILIES
+
+    out: List[str] = []
+    for n in names:
+        if not n.startswith("family:"):
+            out.append(n)
+            continue
+        fam = n.split(":", 1)[1]
+        if fam not in FAMILIES:
+            from difflib import get_close_matches
+
+            near = get_close_matches(fam, FAMILIES, n=1)
+            raise ConfigError(f"--methods {n}: unknown family {fam!r}" + (f"; did you mean 'family:{near[0]}'?" if near
+                              else "") + f" (families: {', '.join(FAMILIES)})")
+        picked = [m for m in method_names() if METHODS.get(m).family == fam and METHODS.get(m).auto
+                  and not m.startswith("_")]
+        if not picked:
+            raise ConfigError(f"--methods {n}: no method of that family runs without parameters; name them")
+        out += [m for m in picked if m not in out]
+    return out
+
+
 def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     names = split_csv(args.dataset) or ["sample"]
     if args.root and len(names) > 1:
@@ -281,7 +309,7 @@ def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     ds = [DatasetSpec(name=n, root=args.root, split=args.split, frames=split_csv(args.frames) or None,
                       limit=args.limit, skip_missing=bool(args.skip_missing)) for n in names]
     inputs = _inputs_from_flags(args)
-    mnames = split_csv(getattr(args, "methods", None)) or list(methods)
+    mnames = expand_families(split_csv(getattr(args, "methods", None))) or list(methods)
     if mnames == ["auto"]:
         mnames = []  # every method whose inputs the run has
     unknown_p = set(params) - set(mnames) if mnames else set()
