@@ -29,7 +29,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
-from ..errors import AmbiguousInputError, InputError
+from ..errors import AmbiguousInputError, ConfigError, InputError
 from ..frame import Frame
 from ..io.disparity import FORMAT_SUFFIXES, decode_disparity, decode_raw, read_disparity
 
@@ -65,6 +65,13 @@ class FileLayout:
                  pattern: Optional[str] = None, kind: str = "disparity", name: Optional[str] = None,
                  sparse: bool = False):
         self.root = Path(root)
+        if fmt not in FORMAT_SUFFIXES:
+            from difflib import get_close_matches
+
+            near = get_close_matches(str(fmt), list(FORMAT_SUFFIXES), n=1)
+            raise ConfigError(f"{kind} under {self.root}: fmt={fmt!r} is not a format"
+                              + (f"; did you mean fmt={near[0]}?" if near else "")
+                              + f" (known: {', '.join(FORMAT_SUFFIXES)})")
         self.fmt, self.scale, self.invalid, self.negate = fmt, scale, invalid, negate
         self.pattern, self.kind, self.name, self.sparse = pattern, kind, name, sparse
         #: what :meth:`find` decided for the user, in words (said once per run)

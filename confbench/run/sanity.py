@@ -154,8 +154,15 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                 checked += 1
                 try:
                     (pred, seen), gt = src.layout.read_checked(path), fr.load_gt()
-                except ConfbenchError:
-                    continue  # reported with its file when the frame is evaluated
+                    if not np.isfinite(pred).any():
+                        raise InputError(f"{path}: no valid pixel (all NaN, non-finite or <= 0 after decoding with "
+                                         f"fmt={src.layout.fmt}, scale={src.layout.scale}, invalid={src.layout.invalid}"
+                                         f"); check the file and its options (docs/data.md)")
+                except ConfbenchError as exc:
+                    if cfg.skip_missing or d.skip_missing:
+                        continue  # --skip-missing: the frame is skipped, with this reason, when evaluated
+                    raise InputError(f"input '{spec['name']}': {exc} (before any work; --skip-missing evaluates "
+                                     f"the frames that can be read)") from None
                 pred = _uncropped(src, pred, gt, fr, spec, d.key, path, out)
                 problem = size_problem(pred.shape, gt.shape, str(path))
                 if problem and not (cfg.skip_missing or d.skip_missing):
