@@ -113,6 +113,11 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     ex.add_argument("--no-timing-isolation", action="store_true",
                     help="let timed calls overlap other tasks (faster with --workers; Table III then says its "
                          "times are not isolated). Default: no method is timed while another task computes")
+    ex.add_argument("--save-confidence", default=None, metavar="DIR[:fmt=pfm|npy|png16]",
+                    help="write every method's confidence map of every frame under DIR/<dataset>/<input>/<method>/"
+                         "<frame_id>.<ext> (higher = more confident; pfm/npy exact, png16 per-frame min-max as AUC.py reads "
+                         "confidence PNGs: per-image protocols only) with "
+                         "DIR/manifest.json; readable back by the precomputed method (default: not written)")
     ex.add_argument("--cache-dir", default=None, help="where computed inputs/priors are cached (default: <out>/cache)")
     ex.add_argument("--no-plots", action="store_true", help="do not draw the ROC figure (plots/roc.png, .pdf)")
     ex.add_argument("--compare-paper", action="store_true", help="print the paper's published figures beside the tables")

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
 from ..errors import ConfigError
-from .spec import DatasetSpec, MethodSpec, RunConfig, load_config
+from .spec import DatasetSpec, MethodSpec, RunConfig, load_config, parse_save_confidence
 
 _REFUSED_OVER_CONFIG = (("--dataset", "dataset"), ("--root", "root"), ("--inputs", "inputs"), ("--pred", "pred"),
                         ("--pred-right", "pred_right"), ("--pred-format", "pred_format"),
@@ -336,10 +336,11 @@ def _run_flags(cfg: RunConfig, args, over_file: bool) -> List[str]:
            "skip_missing": True if args.skip_missing else None,
            "sanity_check": False if getattr(args, "no_sanity_check", False) else None,
            "keep_going": True if getattr(args, "keep_going", False) else None,
-           "isolate_timing": False if getattr(args, "no_timing_isolation", False) else None}
+           "isolate_timing": False if getattr(args, "no_timing_isolation", False) else None,
+           "save_confidence": parse_save_confidence(getattr(args, "save_confidence", None))}
     flags = {"repeats": "--repeats", "warmup": "--warmup", "cache_dir": "--cache-dir", "skip_missing": "--skip-missing",
              "sanity_check": "--no-sanity-check", "keep_going": "--keep-going",
-             "isolate_timing": "--no-timing-isolation"}
+             "isolate_timing": "--no-timing-isolation", "save_confidence": "--save-confidence"}
     for key, v in new.items():
         if v is None:
             continue

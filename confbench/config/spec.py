@@ -110,6 +110,8 @@ class RunConfig:
     #: time each method only while no other task computes (confbench.timing.TimingGate); False lets
     #: timed calls overlap other tasks (throughput; Table III then says its times are not isolated)
     isolate_timing: bool = True
+    #: write every method's map per frame: {"dir", "fmt"} (confbench.run.confmaps), or None
+    save_confidence: Optional[Dict[str, str]] = None
     save_maps: int = 1
     skip_missing: bool = False
     methods_auto: bool = False
@@ -130,9 +132,31 @@ class RunConfig:
     def fingerprint(self) -> str:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
-        for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
+        for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_confidence", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+#: formats of ``save_confidence`` (confbench.run.confmaps writes them)
+CONFIDENCE_FORMATS = ("pfm", "npy", "png16")
+
+
+def parse_save_confidence(text: Optional[str]) -> Optional[dict]:
+    """``DIR[:fmt=F]`` -> ``{"dir": absolute DIR, "fmt": F}`` (None for None / "")."""
+    if not text:
+        return None
+    folder, _, opt = str(text).partition(":fmt=")
+    fmt = opt or "pfm"
+    if fmt not in CONFIDENCE_FORMATS:
+        raise ConfigError(f"save_confidence {text}: fmt={fmt!r} is not one of {', '.join(CONFIDENCE_FORMATS)}")
+    return {"dir": str(Path(folder).expanduser().resolve()), "fmt": fmt}
+
+
+def _save_confidence(raw: dict, where: str):
+    v = raw.get("save_confidence")
+    if v is not None and not isinstance(v, str):
+        raise ConfigError(f"{where}: save_confidence takes \"DIR[:fmt=pfm|npy|png16]\", got {v!r}")
+    return parse_save_confidence(v)
 
 
 def _method_spec(m, where) -> MethodSpec:
@@ -183,7 +207,8 @@ def load_config(path) -> RunConfig:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
-             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store"}
+             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store",
+             "save_confidence"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -229,7 +254,7 @@ def load_config(path) -> RunConfig:
                      out=raw.get("out"), cache_dir=raw.get("cache_dir"),
                      warmup=int(timing.get("warmup", 1)), repeats=int(timing.get("repeats", 1)),
                      isolate_timing=_bool(timing.get("isolate", True), "[timing] isolate", where),
-                     save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
+                     save_maps=int(raw.get("save_maps", 1)), save_confidence=_save_confidence(raw, where), skip_missing=bool(raw.get("skip_missing", False)),
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
                      keep_going=_bool(raw.get("keep_going", False), "keep_going", where),
                      n_boot=int(stats.get("n_boot", 1000)), store=store_mode)

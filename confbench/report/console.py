@@ -15,7 +15,7 @@ import math
 from typing import Dict, List
 
 from ..results.statistics import best_two
-from .columns import paper_columns
+from .columns import MISSING_SHORT, paper_columns
 from .tables import DAGGER, SIM_NOTE, code_name, display_name, fmt_num
 
 WIDTH = 100
@@ -67,7 +67,8 @@ def console_table2(meta: dict, summary, stats=None) -> str:
     what = {"epe": "EPE", "d1": "D1"}.get(proto.get("metric", "epe"), f"bad-{proto.get('tau', 3):g}")
     title = f"Table II: density-{what} AUC x{proto.get('scale', 100):g}, lower is better (* best, {DAGGER} not significant)"
     out = [title[:WIDTH], line(head)] + [line(r) for r in rows]
-    out += _wrapped("Columns: " + " · ".join(c.short for c in pcols) + " (weights: tables/table2.md)")
+    said = [c.short for c in pcols if c.label or c.title in MISSING_SHORT]
+    out += _wrapped("Columns: " + " · ".join(said) + " (weights: tables/table2.md)")
     if meta.get("reldepth_simulated"):
         out.append(f"DDCV's prior: {SIM_NOTE.upper()}")
     return "\n".join(out)

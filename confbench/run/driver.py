@@ -139,6 +139,10 @@ def run_benchmark(cfg: RunConfig, out, *, executor=None, progress: bool = True, 
             if bar:
                 bar.close()
         _summarize_on(executor, out, progress, cfg.n_boot)
+        if cfg.save_confidence:
+            from .confmaps import write_manifest
+
+            write_manifest(cfg.save_confidence)
     finally:
         if hasattr(executor, "close"):  # a cluster kept for pooling ends with the run, whatever happened
             executor.close()

@@ -159,17 +159,35 @@ def _evaluate(task: Task, todo, base: dict, meta: dict) -> TaskResult:
     conf_maps = {}
     before = set(inputs.extra)
     shares = _run_batches(task, todo, inputs)
+    saved = []
     for mp in todo:
         res, conf = _run_method(task, mp, inputs, problems, common, gt, masks, sel0, shares.get(mp.label))
         result.methods[mp.label] = res
+        if task.save_confidence and conf is not None:
+            saved.append(_save_confidence(task, mp, conf))
         if task.save_maps and conf is not None:
             conf_maps["conf/" + mp.label] = conf.astype(np.float16) if np.all(np.isfinite(conf)) else conf
     for k in set(inputs.extra) - before:  # what the batches stored (the fused cost-curve statistics)
         del inputs.extra[k]
+    if saved:
+        from .confmaps import write_task_part
+
+        write_task_part(task.save_confidence, task.relpath(), saved)
     if task.save_maps:
         result.maps = {"disparity": disp, "gt": gt, "valid": sel0.valid,
                        **({"reldepth": inputs.reldepth} if inputs.reldepth is not None else {}), **conf_maps}
     return result
+
+
+def _save_confidence(task: Task, mp, conf) -> dict:
+    """Write one method's map (oriented higher = more confident) for ``--save-confidence``."""
+    from .confmaps import map_path, write_map
+
+    spec = task.save_confidence
+    path = map_path(spec, task.dataset, task.input_name, mp.label, task.frame.frame_id)
+    rng = write_map(path, conf if mp.method.higher_is_better else -conf, spec["fmt"])
+    return {"dataset": task.dataset, "input": task.input_name, "method": mp.label, "frame": task.frame.frame_id,
+            "file": path.relative_to(spec["dir"]).as_posix(), "format": spec["fmt"], **rng}
 
 
 def _run_batches(task: Task, todo, inputs: Inputs) -> Dict[str, dict]:

@@ -67,6 +67,8 @@ class Task:
     warmup: int = 1
     repeats: int = 1
     isolate_timing: bool = True
+    #: {"dir", "fmt"}: write each method's map of this frame there (confbench.run.confmaps)
+    save_confidence: Optional[Dict[str, str]] = None
     save_maps: bool = False
     sanity_check: bool = True
     #: the store mode (:mod:`confbench.results.store`)
@@ -359,7 +361,7 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
             for i, fr in enumerate(frames[d.key]):
                 t = Task(dataset=d.key, frame=fr, input_spec=spec, methods=mine, reldepth=reldepth,
                          protocol=pdict, cache_dir=cache_dir, warmup=cfg.warmup, repeats=cfg.repeats,
-                         isolate_timing=cfg.isolate_timing, save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
+                         isolate_timing=cfg.isolate_timing, save_confidence=cfg.save_confidence, save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
                          store=cfg.store)
                 task_keys(t, source, prior)
                 tasks.append(t)

@@ -45,6 +45,15 @@ def stale_reason(old_parts: Optional[dict], new_parts: dict) -> str:
     return "inputs changed"
 
 
+def _map_to_write(task, label: str, rec) -> bool:
+    """A stored result whose confidence map ``--save-confidence`` asks for but is not on disk."""
+    if not task.save_confidence or rec is None or rec.status != "ok":
+        return False
+    from .confmaps import missing
+
+    return missing(task.save_confidence, task.dataset, task.input_name, label, task.frame.frame_id)
+
+
 def mark_todo(plan: Plan, out: Path, force: bool) -> Counter:
     """Set each task's ``todo`` (labels whose stored result is not current) and count why."""
     reasons: Counter = Counter()
@@ -60,6 +69,10 @@ def mark_todo(plan: Plan, out: Path, force: bool) -> Counter:
         for m in t.methods:
             rec = mrecs[m.label]
             if frame_ok and is_current(rec, t.method_keys[m.label], folder):
+                if not _map_to_write(t, m.label, rec):
+                    continue
+                t.todo.append(m.label)
+                reasons["confidence map to write (--save-confidence)"] += 1
                 continue
             t.todo.append(m.label)
             if rec is None and frec is None:
