@@ -4,7 +4,6 @@ exactly, to 1e-9; png16 within its quantisation), and a resumed run writes the m
 import json
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
