@@ -8,7 +8,7 @@ must name a real commit, without "+dirty"), or without the official CCNN weights
 Then, into a fresh folder: ``confbench run --config benchmarks/shared_samples.toml`` (the config's
 timing: warm-up and repeats; the first frame's maps kept for the figures), the tables (plain, with the paper's figures beside, and the
 paper-shaped ``table2_paper.{md,tex}``), the figures and ``report.html`` — all rendered from the run's
-files — and replaces results/shared-samples with it, keeping its README.md. The run's internals
+files — and replaces results/shared-samples with it, keeping its README.md, .gitignore and cost-volume/. The run's internals
 (``tasks/``, ``cache/``, ``maps/``) are not kept. tests/test_committed_results.py re-renders the tables
 from the committed files and compares them with the committed ones.
 """
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     sh(*cb, "report", str(work))
     for d in INTERNALS:
         shutil.rmtree(work / d, ignore_errors=True)
-    readme = (DEST / "README.md").read_text() if (DEST / "README.md").exists() else None
+    kept_text = {n: (DEST / n).read_text() for n in ("README.md", ".gitignore") if (DEST / n).exists()}
     keep = [DEST / "cost-volume"] if (DEST / "cost-volume").exists() else []
     tmp_keep = ROOT / "confbench-runs" / "cost-volume.keep"
     for k in keep:
@@ -68,8 +68,8 @@ def main(argv=None) -> int:
         shutil.move(str(k), tmp_keep)
     shutil.rmtree(DEST, ignore_errors=True)
     shutil.move(str(work), DEST)
-    if readme is not None:
-        (DEST / "README.md").write_text(readme)
+    for n, text in kept_text.items():
+        (DEST / n).write_text(text)
     if keep:
         shutil.move(str(tmp_keep), DEST / "cost-volume")
     print(f"regenerated {DEST.relative_to(ROOT)}; update its README.md (date, revision, figures) and commit")

@@ -35,6 +35,17 @@ def test_committed_tables_are_rendered_from_the_committed_files(tmp_path):
     assert not stale, f"stale committed tables (rerun benchmarks/regenerate_shared_samples.py): {stale}"
 
 
+def test_the_cost_volume_folders_tables_are_rendered_from_its_files(tmp_path):
+    """results/shared-samples/cost-volume (its own run; tables written by `confbench table ... --out`)."""
+    folder = FOLDER / "cost-volume"
+    write_tables(folder, dest=tmp_path)
+    again = {p.name: p.read_text() for p in sorted(tmp_path.iterdir())}
+    committed = {p.name: p.read_text() for p in sorted((folder / "tables").iterdir())}
+    assert sorted(committed) == sorted(again)
+    stale = [name for name in committed if committed[name] != again[name]]
+    assert not stale, f"stale committed tables (rerun benchmarks/regenerate_shared_samples.py): {stale}"
+
+
 def test_an_edited_table_is_caught(tmp_path):
     """The comparison above is a real one: one changed digit in a committed table differs."""
     again = rendered_tables(FOLDER, tmp_path / "a")
