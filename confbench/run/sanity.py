@@ -15,6 +15,15 @@ footers) with the share per input. All-negative maps are refused when read (``--
 
 Size: the first frames' predictions are read before any work, so one at another resolution than
 its frame (the common 352x1216 KITTI crop) is refused at once, naming the file and both sizes.
+
+Geometry (:func:`geometry_problem`): the map as read is compared with the GT beside the simple
+misreadings of its geometry undone (mirrored left-right, upside down, rotated 180 degrees, a
+right-view map given as the left one: warped to the left view through the GT); when one of them
+agrees with the GT much better (mean |d - GT| at most :data:`GEOMETRY_MARGIN` times the map's as
+read) the run refuses, naming the file, what looks wrong and the fix. Threshold from the shared
+KITTI 2015 and MiddEval3 frames with SGBM maps: a correct map's best "undo" is at least 2.2x WORSE
+than the map itself; a mirrored / flipped / rotated map's undo is 7x or more better, a right-view
+map's 1.5x to 3x better (so 0.7 refuses all of them and keeps a 3x margin for correct maps).
 """
 from __future__ import annotations
 
@@ -36,6 +45,8 @@ PREFLIGHT_FRAMES = 3
 _COMMON_SCALES = (1, 2, 4, 8, 16, 32, 64, 100, 128, 256, 512, 1000, 1024)
 #: a prediction with at least this share of negative valid values is refused (see above)
 NEGATIVE_REFUSE = 0.01
+#: refuse when undoing a geometry misreading brings the mean |d - GT| to this share or less
+GEOMETRY_MARGIN = 0.7
 
 
 def sign_problem(share: float, where: str) -> Optional[str]:
@@ -110,6 +121,54 @@ def scale_problem(pred: np.ndarray, gt: np.ndarray, *, what: str, fmt: str = "au
             f"--no-sanity-check (or sanity_check = false) accepts it as it is")
 
 
+def _mean_error(d: np.ndarray, gt: np.ndarray) -> Optional[float]:
+    ok = np.isfinite(d) & np.isfinite(gt) & (gt > 0)
+    return float(np.abs(d[ok] - gt[ok]).mean()) if int(ok.sum()) >= MIN_PIXELS else None
+
+
+def _right_as_left(d: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """A right-view disparity map seen from the left view: left (y, x) <- right (y, x - GT(y, x))."""
+    h, w = gt.shape
+    y, x = np.mgrid[0:h, 0:w]
+    xr = np.round(x - np.nan_to_num(gt, nan=0.0)).astype(np.int64)
+    ok = (xr >= 0) & (xr < w) & np.isfinite(gt)
+    out = np.full(gt.shape, np.nan, np.float32)
+    out[ok] = d[y[ok], xr[ok]]
+    return out
+
+
+#: what looks wrong -> (how to undo it, the fix to name)
+_MISREADINGS = {
+    "mirrored left-right": (lambda d, g: d[:, ::-1], "the map is stored mirrored: flip it back (np.fliplr)"),
+    "upside down": (lambda d, g: d[::-1], "the map is stored upside down: flip it back (np.flipud)"),
+    "rotated 180 degrees": (lambda d, g: d[::-1, ::-1], "the map is stored rotated: rotate it back (np.rot90(d, 2))"),
+    "the RIGHT view's disparity": (_right_as_left, "give the left view's map as the prediction (the right one "
+                                                   "goes to --pred-right)"),
+}
+
+
+def geometry_problem(pred: np.ndarray, gt: np.ndarray, where: str) -> Optional[str]:
+    """None when ``pred`` agrees with ``gt`` at least as well as under any undone misreading of its
+    geometry (see the module docstring), else one line saying what looks wrong and the fix."""
+    if np.shape(pred) != np.shape(gt):
+        return None
+    e0 = _mean_error(pred, gt)
+    if e0 is None or e0 == 0:
+        return None
+    scores = {}
+    for what, (undo, fix) in _MISREADINGS.items():
+        e = _mean_error(undo(pred, gt), gt)
+        if e is not None:
+            scores[what] = (e, fix)
+    if not scores:
+        return None
+    what, (e, fix) = min(scores.items(), key=lambda kv: kv[1][0])
+    if e > GEOMETRY_MARGIN * e0:
+        return None
+    return (f"{where}: the map looks {what}: mean |d - GT| is {e0:.3g} px as read but {e:.3g} px with that undone; "
+            f"{fix}; --no-sanity-check (or sanity_check = false) accepts it as it is")
+
+
 @dataclass
 class Checks:
     missing: List[str] = field(default_factory=list)
@@ -169,7 +228,9 @@ def preflight_inputs(cfg, frames: Dict[str, list], inputs_of: Callable) -> Check
                     raise InputError(f"input '{spec['name']}': {problem}")
                 if problem:
                     continue  # --skip-missing: the frame is skipped, with this reason, when evaluated
+                # geometry before scale: a flipped map also has a wrong median ratio, for another reason
                 msg = sign_problem(seen.get("negative_share", 0.0), str(path)) or \
+                    geometry_problem(pred, gt, str(path)) or \
                     scale_problem(pred, gt, what=f"input '{spec['name']}'", fmt=src.layout.fmt,
                                   scale=src.layout.scale, path=path)
                 if msg is None:
