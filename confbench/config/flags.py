@@ -19,7 +19,10 @@ _REFUSED_OVER_CONFIG = (("--dataset", "dataset"), ("--root", "root"), ("--inputs
                         ("--methods", "methods"))
 _PROTOCOL_FLAGS = (("--pooling", "pooling"), ("--ties", "ties"), ("--mask", "mask"), ("--max-disp", "max_disp"),
                    ("--holes", "holes"), ("--density-steps", "density_steps"))
-_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str, "crop": str}
+_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str, "crop": str,
+              "sigma": str, "log_sigma": str}
+#: --pred options that bind SEDNet's own uncertainty maps to the prediction (method ``sednet``)
+_SIGMA_OPTS = {"sigma": "sigma", "log_sigma": "log_sigma"}
 
 
 def split_csv(s: Optional[str]) -> List[str]:
@@ -113,6 +116,11 @@ def parse_pred(text: str, args=None) -> dict:
         except ValueError:
             raise ConfigError(f"--pred {name}: {key}={val!r} is not a {_PRED_OPTS[key].__name__}") from None
     spec = {"name": name, "type": "files", "root": str(Path(folder).expanduser().resolve())}
+    for key, kind in _SIGMA_OPTS.items():
+        if key in opts:
+            if "sednet" in spec:
+                raise ConfigError(f"--pred {name}: give sigma= or log_sigma=, not both")
+            spec["sednet"] = {"root": str(Path(opts.pop(key)).expanduser().resolve()), "kind": kind}
     if args is not None:
         for key, attr in (("fmt", "pred_format"), ("scale", "pred_scale"), ("invalid", "pred_invalid")):
             if getattr(args, attr, None) is not None:
@@ -274,6 +282,21 @@ def _config_from_flags(args, params) -> RunConfig:
     return _config_from_flags_given(args, params)
 
 
+def _sednet_methods(inputs: List[dict], taken: set) -> List[MethodSpec]:
+    """``--pred NAME=DIR:log_sigma=DIR2`` (or ``sigma=``): the method ``sednet`` reading DIR2, bound
+    to input NAME (labelled ``sednet``, further ones ``sednet-NAME``); removes the key from the spec."""
+    out = []
+    for spec in inputs:
+        s = spec.pop("sednet", None)
+        if s is None:
+            continue
+        label = "sednet" if "sednet" not in taken else f"sednet-{spec['name']}"
+        taken.add(label)
+        out.append(MethodSpec(name="sednet", label=None if label == "sednet" else label,
+                              params={"root": s["root"], "kind": s["kind"]}, input=spec["name"]))
+    return out
+
+
 def expand_families(names: List[str]) -> List[str]:
     """``family:F`` entries of ``--methods`` -> the family's methods that run without user
     parameters (as ``auto`` picks them, in registry order); other names stay as they are."""
@@ -318,6 +341,7 @@ def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     if params and not mnames:
         raise ConfigError("--param needs --methods")
     methods = [MethodSpec(name=n, params=params.get(n, {})) for n in mnames]
+    methods += _sednet_methods(inputs, {m.key for m in methods})
     _apply_bindings(methods, args)
     return RunConfig(datasets=ds, inputs=inputs, methods=methods, methods_auto=not mnames,
                      reldepth=reldepth_spec(getattr(args, "reldepth", None) or "auto",

@@ -109,7 +109,8 @@ def resolve_methods(cfg: RunConfig) -> List[MethodSpec]:
             if rec.family in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS or name.startswith("_") or not rec.auto:
                 continue
             specs.append((FAMILIES.index(rec.family) if rec.family in FAMILIES else 99, name))
-        return [MethodSpec(name=n) for _, n in sorted(specs)]
+        # methods = "auto" plus the ones a run adds by name (SEDNet's maps bound with --pred ...:log_sigma=)
+        return [MethodSpec(name=n) for _, n in sorted(specs)] + list(cfg.methods)
     labels = [m.key for m in cfg.methods]
     dup = sorted({lab for lab in labels if labels.count(lab) > 1})
     if dup:
