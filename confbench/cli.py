@@ -392,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     mo = sub.add_parser("models", help="list, fetch or convert models")
     add_models_args(mo)
     mo.set_defaults(func=cmd_models)
+    from .commands.init import add_init_parser
+
+    add_init_parser(sub)
     pr = sub.add_parser("predict", help="run a user's ONNX stereo network over a dataset and write disparity maps")
     add_predict_args(pr)
     pr.set_defaults(func=cmd_predict)

@@ -31,6 +31,7 @@ def _what_args(p: argparse.ArgumentParser, sweep: bool) -> None:
                         "the folder apply to this input only: fmt (auto, pfm, kitti, png, npy), scale, invalid "
                         "(raw value meaning no disparity), negate, pattern (file name per frame with the "
                         "placeholders {id} = frame id, {scene} = its last part, {res} = MiddEval3 resolution, "
+                        "{dataset} = the adapter name, "
                         "e.g. pattern={id}_pred.png), crop (undo a network's padding: auto, top-right, split, "
                         "split-bottom, bottom-right); docs/data.md")
     g.add_argument("--pred-right", action="append", default=[], metavar="NAME=DIR",

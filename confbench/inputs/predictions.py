@@ -3,7 +3,8 @@
 :class:`FileLayout` finds the file of a frame under a root folder, trying, in
 order (``frame_id`` may contain ``/``; ``scene`` = its last component):
 
-1. ``pattern`` if given (e.g. ``"{id}_pred.png"``; placeholders ``{id}``,
+1. ``pattern`` if given (e.g. ``"{id}_pred.png"``; placeholders ``{id}``, ``{dataset}`` (the
+   adapter: kitti2015, middlebury, ...),
    ``{scene}``, ``{res}``) -- it then replaces every other naming;
 2. ``<root>/<frame_id>.{pfm,png,npy,npz,tif,tiff}``;
 3. KITTI submissions: ``<root>/disp_0/<frame_id>.png``;
@@ -104,7 +105,14 @@ class FileLayout:
         fid, scene, res = self._parts(frame)
         r = self.root
         if self.pattern:
-            return [r / self.pattern.format(id=fid, scene=scene, res=res or "")]
+            try:
+                adapter = (frame.meta or {}).get("adapter_dataset", frame.dataset) if isinstance(frame.meta, dict) \
+                    else frame.dataset
+                return [r / self.pattern.format(id=fid, scene=scene, res=res or "", dataset=adapter)]
+            except (KeyError, IndexError, ValueError) as exc:
+                raise ConfigError(f"{self.kind} under {self.root}: pattern {self.pattern!r} has an unknown "
+                                  f"placeholder or brace ({exc}); placeholders: {{id}}, {{scene}}, {{res}}, "
+                                  f"{{dataset}}") from None
         out: List[Path] = [r / f"{fid}{s}" for s in SUFFIXES]
         out.append(r / "disp_0" / f"{fid}.png")
         folders = [r / fid]
