@@ -169,11 +169,11 @@ def test_runner_batch_hook_shares_time_equally():
     cv = _volume("smooth", D=10, H=8, W=20, seed=9)
     inp = Inputs(disparity=np.ones((8, 20), np.float32), cost_volume=cv)
     todo = [SimpleNamespace(label=n, method=get_method(n)) for n in ("msm", "pkr", "mlm", "lrd")]
-    shares = _run_batches(SimpleNamespace(warmup=0), todo, inp)
+    shares = _run_batches(SimpleNamespace(warmup=0, isolate_timing=False), todo, inp)
     assert set(shares) == {"msm", "pkr", "mlm"}  # lrd lacks the right volume
     assert len({s["wall"] for s in shares.values()}) == 1 and all(s["n"] == 3 for s in shares.values())
     assert F.cached(inp, F.request_of("pkr", {})) is not None
-    alone = _run_batches(SimpleNamespace(warmup=0), todo[:1], Inputs(disparity=inp.disparity, cost_volume=cv))
+    alone = _run_batches(SimpleNamespace(warmup=0, isolate_timing=False), todo[:1], Inputs(disparity=inp.disparity, cost_volume=cv))
     assert alone == {}  # a single method computes alone
 
 

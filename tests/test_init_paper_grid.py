@@ -6,13 +6,16 @@ predictions) and DDCV, on every input."""
 import re
 import subprocess
 import sys
-import tomllib
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pandas as pd
 import pytest
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
 
 from confbench.cli import main
 from confbench.commands.init import NETWORKS, template

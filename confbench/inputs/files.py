@@ -109,7 +109,7 @@ class FileSource(InputSource):
             out["cost_volume"] = self.cost_layout.find(frame)
         return out
 
-    def uncrop(self, d: np.ndarray, frame: Frame, shape, path) -> np.ndarray:
+    def uncrop(self, d: np.ndarray, frame: Frame, shape, path, kind: str = "disparity") -> np.ndarray:
         """``d`` with the network's padding removed (``crop``); a size it does not explain raises
         InputError naming the file, both sizes and, when it is padding, the option that fixes it."""
         from .padding import advice, choose, unpad
@@ -124,7 +124,7 @@ class FileSource(InputSource):
             return unpad(d, shape, conv, str(path))
         if self.crop != "none":
             return unpad(d, shape, self.crop, str(path))
-        raise InputError(f"{path}: prediction is {_hw(d.shape)} but frame {frame.dataset}/{frame.frame_id} "
+        raise InputError(f"{path}: {kind} is {_hw(d.shape)} but frame {frame.dataset}/{frame.frame_id} "
                          f"is {_hw(shape)} (its left image / GT); predictions must be at the frame's resolution"
                          + advice(d.shape, shape))
 
@@ -133,7 +133,7 @@ class FileSource(InputSource):
         d, seen = layout.read_checked(path)
         if checks is not None:
             checks.update(seen)
-        d = self.uncrop(d, frame, shape, path)
+        d = self.uncrop(d, frame, shape, path, layout.kind)
         if not np.isfinite(d).any():
             raise InputError(f"{path}: {layout.kind} for frame {frame.frame_id} has no valid pixel (all NaN, "
                              f"non-finite or <= 0 after decoding with fmt={layout.fmt}, scale={layout.scale}, "
