@@ -317,13 +317,15 @@ def cmd_predict(args) -> int:
     frames = get_dataset(args.dataset).frames(args.root, split=getattr(args, "split", None),
                                               skip_missing=getattr(args, "skip_missing", False))
     out = Path(args.out)
-    before = {p for p in (output_path(out, f, args.fmt) for f in frames) if p.exists()}
+    layout, name = getattr(args, "layout", "flat"), getattr(args, "result_name", "CB")
+    fmt = {"kitti": "kitti", "middlebury": "pfm"}.get(layout, args.fmt)
+    before = {p for p in (output_path(out, f, fmt, layout, name) for f in frames) if p.exists()}
     paths = predict_dataset(args.onnx, frames, out, preset=args.preset, input_size=_parse_size(args.input_size),
                             pad_multiple=args.pad_multiple, normalize=args.normalize,
                             channel_order=args.channel_order, output_channel=args.output_channel,
                             output_scale=args.output_scale, fit=args.fit, init_model=args.init_model,
                             fmt=args.fmt, providers=args.provider, threads=args.threads,
-                            progress=not args.quiet, overwrite=args.overwrite)
+                            progress=not args.quiet, overwrite=args.overwrite, layout=layout, name=name)
     skipped = 0 if args.overwrite else len(before)
     print(f"{len(paths) - skipped} maps written, {skipped} already present: {out}")
     return 0

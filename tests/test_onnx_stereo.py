@@ -304,3 +304,25 @@ def test_cli_arguments():
     assert a.fmt == "pfm" and a.func is cli.cmd_predict
     with pytest.raises(ConfigError, match="HxW"):
         cli._parse_size("480")
+
+
+def test_predict_writes_the_kitti_and_middeval3_submission_layouts(models, tmp_path):
+    """--layout kitti: <out>/disp_0/<id>.png; --layout middlebury: <out>/training<res>/<Scene>/disp0<NAME>.pfm
+    with time<NAME>.txt; a files input reads both back (the layouts FileLayout knows)."""
+    from confbench.inputs.predictions import FileLayout
+    from confbench.io import read_disparity
+
+    items = [("000001_10", *_pair(20, 30, seed=3))]
+    kitti = _frames(tmp_path / "k", items)
+    out = tmp_path / "kitti"
+    (p,) = predict_dataset(models["igev"], kitti, out, preset="igev", output_scale=0.25, progress=False, layout="kitti")
+    assert p == out / "disp_0" / "000001_10.png" and FileLayout(out).find(kitti[0]) == p
+    assert read_disparity(p).shape == (20, 30)
+    mb = [Frame(dataset="middlebury", frame_id="Motorcycle", left_path=kitti[0].left_path, right_path=kitti[0].right_path,
+                meta={"resolution": "Q", "scene": "Motorcycle"})]
+    out = tmp_path / "mb"
+    (p,) = predict_dataset(models["igev"], mb, out, preset="igev", progress=False, layout="middlebury", name="IGEV")
+    assert p == out / "trainingQ" / "Motorcycle" / "disp0IGEV.pfm" and FileLayout(out).find(mb[0]) == p
+    assert float((p.parent / "timeIGEV.txt").read_text()) > 0
+    with pytest.raises(ConfigError, match="MiddEval3 names are letters and digits"):
+        predict_dataset(models["igev"], mb, out, preset="igev", progress=False, layout="middlebury", name="IG-EV")

@@ -144,7 +144,13 @@ def add_predict_args(parser) -> None:
     parser.add_argument("--output-scale", type=float, default=None, help="multiply the raw output (-1: RAFT-style)")
     parser.add_argument("--init-model", default=None, help="CREStereo: the no-flow model for the half-size pass")
     parser.add_argument("--format", dest="fmt", choices=sorted(OUT_FORMATS), default="pfm",
-                        help="output file format (default pfm)")
+                        help="output file format of the flat layout (default pfm)")
+    parser.add_argument("--layout", choices=["flat", "kitti", "middlebury"], default="flat",
+                        help="flat: <out>/<frame_id>.<fmt>; kitti: the submission's <out>/disp_0/<frame_id>.png "
+                             "(uint16 x 256); middlebury: MiddEval3's <out>/training<res>/<Scene>/disp0<NAME>.pfm "
+                             "with time<NAME>.txt (default flat)")
+    parser.add_argument("--result-name", default="CB",
+                        help="--layout middlebury: the method name in disp0<NAME>.pfm (letters, digits; default CB)")
     parser.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads (default: all cores)")
     parser.add_argument("--provider", action="append", default=None, help="onnxruntime execution provider (repeatable)")
     parser.add_argument("--overwrite", action="store_true", help="redo frames whose output exists")

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -380,17 +381,36 @@ def _check_sign(d: np.ndarray, frame_id: str, model) -> None:
                          f"pass output_scale=-1 (--output-scale -1)")
 
 
-def output_path(out_dir, frame: Frame, fmt: str = "pfm") -> Path:
-    """``<out_dir>/<frame_id><suffix>`` (frame ids with '/' become sub-folders)."""
+#: where maps go: flat ``<out>/<frame_id>.<fmt>``; the KITTI submission ``<out>/disp_0/<frame_id>.png``
+#: (uint16 x 256, 0 = invalid); the MiddEval3 submission ``<out>/training<res>/<Scene>/disp0<NAME>.pfm``
+#: with ``time<NAME>.txt`` (the network's seconds for the frame) beside it
+LAYOUTS = ("flat", "kitti", "middlebury")
+
+
+def output_path(out_dir, frame: Frame, fmt: str = "pfm", layout: str = "flat", name: str = "CB") -> Path:
+    """Where ``frame``'s map goes under ``out_dir`` in ``layout`` (frame ids with '/' become sub-folders)."""
     if fmt not in OUT_FORMATS:
         raise ConfigError(f"output format must be one of {sorted(OUT_FORMATS)}, got {fmt!r}")
+    if layout == "kitti":
+        return Path(out_dir) / "disp_0" / f"{frame.frame_id}.png"
+    if layout == "middlebury":
+        meta = frame.meta if isinstance(frame.meta, dict) else {}
+        if not meta.get("resolution") or not meta.get("scene"):
+            raise ConfigError(f"--layout middlebury needs MiddEval3 frames (dataset middlebury); frame "
+                              f"{frame.frame_id} of {frame.dataset} has no resolution / scene")
+        if not str(name).isalnum():
+            raise ConfigError(f"--result-name {name!r}: MiddEval3 names are letters and digits only")
+        return Path(out_dir) / f"training{meta['resolution']}" / meta["scene"] / f"disp0{name}.pfm"
+    if layout != "flat":
+        raise ConfigError(f"--layout {layout!r}: one of {', '.join(LAYOUTS)}")
     return Path(out_dir) / (frame.frame_id + OUT_FORMATS[fmt])
 
 
 def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str = "generic",
                     input_size=None, pad_multiple=None, normalize=None, channel_order=None,
                     output_channel=None, output_scale=None, fit=None, init_model=None, fmt: str = "pfm",
-                    providers=None, threads=None, progress: bool = True, overwrite: bool = False) -> List[Path]:
+                    providers=None, threads=None, progress: bool = True, overwrite: bool = False,
+                    layout: str = "flat", name: str = "CB") -> List[Path]:
     """Run an ONNX stereo network on every frame and write ``<out_dir>/<frame_id>.<fmt>``.
 
     Returns the output path of every frame (in ``frames`` order), including
@@ -403,7 +423,8 @@ def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str
 
     frames = list(frames)
     out_dir = Path(out_dir)
-    paths = [output_path(out_dir, fr, fmt) for fr in frames]
+    fmt = {"kitti": "kitti", "middlebury": "pfm"}.get(layout, fmt)
+    paths = [output_path(out_dir, fr, fmt, layout, name) for fr in frames]
     todo = [(fr, p) for fr, p in zip(frames, paths) if overwrite or not p.exists()]
     if not todo:
         return paths
@@ -411,7 +432,7 @@ def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str
                     channel_order=channel_order, output_channel=output_channel, output_scale=output_scale,
                     fit=fit, init_model=init_model, providers=providers, threads=threads)
     record = {"model": str(Path(model_path).resolve()), "model_bytes": Path(model_path).stat().st_size,
-              "model_sha256": sha256_file(model_path), "format": fmt, **net.describe()}
+              "model_sha256": sha256_file(model_path), "format": fmt, "output_layout": layout, **net.describe()}
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out_dir / "predict.json", json.dumps(record, indent=1, default=str).encode("utf-8"))
     it = todo
@@ -419,9 +440,15 @@ def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str
         from tqdm import tqdm
         it = tqdm(todo, desc=f"predict {Path(model_path).name}", unit="frame", disable=None)
     for fr, p in it:
-        d = net.predict(fr.load_left(), fr.load_right())
+        left, right = fr.load_left(), fr.load_right()
+        t0 = time.perf_counter()
+        d = net.predict(left, right)
+        seconds = time.perf_counter() - t0
         _check_sign(d, fr.frame_id, model_path)
-        write_disparity(p, d)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        write_disparity(p, d)      # by suffix: .png = KITTI uint16 x 256, .pfm = +inf invalid
+        if layout == "middlebury":
+            atomic_write_bytes(p.parent / f"time{name}.txt", f"{seconds:.6f}\n".encode())
     return paths
 
 
