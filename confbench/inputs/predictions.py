@@ -3,10 +3,11 @@
 :class:`FileLayout` finds the file of a frame under a root folder, trying, in
 order (``frame_id`` may contain ``/``; ``scene`` = its last component):
 
-1. ``pattern`` if given (e.g. ``"{id}_pred.png"``; placeholders ``{id}``, ``{dataset}`` (the
-   adapter: kitti2015, middlebury, ...),
+1. ``pattern`` if given (e.g. ``"{id}_pred.png"``; placeholders ``{id}`` (alias ``{frame_id}``),
+   ``{dataset}`` (the adapter: kitti2015, middlebury, ...); without a suffix every suffix of the
+   format is tried),
    ``{scene}``, ``{res}``) -- it then replaces every other naming;
-2. ``<root>/<frame_id>.{pfm,png,npy,npz,tif,tiff}``;
+2. ``<root>/<frame_id>.{pfm,png,npy,npz,tif,tiff}``, then ``<root>/<dataset>/<frame_id>.{...}``;
 3. KITTI submissions: ``<root>/disp_0/<frame_id>.png``;
 4. MiddEval3 submissions: ``<root>/[training<res>/]<scene>/disp0<NAME>.pfm``,
    which must match exactly one file (``name`` picks ``disp0<name>.pfm``;
@@ -17,7 +18,10 @@ order (``frame_id`` may contain ``/``; ``scene`` = its last component):
    ``<root>/saved/<name>/disp/<frame_id>.npy`` (exactly one ``<name>``).
 
 An explicit ``fmt`` keeps only the candidates with that format's suffixes. When several
-candidates exist, :meth:`FileLayout.find` refuses and lists them (it never picks one).
+candidates exist, :meth:`FileLayout.find` refuses and lists them (it never picks one). This is the
+one naming rule of every per-frame file confbench reads: predictions (``files`` inputs),
+precomputed confidences, SEDNet's maps and relative-depth priors (``files:``); folder datasets
+(:mod:`confbench.datasets.generic`) use the same ``{id}`` placeholder to list their frames.
 Disparity kinds (``"disparity"``, ``"right disparity"``) are decoded with
 :func:`~confbench.io.disparity.read_disparity` (positive pixels, NaN invalid);
 other kinds (``"relative depth"``, ``"confidence"``) keep every finite value
@@ -103,17 +107,20 @@ class FileLayout:
     def candidates(self, frame: Frame) -> List[Path]:
         """Ordered paths tried for ``frame`` (glob-like entries with ``*`` stand for 'no match')."""
         fid, scene, res = self._parts(frame)
+        adapter = frame.meta.get("adapter_dataset", frame.dataset) if isinstance(frame.meta, dict) else frame.dataset
         r = self.root
         if self.pattern:
             try:
-                adapter = (frame.meta or {}).get("adapter_dataset", frame.dataset) if isinstance(frame.meta, dict) \
-                    else frame.dataset
-                return [r / self.pattern.format(id=fid, scene=scene, res=res or "", dataset=adapter)]
+                rel = self.pattern.format(id=fid, frame_id=fid, scene=scene, res=res or "", dataset=adapter)
             except (KeyError, IndexError, ValueError) as exc:
                 raise ConfigError(f"{self.kind} under {self.root}: pattern {self.pattern!r} has an unknown "
-                                  f"placeholder or brace ({exc}); placeholders: {{id}}, {{scene}}, {{res}}, "
-                                  f"{{dataset}}") from None
+                                  f"placeholder or brace ({exc}); placeholders: {{id}} (alias {{frame_id}}), "
+                                  f"{{scene}}, {{res}}, {{dataset}}") from None
+            if Path(rel).suffix.lower() in SUFFIXES:
+                return [r / rel]
+            return [r / (rel + s) for s in self._suffixes]    # no suffix: every one the format allows
         out: List[Path] = [r / f"{fid}{s}" for s in SUFFIXES]
+        out += [r / adapter / f"{fid}{s}" for s in SUFFIXES]   # a folder per dataset
         out.append(r / "disp_0" / f"{fid}.png")
         folders = [r / fid]
         if scene != fid:

@@ -1,9 +1,10 @@
 """Relative depth read from files the user computed beforehand (any monocular network).
 
-Layout: ``<root>/<frame_id>.<ext>`` (or ``<root>/<dataset>/<frame_id>.<ext>``),
-``ext`` one of ``npy``, ``npz``, ``pfm``, ``png``, ``tiff``/``tif``; or a
-``pattern`` such as ``"{frame_id}_depth.png"`` / ``"{dataset}/{frame_id}.npy"``
-(without a suffix, every known suffix is tried). Values are read raw
+Layout: the naming rule of every per-frame file (:class:`~confbench.inputs.predictions.FileLayout`):
+``<root>/<frame_id>.<ext>`` (or ``<root>/<dataset>/<frame_id>.<ext>``), ``ext`` one of ``npy``,
+``npz``, ``pfm``, ``png``, ``tiff``/``tif``; or a ``pattern`` such as ``"{id}_depth.png"`` /
+``"{dataset}/{id}.npy"`` (``{frame_id}`` is an alias of ``{id}``; without a suffix, every known
+suffix is tried); several matching files are refused (name the format or a pattern). Values are read raw
 (float32; PNG/TIFF integer values unscaled — the scale does not matter, the
 prior is affine-invariant); ``invalid`` marks a raw value as unknown (NaN).
 
@@ -121,22 +122,20 @@ class FilesRelDepth(RelDepthProvider):
         return {"root": str(self.root), "orientation": self.orientation, "convert": self.convert,
                 "fmt": self.fmt, "pattern": self.pattern, "invalid": self.invalid, "colormap": self.colormap}
 
-    def _candidates(self, frame: Frame):
-        sufs = SUFFIXES if self.fmt == "auto" else ("." + self.fmt,)
-        if self.pattern:
-            rel = self.pattern.format(frame_id=frame.frame_id, dataset=frame.dataset)
-            if Path(rel).suffix.lower() in SUFFIXES:
-                return [self.root / rel]
-            return [self.root / (rel + s) for s in sufs]
-        return [base / (frame.frame_id + s) for base in (self.root, self.root / frame.dataset) for s in sufs]
-
     def find(self, frame: Frame) -> Path:
-        cands = self._candidates(frame)
-        for c in cands:
-            if c.is_file():
-                return c
-        shown = ", ".join(str(c) for c in cands[:3]) + (", ..." if len(cands) > 3 else "")
-        raise MissingInputError(self.name, "reldepth", f"no relative-depth file for frame {frame.frame_id} (looked for {shown})")
+        """The frame's file, by the one naming rule of confbench's per-frame files
+        (:class:`~confbench.inputs.predictions.FileLayout`: several matches are refused, never picked)."""
+        from ..errors import AmbiguousInputError, InputError
+        from ..inputs.predictions import FileLayout
+
+        fmt = {"tif": "tiff"}.get(self.fmt, self.fmt)
+        layout = FileLayout(self.root, fmt=fmt, pattern=self.pattern, kind="relative depth")
+        try:
+            return layout.find(frame)
+        except AmbiguousInputError:
+            raise
+        except InputError as exc:
+            raise MissingInputError(self.name, "reldepth", str(exc)) from None
 
     def data_files(self, frame: Frame) -> dict:
         """The file this prior reads for ``frame``: its content is part of the results' keys."""
