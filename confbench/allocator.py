@@ -6,7 +6,7 @@ Every frame of a run allocates such blocks again: a KITTI frame's cost volume (3
 layer's activations in onnxruntime (its memory arena is off, see
 :mod:`confbench.models.sessions`). Each page of them is then faulted in and zeroed by the
 kernel again, frame after frame (``benchmarks/default_run.py`` prints the system time of the
-default run per policy; figures in docs/performance.md).
+default run per policy; figures in docs/performance.md and benchmarks/history/performance-log.md).
 
 Policies:
 
