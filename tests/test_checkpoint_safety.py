@@ -236,7 +236,7 @@ def test_sednet_outputs_trusted_through_both_commands_are_recorded(tmp_path, cap
 
 def test_psmnet_export_train_and_sednet_head_trusted_are_recorded(tmp_path, capsys):
     torch = _torch()
-    pytest.importorskip("onnx")
+    import onnx  # noqa: F401  (the dev extra: a missing onnx fails, never skips)
     from baselines import export, psmnet, sednet_head, train
     from baselines.models import CCNN
 

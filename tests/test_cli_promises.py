@@ -102,9 +102,9 @@ def test_dagger_marks_a_best_entry_not_significantly_better(ds8, tmp_path, capsy
 
 def _all_equal(a, b):
     pd.testing.assert_frame_equal(_no_timing(pd.read_csv(a / "per_frame.csv")),
-                                  _no_timing(pd.read_csv(b / "per_frame.csv")))
+                                  _no_timing(pd.read_csv(b / "per_frame.csv")), check_exact=True)
     pd.testing.assert_frame_equal(_no_timing(pd.read_csv(a / "summary.csv")),
-                                  _no_timing(pd.read_csv(b / "summary.csv")))
+                                  _no_timing(pd.read_csv(b / "summary.csv")), check_exact=True)
     ca, cb = np.load(a / "curves.npz"), np.load(b / "curves.npz")
     assert sorted(ca.files) == sorted(cb.files) and len(ca.files) >= 5
     for k in ca.files:

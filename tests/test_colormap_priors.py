@@ -71,7 +71,7 @@ def test_plasma_prior_folder_gives_the_raw_maps_ddcv_numbers(ds, tmp_path, capsy
     a, b = (pd.read_csv(tmp_path / x / "per_frame.csv") for x in "ab")
     cols = ["frame", "method", "auc", "opt_auc", "n_eval"]
     assert (a[a.method != "optimal"].status == "ok").all()
-    pd.testing.assert_frame_equal(a[cols], b[cols])
+    pd.testing.assert_frame_equal(a[cols], b[cols], check_exact=True)
     # without colormap= the colour PNG is refused before any work, with the fix named
     rc = main(base + ["--reldepth", f"files:{col}", "--out", str(tmp_path / "c")])
     err = capsys.readouterr().err

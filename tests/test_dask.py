@@ -6,7 +6,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-distributed = pytest.importorskip("distributed")
+import distributed  # noqa: F401  (the dev extra: a missing one fails, never skips)
 
 import confbench.run as runner  # noqa: E402
 from confbench.config import DatasetSpec, MethodSpec, RunConfig  # noqa: E402
@@ -38,8 +38,8 @@ def test_dask_local_cluster_matches_serial(dataset, tmp_path):
     cfg = cfg_for(dataset)
     a = runner.run(cfg, tmp_path / "serial", progress=False, log=None)
     b = runner.run(cfg, tmp_path / "dask", executor=DaskExecutor(workers=2), progress=False, log=None)
-    pd.testing.assert_frame_equal(_frame(a / "per_frame.csv"), _frame(b / "per_frame.csv"))
-    pd.testing.assert_frame_equal(_frame(a / "summary.csv"), _frame(b / "summary.csv"))
+    pd.testing.assert_frame_equal(_frame(a / "per_frame.csv"), _frame(b / "per_frame.csv"), check_exact=True)
+    pd.testing.assert_frame_equal(_frame(a / "summary.csv"), _frame(b / "summary.csv"), check_exact=True)
 
 
 MARKER_ENV = "CONFBENCH_TEST_KILL_MARKER"
@@ -64,7 +64,7 @@ def test_killed_worker_loses_nothing(dataset, tmp_path, monkeypatch):
     monkeypatch.setattr(execute, "run_task", kill_worker_once)
     out = runner.run(cfg, tmp_path / "killed", executor=DaskExecutor(workers=2, retries=2), progress=False, log=None)
     assert marker.exists()  # a worker really died
-    pd.testing.assert_frame_equal(_frame(ref / "per_frame.csv"), _frame(out / "per_frame.csv"))
+    pd.testing.assert_frame_equal(_frame(ref / "per_frame.csv"), _frame(out / "per_frame.csv"), check_exact=True)
 
 
 def test_unreachable_scheduler_is_a_clear_error(dataset, tmp_path):

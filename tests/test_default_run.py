@@ -151,7 +151,7 @@ def test_summarize_rebuilds_the_csvs_from_the_task_files(default_run, tmp_path):
     for f in ("per_frame.csv", "summary.csv"):
         a, b = pd.read_csv(out / f), pd.read_csv(copy / f)
         pd.testing.assert_frame_equal(a.drop(columns=[c for c in TIMING if c in a]),
-                                      b.drop(columns=[c for c in TIMING if c in b]))
+                                      b.drop(columns=[c for c in TIMING if c in b]), check_exact=True)
     ca, cb_ = np.load(out / "curves.npz"), np.load(copy / "curves.npz")
     assert sorted(ca.files) == sorted(cb_.files) and len(ca.files) > 20
     for k in ca.files:

@@ -60,7 +60,7 @@ def test_dead_worker_task_is_rerun_on_a_fresh_pool(dataset, tmp_path, monkeypatc
     out = runner.run(_cfg(dataset), tmp_path / "killed", executor=ex, progress=False, log=None)
     assert marker.exists()                      # a worker really died
     assert ex.restarts >= 1                     # and a fresh pool took over
-    pd.testing.assert_frame_equal(_frame(ref / "per_frame.csv"), _frame(out / "per_frame.csv"))
+    pd.testing.assert_frame_equal(_frame(ref / "per_frame.csv"), _frame(out / "per_frame.csv"), check_exact=True)
 
 
 def test_a_task_that_always_kills_its_worker_fails_after_the_retries(dataset, tmp_path, monkeypatch):

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-onnx = pytest.importorskip("onnx")
+import onnx  # noqa: F401  (the dev extra: a missing one fails, never skips)
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
 
 from confbench.methods import onnx_models as om  # noqa: E402
@@ -161,7 +161,7 @@ def test_missing_input_size_is_an_error():
 def test_onnxruntime_precision_of_the_int8_graphs(name):
     """What onnxruntime runs: its integer operators counted in the optimised graph it writes;
     every ConvTranspose runs float (its CPU provider has no integer ConvTranspose)."""
-    pytest.importorskip("onnxruntime")
+    import onnxruntime  # noqa: F401  (a core dependency)
     from confbench.models.ort_precision import as_run, onnxruntime_int8_nodes
 
     path = om.default_model_path(name)

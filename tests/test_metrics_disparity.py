@@ -107,7 +107,7 @@ def test_fill_holes_brute_force():
 
 def test_kitti_devkit_sample():
     """The devkit's example estimate: EPE ~2.4 px and D1 ~13.6 % after background filling."""
-    cv2 = pytest.importorskip("cv2")
+    import cv2  # a core dependency
     base = need_shared("kitti2015-devkit-sample")
     gt = cv2.imread(str(base / "disp_gt.png"), -1).astype(np.float32) / 256
     est = cv2.imread(str(base / "disp_est.png"), -1).astype(np.float32) / 256

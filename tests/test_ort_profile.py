@@ -3,8 +3,8 @@ the model file is found once in the profiled kernels, with its MACs, and the kin
 import numpy as np
 import pytest
 
-pytest.importorskip("onnxruntime")
-onnx = pytest.importorskip("onnx")
+import onnxruntime  # noqa: F401  (core)
+import onnx  # noqa: F401  (the dev extra: a missing one fails, never skips)
 
 from confbench.methods import onnx_models as om  # noqa: E402
 from confbench.models.flops import count_macs  # noqa: E402

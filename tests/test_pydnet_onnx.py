@@ -169,7 +169,7 @@ def _tf2onnx_python():
 
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
-    pytest.importorskip("ai_edge_litert.interpreter", reason="needs ai-edge-litert (dev extra)")
+    import ai_edge_litert.interpreter  # noqa: F401  (the dev extra: a missing one fails, never skips)
     if not TFLITE.is_file():
         pytest.skip(f"shared model not available: {TFLITE}")
     need_shared("kitti2015", "training")

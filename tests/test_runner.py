@@ -139,9 +139,9 @@ def test_resume_after_kill_loses_nothing(dataset, tmp_path):
     assert list(out.rglob("*.tmp")) == []
     a = pd.read_csv(ref / "per_frame.csv")
     b = pd.read_csv(out / "per_frame.csv")
-    pd.testing.assert_frame_equal(strip_timing(a), strip_timing(b))
+    pd.testing.assert_frame_equal(strip_timing(a), strip_timing(b), check_exact=True)
     pd.testing.assert_frame_equal(strip_timing(pd.read_csv(ref / "summary.csv")),
-                                  strip_timing(pd.read_csv(out / "summary.csv")))
+                                  strip_timing(pd.read_csv(out / "summary.csv")), check_exact=True)
 
 
 def test_rerun_is_deterministic_and_a_smaller_config_reports_only_its_methods(dataset, tmp_path):
@@ -149,7 +149,7 @@ def test_rerun_is_deterministic_and_a_smaller_config_reports_only_its_methods(da
     a = runner.run(cfg, tmp_path / "a", progress=False, log=None)
     b = runner.run(cfg, tmp_path / "b", progress=False, log=None)
     pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
-    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
+    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb), check_exact=True)
     # the same folder with fewer methods: stored results are reused, the tables show only the plan
     runner.run(make_cfg(dataset, methods=("da",)), a, progress=False, log=None)
     _, pf, sm, _ = results.read_results(a)
@@ -163,10 +163,10 @@ def test_process_executor_matches_serial(dataset, tmp_path):
     a = runner.run(cfg, tmp_path / "serial", progress=False, log=None)
     b = runner.run(cfg, tmp_path / "procs", executor=ProcessExecutor(2), progress=False, log=None)
     pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
-    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
+    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb), check_exact=True)
     assert (a / "summary.csv").read_text().splitlines()[0] == (b / "summary.csv").read_text().splitlines()[0]
     sa, sb = pd.read_csv(a / "summary.csv"), pd.read_csv(b / "summary.csv")
-    pd.testing.assert_frame_equal(strip_timing(sa), strip_timing(sb))
+    pd.testing.assert_frame_equal(strip_timing(sa), strip_timing(sb), check_exact=True)
 
 
 @pytest.mark.parametrize("preset", ["sednet", "poggi"])
@@ -295,7 +295,7 @@ def test_replacing_a_prediction_recomputes_exactly_that_task(dataset, tmp_path, 
     # a fresh folder gives the same numbers as the resumed one
     fresh = results.read_results(runner.run(cfg, tmp_path / "fresh", progress=False, log=None))[1]
     pd.testing.assert_frame_equal(strip_timing(fresh).reset_index(drop=True),
-                                  strip_timing(results.read_results(out)[1]).reset_index(drop=True))
+                                  strip_timing(results.read_results(out)[1]).reset_index(drop=True), check_exact=True)
     # touching a file (same bytes, new mtime) keeps its results
     import os
 
@@ -316,7 +316,7 @@ def test_adding_a_method_computes_only_that_method(dataset, tmp_path, monkeypatc
     assert any("3 method added" in line for line in logs), logs
     pf = results.read_results(out)[1]
     da = lambda df: strip_timing(df[df.method == "da"]).reset_index(drop=True)  # noqa: E731
-    pd.testing.assert_frame_equal(da(first), da(pf))
+    pd.testing.assert_frame_equal(da(first), da(pf), check_exact=True)
     # changing a parameter recomputes that method only, and says why
     calls.clear()
     logs.clear()
@@ -431,7 +431,7 @@ def test_process_executor_runs_builtin_onnx_methods(dataset, tmp_path):
     b = runner.run(cfg, tmp_path / "procs", executor=ProcessExecutor(2), progress=False, log=None)
     pa, pb = pd.read_csv(a / "per_frame.csv"), pd.read_csv(b / "per_frame.csv")
     assert set(pa[pa.method == "ccnn"].status) == {"ok"}
-    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb))
+    pd.testing.assert_frame_equal(strip_timing(pa), strip_timing(pb), check_exact=True)
 
 
 def test_builtin_closure_methods_pickle_whatever_the_import_order():

@@ -88,7 +88,7 @@ def test_onnx_export_equals_torch(tmp_path):
     torch = pytest.importorskip("torch", reason=(
         "unavailable runtime: torch (the [baselines] extra, several hundred MB) is not installed by .ci/run; covered by tests/golden/baselines_torch "
         "(tests/test_torch_goldens.py::test_sednet_head_onnx_from_state_equals_torch)"))
-    pytest.importorskip("onnx")
+    import onnx  # noqa: F401  (the dev extra)
     from baselines.sednet_head import build_model, fold_feature_scale, onnx_from_state
 
     torch.manual_seed(1)
@@ -107,7 +107,7 @@ def test_onnx_export_equals_torch(tmp_path):
 
 def _numpy_head(model_path, feats):
     """Independent evaluation of the shipped graph: its weights, our own MLP in numpy."""
-    onnx = pytest.importorskip("onnx")
+    import onnx  # the dev extra
     from onnx import numpy_helper
 
     m = onnx.load(str(model_path))

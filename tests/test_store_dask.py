@@ -12,7 +12,7 @@ import confbench.run as runner
 from confbench.config import DatasetSpec, MethodSpec, RunConfig
 from synth import make_folder_dataset
 
-pytest.importorskip("distributed", reason="the [distributed] extra is part of the dev extra .ci/run installs")
+import distributed  # noqa: F401  (the dev extra .ci/run installs: a missing one fails, never skips)
 
 
 @pytest.fixture(scope="module")
