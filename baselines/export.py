@@ -28,23 +28,11 @@ import torch
 from confbench.errors import TRUST_FLAG, ConfbenchError
 from confbench.io.checkpoint import load_checkpoint as safe_load
 
-from .models import CCNN, LGC, OTB
+from confbench.training.export import SPEC, export_model  # noqa: F401  (one implementation)
+from confbench.training.models import CCNN, LGC, OTB
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS_DIR = ROOT / "confbench" / "models"
-
-SPEC = {
-    "ccnn": dict(inputs=["disparity"], pad=4, multiple=1, radius=4, normalisation="raw",
-                 normalisation_in_graph="disparity / 255 (the reference training loader's scaling)",
-                 border="zero-pad 4 px on every side (valid 9x9 receptive field), output = input size"),
-    "lgc": dict(inputs=["disparity", "left_image"], pad=0, multiple=16, radius=80, normalisation="raw",
-                normalisation_in_graph="none: disparity in pixels, RGB 0-255 (as the reference); local/global "
-                                       "confidences x255 into the fusion towers; the local CCNN divides by 255",
-                border="zero-pad bottom/right to a multiple of 16; CCNN and fusion towers zero-pad 4 inside"),
-    "otb": dict(inputs=["disparity"], pad=0, multiple=16, radius=80, normalisation="raw",
-                normalisation_in_graph="none: disparity in pixels (as the reference)",
-                border="zero-pad bottom/right to a multiple of 16, output cropped"),
-}
 
 PAPER = {
     "ccnn": "KITTI 2012 frames 0-19 (AD-CENSUS input), SGD lr 0.003 (/10 at epoch 10), 14 epochs, batch 64 "
@@ -68,29 +56,6 @@ DEVIATIONS = {
             "the first 511 iterations used a texture cue whose 3x3 SSIM means counted zeros outside the image "
             "(1-px image border only); the resumed iterations average inside the image, as the reference"],
 }
-
-
-def _example(name, h=64, w=80):
-    d = torch.rand(1, 1, h, w) * 60
-    if name == "lgc":
-        return (d, torch.rand(1, 3, h, w) * 255)
-    return (d,)
-
-
-def export_model(model: torch.nn.Module, name: str, out: Path, opset: int = 17) -> Path:
-    """Write ``model`` (eval mode) as ONNX with dynamic batch/H/W; returns the path."""
-    model = model.eval()
-    ins = SPEC[name]["inputs"]
-    dyn = {n: {0: "N", 2: "H", 3: "W"} for n in ins}
-    dyn["confidence"] = {0: "N", 2: "Hout", 3: "Wout"}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    import warnings
-
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # `logits` is a constant False
-        torch.onnx.export(model, _example(name), str(out), input_names=ins, output_names=["confidence"],
-                          dynamic_axes=dyn, opset_version=opset, dynamo=False)
-    return out
 
 
 def load_checkpoint(name: str, path: Path, trust: bool = False):

@@ -48,6 +48,8 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g.add_argument("--pred-scale", type=float, default=None, help="value per pixel of disparity for --pred-format png")
     g.add_argument("--pred-invalid", type=float, default=None, help="raw value marking invalid pixels in --pred files")
     g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
+    g.add_argument("--allow-training-frames", action="store_true",
+                   help="score a model from `confbench train` on the frames it was trained on (refused otherwise; said)")
     if not sweep:
         g.add_argument("--methods", default=None, help="confidence methods, comma-separated (default: every method whose inputs are available)")
         g.add_argument("--param", action="append", default=[], metavar="METHOD.KEY=VALUE",
@@ -462,6 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .report.commands import add_subcommands
 
     add_subcommands(sub)  # confbench compare RUN_A RUN_B ..., confbench report RUN
+    from .training.command import add_subcommand as add_train
+
+    add_train(sub)  # confbench train ccnn|lgc|otb|sednet-head ...
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
     s.add_argument("run")
     s.add_argument("--workers", type=int, default=None,

@@ -13,7 +13,7 @@ they are loaded lazily the first time the registry is queried.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, Iterator, Optional, Sequence
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence
 
 from .errors import ConfbenchError, UnknownNameError
 
@@ -29,6 +29,9 @@ class Registry:
         self._meta: Dict[str, dict] = {}
         self._plugins_loaded = entry_point_group is None
         self.plugin_errors: Dict[str, str] = {}
+        #: ``resolver(name) -> bool`` called for a name not registered: it may register it (e.g. a
+        #: model the user trained, ``ccnn@NAME``) and return True, or raise its own one-line error
+        self.resolvers: List[Callable[[str], bool]] = []
 
     def register(self, name: str, obj: Any = None, *, overwrite: bool = False, **meta) -> Callable:
         """Register ``obj`` under ``name``; usable as ``@reg.register("name", **meta)``."""
@@ -70,6 +73,10 @@ class Registry:
 
     def get(self, name: str) -> Any:
         self._load_plugins()
+        if name not in self._items:
+            for resolve in self.resolvers:
+                if resolve(name) and name in self._items:
+                    break
         try:
             return self._items[name]
         except KeyError:

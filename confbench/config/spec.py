@@ -119,6 +119,8 @@ class RunConfig:
     n_boot: int = 1000
     #: what the results folder keeps per task (:mod:`confbench.results.store`; part of every key)
     store: str = "exact"
+    #: score a model trained by ``confbench train`` on its own training frames (refused otherwise; said)
+    allow_training_frames: bool = False
     #: what the command line replaced of a config file, in words (run.json "overrides")
     overrides: List[str] = field(default_factory=list)
     #: what was chosen for the user, in words (run.json "notes"; e.g. the default run's set)
@@ -130,7 +132,8 @@ class RunConfig:
     def fingerprint(self) -> str:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
-        for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_maps", "keep_going", "overrides", "notes", "n_boot"):
+        for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_maps", "keep_going", "overrides", "notes", "n_boot",
+                  "allow_training_frames"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -183,7 +186,8 @@ def load_config(path) -> RunConfig:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
-             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store"}
+             "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store",
+             "allow_training_frames"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -232,7 +236,8 @@ def load_config(path) -> RunConfig:
                      save_maps=int(raw.get("save_maps", 1)), skip_missing=bool(raw.get("skip_missing", False)),
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
                      keep_going=_bool(raw.get("keep_going", False), "keep_going", where),
-                     n_boot=int(stats.get("n_boot", 1000)), store=store_mode)
+                     n_boot=int(stats.get("n_boot", 1000)), store=store_mode,
+                     allow_training_frames=_bool(raw.get("allow_training_frames", False), "allow_training_frames", where))
 
 
 def _bool(v, key: str, where: str) -> bool:

@@ -32,7 +32,7 @@ FAMILIES = ("prior-guided", "learned-onnx", "hand-crafted", "cost-volume", "prec
 
 #: modules of confbench.methods that register the built-in methods
 BUILTIN_MODULES = ("ddcv", "handcrafted_methods", "cost_measures_methods", "pandora_measures", "onnx_models", "ccnn_official",
-                   "precomputed", "psmnet_conf", "sednet")
+                   "precomputed", "psmnet_conf", "sednet", "trained")
 
 METHODS = Registry("confidence method", entry_point_group="confbench.methods",
                    builtin_modules=[f"confbench.methods.{m}" for m in BUILTIN_MODULES])

@@ -26,6 +26,7 @@ from ..naming import slug
 from ..results.records import RESULTS_FORMAT
 from ..identity import files_identity, stable_hash
 from .sources import get_prior, get_source
+from .training_frames import check_training_frames
 
 
 #: methods not run when ``methods = "auto"``: they need parameters a user must give
@@ -340,6 +341,7 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
         except ConfbenchError:
             prior = None  # a model that fails to load: each frame's prior methods say why
     frames, problems, notes = discover(cfg)
+    notes += check_training_frames(methods, frames, cfg.allow_training_frames)
     named = [m.label for m in methods if "reldepth" in m.method.needs] if not cfg.methods_auto else []
     if prior is not None and getattr(prior, "kind", "") == "files" and named:
         preflight_prior(prior, frames, named)

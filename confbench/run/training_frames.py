@@ -1,0 +1,69 @@
+"""A model is never scored on the frames it was trained on, unless the user insists (and it is said).
+
+A model trained by ``confbench train`` records its training frames in its sidecar
+(``training_frames.frames``: the adapter's dataset name, the frame id and the sha256 of the left
+image), which reaches the method's run.json record as ``model_provenance``. Planning compares each
+evaluated frame with them: the same (dataset, frame id), or the same left image under another
+name or folder, is a training frame. Such a run is refused before any work (one line naming the
+method, the frames and :data:`FLAG`); with the flag it goes on and a note says which frames of
+which model were its training frames (run.json ``notes``, printed).
+"""
+from __future__ import annotations
+
+from typing import Dict, List
+
+from ..errors import ConfigError
+
+FLAG = "--allow-training-frames"
+
+
+def _trained(record: dict) -> List[dict]:
+    side = record.get("model_provenance")
+    if not isinstance(side, dict):
+        return []
+    return list((side.get("training_frames") or {}).get("frames") or [])
+
+
+def _left_sha(frame, memo: Dict[str, str]) -> str:
+    from ..checksum import sha256_file
+
+    if frame.left_path is None:
+        return ""
+    key = str(frame.left_path)
+    if key not in memo:
+        memo[key] = sha256_file(frame.left_path)
+    return memo[key]
+
+
+def overlaps(methods, frames: Dict[str, list]) -> Dict[str, List[str]]:
+    """``{method label: ["dataset/frame", ...]}``: the evaluated frames each method was trained on."""
+    out, memo = {}, {}
+    for mp in methods:
+        trained = _trained(mp.record)
+        if not trained:
+            continue
+        ids = {(t.get("dataset"), t.get("frame")) for t in trained}
+        shas = {t.get("left_sha256") for t in trained if t.get("left_sha256")}
+        hit = []
+        for label, frs in frames.items():
+            for fr in frs:
+                adapter = fr.meta.get("adapter_dataset", fr.dataset)
+                if (adapter, fr.frame_id) in ids or (shas and _left_sha(fr, memo) in shas):
+                    hit.append(f"{label}/{fr.frame_id}")
+        if hit:
+            out[mp.label] = hit
+    return out
+
+
+def check_training_frames(methods, frames: Dict[str, list], allow: bool) -> List[str]:
+    """Refuse (ConfigError) a run that evaluates a model on its training frames; with ``allow`` the
+    notes that say it. Returns the notes (empty when nothing overlaps)."""
+    hits = overlaps(methods, frames)
+    if not hits:
+        return []
+    said = "; ".join(f"{m} on {', '.join(f[:4])}" + (f" ... ({len(f)} frames)" if len(f) > 4 else "")
+                     for m, f in hits.items())
+    if not allow:
+        raise ConfigError(f"{said}: evaluation frame(s) the model was trained on; evaluate on other frames "
+                          f"(--frames), or pass {FLAG} to score them anyway (said in run.json)")
+    return [f"{FLAG}: evaluated on its own training frames (scores are not a held-out comparison): {said}"]
