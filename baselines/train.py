@@ -20,7 +20,10 @@ paper's 14 epochs (iteration 425,100), resumable::
 written every ``--save-every`` seconds, at the end and on SIGTERM/SIGINT.
 One torch thread per training (the machine is shared).
 
-Data: :mod:`baselines.data` (frames listed in ``TRAIN_FRAMES``, SGBM input).
+Data: :mod:`baselines.data` (frames listed in ``TRAIN_FRAMES``, SGBM input). The samplers, labels,
+models and optimiser step are the package's (:mod:`confbench.training`, which ``confbench train``
+uses on any dataset); this script keeps the shipped models' own schedule (Adam, wall-clock budgets)
+so its running checkpoints resume unchanged.
 * CCNN: random 9x9 patches centred on pixels with valid GT and valid SGBM,
   label |d - GT| <= 3, batch 64, sigmoid cross-entropy.
 * LGC: stage 1 (65 % of the budget) ConfNet on 128x128 crops (masked sigmoid
@@ -39,15 +42,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from confbench.errors import TRUST_FLAG, ConfbenchError
 from confbench.io.checkpoint import load_checkpoint
+from confbench.training.loop import step
+from confbench.training.sampling import Crops, Patches
 
 from . import data as D
 from .models import CCNN, LGC, OTB
 
-CROP = 128
 #: the official CCNN checkpoint's iteration count (batch 64) and the paper's /10 step
 #: (after epoch 10 of 14: 595140 * 10 / 14)
 OFFICIAL_CCNN_ITERATIONS = 595140
@@ -60,71 +63,6 @@ class Stop:
 
 def _on_signal(signum, frame):
     Stop.flag = True
-
-
-def _masked_bce(logit, target, weight):
-    l = F.binary_cross_entropy_with_logits(logit, target, reduction="none")
-    return (l * weight).sum() / weight.sum().clamp_min(1.0)
-
-
-def _t(a):
-    return torch.from_numpy(np.ascontiguousarray(a))
-
-
-class Crops:
-    """Random aligned crops of (disp px filled 0, rgb 0-255, target, weight) over frames."""
-
-    def __init__(self, frames, targets, rng, size=CROP):
-        self.items = []
-        for f, (tg, w) in zip(frames, targets):
-            self.items.append((np.nan_to_num(f.disp, nan=0.0).astype(np.float32),
-                               f.left.transpose(2, 0, 1).astype(np.float32), tg, w))
-        self.rng, self.size = rng, size
-        sizes = np.array([w.sum() for *_, w in self.items], float)
-        self.p = sizes / sizes.sum()
-
-    def batch(self, n):
-        out = [[], [], [], []]
-        s = self.size
-        for _ in range(n):
-            d, rgb, tg, w = self.items[self.rng.choice(len(self.items), p=self.p)]
-            y = self.rng.integers(0, d.shape[0] - s + 1)
-            x = self.rng.integers(0, d.shape[1] - s + 1)
-            if self.rng.random() < 0.5:  # vertical flip keeps the stereo geometry
-                sl = (slice(y + s - 1, None if y == 0 else y - 1, -1), slice(x, x + s))
-            else:
-                sl = (slice(y, y + s), slice(x, x + s))
-            out[0].append(d[sl][None])
-            out[1].append(rgb[(slice(None),) + sl])
-            out[2].append(tg[sl][None])
-            out[3].append(w[sl][None])
-        return [_t(np.stack(o)) for o in out]
-
-
-class Patches:
-    """Random 9x9 disparity patches (zero-filled, zero-padded by 4) with centre labels."""
-
-    def __init__(self, frames, rng):
-        self.views, self.coords, self.labels = [], [], []
-        for i, f in enumerate(frames):
-            lab, w = D.correctness_labels(f.disp, f.gt)
-            pad = np.pad(np.nan_to_num(f.disp, nan=0.0).astype(np.float32), 4)
-            self.views.append(np.lib.stride_tricks.sliding_window_view(pad, (9, 9)))
-            ys, xs = np.nonzero(w > 0)
-            self.coords.append(np.stack([np.full_like(ys, i), ys, xs], 1))
-            self.labels.append(lab[ys, xs])
-        self.coords = np.concatenate(self.coords)
-        self.labels = np.concatenate(self.labels).astype(np.float32)
-        self.rng = rng
-
-    def batch(self, n):
-        idx = self.rng.integers(0, len(self.coords), n)
-        c = self.coords[idx]
-        x = np.empty((n, 1, 9, 9), np.float32)
-        for i in np.unique(c[:, 0]):  # loop over frames, not pixels
-            m = c[:, 0] == i
-            x[m, 0] = self.views[i][c[m, 1], c[m, 2]]
-        return _t(x), _t(self.labels[idx].reshape(n, 1, 1, 1))
 
 
 def _make(name, ccnn_path=None, trust: bool = False):
@@ -233,33 +171,13 @@ def main(argv=None):
         if el >= budget or state["iteration"] >= target:
             break
         set_lr()
-        if a.model == "ccnn":
-            x, y = src.batch(64)
-            loss = F.binary_cross_entropy_with_logits(model(x, logits=True), y)
-            opt, stage = opts["main"], "ccnn"
-        elif a.model == "otb":
-            d, _, tg, w = src.batch(2)
-            loss = _masked_bce(model(d, logits=True), tg, w)
-            opt, stage = opts["main"], "otb"
+        if a.model == "lgc":
+            stage = "confnet" if el < 0.65 * budget else "fusion"
         else:
-            d, rgb, tg, w = src.batch(2)
-            if el < 0.65 * budget:
-                stage, opt = "confnet", opts["confnet"]
-                loss = _masked_bce(model.glob(d, rgb, logits=True), tg, w)
-            else:
-                stage, opt = "fusion", opts["fusion"]
-                model.local.eval(); model.glob.eval()
-                with torch.no_grad():
-                    loc = model.local(F.pad(d, (4, 4, 4, 4)))
-                    glo = model.glob(d, rgb)
-                p = lambda t: F.pad(t, (4, 4, 4, 4))
-                loss = _masked_bce(model.fusion(p(d), p(loc), p(glo), logits=True), tg, w)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+            stage = a.model
+        lv = step(a.model, model, opts, src, 64 if a.model == "ccnn" else 2, stage)
         state["iteration"] += 1
         state["stage_iters"][stage] = state["stage_iters"].get(stage, 0) + 1
-        lv = loss.item()
         ema = lv if ema is None else 0.98 * ema + 0.02 * lv
         state["elapsed_s"] = time.time() - t0
         if state["iteration"] % a.log_every == 0:

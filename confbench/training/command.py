@@ -13,7 +13,6 @@ Torch is the optional extra ``confbench[baselines]``: without it the command say
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import re
 import sys

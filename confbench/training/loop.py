@@ -173,6 +173,7 @@ def run_training(kind: str, frames, schedule: Schedule, ckpt: Path, meta: dict, 
         for k, o in opts.items():
             o.load_state_dict(ck["opts"][k])
         state.update(ck["train"])
+        print(f"resumed {ckpt} at iteration {state['iteration']:,} of {schedule.iterations:,}", flush=True)
     elif init_local is not None:
         model.local.load_state_dict(init_local)
     src = sampler(kind, frames, np.random.default_rng(seed + state["iteration"]))
