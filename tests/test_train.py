@@ -121,3 +121,23 @@ def test_train_interrupt_resume_export_and_run_by_name(tmp_path, model_cache, mo
     assert cli_main(run + ["--frames", "f001", "--out", str(tmp_path / "r3"), "--allow-training-frames"]) == 0
     notes = json.loads((tmp_path / "r3" / "run.json").read_text())["notes"]
     assert any("--allow-training-frames" in n and "folder/f001" in n for n in notes), notes
+
+
+def test_lgc_on_a_trained_ccnn_inherits_its_training_frames(tmp_path, model_cache, capsys, forget_trained):
+    """LGC's frozen local CCNN saw the CCNN's frames: they are refused for the LGC too, in their own
+    folder only (a ``folder`` dataset's ids are bound to its root)."""
+    pytest.importorskip("torch")
+    pytest.importorskip("onnx")
+    small, big = make_folder_dataset(tmp_path / "small", n=2), make_folder_dataset(tmp_path / "big", n=2, shape=(128, 144))
+    common = ["--input", "sgbm", "--out", str(tmp_path / "ck"), "--quiet"]
+    assert cli_main(["train", "ccnn", "--dataset", "folder", "--root", str(small), "--frames", "f000",
+                     "--name", "loc", "--iterations", "3"] + common) == 0
+    assert cli_main(["train", "lgc", "--dataset", "folder", "--root", str(big), "--frames", "f000",
+                     "--name", "g", "--iterations", "2", "--ccnn", "loc"] + common) == 0
+    side = json.loads((model_cache / "lgc@g.json").read_text())
+    assert side["stage_iterations"] == {"confnet": 1, "fusion": 1} and side["local_ccnn"]["name"] == "ccnn@loc"
+    capsys.readouterr()
+    run = ["run", "--dataset", "folder", "--inputs", "sgbm", "--methods", "lgc@g", "--quiet", "--no-plots"]
+    assert cli_main(run + ["--root", str(small), "--frames", "f000", "--out", str(tmp_path / "r1")]) == 1
+    assert "--allow-training-frames" in capsys.readouterr().err
+    assert cli_main(run + ["--root", str(big), "--frames", "f001", "--out", str(tmp_path / "r2")]) == 0

@@ -1,15 +1,17 @@
 """A model is never scored on the frames it was trained on, unless the user insists (and it is said).
 
 A model trained by ``confbench train`` records its training frames in its sidecar
-(``training_frames.frames``: the adapter's dataset name, the frame id and the sha256 of the left
-image), which reaches the method's run.json record as ``model_provenance``. Planning compares each
+(``training_frames.frames``: the adapter's dataset name, the frame id, the dataset root and the
+sha256 of the left image), which reaches the method's run.json record as ``model_provenance``. Planning compares each
 evaluated frame with them: the same (dataset, frame id), or the same left image under another
-name or folder, is a training frame. Such a run is refused before any work (one line naming the
+name or folder, is a training frame. A ``folder`` dataset (a layout the user describes, whose
+ids mean nothing outside it) is the same dataset only under the recorded root. Such a run is refused before any work (one line naming the
 method, the frames and :data:`FLAG`); with the flag it goes on and a note says which frames of
 which model were its training frames (run.json ``notes``, printed).
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Dict, List
 
 from ..errors import ConfigError
@@ -22,6 +24,18 @@ def _trained(record: dict) -> List[dict]:
     if not isinstance(side, dict):
         return []
     return list((side.get("training_frames") or {}).get("frames") or [])
+
+
+#: adapters whose frame ids are only meaningful under one root
+ROOT_BOUND = {"folder"}
+
+
+def _same_dataset(fr, adapter: str, root) -> bool:
+    if adapter not in ROOT_BOUND:
+        return True
+    if not root or fr.left_path is None:
+        return False
+    return Path(fr.left_path).resolve().is_relative_to(Path(root).resolve())
 
 
 def _left_sha(frame, memo: Dict[str, str]) -> str:
@@ -42,13 +56,16 @@ def overlaps(methods, frames: Dict[str, list]) -> Dict[str, List[str]]:
         trained = _trained(mp.record)
         if not trained:
             continue
-        ids = {(t.get("dataset"), t.get("frame")) for t in trained}
+        ids = {}
+        for t in trained:
+            ids.setdefault((t.get("dataset"), t.get("frame")), []).append(t.get("root"))
         shas = {t.get("left_sha256") for t in trained if t.get("left_sha256")}
         hit = []
         for label, frs in frames.items():
             for fr in frs:
                 adapter = fr.meta.get("adapter_dataset", fr.dataset)
-                if (adapter, fr.frame_id) in ids or (shas and _left_sha(fr, memo) in shas):
+                same_id = any(_same_dataset(fr, adapter, r) for r in ids.get((adapter, fr.frame_id), []))
+                if same_id or (shas and _left_sha(fr, memo) in shas):
                     hit.append(f"{label}/{fr.frame_id}")
         if hit:
             out[mp.label] = hit

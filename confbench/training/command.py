@@ -64,16 +64,19 @@ def _need_torch() -> None:
 
 
 def _local_init(args, ckpt_dir: Path):
+    """LGC's local CCNN: ``(state dict, what it was trained on)`` from ``--ccnn NAME``; (None, None) otherwise."""
     if args.model != "lgc":
         if args.ccnn:
             raise ConfigError("--ccnn applies to confbench train lgc only")
-        return None
+        return None, None
     if not args.ccnn:
         raise ConfigError("confbench train lgc needs --ccnn NAME: a CCNN trained first with confbench train ccnn "
                           "--name NAME (LGC's local network, frozen as in the paper)")
     from ..io.checkpoint import load_checkpoint
 
-    return load_checkpoint(ckpt_dir / f"ccnn@{args.ccnn}.pt", trust=args.trust_checkpoint, backend="torch")["state"]
+    ck = load_checkpoint(ckpt_dir / f"ccnn@{args.ccnn}.pt", trust=args.trust_checkpoint, backend="torch")
+    return ck["state"], {"name": f"ccnn@{args.ccnn}", "iterations": ck["train"]["iteration"],
+                         "data": ck["meta"]["data"], "schedule": ck["meta"]["schedule"]}
 
 
 def cmd_train(args) -> int:
@@ -89,11 +92,13 @@ def cmd_train(args) -> int:
     schedule = get_schedule(args.model, args.schedule, args.iterations)
     ckpt_dir = Path(args.out).expanduser() if args.out else cache_root() / "checkpoints"
     ckpt = ckpt_dir / f"{args.model}@{args.name}.pt"
-    init_local = _local_init(args, ckpt_dir)
+    init_local, local = _local_init(args, ckpt_dir)
     cfg = training_config(args.dataset, args.root, args.frames, input_spec(args.input, args.pred))
     frames, record = load_training_frames(cfg, args.cache_dir)
     meta = {"model": args.model, "data": record, "schedule": schedule.to_dict(), "checkpoint": str(ckpt),
             "trusted": bool(args.trust_checkpoint), "command": "confbench " + " ".join(sys.argv[1:])}
+    if local:
+        meta["local_ccnn"] = local
     print(f"train {args.model}@{args.name}: {len(frames)} frame(s) of {record['dataset']} "
           f"({', '.join(f['frame'] for f in record['frames'][:6])}{' ...' if len(frames) > 6 else ''}), input "
           f"{record['input'].get('name')}, schedule {schedule.name}: {schedule.iterations:,} iterations of batch "

@@ -80,6 +80,7 @@ def load_training_frames(cfg: RunConfig, cache_dir: Optional[str] = None):
     spec = {**cfg.inputs[0], **checks.resolved.get((d.key, cfg.inputs[0]["name"]), {})}
     source = get_source(spec)
     out, listed = [], []
+    root = str(Path(d.root).resolve()) if d.root else None
     for fr in found[d.key]:
         if fr.gt is None:
             raise ConfigError(f"{d.key}/{fr.frame_id}: no ground truth; training needs GT on every frame")
@@ -91,8 +92,8 @@ def load_training_frames(cfg: RunConfig, cache_dir: Optional[str] = None):
         adapter = fr.meta.get("adapter_dataset", fr.dataset)
         out.append(TrainingFrame(f"{adapter}/{fr.frame_id}", maps.disparity, gt, fr.load_left(),
                                  fr.load_right() if fr.right_path else None))
-        listed.append({"dataset": adapter, "frame": fr.frame_id,
+        listed.append({"dataset": adapter, "frame": fr.frame_id, "root": root,
                        "left_sha256": sha256_file(fr.left_path) if fr.left_path else None})
-    record = {"dataset": d.name, "root": str(Path(d.root).resolve()) if d.root else None,
+    record = {"dataset": d.name, "root": root,
               "input": source.describe(), "frames": listed, "notes": notes + checks.notes}
     return out, record

@@ -56,7 +56,7 @@ def export_model(model, name: str, out: Path, opset: int = 17) -> Path:
     import warnings
 
     with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # `logits` is a constant False
+        warnings.simplefilter("ignore")  # TracerWarning (`logits` is a constant False), exporter deprecations
         torch.onnx.export(model, _example(name), str(out), input_names=ins, output_names=["confidence"],
                           dynamic_axes=dyn, opset_version=opset, dynamo=False)
     return out
@@ -85,11 +85,16 @@ def sidecar(kind: str, name: str, onnx_path: Path, state: dict, meta: dict, offi
                        fraction_reached=round(state["iteration"] / official_iterations, 6))
         reached["target_iterations"] = official_iterations
         reached["preset_iterations"] = sched["iterations"]
-    data = meta["data"]
+    data = dict(meta["data"])
+    local = meta.get("local_ccnn")
+    if local:  # LGC's frozen local CCNN saw its own frames: they are training frames of this model too
+        key = lambda f: (f["dataset"], f["frame"], f.get("root"))  # noqa: E731
+        seen = {key(f) for f in data["frames"]}
+        data["frames"] = data["frames"] + [f for f in local["data"]["frames"] if key(f) not in seen]
     return {
         "name": f"{kind}@{name}", "architecture": ARCHITECTURE[kind], **SPEC[kind], "outputs": ["confidence"],
         "output": "sigmoid confidence in [0, 1], higher = more likely |d - GT| <= 3 px",
-        "trained_on": [f"{f['dataset']}/{f['frame']}" for f in data["frames"]],
+        "trained_on": sorted({f"{f['dataset']}/{f['frame']}" for f in data["frames"]}),
         "training_frames": data,
         "input_disparity": data["input"], "labels": LABELS[kind],
         "iterations": state["iteration"], "stage_iterations": state.get("stage_iters", {}),
@@ -98,7 +103,7 @@ def sidecar(kind: str, name: str, onnx_path: Path, state: dict, meta: dict, offi
         "schedule": reached, "paper_training": sched["paper"],
         "trained_by": "confbench train", "command": meta.get("command"), "checkpoint": meta.get("checkpoint"),
         "checkpoint_trusted": bool(meta.get("trusted")), "opset": 17, "torch": torch.__version__,
-        "sha256": sha256_file(onnx_path),
+        "sha256": sha256_file(onnx_path), **({"local_ccnn": local} if local else {}),
     }
 
 
