@@ -50,6 +50,7 @@ def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
     g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
     g.add_argument("--allow-training-frames", action="store_true",
                    help="score a model from `confbench train` on the frames it was trained on (refused otherwise; said)")
+    g.add_argument("--skip-training-frames", action="store_true", help="or leave those frames out of the run (said)")
     if not sweep:
         g.add_argument("--methods", default=None, help="confidence methods, comma-separated (default: every method whose inputs are available)")
         g.add_argument("--param", action="append", default=[], metavar="METHOD.KEY=VALUE",

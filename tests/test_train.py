@@ -118,6 +118,11 @@ def test_train_interrupt_resume_export_and_run_by_name(tmp_path, model_cache, mo
     assert len(_lines(err)) == 1 and "--allow-training-frames" in err and "folder/f001" in err, err
     assert not (tmp_path / "r2" / "run.json").exists()
 
+    assert cli_main(run + ["--frames", "f001,f002", "--out", str(tmp_path / "r4"), "--skip-training-frames"]) == 0
+    meta4 = json.loads((tmp_path / "r4" / "run.json").read_text())
+    assert meta4["frames"] == {"folder": ["f002"]}, meta4["frames"]
+    assert any("--skip-training-frames" in n and "folder/f001" in n for n in meta4["notes"]), meta4["notes"]
+
     assert cli_main(run + ["--frames", "f001", "--out", str(tmp_path / "r3"), "--allow-training-frames"]) == 0
     notes = json.loads((tmp_path / "r3" / "run.json").read_text())["notes"]
     assert any("--allow-training-frames" in n and "folder/f001" in n for n in notes), notes

@@ -309,10 +309,12 @@ def _run_flags(cfg: RunConfig, args, over_file: bool) -> List[str]:
            "sanity_check": False if getattr(args, "no_sanity_check", False) else None,
            "keep_going": True if getattr(args, "keep_going", False) else None,
            "isolate_timing": False if getattr(args, "no_timing_isolation", False) else None,
-           "allow_training_frames": True if getattr(args, "allow_training_frames", False) else None}
+           "allow_training_frames": True if getattr(args, "allow_training_frames", False) else None,
+           "skip_training_frames": True if getattr(args, "skip_training_frames", False) else None}
     flags = {"repeats": "--repeats", "warmup": "--warmup", "cache_dir": "--cache-dir", "skip_missing": "--skip-missing",
              "sanity_check": "--no-sanity-check", "keep_going": "--keep-going",
-             "isolate_timing": "--no-timing-isolation", "allow_training_frames": "--allow-training-frames"}
+             "isolate_timing": "--no-timing-isolation", "allow_training_frames": "--allow-training-frames",
+             "skip_training_frames": "--skip-training-frames"}
     for key, v in new.items():
         if v is None:
             continue

@@ -121,6 +121,8 @@ class RunConfig:
     store: str = "exact"
     #: score a model trained by ``confbench train`` on its own training frames (refused otherwise; said)
     allow_training_frames: bool = False
+    #: leave the frames such a model was trained on out of the run (every method; said)
+    skip_training_frames: bool = False
     #: what the command line replaced of a config file, in words (run.json "overrides")
     overrides: List[str] = field(default_factory=list)
     #: what was chosen for the user, in words (run.json "notes"; e.g. the default run's set)
@@ -133,7 +135,7 @@ class RunConfig:
         """Hash of everything that changes results (not out/cache/timing)."""
         d = self.to_dict()
         for k in ("out", "cache_dir", "warmup", "repeats", "isolate_timing", "save_maps", "keep_going", "overrides", "notes", "n_boot",
-                  "allow_training_frames"):
+                  "allow_training_frames", "skip_training_frames"):
             d.pop(k, None)
         return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -187,7 +189,7 @@ def load_config(path) -> RunConfig:
     where = str(path)
     known = {"out", "protocol", "reldepth", "methods", "datasets", "inputs", "timing", "cache_dir",
              "skip_missing", "save_maps", "description", "sanity_check", "keep_going", "statistics", "store",
-             "allow_training_frames"}
+             "allow_training_frames", "skip_training_frames"}
     extra = set(raw) - known
     if extra:
         raise ConfigError(f"{where}: unknown top-level keys {sorted(extra)}; known: {sorted(known)}")
@@ -237,7 +239,8 @@ def load_config(path) -> RunConfig:
                      sanity_check=_bool(raw.get("sanity_check", True), "sanity_check", where),
                      keep_going=_bool(raw.get("keep_going", False), "keep_going", where),
                      n_boot=int(stats.get("n_boot", 1000)), store=store_mode,
-                     allow_training_frames=_bool(raw.get("allow_training_frames", False), "allow_training_frames", where))
+                     allow_training_frames=_bool(raw.get("allow_training_frames", False), "allow_training_frames", where),
+                     skip_training_frames=_bool(raw.get("skip_training_frames", False), "skip_training_frames", where))
 
 
 def _bool(v, key: str, where: str) -> bool:

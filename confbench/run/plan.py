@@ -341,7 +341,8 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
         except ConfbenchError:
             prior = None  # a model that fails to load: each frame's prior methods say why
     frames, problems, notes = discover(cfg)
-    notes += check_training_frames(methods, frames, cfg.allow_training_frames)
+    frames, said = check_training_frames(methods, frames, cfg.allow_training_frames, cfg.skip_training_frames)
+    notes += said
     named = [m.label for m in methods if "reldepth" in m.method.needs] if not cfg.methods_auto else []
     if prior is not None and getattr(prior, "kind", "") == "files" and named:
         preflight_prior(prior, frames, named)

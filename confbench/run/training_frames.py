@@ -7,7 +7,9 @@ evaluated frame with them: the same (dataset, frame id), or the same left image 
 name or folder, is a training frame. A ``folder`` dataset (a layout the user describes, whose
 ids mean nothing outside it) is the same dataset only under the recorded root. Such a run is refused before any work (one line naming the
 method, the frames and :data:`FLAG`); with the flag it goes on and a note says which frames of
-which model were its training frames (run.json ``notes``, printed).
+which model were its training frames (run.json ``notes``, printed). With :data:`SKIP_FLAG` those
+frames are left out of the whole run instead (every method, so comparisons stay paired; said),
+which is the classic protocol: train on the first frames, evaluate on the rest.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from typing import Dict, List
 from ..errors import ConfigError
 
 FLAG = "--allow-training-frames"
+SKIP_FLAG = "--skip-training-frames"
 
 
 def _trained(record: dict) -> List[dict]:
@@ -72,15 +75,24 @@ def overlaps(methods, frames: Dict[str, list]) -> Dict[str, List[str]]:
     return out
 
 
-def check_training_frames(methods, frames: Dict[str, list], allow: bool) -> List[str]:
-    """Refuse (ConfigError) a run that evaluates a model on its training frames; with ``allow`` the
-    notes that say it. Returns the notes (empty when nothing overlaps)."""
+def check_training_frames(methods, frames: Dict[str, list], allow: bool, skip: bool = False):
+    """``(frames, notes)``: refuse (ConfigError) a run that evaluates a model on its training frames;
+    with ``skip`` those frames are removed from every dataset, with ``allow`` they are kept; the
+    notes say which (empty when nothing overlaps)."""
     hits = overlaps(methods, frames)
     if not hits:
-        return []
+        return frames, []
     said = "; ".join(f"{m} on {', '.join(f[:4])}" + (f" ... ({len(f)} frames)" if len(f) > 4 else "")
                      for m, f in hits.items())
+    if skip:
+        drop = {f for fs in hits.values() for f in fs}
+        kept = {k: [fr for fr in v if f"{k}/{fr.frame_id}" not in drop] for k, v in frames.items()}
+        empty = sorted(k for k, v in kept.items() if not v)
+        if empty:
+            raise ConfigError(f"{SKIP_FLAG}: no frame of {', '.join(empty)} is left ({said}); evaluate other frames")
+        return kept, [f"{SKIP_FLAG}: {len(drop)} training frame(s) left out of the run for every method: {said}"]
     if not allow:
         raise ConfigError(f"{said}: evaluation frame(s) the model was trained on; evaluate on other frames "
-                          f"(--frames), or pass {FLAG} to score them anyway (said in run.json)")
-    return [f"{FLAG}: evaluated on its own training frames (scores are not a held-out comparison): {said}"]
+                          f"(--frames, or {SKIP_FLAG} to leave them out), or pass {FLAG} to score them anyway "
+                          f"(said in run.json)")
+    return frames, [f"{FLAG}: evaluated on its own training frames (scores are not a held-out comparison): {said}"]
