@@ -63,6 +63,28 @@ class _Enc(nn.Module):
         return F.max_pool2d(F.relu(c), 2), c
 
 
+def _unet_layers(net, c: int, dec) -> None:
+    """The U-Net layers ConfNet and OTB share, on input features of ``c`` channels: encoders
+    e1 (c -> c), e2 (128), e3 (256), e4 (512); decoders of class ``dec`` d4 (256), d3 (128), d2 (64),
+    d1 (32, skip = the input features); ``pred`` 3x3 conv -> 1 logit."""
+    net.e1, net.e2, net.e3, net.e4 = _Enc(c, c), _Enc(c, 128), _Enc(128, 256), _Enc(256, 512)
+    net.d4, net.d3, net.d2 = dec(512, 512, 256), dec(256, 256, 128), dec(128, 128, 64)
+    net.d1 = dec(64, c, 32)
+    net.pred = nn.Conv2d(32, 1, 3, padding=1)
+
+
+def _unet(net, x, logits: bool):
+    """The U-Net body ConfNet and OTB share: encoders e1-e4, decoders d4-d1 with the encoders'
+    skips (d1's skip is the network's input features ``x``), then ``pred``; sigmoid unless ``logits``."""
+    n1, _ = net.e1(x)
+    n2, s2 = net.e2(n1)
+    n3, s3 = net.e3(n2)
+    n4, s4 = net.e4(n3)
+    y = net.d1(net.d2(net.d3(net.d4(n4, s4), s3), s2), x)
+    y = net.pred(y)
+    return y if logits else torch.sigmoid(y)
+
+
 class _DecTransposed(nn.Module):
     """3x3 stride-2 transposed conv + ReLU, concat skip, conv3x3 + ReLU (ConfNet decoder)."""
 
@@ -98,25 +120,11 @@ class ConfNet(nn.Module):
         super().__init__()
         self.rgb = nn.Conv2d(3, 32, 3, padding=1)
         self.disp = nn.Conv2d(1, 32, 3, padding=1)
-        self.e1, self.e2, self.e3, self.e4 = _Enc(64, 64), _Enc(64, 128), _Enc(128, 256), _Enc(256, 512)
-        self.d4 = _DecTransposed(512, 512, 256)
-        self.d3 = _DecTransposed(256, 256, 128)
-        self.d2 = _DecTransposed(128, 128, 64)
-        self.d1 = _DecTransposed(64, 64, 32)
-        self.pred = nn.Conv2d(32, 1, 3, padding=1)
+        _unet_layers(self, 64, _DecTransposed)
 
     def forward(self, disp, rgb, logits: bool = False):
         x = torch.cat([F.relu(self.rgb(rgb)), F.relu(self.disp(disp))], 1)
-        n1, s1 = self.e1(x)
-        n2, s2 = self.e2(n1)
-        n3, s3 = self.e3(n2)
-        n4, s4 = self.e4(n3)
-        y = self.d4(n4, s4)
-        y = self.d3(y, s3)
-        y = self.d2(y, s2)
-        y = self.d1(y, x)  # the reference forwards the concatenated input, not s1
-        y = self.pred(y)
-        return y if logits else torch.sigmoid(y)
+        return _unet(self, x, logits)  # the reference forwards the concatenated input to d1, not s1
 
 
 class _Tower(nn.Module):
@@ -184,25 +192,11 @@ class OTB(nn.Module):
     def __init__(self):
         super().__init__()
         self.stem = nn.Conv2d(1, 32, 3, padding=1)
-        self.e1, self.e2, self.e3, self.e4 = _Enc(32, 32), _Enc(32, 128), _Enc(128, 256), _Enc(256, 512)
-        self.d4 = _DecNearest(512, 512, 256)
-        self.d3 = _DecNearest(256, 256, 128)
-        self.d2 = _DecNearest(128, 128, 64)
-        self.d1 = _DecNearest(64, 32, 32)
-        self.pred = nn.Conv2d(32, 1, 3, padding=1)
+        _unet_layers(self, 32, _DecNearest)
 
     def forward(self, disp, logits: bool = False):
         s0 = F.relu(self.stem(disp))
-        n1, s1 = self.e1(s0)
-        n2, s2 = self.e2(n1)
-        n3, s3 = self.e3(n2)
-        n4, s4 = self.e4(n3)
-        y = self.d4(n4, s4)
-        y = self.d3(y, s3)
-        y = self.d2(y, s2)
-        y = self.d1(y, s0)  # the reference forwards the stem output, not s1
-        y = self.pred(y)
-        return y if logits else torch.sigmoid(y)
+        return _unet(self, s0, logits)  # the reference forwards the stem output to d1, not s1
 
 
 def build(name: str) -> nn.Module:
