@@ -46,7 +46,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -59,95 +59,22 @@ CKPT_DIR = ROOT / "baselines" / "checkpoints"
 CKPT = CKPT_DIR / "sednet_head.pt"
 MODEL_OUT = ROOT / "confbench" / "models" / "sednet_head.onnx"
 
-MAXDISP = 192.0
-SCALE_WEIGHTS = (0.5, 0.5, 0.7, 1.0)
-N_BINS = 11
-INLIER_STD = 3.0
+# the model, SEDNet's loss, the feature preconditioning and the ONNX writer: one implementation, in
+# the package (confbench train sednet-head uses them on any dataset)
+from confbench.training.sednet_head import (  # noqa: E402,F401
+    FEATURE_SCALE, INLIER_STD, MAXDISP, N_BINS, PIXELS_PER_ITER, SCALE_WEIGHTS, build_model,
+    fold_feature_scale, log_bins, onnx_from_state, sednet_loss, soft_histograms)
+
 DEFAULT_LR = 1e-3
-PIXELS_PER_ITER = 8192
-#: training-time preconditioning: the network sees features * FEATURE_SCALE and the exported
-#: first layer weights are multiplied by it (exactly the same function of SEDNet's features)
-FEATURE_SCALE = MAXDISP
 SEED = 0
 #: SGBM input for the stacks: the runtime's matcher name and parameters
 INPUT_METHOD = "sgbm"
 
 
-# ----------------------------------------------------------------------------- model (torch)
 def _torch():
     import torch
 
     return torch
-
-
-def build_model():
-    """SEDNet's UncertaintyDecoder as a torch module mapping (N, 6) features to (N, 4) log σ."""
-    torch = _torch()
-    nn = torch.nn
-
-    class UncertaintyHead(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.fc1 = nn.Linear(6, 12)
-            self.fc2 = nn.Linear(12, 6)
-            self.fc3 = nn.Linear(6, 4)
-            self.act = nn.ELU()
-            self.dropout = nn.Dropout(p=0.2)
-
-        def forward(self, x):
-            x = self.dropout(self.act(self.fc1(x)))
-            x = self.dropout(self.act(self.fc2(x)))
-            return self.fc3(x)
-
-    return UncertaintyHead()
-
-
-def soft_histograms(epe, sigma, bins):
-    """SEDNet's soft assignment: (p_EPE, p_σ), each (n_bins,), summing to 1.
-
-    Bin centres are mean(EPE) + bins · std(EPE) (unbiased std, as torch.std);
-    each value's assignment is softmax over bins of 10 · exp(−(c − x)² / 5).
-    """
-    torch = _torch()
-    c = epe.mean() + bins * epe.std()
-    pe = torch.softmax(10 * torch.exp(-(c[None, :] - epe[:, None]) ** 2 / 5), dim=1).mean(0)
-    ps = torch.softmax(10 * torch.exp(-(c[None, :] - sigma[:, None]) ** 2 / 5), dim=1).mean(0)
-    return pe, ps
-
-
-def log_bins():
-    torch = _torch()
-    return torch.logspace(0, math.log10(6), N_BINS) - 1
-
-
-def sednet_loss(log_sigma, disps, gt, bins=None) -> Tuple[object, Dict[str, float]]:
-    """SEDNet's UC loss on N pixels.
-
-    ``log_sigma`` (N, 4), ``disps`` (N, 4) the disparity of each list position
-    (SEDNet order: coarsest first, full resolution last), ``gt`` (N,), pixels.
-    Returns ``(loss tensor, stats)``.
-    """
-    torch = _torch()
-    if bins is None:
-        bins = log_bins()
-    total = 0.0
-    stats = {}
-    for k, w in enumerate(SCALE_WEIGHTS):
-        epe = (disps[:, k] - gt).abs()
-        ls = log_sigma[:, k]
-        sigma = torch.exp(ls)
-        nll = epe / sigma + ls
-        pe, ps = soft_histograms(epe, sigma, bins)
-        kl = torch.sum(pe * (torch.log(pe) - torch.log(ps)))
-        inl = (epe - epe.mean()).abs() < INLIER_STD * epe.std()
-        if inl.any():
-            term = nll[inl].mean() + kl
-        else:
-            term = nll.mean() + kl
-        total = total + w * term
-        stats[f"kl{k}"] = float(kl.detach())
-    stats["loss"] = float(total.detach())
-    return total, stats
 
 
 # ----------------------------------------------------------------------------- data
@@ -304,52 +231,6 @@ def train(minutes: float, lr: float = DEFAULT_LR, ckpt: Path = CKPT, fresh: bool
 
 
 # ----------------------------------------------------------------------------- export
-def fold_feature_scale(state_dict: dict, feature_scale: float) -> dict:
-    """State dict of the same function on unscaled features: fc1.weight * feature_scale."""
-    sd = {k: v.detach().clone() if hasattr(v, "detach") else v for k, v in state_dict.items()}
-    sd["fc1.weight"] = sd["fc1.weight"] * float(feature_scale)
-    return sd
-
-
-def onnx_from_state(state_dict: dict, path: Path, opset: int = 17) -> None:
-    """Write the head as a 1×1-convolution ONNX graph: ``features`` (1,6,H,W) → ``log_sigma`` (1,4,H,W)."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
-
-    def arr(name):
-        v = state_dict[name]
-        return v.detach().cpu().numpy().astype(np.float32) if hasattr(v, "detach") else np.asarray(v, np.float32)
-
-    inits, nodes = [], []
-    x = "features"
-    for i, (fc, act) in enumerate((("fc1", True), ("fc2", True), ("fc3", False))):
-        w = arr(f"{fc}.weight")
-        b = arr(f"{fc}.bias")
-        inits.append(numpy_helper.from_array(w.reshape(w.shape[0], w.shape[1], 1, 1), f"{fc}_w"))
-        inits.append(numpy_helper.from_array(b, f"{fc}_b"))
-        y = "log_sigma" if fc == "fc3" else f"{fc}_out"
-        nodes.append(helper.make_node("Conv", [x, f"{fc}_w", f"{fc}_b"], [y], kernel_shape=[1, 1],
-                                      name=f"{fc}_conv1x1"))
-        x = y
-        if act:
-            nodes.append(helper.make_node("Elu", [x], [f"{fc}_elu"], alpha=1.0, name=f"{fc}_elu"))
-            x = f"{fc}_elu"
-    graph = helper.make_graph(
-        nodes, "sednet_uncertainty_head",
-        [helper.make_tensor_value_info("features", TensorProto.FLOAT, [1, 6, "H", "W"])],
-        [helper.make_tensor_value_info("log_sigma", TensorProto.FLOAT, [1, 4, "H", "W"])],
-        initializer=inits)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)],
-                              producer_name="confbench baselines/sednet_head.py")
-    model.ir_version = 8
-    model.doc_string = ("SEDNet uncertainty head (Chen et al., CVPR 2023) trained by confbench on SGBM "
-                        "stacks; input: 6 squared pairwise differences of the 4 stack levels / maxdisp; "
-                        "output: log sigma (pixels) per level, SEDNet order (last = full resolution)")
-    onnx.checker.check_model(model)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(model, str(path))
-
-
 def export(ckpt: Path = CKPT, out: Path = MODEL_OUT, trust: bool = False) -> dict:
     """Export the checkpoint to ONNX plus a JSON sidecar; returns the sidecar dict. The checkpoint
     is read without running code from it unless ``trust`` (recorded as ``checkpoint_trusted``)."""

@@ -49,8 +49,8 @@ def test_the_official_schedule_states_the_papers_numbers():
     assert get_schedule("ccnn", "official", 1000).lr_drop_at == round(425100 * 1000 / 595140)
     with pytest.raises(ConfigError, match="--iterations"):
         get_schedule("otb", "official")
-    with pytest.raises(ConfigError, match="baselines.sednet_head"):
-        get_schedule("sednet-head", "quick")
+    with pytest.raises(ConfigError, match="--iterations"):
+        get_schedule("sednet-head", "official")
 
 
 def test_an_unknown_trained_name_is_one_line_naming_the_command(model_cache, capsys, forget_trained):
@@ -146,3 +146,19 @@ def test_lgc_on_a_trained_ccnn_inherits_its_training_frames(tmp_path, model_cach
     assert cli_main(run + ["--root", str(small), "--frames", "f000", "--out", str(tmp_path / "r1")]) == 1
     assert "--allow-training-frames" in capsys.readouterr().err
     assert cli_main(run + ["--root", str(big), "--frames", "f001", "--out", str(tmp_path / "r2")]) == 0
+
+
+def test_sednet_head_trains_on_the_inputs_stack_and_runs_by_name(tmp_path, model_cache, forget_trained):
+    pytest.importorskip("torch")
+    pytest.importorskip("onnx")
+    ds = make_folder_dataset(tmp_path / "ds", n=3)
+    assert cli_main(["train", "sednet-head", "--dataset", "folder", "--root", str(ds), "--frames", "f000,f001",
+                     "--input", "sgbm", "--name", "h", "--iterations", "5", "--out", str(tmp_path / "ck"),
+                     "--quiet"]) == 0
+    onnx = model_cache / "sednet-head@h.onnx"
+    assert json.loads(onnx.with_suffix(".json").read_text())["iterations"] == 5
+    assert cli_main(["run", "--dataset", "folder", "--root", str(ds), "--frames", "f002", "--inputs", "sgbm",
+                     "--methods", "sednet-head@h", "--quiet", "--no-plots", "--out", str(tmp_path / "r")]) == 0
+    meta = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert meta["methods"]["sednet-head@h"]["model_sha256"] == sha256_file(onnx)
+    assert "sednet-head@h" not in meta.get("not_run", {}) and not meta["failures"], meta["failures"]

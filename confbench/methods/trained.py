@@ -1,10 +1,11 @@
-"""Methods for the models a user trained with ``confbench train``: ``ccnn@NAME``, ``lgc@NAME``, ``otb@NAME``.
+"""Methods for the models a user trained with ``confbench train``: ``ccnn@NAME``, ``lgc@NAME``, ``otb@NAME``,
+``sednet-head@NAME``.
 
 ``confbench train KIND --name NAME`` writes ``KIND@NAME.onnx`` and its sidecar ``KIND@NAME.json``
 into the model cache (:func:`confbench.models.registry.model_dirs`). The first time a run asks
 for the method ``KIND@NAME`` it is registered from that file (:data:`METHODS.resolvers`), with
 the conventions of the built-in ``KIND`` (:mod:`confbench.methods.onnx_models`; inputs, padding
-and normalisation from the sidecar). Its run.json record carries the model file, its sha256 and
+and normalisation from the sidecar; ``sednet-head``: :func:`confbench.methods.sednet.sednet_head`). Its run.json record carries the model file, its sha256 and
 the sidecar as ``model_provenance`` (iterations, schedule, the frames trained on), which the
 tables show (:mod:`confbench.report.columns`) and planning uses to refuse evaluating the model
 on its own training frames (:mod:`confbench.run.training_frames`).
@@ -23,9 +24,10 @@ from ..errors import ConfigError
 from ..frame import Inputs
 from .base import METHODS, register_method
 
-KINDS = ("ccnn", "lgc", "otb")
-NAME_RE = re.compile(r"^(ccnn|lgc|otb)@([A-Za-z0-9][A-Za-z0-9._-]*)$")
-_NEEDS = {"ccnn": {"disparity"}, "lgc": {"disparity", "left_image"}, "otb": {"disparity"}}
+KINDS = ("ccnn", "lgc", "otb", "sednet-head")
+NAME_RE = re.compile(r"^(ccnn|lgc|otb|sednet-head)@([A-Za-z0-9][A-Za-z0-9._-]*)$")
+_NEEDS = {"ccnn": {"disparity"}, "lgc": {"disparity", "left_image"}, "otb": {"disparity"},
+          "sednet-head": {"disparity", "stack"}}
 
 
 def trained_path(method: str) -> Optional[Path]:
@@ -61,10 +63,16 @@ def _register(method: str, kind: str) -> None:
             raise ConfigError(f"method '{method}': {method}.onnx is no longer in the model cache")
         return p
 
-    def run(inputs: Inputs, threads: int = 0, providers=None, tile="auto", overlap: Optional[int] = None):
-        p = path()
-        spec = _spec(kind, p)
-        return run_file(p, _prepare(inputs, spec, kind), spec, threads, providers, tile, overlap)
+    if kind == "sednet-head":
+        from .sednet import DEFAULT_MAXDISP, sednet_head
+
+        def run(inputs: Inputs, maxdisp: float = DEFAULT_MAXDISP, nan_policy: str = "lowest", threads: int = 1):
+            return sednet_head(inputs, maxdisp=maxdisp, nan_policy=nan_policy, model=str(path()), threads=threads)
+    else:
+        def run(inputs: Inputs, threads: int = 0, providers=None, tile="auto", overlap: Optional[int] = None):
+            p = path()
+            spec = _spec(kind, p)
+            return run_file(p, _prepare(inputs, spec, kind), spec, threads, providers, tile, overlap)
 
     def info(**params) -> dict:
         p = path()
@@ -73,7 +81,7 @@ def _register(method: str, kind: str) -> None:
 
     run.__name__ = method.replace("@", "_at_")
     register_method(method, family="learned-onnx", needs=_NEEDS[kind], higher_is_better=True, auto=False,
-                    description=f"{kind.upper()} trained by `confbench train {kind} --name "
+                    description=f"{kind} trained by `confbench train {kind} --name "
                                 f"{method.split('@', 1)[1]}` (its sidecar says on what), via onnxruntime",
                     provenance=f"{method}.json in the model cache", info=info)(run)
 

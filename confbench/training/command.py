@@ -27,7 +27,7 @@ INSTALL = "pip install 'confbench[baselines]' (torch and onnx)"
 
 def add_subcommand(sub) -> None:
     """The ``train`` subparser."""
-    t = sub.add_parser("train", help="train a learned baseline (CCNN, LGC, OTB) on a dataset; export it for --methods")
+    t = sub.add_parser("train", help="train a learned baseline (CCNN, LGC, OTB, SEDNet's head) on a dataset; export it for --methods")
     t.add_argument("model", choices=MODELS)
     t.add_argument("--dataset", required=True, help="dataset adapter name (as confbench run --dataset)")
     t.add_argument("--root", default=None, help="dataset root folder")
@@ -94,7 +94,7 @@ def cmd_train(args) -> int:
     ckpt = ckpt_dir / f"{args.model}@{args.name}.pt"
     init_local, local = _local_init(args, ckpt_dir)
     cfg = training_config(args.dataset, args.root, args.frames, input_spec(args.input, args.pred))
-    frames, record = load_training_frames(cfg, args.cache_dir)
+    frames, record = load_training_frames(cfg, args.cache_dir, stack=args.model == "sednet-head")
     meta = {"model": args.model, "data": record, "schedule": schedule.to_dict(), "checkpoint": str(ckpt),
             "trusted": bool(args.trust_checkpoint), "command": "confbench " + " ".join(sys.argv[1:])}
     if local:

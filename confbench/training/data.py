@@ -32,6 +32,8 @@ class TrainingFrame:
     gt: np.ndarray
     left: np.ndarray
     right: Optional[np.ndarray]
+    #: (4, H, W) multi-scale stack (full, 1/2, 1/4, 1/8 resolution, upsampled; sednet-head only)
+    stack: Optional[np.ndarray] = None
 
 
 def input_spec(input_name: Optional[str], pred: Optional[List[str]]) -> dict:
@@ -65,9 +67,10 @@ def training_config(dataset: str, root: Optional[str], frames: Optional[str], sp
                      methods=[], methods_auto=False)
 
 
-def load_training_frames(cfg: RunConfig, cache_dir: Optional[str] = None):
+def load_training_frames(cfg: RunConfig, cache_dir: Optional[str] = None, stack: bool = False):
     """``(frames, record)``: the :class:`TrainingFrame` list and what the sidecar records of it
-    (adapter, root, input, frame ids, each frame's left-image sha256)."""
+    (adapter, root, input, frame ids, each frame's left-image sha256); ``stack``: the input's
+    multi-scale stack too."""
     from ..run.plan import _inputs_of, discover
     from ..run.sanity import preflight_inputs
     from ..run.sources import get_source
@@ -84,14 +87,14 @@ def load_training_frames(cfg: RunConfig, cache_dir: Optional[str] = None):
     for fr in found[d.key]:
         if fr.gt is None:
             raise ConfigError(f"{d.key}/{fr.frame_id}: no ground truth; training needs GT on every frame")
-        maps = source.provide(fr, Path(cache_dir) if cache_dir else None, needs=frozenset({"disparity"}))
+        maps = source.provide(fr, Path(cache_dir) if cache_dir else None, needs=frozenset({"disparity", "stack"} if stack else {"disparity"}))
         gt = fr.load_gt()
         if maps.disparity.shape != gt.shape:
             raise InputError(f"input '{spec['name']}' for {d.key}/{fr.frame_id}: shape {maps.disparity.shape} "
                              f"differs from the GT {gt.shape}")
         adapter = fr.meta.get("adapter_dataset", fr.dataset)
         out.append(TrainingFrame(f"{adapter}/{fr.frame_id}", maps.disparity, gt, fr.load_left(),
-                                 fr.load_right() if fr.right_path else None))
+                                 fr.load_right() if fr.right_path else None, maps.stack))
         listed.append({"dataset": adapter, "frame": fr.frame_id, "root": root,
                        "left_sha256": sha256_file(fr.left_path) if fr.left_path else None})
     record = {"dataset": d.name, "root": root,

@@ -63,11 +63,22 @@ def export_model(model, name: str, out: Path, opset: int = 17) -> Path:
 
 
 
-ARCHITECTURE = {"ccnn": "CCNN", "lgc": "LGC-Net (CCNN + ConfNet + late fusion)", "otb": "OTB U-Net"}
+#: sednet-head's graph: SEDNet's features in, log sigma out (confbench.methods.sednet runs it)
+SPEC["sednet-head"] = dict(
+    inputs=["features"], maxdisp=192.0,
+    input={"name": "features", "shape": [1, 6, "H", "W"],
+           "definition": "confbench.methods.sednet.sednet_features: ((a-b)/maxdisp)^2 of the stack level pairs"},
+    output_map={"name": "log_sigma", "shape": [1, 4, "H", "W"],
+                "definition": "log sigma (px) per SEDNet list position; channel 3 = full resolution, used"},
+    feature_scale_note="trained on features x maxdisp, folded into fc1.weight at export")
+ARCHITECTURE = {"ccnn": "CCNN", "lgc": "LGC-Net (CCNN + ConfNet + late fusion)", "otb": "OTB U-Net",
+                "sednet-head": "SEDNet uncertainty head (MLP 6-12-6-4, ELU, dropout 0.2)"}
 LABELS = {"ccnn": "|d - GT| <= 3 px on pixels with valid GT and a valid input disparity (9x9 patches)",
           "lgc": "|d - GT| <= 3 px on pixels with valid GT and a valid input disparity (128x128 crops)",
           "otb": "proxy: P = texture*agreement*uniqueness, Q = (1-texture)(1-agreement); sigmoid CE on P(1-Q) "
-                 "weighted by P+Q"}
+                 "weighted by P+Q",
+          "sednet-head": "SEDNet's UC loss (Laplace NLL on inliers + KL of soft error / sigma histograms) on pixels "
+                         "with 0 < GT < 192 px and a finite disparity"}
 
 
 def sidecar(kind: str, name: str, onnx_path: Path, state: dict, meta: dict, official_iterations) -> dict:
@@ -93,7 +104,8 @@ def sidecar(kind: str, name: str, onnx_path: Path, state: dict, meta: dict, offi
         data["frames"] = data["frames"] + [f for f in local["data"]["frames"] if key(f) not in seen]
     return {
         "name": f"{kind}@{name}", "architecture": ARCHITECTURE[kind], **SPEC[kind], "outputs": ["confidence"],
-        "output": "sigmoid confidence in [0, 1], higher = more likely |d - GT| <= 3 px",
+        "output": ("confidence = -log sigma (px) of the full-resolution level" if kind == "sednet-head" else
+                   "sigmoid confidence in [0, 1], higher = more likely |d - GT| <= 3 px"),
         "trained_on": sorted({f"{f['dataset']}/{f['frame']}" for f in data["frames"]}),
         "training_frames": data,
         "input_disparity": data["input"], "labels": LABELS[kind],
@@ -113,7 +125,12 @@ def export_trained(kind: str, name: str, model, state: dict, meta: dict, out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / f"{kind}@{name}.onnx"
     tmp = out_dir / f".{kind}@{name}.onnx.tmp"
-    export_model(model, kind, tmp)
+    if kind == "sednet-head":
+        from .sednet_head import FEATURE_SCALE, fold_feature_scale, onnx_from_state
+
+        onnx_from_state(fold_feature_scale(model.state_dict(), FEATURE_SCALE), tmp)
+    else:
+        export_model(model, kind, tmp)
     side = sidecar(kind, name, tmp, state, meta, official_iterations)
     tmp.replace(final)
     atomic_write_json(final.with_suffix(".json"), side)

@@ -37,9 +37,14 @@ def _torch():
 
 
 def build_model(kind: str):
-    """A fresh torch model: ``ccnn``, ``lgc`` or ``otb`` (:mod:`confbench.training.models`)."""
+    """A fresh torch model: ``ccnn``, ``lgc``, ``otb`` (:mod:`confbench.training.models`) or
+    ``sednet-head`` (:mod:`confbench.training.sednet_head`)."""
     from .models import CCNN, LGC, OTB
 
+    if kind == "sednet-head":
+        from .sednet_head import build_model as head
+
+        return head()
     return {"ccnn": CCNN, "lgc": LGC, "otb": OTB}[kind]()
 
 
@@ -55,6 +60,10 @@ def optimizers(kind: str, model, schedule: Schedule) -> dict:
 
 def sampler(kind: str, frames, rng: np.random.Generator):
     """The batch source of ``kind`` over the frames (:mod:`confbench.training.sampling`)."""
+    if kind == "sednet-head":
+        from .sednet_head import Pixels
+
+        return Pixels(frames, rng)
     if kind == "ccnn":
         return Patches(frames, rng)
     if kind == "lgc":
@@ -69,10 +78,15 @@ def _masked_bce(logit, target, weight):
 
 
 def step(kind: str, model, opts: dict, src, batch: int, stage: str) -> float:
-    """One optimiser step on a fresh batch; returns the batch loss."""
+    """One optimiser step on a fresh batch; returns the batch loss (sednet-head: NaN for a skipped,
+    non-finite batch)."""
     torch = _torch()
     F = torch.nn.functional
     t = lambda a: torch.from_numpy(a)  # noqa: E731
+    if kind == "sednet-head":
+        from .sednet_head import log_bins, sednet_step
+
+        return sednet_step(model, opts["main"], src, batch, log_bins())
     if kind == "ccnn":
         x, y = src.batch(batch)
         loss, opt = F.binary_cross_entropy_with_logits(model(t(x), logits=True), t(y)), opts["main"]
@@ -190,12 +204,14 @@ def run_training(kind: str, frames, schedule: Schedule, ckpt: Path, meta: dict, 
             _set_lr(opts, schedule, state)
             stage = stage_of(kind, schedule, state["iteration"])
             loss = step(kind, model, opts, src, schedule.batch, stage)
-            ema = loss if ema is None else 0.98 * ema + 0.02 * loss
+            if loss == loss:  # not NaN
+                ema = loss if ema is None else 0.98 * ema + 0.02 * loss
             state["iteration"] += 1
             state["stage_iters"][stage] = state["stage_iters"].get(stage, 0) + 1
             state["elapsed_s"], state["final_loss_ema"] = time.time() - t0, ema
             bar.update(1)
-            bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
+            if ema is not None:
+                bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
             if time.time() - last_save > save_every:
                 _save(ckpt, model, opts, state, meta)
                 last_save = time.time()

@@ -17,8 +17,9 @@ with the local and global nets frozen, as the paper).
   derived, not stated: the sidecar says so;
 * OTB (Poggi et al., ECCV 2020) has no fixed offline schedule in its paper (it adapts online on
   the target sequence): ``official`` is refused, one line; ``quick`` with ``--iterations N``.
-* SEDNet's head is trained by ``python -m baselines.sednet_head train`` (not yet here: refused,
-  one line naming that command).
+* SEDNet's head (Chen et al., CVPR 2023) is trained jointly with GwcNet-gc end to end in the paper
+  (Adam lr 1e-4): no schedule of the head alone, so ``official`` is refused; ``quick``: 200 Adam
+  steps (lr 1e-3, as the shipped head) of 8,192 pixels of one frame each.
 
 ``quick``: a few hundred steps for trying the command (Adam, minutes on a CPU), never a
 comparison. ``--iterations N`` replaces a preset's count (its learning-rate step scaled with it).
@@ -71,6 +72,9 @@ PRESETS = {
     ("ccnn", "quick"): Schedule("quick", 300, 64, "adam", 1e-3, None, _CCNN_PAPER),
     ("lgc", "official"): Schedule("official", 2 * OFFICIAL_CCNN_ITERATIONS, 1, "sgd", 0.003, None, _LGC_PAPER, 0.5),
     ("lgc", "quick"): Schedule("quick", 60, 2, "adam", 1e-4, None, _LGC_PAPER, 0.65),
+    ("sednet-head", "quick"): Schedule("quick", 200, 8192, "adam", 1e-3, None,
+                                       "Chen et al. CVPR 2023: the head trained jointly with GwcNet-gc end to end "
+                                       "(SceneFlow, then KITTI / VKITTI2), Adam lr 1e-4"),
     ("otb", "quick"): Schedule("quick", 60, 2, "adam", 1e-4, None,
                                "Poggi et al. ECCV 2020: self-supervised, adapted online on the target data"),
 }
@@ -82,9 +86,6 @@ def get_schedule(model: str, name: str, iterations: Optional[int] = None) -> Sch
     for a preset the model's paper does not define."""
     if model not in MODELS:
         raise ConfigError(f"unknown model '{model}' to train; known: {', '.join(MODELS)}")
-    if model == "sednet-head":
-        raise ConfigError("confbench train sednet-head is not implemented yet; train the head with "
-                          "`python -m baselines.sednet_head train` (repository checkout, torch installed)")
     key = (model, name)
     if key not in PRESETS:
         if name not in SCHEDULE_NAMES:
