@@ -46,7 +46,9 @@ def test_the_official_schedule_states_the_papers_numbers():
     s = get_schedule("ccnn", "official")
     assert (s.iterations, s.batch, s.optimizer, s.lr, s.lr_drop_at) == (595140, 64, "sgd", 0.003, 425100)
     assert OFFICIAL_CCNN_LR_DROP == OFFICIAL_CCNN_ITERATIONS * 10 // 14
-    assert get_schedule("ccnn", "official", 1000).lr_drop_at == round(425100 * 1000 / 595140)
+    stopped = get_schedule("ccnn", "official", 1000)
+    assert (stopped.iterations, stopped.lr_drop_at) == (1000, 425100) and stopped.same_as(s.to_dict())
+    assert not get_schedule("ccnn", "quick").same_as(s.to_dict())
     with pytest.raises(ConfigError, match="--iterations"):
         get_schedule("otb", "official")
     with pytest.raises(ConfigError, match="--iterations"):
@@ -126,6 +128,15 @@ def test_train_interrupt_resume_export_and_run_by_name(tmp_path, model_cache, mo
     assert cli_main(run + ["--frames", "f001", "--out", str(tmp_path / "r3"), "--allow-training-frames"]) == 0
     notes = json.loads((tmp_path / "r3" / "run.json").read_text())["notes"]
     assert any("--allow-training-frames" in n and "folder/f001" in n for n in notes), notes
+
+    calls.update(done=0)
+    longer = [a if a != "24" else "30" for a in train]
+    assert cli_main(longer) == 0 and calls["done"] == 6  # a larger --iterations continues the schedule
+    assert json.loads(onnx.with_suffix(".json").read_text())["iterations"] == 30
+    capsys.readouterr()
+    assert cli_main(longer + ["--schedule", "official"]) == 1
+    err = capsys.readouterr().err
+    assert len(_lines(err)) == 1 and "another schedule" in err and "--name" in err, err
 
 
 def test_lgc_on_a_trained_ccnn_inherits_its_training_frames(tmp_path, model_cache, capsys, forget_trained):

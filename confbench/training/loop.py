@@ -141,15 +141,17 @@ def _stop_on_signals():
             signal.signal(s, h)
 
 
-def resume_state(path: Path, kind: str, meta: dict, trust: bool):
+def resume_state(path: Path, meta: dict, schedule: Schedule, trust: bool):
     """The checkpoint at ``path`` if it exists (None otherwise), after checking it belongs to this
-    training: same model, same training frames and input, same schedule (else one-line ConfigError)."""
+    training: same model, same training frames and input, same schedule up to where it stops (else
+    a one-line ConfigError)."""
     if not path.is_file():
         return None
     ck = load_checkpoint(path, trust=trust, backend="torch")
     old = ck.get("meta", {}) if isinstance(ck, dict) else {}
     for key, what in (("model", "model"), ("data", "training frames / input"), ("schedule", "schedule")):
-        if old.get(key) != meta.get(key):
+        same = schedule.same_as(old.get(key)) if key == "schedule" else old.get(key) == meta.get(key)
+        if not same:
             raise ConfigError(f"{path}: this checkpoint was trained with another {what}; choose another --name "
                               f"(or delete the file to start again)")
     return ck
@@ -180,7 +182,7 @@ def run_training(kind: str, frames, schedule: Schedule, ckpt: Path, meta: dict, 
     torch.manual_seed(seed)
     model = build_model(kind)
     opts = optimizers(kind, model, schedule)
-    ck = resume_state(ckpt, kind, meta, trust)
+    ck = resume_state(ckpt, meta, schedule, trust)
     state = {"iteration": 0, "elapsed_s": 0.0, "stage_iters": {}, "final_loss_ema": None}
     if ck is not None:
         model.load_state_dict(ck["state"])

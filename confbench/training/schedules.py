@@ -22,7 +22,8 @@ with the local and global nets frozen, as the paper).
   steps (lr 1e-3, as the shipped head) of 8,192 pixels of one frame each.
 
 ``quick``: a few hundred steps for trying the command (Adam, minutes on a CPU), never a
-comparison. ``--iterations N`` replaces a preset's count (its learning-rate step scaled with it).
+comparison. ``--iterations N`` stops a preset at N steps (its learning-rate step stays at the
+preset's; a rerun with a larger N continues the same schedule).
 """
 from __future__ import annotations
 
@@ -55,11 +56,16 @@ class Schedule:
         return asdict(self)
 
     def with_iterations(self, n: int) -> "Schedule":
-        """The same schedule stopped at ``n`` steps; its learning-rate step moves in proportion."""
+        """The same schedule stopped at ``n`` steps (its learning-rate step stays where the preset puts
+        it, so a later rerun with a larger ``n`` continues the same schedule)."""
         if n < 1:
             raise ConfigError(f"--iterations must be at least 1, got {n}")
-        drop = None if self.lr_drop_at is None else max(1, round(self.lr_drop_at * n / self.iterations))
-        return replace(self, iterations=int(n), lr_drop_at=drop, name=f"{self.name} (stopped at {n:,} iterations)")
+        return replace(self, iterations=int(n), name=f"{self.name} (stopped at {n:,} iterations)")
+
+    def same_as(self, other: dict) -> bool:
+        """Whether a checkpoint's schedule (its :meth:`to_dict`) is this one, up to where it stops."""
+        mine = {k: v for k, v in self.to_dict().items() if k not in ("iterations", "name")}
+        return mine == {k: v for k, v in (other or {}).items() if k not in ("iterations", "name")}
 
 
 _CCNN_PAPER = ("Poggi & Mattoccia BMVC 2016: KITTI 2012 frames 0-19 (AD-CENSUS input), batch 64 9x9 patches, "
