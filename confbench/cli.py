@@ -19,87 +19,12 @@ import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
 
-from .allocator import POLICIES
 from .config import config_from_args, parse_pred, split_csv  # noqa: F401  (parse_pred: predict)
-from .errors import TRUST_FLAG, ConfbenchError, ConfigError
+from .commands.arguments import add_models_args, add_predict_args, add_run_args, add_table_args
+from .errors import ConfbenchError, ConfigError
 
 
 # ----------------------------------------------------------------------------- run
-
-
-def _add_run_args(p: argparse.ArgumentParser, sweep: bool = False) -> None:
-    g = p.add_argument_group("what to evaluate")
-    g.add_argument("--config", help="TOML run configuration; --frames/--limit/--split/--reldepth/--param/--protocol "
-                                    "flags override it (and say so), --dataset/--root/--inputs/--pred are refused")
-    g.add_argument("--dataset", default=None, help="dataset name(s), comma-separated (default: sample); "
-                                                   "'kitti' / 'middlebury' detect the year from the layout")
-    g.add_argument("--root", default=None, help="dataset root folder (one dataset)")
-    g.add_argument("--split", default=None, help="dataset split (e.g. training, Q, H)")
-    g.add_argument("--frames", default=None, help="comma-separated frame ids to evaluate")
-    g.add_argument("--limit", type=int, default=None, help="evaluate only the first N frames")
-    g.add_argument("--inputs", default=None, help="built-in input disparity sources, comma-separated, or 'none' "
-                                                  "(default: sgbm,bm; none when --pred is given)")
-    g.add_argument("--pred", action="append", default=[], metavar="NAME=DIR[:fmt=F][:scale=S][:invalid=V][:negate]",
-                   help="a folder of predicted disparities to evaluate as input NAME (repeatable); options after "
-                        "the folder apply to this input only")
-    g.add_argument("--pred-right", action="append", default=[], metavar="NAME=DIR",
-                   help="right-view disparities of input NAME (so left-right measures such as lrc run on it)")
-    g.add_argument("--pred-format", default=None, help="format of every --pred: auto, pfm, kitti, png, npy")
-    g.add_argument("--pred-scale", type=float, default=None, help="value per pixel of disparity for --pred-format png")
-    g.add_argument("--pred-invalid", type=float, default=None, help="raw value marking invalid pixels in --pred files")
-    g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
-    g.add_argument("--allow-training-frames", action="store_true",
-                   help="score a model from `confbench train` on the frames it was trained on (refused otherwise; said)")
-    g.add_argument("--skip-training-frames", action="store_true", help="or leave those frames out of the run (said)")
-    if not sweep:
-        g.add_argument("--methods", default=None, help="confidence methods, comma-separated (default: every method whose inputs are available)")
-        g.add_argument("--param", action="append", default=[], metavar="METHOD.KEY=VALUE",
-                       help="set a method parameter, e.g. ddcv.sigma=3 (repeatable; checked before any work)")
-        g.add_argument("--bind", action="append", default=[], metavar="METHOD=INPUT",
-                       help="the input network a precomputed confidence (sednet, precomputed) belongs to; "
-                            "METHOD=* scores it against every input")
-        g.add_argument("--reldepth", default=None,
-                       help="relative-depth prior: auto (default) | simulated | none | files:DIR | onnx:MODEL | tflite:MODEL | a models-registry name")
-    g.add_argument("--reldepth-orientation", default=None, choices=["closer", "farther"],
-                   help="for files:/onnx:/tflite: priors: larger = closer (inverse depth) or larger = farther "
-                        "(depth); default: the model's registered convention (PyDNet++: farther), files: closer")
-    g.add_argument("--skip-missing", action="store_true", help="evaluate complete frames only, counting and reporting the rest")
-    g.add_argument("--no-sanity-check", action="store_true",
-                   help="accept input disparities whose scale disagrees with the GT (recorded in run.json and tables)")
-    g.add_argument("--keep-going", action="store_true",
-                   help="exit 0 although some method failed on some frame (failures listed in the table footer)")
-    pr = p.add_argument_group("protocol")
-    pr.add_argument("--protocol", default=None, help="preset: default, sednet, poggi, laf")
-    pr.add_argument("--pooling", choices=["pooled", "per-image"], default=None)
-    pr.add_argument("--ties", choices=["exact", "sort", "numpy-argsort"], default=None)
-    pr.add_argument("--mask", choices=["all", "noc"], default=None)
-    pr.add_argument("--max-disp", type=float, default=None)
-    pr.add_argument("--holes", choices=["intersect", "fill", "zero"], default=None)
-    pr.add_argument("--metric", default=None,
-                    help="error criteria, comma-separated: epe, bad<tau> (bad3, bad0.5), d1; the first is the "
-                         "primary one (auc column), the others add auc_<name> columns, e.g. epe,bad3,d1")
-    pr.add_argument("--density-steps", type=int, default=None)
-    ex = p.add_argument_group("execution")
-    ex.add_argument("--out", default=None, help="results folder (default: confbench-runs/<datasets>-<config hash>)")
-    ex.add_argument("--force", action="store_true", help="recompute every result even where a stored one is current")
-    ex.add_argument("--executor", choices=["serial", "processes", "dask"], default="serial")
-    ex.add_argument("--workers", type=int, default=None, help="workers for --executor processes/dask (setting it alone implies processes)")
-    ex.add_argument("--threads-per-worker", type=int, default=1)
-    ex.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
-    ex.add_argument("--allocator", choices=POLICIES, default="reuse",
-                    help="reuse (default): the computing processes keep freed large blocks for the next frame "
-                         "(glibc; no fresh pages per frame, the process keeps its peak memory); system: the C "
-                         "allocator's defaults. Results are identical; recorded in run.json")
-    ex.add_argument("--repeats", type=int, default=None, help="timed repeats per method and frame (default 1)")
-    ex.add_argument("--warmup", type=int, default=None,
-                    help="untimed warm-up calls per (process, method, frame size) before the timed ones (default 1)")
-    ex.add_argument("--no-timing-isolation", action="store_true",
-                    help="let timed calls overlap other tasks (faster with --workers; Table III then says its "
-                         "times are not isolated). Default: no method is timed while another task computes")
-    ex.add_argument("--cache-dir", default=None, help="where computed inputs/priors are cached (default: <out>/cache)")
-    ex.add_argument("--no-plots", action="store_true")
-    ex.add_argument("--compare-paper", action="store_true", help="print the paper's published figures beside the tables")
-    ex.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _executor_from_args(args):
@@ -268,8 +193,15 @@ def cmd_methods(args) -> int:
         sys.stdout.write(methods_markdown())
         return 0
 
+    fams = FAMILIES
+    if args.family:
+        if args.family not in FAMILIES:
+            raise ConfigError(f"--family {args.family!r}: not a method family (families: {', '.join(FAMILIES)})")
+        fams = (args.family,)
     rows = []
     for n in method_names():
+        if METHODS.get(n).family not in fams:
+            continue
         try:
             m = get_method(n)
             rows.append(m.describe())
@@ -278,7 +210,13 @@ def cmd_methods(args) -> int:
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
         return 0
-    for fam in FAMILIES:
+    if args.brief:
+        for fam in fams:
+            names = [r["name"] for r in rows if r["family"] == fam]
+            if names:
+                print(f"{fam} ({len(names)}): " + ", ".join(names))
+        return 0
+    for fam in fams:
         fr = [r for r in rows if r["family"] == fam]
         if not fr:
             continue
@@ -312,6 +250,8 @@ def cmd_methods(args) -> int:
 def cmd_datasets(args) -> int:
     from .datasets import dataset_names, get_dataset
 
+    if args.action == "list" and args.dataset and args.root:
+        args.action = "check"          # `datasets --dataset D --root R` checks that layout
     if args.action == "check":
         if not args.dataset:
             raise ConfigError("datasets check needs --dataset")
@@ -355,33 +295,6 @@ def cmd_models(args) -> int:
         print(f"{m['name']:<26} {m.get('provider', '')}, licence {m.get('licence', '?')}, {status}")
         print(f"{'':<26} {m.get('url') or 'create: ' + str(m.get('convert'))}  sha256 {m.get('sha256') or 'unknown'}")
     return 0
-
-
-def _add_predict_args(parser) -> None:
-    """Arguments of ``confbench predict``."""
-    from .inputs.onnx_stereo import NORMALIZATIONS, OUT_FORMATS, PRESETS
-
-    parser.add_argument("--onnx", required=True, help="the ONNX stereo network (left/right images in, disparity out)")
-    parser.add_argument("--dataset", required=True, help="dataset adapter name (see `confbench datasets`)")
-    parser.add_argument("--root", default=None, help="dataset root folder")
-    parser.add_argument("--split", default=None)
-    parser.add_argument("--out", required=True, help="output folder: <out>/<frame_id>.<fmt>")
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="generic")
-    parser.add_argument("--input-size", default=None, help="HxW the network is fed (dynamic models), e.g. 480x640")
-    parser.add_argument("--pad-multiple", type=int, default=None)
-    parser.add_argument("--fit", choices=["pad", "resize"], default=None,
-                        help="fixed-size models: pad when the image fits, or always resize")
-    parser.add_argument("--normalize", choices=NORMALIZATIONS, default=None)
-    parser.add_argument("--channel-order", choices=["rgb", "bgr"], default=None)
-    parser.add_argument("--output-channel", type=int, default=None)
-    parser.add_argument("--output-scale", type=float, default=None, help="multiply the raw output (-1: RAFT-style)")
-    parser.add_argument("--init-model", default=None, help="CREStereo: the no-flow model for the half-size pass")
-    parser.add_argument("--format", dest="fmt", choices=sorted(OUT_FORMATS), default="pfm")
-    parser.add_argument("--threads", type=int, default=None)
-    parser.add_argument("--provider", action="append", default=None, help="onnxruntime execution provider (repeatable)")
-    parser.add_argument("--overwrite", action="store_true", help="redo frames whose output exists")
-    parser.add_argument("--skip-missing", action="store_true", help="use only the complete frames of the dataset")
-    parser.add_argument("--quiet", action="store_true")
 
 
 def _parse_size(text) -> Optional[Tuple[int, int]]:
@@ -439,26 +352,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"confbench {__version__}")
     sub = p.add_subparsers(dest="command")
     r = sub.add_parser("run", help="evaluate methods on datasets and write a results folder")
-    _add_run_args(r)
+    add_run_args(r)
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("table", help="Tables II/III (Markdown, LaTeX, CSV) from a results folder (read only)",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    t.add_argument("run", help="a results folder written by 'confbench run'")
-    t.add_argument("--paper", action="store_true",
-                   help="Table II in the paper's shape (EPE, CCNN, LGC, OTB, SEDNet, DDCV, optimal; each column "
-                        "the method it names, its weights in the notes), ready for a paper")
-    t.add_argument("--methods", default=None, help="with --paper: these method labels as the columns, in this order")
-    t.add_argument("--which", choices=["2", "3", "all"], default="all", help="which table to print (not with --paper)")
-    t.add_argument("--format", choices=["md", "tex", "csv"], default="md",
-                   help="md: Markdown; tex: booktabs LaTeX (notes as text below the tabular); csv: the numbers")
-    t.add_argument("--out", default=None,
-                   help="write here instead of only printing: with --paper a file, else a folder for every "
-                        "table file (nothing is written into the run folder)")
-    t.add_argument("--compare-paper", action="store_true", help="put the paper's published figures beside, labelled")
+    add_table_args(t)
     t.set_defaults(func=cmd_table)
     pl = sub.add_parser("plot", help="ROC and confidence-map figures from a results folder")
-    pl.add_argument("run")
-    pl.add_argument("--no-maps", action="store_true")
+    pl.add_argument("run", help="a results folder written by 'confbench run'")
+    pl.add_argument("--no-maps", action="store_true", help="only the ROC figure, no confidence-map figures")
     pl.add_argument("--plot-methods", default=None, help="methods to draw, comma-separated, e.g. ddcv,ccnn,otb")
     pl.add_argument("--per-frame", action="store_true", help="also one ROC figure per (dataset, input, frame)")
     pl.set_defaults(func=cmd_plot)
@@ -469,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_train(sub)  # confbench train ccnn|lgc|otb|sednet-head ...
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
-    s.add_argument("run")
+    s.add_argument("run", help="a results folder written by 'confbench run'")
     s.add_argument("--workers", type=int, default=None,
                    help="pool the curves as a Dask job on a local cluster of N worker processes")
     s.add_argument("--scheduler", default=None, help="pool the curves on a running Dask cluster (tcp://HOST:8786)")
@@ -477,39 +379,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stored frames one worker reads per pass (Dask pooling; default 32)")
     s.set_defaults(func=cmd_summarize)
     m = sub.add_parser("methods", help="list confidence methods by family")
-    m.add_argument("--json", action="store_true")
+    m.add_argument("--json", action="store_true", help="every method's full record as JSON")
+    m.add_argument("--family", default=None,
+                   help="only this family (prior-guided, learned-onnx, hand-crafted, cost-volume, precomputed, other)")
+    m.add_argument("--brief", action="store_true", help="one line per family: its method names")
     m.add_argument("--markdown", action="store_true", help="the docs/methods.md page, generated from the registry")
     m.set_defaults(func=cmd_methods)
     d = sub.add_parser("datasets", help="list datasets, or check a layout")
-    d.add_argument("action", nargs="?", choices=["list", "check"], default="list")
-    d.add_argument("--dataset")
-    d.add_argument("--root")
-    d.add_argument("--split")
+    d.add_argument("action", nargs="?", choices=["list", "check"], default="list",
+                   help="list the adapters, or check a dataset's layout (default list; --dataset with --root checks)")
+    d.add_argument("--dataset", help="dataset adapter name (kitti2015, middlebury, eth3d, folder, ...)")
+    d.add_argument("--root", help="the dataset's root folder")
+    d.add_argument("--split", help="dataset split, e.g. training, Q, H (default: the adapter's)")
     d.set_defaults(func=cmd_datasets)
     mo = sub.add_parser("models", help="list, fetch or convert models")
-    mo.add_argument("action", nargs="?", choices=["list", "fetch", "convert"], default="list")
-    mo.add_argument("name", nargs="?")
-    mo.add_argument("file", nargs="?", help="convert sednet: SEDNet's test_outputs_<epoch>.pth")
-    mo.add_argument("--sha256", default=None, help="expected checksum (for entries without a known one)")
-    mo.add_argument("--checkpoint", default=None, help="convert ccnn-official: the official TF checkpoint (folder or prefix)")
-    mo.add_argument("--tflite", default=None, help="convert pydnet++: the optimized_pydnet++.tflite file")
-    mo.add_argument("--tf2onnx-python", default=None, help="convert pydnet++: a python with tf2onnx + tensorflow-cpu")
-    mo.add_argument("--out-dir", "--out", dest="out_dir", default=None,
-                    help="convert: write here (default: the model cache; sednet: ./<file stem>_log_sigma)")
-    mo.add_argument("--list", default=None, help="convert sednet: the test file list the SEDNet run used")
-    mo.add_argument("--datapath", default=None, help="convert sednet: dataset root, to remove KITTI padding")
-    mo.add_argument("--disp-out", default=None, help="convert sednet: also write the disparities here")
-    mo.add_argument(TRUST_FLAG, action="store_true",
-                    help="convert sednet: load with torch.load(weights_only=False), running the file's pickle "
-                         "(only a file you trust; recorded in the output)")
+    add_models_args(mo)
     mo.set_defaults(func=cmd_models)
     pr = sub.add_parser("predict", help="run a user's ONNX stereo network over a dataset and write disparity maps")
-    _add_predict_args(pr)
+    add_predict_args(pr)
     pr.set_defaults(func=cmd_predict)
     sw = sub.add_parser("prior-sweep", help="DDCV AUC as a simulated prior degrades")
-    _add_run_args(sw, sweep=True)
-    sw.add_argument("--strengths", default="0,0.25,0.5,0.75,1,1.5,2")
-    sw.add_argument("--sweep-methods", default="ddcv,ddcv-ref", help="prior-guided methods to sweep")
+    add_run_args(sw, sweep=True)
+    sw.add_argument("--strengths", default="0,0.25,0.5,0.75,1,1.5,2",
+                    help="simulated prior degradations to sweep, comma-separated (0 = the GT's own depth order; "
+                         "default 0,0.25,0.5,0.75,1,1.5,2)")
+    sw.add_argument("--sweep-methods", default="ddcv,ddcv-ref", help="prior-guided methods to sweep (default ddcv,ddcv-ref)")
     sw.set_defaults(func=cmd_prior_sweep)
     return p
 

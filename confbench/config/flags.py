@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
 from ..errors import ConfigError
-from .spec import DatasetSpec, MethodSpec, RunConfig, load_config
+from .spec import DatasetSpec, MethodSpec, RunConfig, load_config, parse_save_confidence
 
 _REFUSED_OVER_CONFIG = (("--dataset", "dataset"), ("--root", "root"), ("--inputs", "inputs"), ("--pred", "pred"),
                         ("--pred-right", "pred_right"), ("--pred-format", "pred_format"),
@@ -19,7 +19,10 @@ _REFUSED_OVER_CONFIG = (("--dataset", "dataset"), ("--root", "root"), ("--inputs
                         ("--methods", "methods"))
 _PROTOCOL_FLAGS = (("--pooling", "pooling"), ("--ties", "ties"), ("--mask", "mask"), ("--max-disp", "max_disp"),
                    ("--holes", "holes"), ("--density-steps", "density_steps"))
-_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str, "crop": str}
+_PRED_OPTS = {"fmt": str, "scale": float, "invalid": float, "negate": bool, "pattern": str, "crop": str,
+              "sigma": str, "log_sigma": str}
+#: --pred options that bind SEDNet's own uncertainty maps to the prediction (method ``sednet``)
+_SIGMA_OPTS = {"sigma": "sigma", "log_sigma": "log_sigma"}
 
 
 def split_csv(s: Optional[str]) -> List[str]:
@@ -113,6 +116,11 @@ def parse_pred(text: str, args=None) -> dict:
         except ValueError:
             raise ConfigError(f"--pred {name}: {key}={val!r} is not a {_PRED_OPTS[key].__name__}") from None
     spec = {"name": name, "type": "files", "root": str(Path(folder).expanduser().resolve())}
+    for key, kind in _SIGMA_OPTS.items():
+        if key in opts:
+            if "sednet" in spec:
+                raise ConfigError(f"--pred {name}: give sigma= or log_sigma=, not both")
+            spec["sednet"] = {"root": str(Path(opts.pop(key)).expanduser().resolve()), "kind": kind}
     if args is not None:
         for key, attr in (("fmt", "pred_format"), ("scale", "pred_scale"), ("invalid", "pred_invalid")):
             if getattr(args, attr, None) is not None:
@@ -274,6 +282,49 @@ def _config_from_flags(args, params) -> RunConfig:
     return _config_from_flags_given(args, params)
 
 
+def _sednet_methods(inputs: List[dict], taken: set) -> List[MethodSpec]:
+    """``--pred NAME=DIR:log_sigma=DIR2`` (or ``sigma=``): the method ``sednet`` reading DIR2, bound
+    to input NAME (labelled ``sednet``, further ones ``sednet-NAME``); removes the key from the spec."""
+    out = []
+    for spec in inputs:
+        s = spec.pop("sednet", None)
+        if s is None:
+            continue
+        label = "sednet" if "sednet" not in taken else f"sednet-{spec['name']}"
+        taken.add(label)
+        out.append(MethodSpec(name="sednet", label=None if label == "sednet" else label,
+                              params={"root": s["root"], "kind": s["kind"]}, input=spec["name"]))
+    return out
+
+
+def expand_families(names: List[str]) -> List[str]:
+    """``family:F`` entries of ``--methods`` -> the family's methods that run without user
+    parameters (as ``auto`` picks them, in registry order); other names stay as they are."""
+    if not any(n.startswith("family:") for n in names):
+        return names
+    from ..methods import METHODS, method_names
+    from ..methods.base import FAMILIES
+
+    out: List[str] = []
+    for n in names:
+        if not n.startswith("family:"):
+            out.append(n)
+            continue
+        fam = n.split(":", 1)[1]
+        if fam not in FAMILIES:
+            from difflib import get_close_matches
+
+            near = get_close_matches(fam, FAMILIES, n=1)
+            raise ConfigError(f"--methods {n}: unknown family {fam!r}" + (f"; did you mean 'family:{near[0]}'?" if near
+                              else "") + f" (families: {', '.join(FAMILIES)})")
+        picked = [m for m in method_names() if METHODS.get(m).family == fam and METHODS.get(m).auto
+                  and not m.startswith("_")]
+        if not picked:
+            raise ConfigError(f"--methods {n}: no method of that family runs without parameters; name them")
+        out += [m for m in picked if m not in out]
+    return out
+
+
 def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     names = split_csv(args.dataset) or ["sample"]
     if args.root and len(names) > 1:
@@ -281,7 +332,7 @@ def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     ds = [DatasetSpec(name=n, root=args.root, split=args.split, frames=split_csv(args.frames) or None,
                       limit=args.limit, skip_missing=bool(args.skip_missing)) for n in names]
     inputs = _inputs_from_flags(args)
-    mnames = split_csv(getattr(args, "methods", None)) or list(methods)
+    mnames = expand_families(split_csv(getattr(args, "methods", None))) or list(methods)
     if mnames == ["auto"]:
         mnames = []  # every method whose inputs the run has
     unknown_p = set(params) - set(mnames) if mnames else set()
@@ -290,6 +341,7 @@ def _config_from_flags_given(args, params, methods=()) -> RunConfig:
     if params and not mnames:
         raise ConfigError("--param needs --methods")
     methods = [MethodSpec(name=n, params=params.get(n, {})) for n in mnames]
+    methods += _sednet_methods(inputs, {m.key for m in methods})
     _apply_bindings(methods, args)
     return RunConfig(datasets=ds, inputs=inputs, methods=methods, methods_auto=not mnames,
                      reldepth=reldepth_spec(getattr(args, "reldepth", None) or "auto",
@@ -309,12 +361,13 @@ def _run_flags(cfg: RunConfig, args, over_file: bool) -> List[str]:
            "sanity_check": False if getattr(args, "no_sanity_check", False) else None,
            "keep_going": True if getattr(args, "keep_going", False) else None,
            "isolate_timing": False if getattr(args, "no_timing_isolation", False) else None,
+           "save_confidence": parse_save_confidence(getattr(args, "save_confidence", None)),
            "allow_training_frames": True if getattr(args, "allow_training_frames", False) else None,
            "skip_training_frames": True if getattr(args, "skip_training_frames", False) else None}
     flags = {"repeats": "--repeats", "warmup": "--warmup", "cache_dir": "--cache-dir", "skip_missing": "--skip-missing",
              "sanity_check": "--no-sanity-check", "keep_going": "--keep-going",
-             "isolate_timing": "--no-timing-isolation", "allow_training_frames": "--allow-training-frames",
-             "skip_training_frames": "--skip-training-frames"}
+             "isolate_timing": "--no-timing-isolation", "save_confidence": "--save-confidence",
+             "allow_training_frames": "--allow-training-frames", "skip_training_frames": "--skip-training-frames"}
     for key, v in new.items():
         if v is None:
             continue

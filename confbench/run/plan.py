@@ -68,6 +68,8 @@ class Task:
     warmup: int = 1
     repeats: int = 1
     isolate_timing: bool = True
+    #: {"dir", "fmt"}: write each method's map of this frame there (confbench.run.confmaps)
+    save_confidence: Optional[Dict[str, str]] = None
     save_maps: bool = False
     sanity_check: bool = True
     #: the store mode (:mod:`confbench.results.store`)
@@ -108,7 +110,8 @@ def resolve_methods(cfg: RunConfig) -> List[MethodSpec]:
             if rec.family in _NOT_AUTO_FAMILIES or name in _NOT_AUTO_METHODS or name.startswith("_") or not rec.auto:
                 continue
             specs.append((FAMILIES.index(rec.family) if rec.family in FAMILIES else 99, name))
-        return [MethodSpec(name=n) for _, n in sorted(specs)]
+        # methods = "auto" plus the ones a run adds by name (SEDNet's maps bound with --pred ...:log_sigma=)
+        return [MethodSpec(name=n) for _, n in sorted(specs)] + list(cfg.methods)
     labels = [m.key for m in cfg.methods]
     dup = sorted({lab for lab in labels if labels.count(lab) > 1})
     if dup:
@@ -362,7 +365,7 @@ def make_plan(cfg: RunConfig, protocol, cache_dir: Optional[str]) -> Plan:
             for i, fr in enumerate(frames[d.key]):
                 t = Task(dataset=d.key, frame=fr, input_spec=spec, methods=mine, reldepth=reldepth,
                          protocol=pdict, cache_dir=cache_dir, warmup=cfg.warmup, repeats=cfg.repeats,
-                         isolate_timing=cfg.isolate_timing, save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
+                         isolate_timing=cfg.isolate_timing, save_confidence=cfg.save_confidence, save_maps=i < cfg.save_maps, sanity_check=checks.enabled[spec["name"]],
                          store=cfg.store)
                 task_keys(t, source, prior)
                 tasks.append(t)
