@@ -126,8 +126,11 @@ def test_train_interrupt_resume_export_and_run_by_name(tmp_path, model_cache, mo
     assert any("--skip-training-frames" in n and "folder/f001" in n for n in meta4["notes"]), meta4["notes"]
 
     assert cli_main(run + ["--frames", "f001", "--out", str(tmp_path / "r3"), "--allow-training-frames"]) == 0
-    notes = json.loads((tmp_path / "r3" / "run.json").read_text())["notes"]
-    assert any("--allow-training-frames" in n and "folder/f001" in n for n in notes), notes
+    meta3 = json.loads((tmp_path / "r3" / "run.json").read_text())
+    assert any("--allow-training-frames" in n and "folder/f001" in n for n in meta3["notes"]), meta3["notes"]
+    assert meta3["methods"]["ccnn@mine"]["evaluated_on_training_frames"] == ["folder/f001"]
+    assert "SCORED ON 1 OF ITS TRAINING FRAMES" in training(meta3, "ccnn@mine")
+    assert "SCORED ON" in (tmp_path / "r3" / "tables" / "table2.md").read_text()
 
     calls.update(done=0)
     longer = [a if a != "24" else "30" for a in train]

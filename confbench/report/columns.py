@@ -66,6 +66,8 @@ def training(meta: dict, label: str) -> Optional[str]:
     """How confbench trained a learned method's weights (None: not trained here, e.g. official)."""
     rec = _record(meta, label)
     mp = rec.get("model_provenance")
+    if isinstance(mp, dict) and mp.get("iterations") is not None and mp.get("training_frames"):
+        return _trained_by_command(rec, mp)
     if isinstance(mp, dict) and mp.get("iterations") is not None:
         frames = len(mp.get("trained_on") or [])
         sched = mp.get("schedule") or {}
@@ -77,6 +79,21 @@ def training(meta: dict, label: str) -> Optional[str]:
         frames = len(rec.get("model_training_frames") or [])
         return f"trained here: {rec['model_iterations']:,} iterations on {frames} frames; no paper counterpart"
     return None
+
+
+def _trained_by_command(rec: dict, mp: dict) -> str:
+    """The training of a model from ``confbench train`` (its sidecar's ``training_frames``): frames,
+    input, schedule reached, and whether this run scored it on some of those frames."""
+    tf, sched = mp["training_frames"], mp.get("schedule") or {}
+    share = (f", {100 * sched['fraction_reached']:.2f} % of the official schedule ({sched['target_iterations']:,} "
+             f"iterations)" if sched.get("fraction_reached") is not None else "")
+    text = (f"trained here (confbench train): {mp['iterations']:,} iterations{share} on {len(tf.get('frames') or [])} "
+            f"frame(s) of {tf.get('dataset', '?')}, input {(tf.get('input') or {}).get('name', '?')} "
+            f"(paper: {mp.get('paper_training', '?')})")
+    seen = rec.get("evaluated_on_training_frames")
+    if seen:
+        text += f"; SCORED ON {len(seen)} OF ITS TRAINING FRAMES (--allow-training-frames): not held out"
+    return text
 
 
 def column_note(meta: dict, title: str, label: str) -> str:

@@ -6,8 +6,9 @@ sha256 of the left image), which reaches the method's run.json record as ``model
 evaluated frame with them: the same (dataset, frame id), or the same left image under another
 name or folder, is a training frame. A ``folder`` dataset (a layout the user describes, whose
 ids mean nothing outside it) is the same dataset only under the recorded root. Such a run is refused before any work (one line naming the
-method, the frames and :data:`FLAG`); with the flag it goes on and a note says which frames of
-which model were its training frames (run.json ``notes``, printed). With :data:`SKIP_FLAG` those
+method, the frames and :data:`FLAG`); with the flag it goes on, a note says which frames of which
+model were its training frames (run.json ``notes``, printed) and the method's record carries them
+(``evaluated_on_training_frames``: part of its results' key, shown in the tables' weights note). With :data:`SKIP_FLAG` those
 frames are left out of the whole run instead (every method, so comparisons stay paired; said),
 which is the classic protocol: train on the first frames, evaluate on the rest.
 """
@@ -95,4 +96,7 @@ def check_training_frames(methods, frames: Dict[str, list], allow: bool, skip: b
         raise ConfigError(f"{said}: evaluation frame(s) the model was trained on; evaluate on other frames "
                           f"(--frames, or {SKIP_FLAG} to leave them out), or pass {FLAG} to score them anyway "
                           f"(said in run.json)")
+    for mp in methods:
+        if mp.label in hits:  # in the method's record too: its key, run.json and the tables' weights note
+            mp.record["evaluated_on_training_frames"] = list(hits[mp.label])
     return frames, [f"{FLAG}: evaluated on its own training frames (scores are not a held-out comparison): {said}"]
