@@ -32,7 +32,7 @@ def test_every_flag_has_help_with_its_default():
 def test_the_walk_sees_every_subcommand():
     wheres = {w for w, _, _ in _actions(build_parser())}
     for sub in ("run", "table", "plot", "compare", "report", "summarize", "methods", "datasets", "models",
-                "predict", "prior-sweep"):
+                "predict", "prior-sweep", "train"):
         assert f"confbench {sub}" in wheres, sub
 
 

@@ -28,7 +28,7 @@ INSTALL = "pip install 'confbench[baselines]' (torch and onnx)"
 def add_subcommand(sub) -> None:
     """The ``train`` subparser."""
     t = sub.add_parser("train", help="train a learned baseline (CCNN, LGC, OTB, SEDNet's head) on a dataset; export it for --methods")
-    t.add_argument("model", choices=MODELS)
+    t.add_argument("model", choices=MODELS, help="the baseline to train: " + ", ".join(MODELS))
     t.add_argument("--dataset", required=True, help="dataset adapter name (as confbench run --dataset)")
     t.add_argument("--root", default=None, help="dataset root folder")
     t.add_argument("--frames", default=None, help="frames to train on: comma-separated ids or first:N (required)")
@@ -37,13 +37,14 @@ def add_subcommand(sub) -> None:
                    help="or a folder of predicted disparities, as confbench run --pred")
     t.add_argument("--name", required=True, help="the model's name: it runs as --methods MODEL@NAME")
     t.add_argument("--schedule", choices=SCHEDULE_NAMES, default="quick",
-                   help="quick: a few hundred steps to try it; official: the paper's (ccnn: 595,140 x 64, SGD 0.003)")
+                   help="quick (default): a few hundred steps to try it; official: the paper's (ccnn: 595,140 x 64, "
+                        "SGD 0.003)")
     t.add_argument("--iterations", type=int, default=None, help="stop the schedule at N iterations")
     t.add_argument("--minutes", type=float, default=None, help="total training-time budget (accumulated over reruns)")
     t.add_argument("--out", default=None, help="checkpoint folder (default: <confbench cache>/checkpoints)")
     t.add_argument("--save-every", type=float, default=120.0, help="seconds between checkpoints (default 120)")
     t.add_argument("--ccnn", default=None, help="lgc: NAME of a `confbench train ccnn` checkpoint in --out (local net)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0, help="seed of the sampler and the initial weights (default 0)")
     t.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     t.add_argument("--cache-dir", default=None, help="where computed inputs (sgbm, ...) are cached")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
