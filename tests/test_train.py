@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 
+import numpy as np
 import pytest
 
 from confbench.checksum import sha256_file
@@ -98,6 +99,10 @@ def test_train_interrupt_resume_export_and_run_by_name(tmp_path, model_cache, mo
     assert cli_main(train) == 0
     out = capsys.readouterr().out
     assert "resumed" in out and "iteration 10 of 24" in out and calls["done"] == 14  # continued, not restarted
+    straight = [a if a != "mine" else "straight" for a in train]
+    assert cli_main(straight) == 0  # the same training, never interrupted: the same weights
+    a, b = (load_checkpoint(ckdir / f"ccnn@{n}.pt")["state"] for n in ("mine", "straight"))
+    assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a), "resumed training differs"
     onnx = model_cache / "ccnn@mine.onnx"
     side = json.loads(onnx.with_suffix(".json").read_text())
     assert side["iterations"] == 24 and side["trained_on"] == ["folder/f000", "folder/f001"]

@@ -8,8 +8,9 @@ ConfNet on crops, stage ``fusion``: the fusion net with the local CCNN and ConfN
 (or ``minutes`` of accumulated training time, whichever first) and writes the checkpoint
 ``{"state", "opts", "train", "meta"}`` (plain types and tensors: read back without trust by
 :func:`confbench.io.checkpoint.load_checkpoint`) every ``save_every`` seconds, at the end and on
-SIGINT / SIGTERM; a rerun with the same checkpoint continues from its iteration (optimiser
-state kept, the sampler reseeded with ``seed + iteration``). One torch thread by default.
+SIGINT / SIGTERM; a rerun with the same checkpoint continues from its iteration with the optimiser
+state and both random states (the sampler's numpy generator, torch's for dropout) as they were, so
+an interrupted and resumed training gives the same weights as an uninterrupted one.
 """
 from __future__ import annotations
 
@@ -157,10 +158,11 @@ def resume_state(path: Path, meta: dict, schedule: Schedule, trust: bool):
     return ck
 
 
-def _save(path: Path, model, opts: dict, state: dict, meta: dict) -> None:
+def _save(path: Path, model, opts: dict, state: dict, meta: dict, rng: np.random.Generator) -> None:
     torch = _torch()
     blob = {"state": model.state_dict(), "opts": {k: o.state_dict() for k, o in opts.items()},
-            "train": dict(state), "meta": meta}
+            "train": dict(state), "meta": meta,
+            "rng": {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state()}}
     atomic_write_with(path, lambda f: torch.save(blob, f))
 
 
@@ -189,10 +191,14 @@ def run_training(kind: str, frames, schedule: Schedule, ckpt: Path, meta: dict, 
         for k, o in opts.items():
             o.load_state_dict(ck["opts"][k])
         state.update(ck["train"])
+        torch.set_rng_state(ck["rng"]["torch"])
         print(f"resumed {ckpt} at iteration {state['iteration']:,} of {schedule.iterations:,}", flush=True)
     elif init_local is not None:
         model.local.load_state_dict(init_local)
-    src = sampler(kind, frames, np.random.default_rng(seed + state["iteration"]))
+    rng = np.random.default_rng(seed)
+    if ck is not None:
+        rng.bit_generator.state = ck["rng"]["numpy"]
+    src = sampler(kind, frames, rng)
     budget = float("inf") if minutes is None else minutes * 60.0
     state["stopped_by"] = None
     model.train()
@@ -215,16 +221,9 @@ def run_training(kind: str, frames, schedule: Schedule, ckpt: Path, meta: dict, 
             if ema is not None:
                 bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
             if time.time() - last_save > save_every:
-                _save(ckpt, model, opts, state, meta)
+                _save(ckpt, model, opts, state, meta, rng)
                 last_save = time.time()
         state["stopped_by"] = stop.signal or ("minutes" if state["iteration"] < schedule.iterations else None)
-        _save(ckpt, model, opts, state, meta)
+        _save(ckpt, model, opts, state, meta, rng)
     return model.eval(), state
 
-
-def load_trained(kind: str, ckpt: Path, trust: bool = False):
-    """The model of a training checkpoint (eval mode) and the checkpoint."""
-    ck = load_checkpoint(ckpt, trust=trust, backend="torch")
-    model = build_model(kind)
-    model.load_state_dict(ck["state"])
-    return model.eval(), ck

@@ -9,8 +9,8 @@ Every frame passed in has ``disp`` (float32 (H, W) input disparity, pixels, NaN 
   target and weight maps; half of them flipped vertically (keeps the stereo geometry). Frames are
   drawn in proportion to their weighted pixels.
 
-The random state is a ``numpy.random.Generator`` the caller seeds (the loop reseeds it with
-``seed + iteration`` on resume, so an interrupted run continues with a defined sequence).
+The random state is a ``numpy.random.Generator`` the caller owns (the loop saves and restores its
+state with each checkpoint, so a resumed training draws what an uninterrupted one would).
 """
 from __future__ import annotations
 
