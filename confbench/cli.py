@@ -369,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .report.commands import add_subcommands
 
     add_subcommands(sub)  # confbench compare RUN_A RUN_B ..., confbench report RUN
+    from .training.command import add_subcommand as add_train
+
+    add_train(sub)  # confbench train ccnn|lgc|otb|sednet-head ...
     s = sub.add_parser("summarize", help="rebuild per_frame.csv / summary.csv / curves.npz from task files")
     s.add_argument("run", help="a results folder written by 'confbench run'")
     s.add_argument("--workers", type=int, default=None,

@@ -40,6 +40,9 @@ def _what_args(p: argparse.ArgumentParser, sweep: bool) -> None:
     g.add_argument("--pred-scale", type=float, default=None, help="value per pixel of disparity for --pred-format png")
     g.add_argument("--pred-invalid", type=float, default=None, help="raw value marking invalid pixels in --pred files")
     g.add_argument("--negate", action="store_true", help="--pred maps store negative disparity (RAFT-style)")
+    g.add_argument("--allow-training-frames", action="store_true",
+                   help="score a model from `confbench train` on the frames it was trained on (refused otherwise; said)")
+    g.add_argument("--skip-training-frames", action="store_true", help="or leave those frames out of the run (said)")
     if not sweep:
         g.add_argument("--methods", default=None,
                        help="confidence methods, comma-separated; family:F adds a family's methods (e.g. "
