@@ -6,7 +6,7 @@ import pytest
 
 from confbench.errors import AmbiguousInputError, ConfigError, MissingInputError
 from confbench.frame import Frame
-from confbench.inputs.predictions import FileLayout
+from confbench.io.layout import FileLayout
 from confbench.reldepth import make_reldepth
 
 

@@ -120,3 +120,18 @@ def test_the_checker_sees_a_cycle(tmp_path):
     assert _cycles({"a": {"b"}, "b": {"a"}, "c": {"a"}}, {"a", "b", "c"}) == [["a", "b"]]
     assert _cycles({"x": {"y"}, "y": {"z"}, "z": {"x"}}, {"x", "y", "z"}) == [["x", "y", "z"]]
     assert _cycles({"x": {"y"}, "y": set()}, {"x", "y"}) == []
+
+
+#: methods that still import an input source (issue #35 open): each must still do, so the list only shrinks
+METHODS_IMPORTING_INPUTS = {"confbench.methods.cost_measures"}
+
+
+def test_methods_import_no_input_source():
+    """What methods read from files goes through confbench.io.layout (one naming rule), not through
+    the input sources of confbench.inputs."""
+    mods = _modules()
+    assert mods, "no module found: the layout rules would check nothing"
+    g = _graph(mods)
+    importing = {a for a, bs in g.items() if a.startswith("confbench.methods")
+                 and any(b == "confbench.inputs" or b.startswith("confbench.inputs.") for b in bs)}
+    assert importing == METHODS_IMPORTING_INPUTS, importing

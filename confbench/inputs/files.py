@@ -1,6 +1,6 @@
 """The ``files`` input kind: a user's own predictions on disk.
 
-Files are found and decoded by :class:`~confbench.inputs.predictions.FileLayout`
+Files are found and decoded by :class:`~confbench.io.layout.FileLayout`
 (naming rules: ``<root>/<frame_id>.{pfm,png,npy,...}``, KITTI / MiddEval3 /
 ETH3D submission layouts, ``pattern``; decoding: ``fmt``, ``scale``,
 ``invalid``, ``negate``), so colour-mapped PNGs and all-negative (RAFT-style)
@@ -67,7 +67,7 @@ class FileSource(InputSource):
                  result_name: Optional[str] = None, right_root=None, right_pattern: Optional[str] = None,
                  stack_root=None, cost_root=None, cost_orientation: str = "cost", crop: str = "none"):
         from .padding import check_choice
-        from .predictions import FileLayout
+        from ..io.layout import FileLayout
 
         self.name = name or "files"
         if root is None:

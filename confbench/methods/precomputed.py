@@ -3,7 +3,7 @@
 The ``precomputed`` method (family ``precomputed``) reads
 ``<root>/<frame_id>.{pfm,png,npy,npz,tif,tiff}`` (frame ids may contain
 ``/``; other naming rules and ``pattern`` as in
-:class:`~confbench.inputs.predictions.FileLayout`, kind ``"confidence"``)
+:class:`~confbench.io.layout.FileLayout`, kind ``"confidence"``)
 for the frame being evaluated (``inputs.frame_id``). Parameters:
 
 ``root``
@@ -106,7 +106,7 @@ def _check(root=None, orientation: str = "confidence", fmt: str = "auto") -> Non
 def locate(inputs, root, fmt: str = "auto", pattern: Optional[str] = None) -> Path:
     """The map file of the frame (a :class:`Frame`, or the frame ``inputs`` describe), InputError
     listing the paths tried."""
-    from ..inputs.predictions import FileLayout
+    from ..io.layout import FileLayout
 
     layout_fmt = {"png": "png", "tiff": "tiff", "pfm": "pfm", "npy": "npy", "npz": "npz"}.get(fmt, "auto")
     layout = FileLayout(root, fmt=layout_fmt, pattern=pattern, kind="confidence")

@@ -5,7 +5,7 @@ Two methods are registered here:
 ``sednet`` (family "precomputed")
     Uncertainty maps that SEDNet (Chen et al., CVPR 2023, lly00412/SEDNet)
     wrote for each frame, loaded from files found by
-    :class:`confbench.inputs.predictions.FileLayout` with ``kind="uncertainty"``.
+    :class:`confbench.io.layout.FileLayout` with ``kind="uncertainty"``.
     ``kind`` declares what the files hold: ``"sigma"`` (σ, pixels, >= 0) or
     ``"log_sigma"`` (natural log of σ; what SEDNet's ``main.py --save_test``
     stores as ``uncert_est``; may be 0 or negative). Confidence = −σ or
@@ -240,7 +240,7 @@ def _check_sednet(root=None, kind=None, fmt: str = "auto") -> None:
 
 
 def _sednet_layout(root, fmt: str = "auto", pattern: Optional[str] = None):
-    from ..inputs.predictions import FileLayout
+    from ..io.layout import FileLayout
 
     return FileLayout(root, kind="uncertainty", fmt=fmt, pattern=pattern)
 
@@ -260,7 +260,7 @@ def sednet_precomputed(inputs: Inputs, root: Optional[str] = None, kind: Optiona
 
     ``root`` is the folder of per-frame uncertainty files, ``kind`` must be
     declared (SEDNet's ``--save_test`` stores log σ), ``fmt`` / ``pattern``
-    are passed to :class:`confbench.inputs.predictions.FileLayout`.
+    are passed to :class:`confbench.io.layout.FileLayout`.
     """
     _check_sednet(root, kind, fmt)
     layout = _sednet_layout(root, fmt, pattern)

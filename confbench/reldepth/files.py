@@ -1,6 +1,6 @@
 """Relative depth read from files the user computed beforehand (any monocular network).
 
-Layout: the naming rule of every per-frame file (:class:`~confbench.inputs.predictions.FileLayout`):
+Layout: the naming rule of every per-frame file (:class:`~confbench.io.layout.FileLayout`):
 ``<root>/<frame_id>.<ext>`` (or ``<root>/<dataset>/<frame_id>.<ext>``), ``ext`` one of ``npy``,
 ``npz``, ``pfm``, ``png``, ``tiff``/``tif``; or a ``pattern`` such as ``"{id}_depth.png"`` /
 ``"{dataset}/{id}.npy"`` (``{frame_id}`` is an alias of ``{id}``; without a suffix, every known
@@ -124,9 +124,9 @@ class FilesRelDepth(RelDepthProvider):
 
     def find(self, frame: Frame) -> Path:
         """The frame's file, by the one naming rule of confbench's per-frame files
-        (:class:`~confbench.inputs.predictions.FileLayout`: several matches are refused, never picked)."""
+        (:class:`~confbench.io.layout.FileLayout`: several matches are refused, never picked)."""
         from ..errors import AmbiguousInputError, InputError
-        from ..inputs.predictions import FileLayout
+        from ..io.layout import FileLayout
 
         fmt = {"tif": "tiff"}.get(self.fmt, self.fmt)
         layout = FileLayout(self.root, fmt=fmt, pattern=self.pattern, kind="relative depth")
