@@ -410,3 +410,25 @@ def test_every_element_type_reads_as_torch_reads_it_or_says_torch_is_needed(tmp_
     with pytest.raises(FormatError, match="float8_e4m3fn has no NumPy equivalent; install torch"):
         load_checkpoint(tmp_path / "f8.pth", backend="numpy")
     assert load_checkpoint(tmp_path / "f8.pth", backend="torch")["f8"].dtype == torch.float8_e4m3fn
+
+
+@pytest.mark.parametrize("which", ["resume", "local ccnn"])
+def test_confbench_train_refuses_a_malicious_checkpoint_before_it_runs(tmp_path, which, capsys):
+    """The installed `confbench train` reads its resume checkpoint (and LGC's local CCNN) through
+    the safe loader: a file whose pickle would create a file is refused in one line, nothing created."""
+    pytest.importorskip("torch", reason="unavailable runtime: torch (the [baselines] extra) is not installed by "
+                                        ".ci/run; the torch-free reader's refusal is tested above")
+    from synth import make_folder_dataset
+
+    ds = make_folder_dataset(tmp_path / "ds", n=2)
+    ck = tmp_path / "ck"
+    ck.mkdir()
+    target = tmp_path / "CREATED"
+    model, extra = ("ccnn", []) if which == "resume" else ("lgc", ["--ccnn", "bad"])
+    evil = ck / (f"ccnn@{'mine' if which == 'resume' else 'bad'}.pt")
+    write_malicious(evil, target, "zip")
+    rc = cli_main(["train", model, "--dataset", "folder", "--root", str(ds), "--frames", "f000", "--input", "sgbm",
+                   "--name", "mine", "--iterations", "2", "--out", str(ck), "--quiet", *extra])
+    err = capsys.readouterr().err
+    assert rc == 1 and not target.exists(), err
+    _one_refusal_line(err, evil)
