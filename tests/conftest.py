@@ -120,3 +120,53 @@ def need_module(name: str, why: str):
         if os.environ.get("CI"):
             pytest.fail(f"{name} is missing in CI ({why}): {exc}")
         pytest.skip(f"{name} not installed ({why}; pip install -e '.[dev]')")
+
+
+# --------------------------------------------------------------------------- skips, reported and bounded
+
+#: the reasons a test may skip for in CI (.ci/run sets CONFBENCH_STRICT_SKIPS=1): an optional runtime
+#: .ci/run does not install (torch, TensorFlow, the stereo_matching library), a licence, data or
+#: weights outside the repository, a CPU or OS feature of the host. A skip for any other reason (a
+#: dev-extra or core package missing, a new skip nobody listed) fails the run.
+ALLOWED_SKIPS = ("torch", "tensorflow", "licence", "stereo_matching", "host lacks", "explicit-simd backend",
+                 "glibc", "fcntl", "/proc", "pdflatex", "shared data not available", "shared model not available",
+                 "shared frame not available", "../shared", "checkpoint", "confbench_tf_python")
+_SKIPS: list = []
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        _SKIPS.append((report.nodeid, reason.removeprefix("Skipped: ")))
+
+
+def pytest_collectreport(report):
+    """A module skipped at collection (``pytest.importorskip`` at its top) is a skip too."""
+    if report.skipped:
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        _SKIPS.append((report.nodeid, reason.removeprefix("Skipped: ")))
+
+
+def _allowed(reason: str) -> bool:
+    return any(w in reason.lower() for w in ALLOWED_SKIPS)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    if not _SKIPS:
+        return
+    terminalreporter.section(f"skips ({len(_SKIPS)})")
+    for nodeid, reason in _SKIPS:
+        terminalreporter.write_line(f"{'ok ' if _allowed(reason) else 'NOT ALLOWED '}{nodeid}: {reason}")
+    bad = getattr(config, "_strict_skips_failed", None)
+    if bad:
+        terminalreporter.write_line(f"FAILED: {len(bad)} skip(s) for a reason not in tests/conftest.py ALLOWED_SKIPS "
+                                    "(CONFBENCH_STRICT_SKIPS=1): install what they need, or list the reason there")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if os.environ.get("CONFBENCH_STRICT_SKIPS") != "1" or hasattr(session.config, "workerinput"):
+        return
+    bad = [(n, r) for n, r in _SKIPS if not _allowed(r)]
+    if bad:
+        session.config._strict_skips_failed = bad
+        session.exitstatus = 1
