@@ -12,6 +12,7 @@ Usage (torch only here, never in the tests):
     UNVITA=/tmp/unvita UNVITA_COMMIT=<sha> /tmp/refenv/bin/python benchmarks/reference_checks/make_ddcv_golden.py
 """
 import os
+import re
 import platform
 import sys
 from pathlib import Path
@@ -62,6 +63,10 @@ def main():
         dense = np.where(dl > 0, dl, 1.0).astype(np.float32)
         diff = torch.abs(df.tensor_warp(t(dr), t(dense)) - t(dense))
         lr_mask = (diff > torch.quantile(diff, 0.85))[0, 0].numpy()
+    commit = os.environ.get("UNVITA_COMMIT", "")
+    if not re.fullmatch(r"[0-9a-f]{40}", commit):
+        raise SystemExit(f"make_ddcv_golden: set UNVITA_COMMIT to the 40-hex commit of the Un-ViTAStereo checkout "
+                         f"used (git -C CHECKOUT rev-parse HEAD), got {commit!r}; nothing written")
     GOLD.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(GOLD / "golden.npz", dl=dl, dr=dr, prior=prior, score=score.astype(np.float32),
                         thr=np.float64(thr), warped=warped.astype(np.float32), lr_dense=dense, lr_mask=lr_mask)
@@ -69,7 +74,7 @@ def main():
 
 Produced by `benchmarks/reference_checks/make_ddcv_golden.py` (docstring: command, inputs).
 
-- repository: https://github.com/CwLiuzzZ/Un-ViTAStereo, commit {os.environ.get('UNVITA_COMMIT', '?')}
+- repository: https://github.com/CwLiuzzZ/Un-ViTAStereo, commit {commit}
   (files `toolkit/function/depth_function/local_ranking_loss.py`, `depth_function.py`, `toolkit/function/base_function.py`,
   used unmodified; `distance_weight_init` is called with device="cpu" instead of its hard-coded cuda)
 - calls: `thr = mean|gradient_window(prior, rad=1)| / mean|gradient_window(disp, rad=1)|`;
