@@ -230,3 +230,20 @@ def test_psmnet_input_and_its_softmax_methods(tmp_path, capsys):
         assert len(r) == 1 and r.status.iloc[0] == "ok" and np.isfinite(r.auc.iloc[0]), m
     meta = json.loads((out / "run.json").read_text())
     assert "psmnet" in json.dumps(meta["inputs"])
+
+
+def test_the_allocator_policies_give_identical_results_in_fresh_processes(ds, tmp_path):
+    """README: "Results are identical either way": each policy in a fresh `confbench run` process (so
+    `system` is really the C allocator's defaults there), every file compared exactly."""
+    import subprocess
+    import sys
+
+    outs = {}
+    for policy in ("system", "reuse"):
+        outs[policy] = tmp_path / policy
+        r = subprocess.run([sys.executable, "-m", "confbench", *_exec_base(ds), "--allocator", policy,
+                            "--out", str(outs[policy])], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        ex = json.loads((outs[policy] / "run.json").read_text())["executor"]["allocator"]
+        assert ex["policy"] == (policy if _REUSE == "reuse" else "system") and "requested" not in ex, ex
+    _all_equal(outs["system"], outs["reuse"])
