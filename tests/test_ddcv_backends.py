@@ -4,6 +4,8 @@ backend choice (env override, measured choice cached per host, clear errors). No
 import json
 import re
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -208,13 +210,29 @@ def test_measured_choice_is_cached_per_host(monkeypatch, tmp_path):
 
 
 _RACER = """
-import json, sys, time
+import json, os, sys, time
+from pathlib import Path
 from confbench.methods.ddcv import dispatch
-log = sys.argv[1]
+log, folder = sys.argv[1], Path(sys.argv[2])
+me = os.getpid()
+(folder / f"ready-{me}").write_text("")
+while len(list(folder.glob("ready-*"))) < 2:     # a barrier: both processes start selecting together
+    time.sleep(0.005)
 def measure(backends, variant="ddcv"):
     with open(log, "a") as f:
         f.write("measure\\n")
-    time.sleep(1.0)  # long enough for the other process to reach the lock
+    # hold the measuring window open until the other process is blocked on the dispatch lock
+    other = next(int(p.name.split("-")[1]) for p in folder.glob("ready-*") if p.name != f"ready-{me}")
+    for _ in range(2000):
+        try:
+            wchan = Path(f"/proc/{other}/wchan").read_text()
+        except OSError:
+            wchan = ""
+        if "lock" in wchan:
+            with open(log, "a") as f:
+                f.write("other blocked on the lock\\n")
+            break
+        time.sleep(0.005)
     return {b: float(i + 1) for i, b in enumerate(backends)}
 dispatch.measure = measure
 print(json.dumps(dispatch.selected_backend().as_dict()))
@@ -222,20 +240,24 @@ print(json.dumps(dispatch.selected_backend().as_dict()))
 
 
 def test_processes_starting_at_once_measure_the_dispatch_once(tmp_path):
-    """Two processes on a fresh cache (a pool's workers on a fresh install): one measures, the
-    other waits on the lock and reads its choice; fails if both time the candidates."""
+    """Two processes on a fresh cache (a pool's workers on a fresh install) start selecting at once
+    (a barrier); the one that measures keeps its measuring window open until the other is blocked
+    on the lock (its /proc wchan), so the test proves the lock: fails if both time the candidates."""
     import os
     import subprocess
     import sys
 
+    if not Path("/proc/self/wchan").exists():
+        pytest.skip("host lacks /proc/<pid>/wchan (not Linux)")
     env = {k: v for k, v in os.environ.items() if k != dispatch.ENV}
     env["CONFBENCH_CACHE"] = str(tmp_path / "cache")
-    log = tmp_path / "log"
-    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(log)], env=env, stdout=subprocess.PIPE, text=True)
-             for _ in range(2)]
+    log, folder = tmp_path / "log", tmp_path / "barrier"
+    folder.mkdir()
+    procs = [subprocess.Popen([sys.executable, "-c", _RACER, str(log), str(folder)], env=env, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
     outs = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
     assert all(p.returncode == 0 for p in procs)
-    assert log.read_text().splitlines() == ["measure"]
+    assert log.read_text().splitlines() == ["measure", "other blocked on the lock"]
     assert sorted(o["how"] for o in outs) == ["cached", "measured"]
     assert outs[0]["backend"] == outs[1]["backend"] == dispatch.candidates()[0]
     assert outs[0]["ms_per_mp"] == outs[1]["ms_per_mp"]
