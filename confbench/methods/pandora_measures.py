@@ -32,6 +32,24 @@ per-pixel disparity grid (Pandora's ``img_left["disparity"]`` min/max) spans the
 pixel's finite costs, so undefined disparities are outside the grid (Pandora
 then ignores them rather than counting them as ambiguous). ``type_measure`` is
 "min" (lower = better).
+
+**Guard rows (Pandora 1.9 reads freed memory).** Pandora 1.9.0's C++ kernels
+(``cost_volume_confidence_cpp``) take the per-pixel minimum cost from
+``min_max_cost`` (``cpp/src/cost_volume_confidence_tools.cpp``), which returns
+``unchecked`` views of two arrays local to it: the arrays are freed when it
+returns, and the kernels then read the freed block while their own allocations
+(``new float[n_disp]``, the malloc's free-list pointers) overwrite its start.
+The first pixels then get a garbage minimum: the ambiguity varies between runs,
+and in ``compute_risk_and_sampled_risk`` a minimum below every cost leaves no
+disparity within eta, ``static_cast<int>(inf)`` indexes ``disparity_range`` at
+INT_MIN and the process dies (SIGSEGV). Our inputs are not the cause (the
+reproduction in tests/test_pandora_upstream.py uses Pandora's own arrays).
+:func:`to_pandora` therefore puts :func:`guard_rows` all-NaN rows (disparity grid
+= the full range, so Pandora counts them as ambiguous and never finds them
+empty) before the image, covering at least :data:`GUARD_BYTES` of the freed
+block; they change neither the global min / max nor, since the percentile
+normalisation is applied here on the image's rows only, any output pixel, and
+are cut off the result. See docs/cost_measures.md.
 """
 from __future__ import annotations
 
@@ -68,14 +86,30 @@ def _pandora():
     return xr, Ambiguity, Risk
 
 
-def to_pandora(cv):
-    """(disp, cv, img_left, img_right) xarray datasets for Pandora from a confbench (D, H, W) volume."""
+#: bytes at the start of Pandora's freed minimum image the guard rows cover (its kernels overwrite
+#: 16 bytes of free-list pointers + 4 * n_disp + 16 of ``new float[n_disp]`` + a few small blocks)
+GUARD_BYTES = 1 << 16
+
+
+def guard_rows(n_disp: int, width: int) -> int:
+    """All-NaN rows :func:`to_pandora` puts first: >= 4 * n_disp + GUARD_BYTES bytes of float32 pixels."""
+    return -(-(4 * n_disp + GUARD_BYTES) // (4 * width))
+
+
+def to_pandora(cv, guard: bool = True):
+    """(disp, cv, img_left, img_right) xarray datasets for Pandora from a confbench (D, H, W) volume.
+
+    With ``guard`` (the default), :func:`guard_rows` all-NaN rows come first (module docstring):
+    image row y is Pandora's row ``y + guard_rows(D, W)``; ``guard=False`` is the plain conversion
+    (the upstream reproduction)."""
     xr = _pandora()[0]
     a = np.asarray(cv, dtype=np.float32)
     if a.ndim != 3 or a.shape[0] < 2:
         raise InputError(f"cost volume: expected (D, H, W) with D >= 2, got shape {a.shape}")
     D, H, W = a.shape
-    data = np.ascontiguousarray(np.moveaxis(a[::-1], 0, -1))  # index k <-> pandora disp k - (D-1) <-> d = D-1-k
+    G = guard_rows(D, W) if guard else 0
+    data = np.full((G + H, W, D), np.nan, dtype=np.float32)
+    data[G:] = np.moveaxis(a[::-1], 0, -1)  # index k <-> pandora disp k - (D-1) <-> d = D-1-k
     fin = np.isfinite(data)
     data[~fin] = np.nan
     disps = np.arange(-(D - 1), 1, dtype=np.int64)
@@ -83,7 +117,7 @@ def to_pandora(cv):
     kmin = np.where(any_fin, fin.argmax(axis=2), 0)
     kmax = np.where(any_fin, D - 1 - fin[:, :, ::-1].argmax(axis=2), D - 1)
     grid = np.stack([disps[kmin], disps[kmax]]).astype(np.float32)
-    rows, cols = np.arange(H), np.arange(W)
+    rows, cols = np.arange(G + H), np.arange(W)
     cvd = xr.Dataset({"cost_volume": (("row", "col", "disp"), data)},
                      coords={"row": rows, "col": cols, "disp": disps})
     cvd.attrs = {"type_measure": "min", "subpixel": 1, "measure": "confbench", "offset_row_col": 0,
@@ -96,22 +130,28 @@ def to_pandora(cv):
     return disp, cvd, img_left, img_right
 
 
-def _indicator(ds, suffix):
+def _indicator(ds, suffix, skip_rows: int = 0):
+    """The ``confidence_measure`` indicator ending in ``suffix``, rows from ``skip_rows`` on."""
     names = [str(n) for n in ds.coords["indicator"].values]
     hit = [n for n in names if n.endswith(suffix)]
     if len(hit) != 1:
         raise InputError(f"pandora output has indicators {names}; expected one ending in {suffix!r}")
-    return ds["confidence_measure"].sel(indicator=hit[0]).values.astype(np.float32)
+    return ds["confidence_measure"].sel(indicator=hit[0]).values[skip_rows:].astype(np.float32)
 
 
 def pandora_ambiguity(cv, eta_max: float = 0.7, eta_step: float = 0.01, normalization: bool = True):
     """1 - Pandora's ambiguity (higher = more confident), via ``Ambiguity.confidence_prediction``."""
     disp, cvd, il, ir = to_pandora(cv)
+    skip = cvd.sizes["row"] - np.shape(cv)[1]
     Ambiguity = _pandora()[1]
     amb = Ambiguity(confidence_method="ambiguity", eta_max=float(eta_max), eta_step=float(eta_step),
-                    normalization=bool(normalization))
+                    normalization=False)
     _, out = amb.confidence_prediction(disp, il, ir, cvd)
-    return _indicator(out, "ambiguity")
+    conf = _indicator(out, "ambiguity", skip)
+    if not normalization:
+        return conf
+    # Pandora's own percentile normalisation, over the image's rows only (not the guard rows)
+    return (1 - amb.normalize_with_percentile(1 - conf)).astype(np.float32)
 
 
 def pandora_risk(cv, which: str = "max", eta_max: float = 0.7, eta_step: float = 0.01):
@@ -120,7 +160,7 @@ def pandora_risk(cv, which: str = "max", eta_max: float = 0.7, eta_step: float =
     Risk = _pandora()[2]
     risk = Risk(confidence_method="risk", eta_max=float(eta_max), eta_step=float(eta_step))
     _, out = risk.confidence_prediction(disp, il, ir, cvd)
-    return -_indicator(out, f"risk_{which}")
+    return -_indicator(out, f"risk_{which}", cvd.sizes["row"] - np.shape(cv)[1])
 
 
 if HAVE_PANDORA:
