@@ -1,6 +1,9 @@
 """Pandora (CNES) wrapper: exactly Pandora's own confidence_prediction output.
 
-pandora is in the dev extra (.ci/run installs it): missing in CI is a failure."""
+Pandora is called on its own datasets with the wrapper's guard rows put first (Pandora 1.9 reads
+freed memory for the first pixels otherwise, tests/test_pandora_upstream.py), so the comparison
+is of the conversion, not of which garbage two calls read. pandora is in the dev extra (.ci/run
+installs it): missing in CI is a failure."""
 import numpy as np
 import pytest
 
@@ -43,6 +46,26 @@ def _pandora_native(tmp_path, D=6, H=12, W=24, seed=0):
     return cv, il, ir, np.ascontiguousarray(ours)
 
 
+def _guarded(cv, il):
+    """Pandora's own (cv, img_left) with the wrapper's all-NaN guard rows first (full-range grid)."""
+    import xarray as xr
+
+    from confbench.methods.pandora_measures import guard_rows
+
+    data, disps = cv["cost_volume"].data, cv.coords["disp"].values
+    H, W, D = data.shape
+    G = guard_rows(D, W)
+    vol = np.concatenate([np.full((G, W, D), np.nan, np.float32), data.astype(np.float32)])
+    grid = il["disparity"].data.astype(np.float32)
+    pad = np.stack([np.full((G, W), disps[0], np.float32), np.full((G, W), disps[-1], np.float32)])
+    rows, cols = np.arange(G + H), cv.coords["col"].values
+    gcv = xr.Dataset({"cost_volume": (("row", "col", "disp"), vol)},
+                     coords={"row": rows, "col": cols, "disp": disps}, attrs=dict(cv.attrs))
+    gil = xr.Dataset({"disparity": (("band_disp", "row", "col"), np.concatenate([pad, grid], axis=1))},
+                     coords={"band_disp": ["min", "max"], "row": rows, "col": cols})
+    return gcv, gil, G
+
+
 def test_registered():
     assert {"pandora-ambiguity", "pandora-risk-max", "pandora-risk-min"} <= set(method_names())
     assert get_method("pandora-ambiguity").family == "cost-volume"
@@ -53,9 +76,12 @@ def test_ambiguity_parity(tmp_path, normalization):
     from pandora.cost_volume_confidence.ambiguity import Ambiguity
 
     cv, il, ir, ours = _pandora_native(tmp_path)
-    amb = Ambiguity(confidence_method="ambiguity", normalization=normalization)
-    _, out = amb.confidence_prediction(None, il, ir, cv.copy(deep=True))
-    want = out["confidence_measure"].sel(indicator="confidence_from_ambiguity").values
+    gcv, gil, G = _guarded(cv, il)
+    amb = Ambiguity(confidence_method="ambiguity", normalization=False)
+    _, out = amb.confidence_prediction(None, gil, ir, gcv)
+    want = out["confidence_measure"].sel(indicator="confidence_from_ambiguity").values[G:]
+    if normalization:  # Pandora's percentile normalisation over the image's rows
+        want = 1 - amb.normalize_with_percentile(1 - want)
     got = get_method("pandora-ambiguity", normalization=normalization)(
         Inputs(disparity=np.ones(ours.shape[1:], np.float32), cost_volume=ours))
     np.testing.assert_array_equal(got, want.astype(np.float32))
@@ -66,10 +92,11 @@ def test_risk_parity(tmp_path):
     from pandora.cost_volume_confidence.risk import Risk
 
     cv, il, ir, ours = _pandora_native(tmp_path, seed=1)
-    _, out = Risk(confidence_method="risk").confidence_prediction(None, il, ir, cv.copy(deep=True))
+    gcv, gil, G = _guarded(cv, il)
+    _, out = Risk(confidence_method="risk").confidence_prediction(None, gil, ir, gcv)
     inp = Inputs(disparity=np.ones(ours.shape[1:], np.float32), cost_volume=ours)
     for which in ("max", "min"):
-        want = out["confidence_measure"].sel(indicator=f"confidence_from_risk_{which}").values
+        want = out["confidence_measure"].sel(indicator=f"confidence_from_risk_{which}").values[G:]
         got = get_method(f"pandora-risk-{which}")(inp)
         np.testing.assert_array_equal(got, -want.astype(np.float32))
 
