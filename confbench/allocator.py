@@ -79,6 +79,11 @@ def apply(policy: str) -> dict:
         return record(policy)
 
 
+def in_force() -> str:
+    """The policy in force in this process (``system`` until :func:`apply` set ``reuse``)."""
+    return _IN_FORCE["policy"]
+
+
 def record(policy: str) -> dict:
     """What ``policy`` is in a fresh process on this host (a worker), as the run records it:
     ``policy`` in force, ``allocator`` ("glibc 2.36", ...), for ``reuse`` the two thresholds in

@@ -53,6 +53,9 @@ class MethodRecord:
     ``batch(inputs, methods)`` (optional): work several methods of one frame share (e.g. one pass
     over the cost volume); the runner calls it once with every configured method of the task that
     has the same hook, before running them, and charges its time equally to them (``shared_ms``).
+    ``crash_isolated``: the runner calls the method in a child process (:mod:`confbench.isolation`),
+    so a crash of its native code fails the method on that frame instead of ending the run; its
+    times are the child's compute time (recorded as ``isolation`` in run.json).
     """
 
     name: str
@@ -74,6 +77,7 @@ class MethodRecord:
     #: run by ``methods = "auto"`` (False for slow variants a user asks for by name)
     auto: bool = True
     batch: Optional[Callable[..., None]] = None
+    crash_isolated: bool = False
 
     def resolve(self, overrides: Mapping[str, Any]) -> Dict[str, Any]:
         """All parameters (defaults + ``overrides``) after checking names and types against the
@@ -117,10 +121,15 @@ class MethodRecord:
 
     def summary(self) -> dict:
         """JSON-able record (no callables) for run.json and ``confbench methods``."""
-        return {"name": self.name, "family": self.family, "needs": sorted(self.needs),
-                "optional_needs": sorted(self.optional_needs), "higher_is_better": self.higher_is_better,
-                "defaults": dict(self.defaults), "description": self.description,
-                "provenance": self.provenance, "module": self.module, "distribution": self.distribution}
+        d = {"name": self.name, "family": self.family, "needs": sorted(self.needs),
+             "optional_needs": sorted(self.optional_needs), "higher_is_better": self.higher_is_better,
+             "defaults": dict(self.defaults), "description": self.description,
+             "provenance": self.provenance, "module": self.module, "distribution": self.distribution}
+        if self.crash_isolated:  # only then: the records of every other method stay as they were
+            from ..isolation import TIMING_NOTE
+
+            d["isolation"] = TIMING_NOTE
+        return d
 
 
 @dataclass
@@ -233,14 +242,16 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                     defaults: Optional[Dict[str, Any]] = None, info: Optional[Callable[[], dict]] = None,
                     validate: Optional[Callable[..., None]] = None,
                     files: Optional[Callable[..., Dict[str, Any]]] = None, auto: bool = True,
-                    batch: Optional[Callable[..., None]] = None):
+                    batch: Optional[Callable[..., None]] = None, crash_isolated: bool = False):
     """Decorator registering ``func(inputs, **params) -> conf`` as method ``name``.
 
     ``defaults`` are parameters bound at registration (so one function can be
     registered twice as two named variants). ``description`` defaults to the
     function's docstring's first line. ``validate`` / ``files``: see :class:`MethodRecord`;
     ``auto=False`` leaves the method out of ``methods = "auto"`` (asked for by name only);
-    ``batch``: shared work of several methods of a frame (see :class:`MethodRecord`).
+    ``batch``: shared work of several methods of a frame (see :class:`MethodRecord`);
+    ``crash_isolated=True``: run in a child process whose death fails the method on that frame
+    (:mod:`confbench.isolation`).
     """
     needs = frozenset(needs)
     optional_needs = frozenset(optional_needs)
@@ -270,7 +281,7 @@ def register_method(name: str, *, family: str = "other", needs: Iterable[str] = 
                            higher_is_better=higher_is_better, description=doc, provenance=provenance,
                            defaults=params, info=info, validate=validate, files=files, module=module,
                            distribution=_distribution_of(module), accepts_any_param=accepts_kw,
-                           annotations=ann, auto=auto, batch=batch)
+                           annotations=ann, auto=auto, batch=batch, crash_isolated=bool(crash_isolated))
         METHODS.register(name, rec, family=family)
         return func
 

@@ -165,17 +165,20 @@ def pandora_risk(cv, which: str = "max", eta_max: float = 0.7, eta_step: float =
 
 if HAVE_PANDORA:
 
-    @register_method("pandora-ambiguity", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
+    @register_method("pandora-ambiguity", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False,
+                     crash_isolated=True)
     def _m_amb(inputs, eta_max: float = 0.7, eta_step: float = 0.01, normalization: bool = True):
         """Pandora ambiguity (CNES): 1 - integrated count of near-minimum disparities, per-image normalised."""
         return call_in_context(inputs, pandora_ambiguity, inputs.cost_volume, eta_max, eta_step, normalization)
 
-    @register_method("pandora-risk-max", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
+    @register_method("pandora-risk-max", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False,
+                     crash_isolated=True)
     def _m_rmax(inputs, eta_max: float = 0.7, eta_step: float = 0.01):
         """Pandora risk_max (CNES), negated: spread of near-minimum disparities (higher = more confident)."""
         return call_in_context(inputs, pandora_risk, inputs.cost_volume, "max", eta_max, eta_step)
 
-    @register_method("pandora-risk-min", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False)
+    @register_method("pandora-risk-min", family=FAMILY, needs={"cost_volume"}, provenance=_NOTE, auto=False,
+                     crash_isolated=True)
     def _m_rmin(inputs, eta_max: float = 0.7, eta_step: float = 0.01):
         """Pandora risk_min (CNES), negated (higher = more confident)."""
         return call_in_context(inputs, pandora_risk, inputs.cost_volume, "min", eta_max, eta_step)

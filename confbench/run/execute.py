@@ -225,6 +225,7 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
                 share: Optional[dict] = None):
     """One method on the task's frame: its record and its raw confidence map (None if not run).
     ``share``: its part of a batch hook's time (:func:`_run_batches`), added to its own time."""
+    from ..isolation import IsolatedMethodDied, IsolatedMethodError, call_isolated
     from ..metrics.pooling import frame_result
     from ..metrics.protocol import select_pixels
     from ..results.store import method_payload
@@ -240,11 +241,17 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
         row.update(status="unavailable", reason=f"needs '{missing[0]}': {why}")
         return res, None
     wkey = (mp.label, repr(sorted(m.params.items())), inputs.disparity.shape)
+    warmup, exclusive = (0 if wkey in _WARM else max(task.warmup, 0)), (GATE.timing if task.isolate_timing else None)
     try:
-        conf, t = time_call(lambda: m(inputs), warmup=0 if wkey in _WARM else max(task.warmup, 0),
-                            repeats=max(task.repeats, 1), exclusive=GATE.timing if task.isolate_timing else None)
+        if m.record.crash_isolated:  # in a child process: its death fails this method here, not the run
+            conf, t = call_isolated(m, inputs, warmup, max(task.repeats, 1), exclusive)
+        else:
+            conf, t = time_call(lambda: m(inputs), warmup=warmup, repeats=max(task.repeats, 1), exclusive=exclusive)
     except MissingInputError as exc:
         row.update(status="unavailable", reason=str(exc))
+        return res, None
+    except (IsolatedMethodError, IsolatedMethodDied) as exc:  # the child's error (type: message) or its death
+        row.update(status="failed", reason=str(exc)[:400])
         return res, None
     except Exception as exc:  # a method (or a plugin) that raises: counted, reported, never a traceback
         row.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:400]}")

@@ -1,0 +1,106 @@
+"""Crash-isolated methods (confbench.isolation): a segfault fails that method on that frame only.
+
+The test methods are module functions (the child process and the process workers import them
+by name); ``_test_segv_on_f001`` kills its process with SIGSEGV on frame f001, as a native bug
+would; ``_test_isolated_ok`` returns a deterministic map; ``_test_isolated_raises`` raises.
+"""
+import os
+import signal
+import zlib
+
+import numpy as np
+import pytest
+
+import confbench.results as results
+import confbench.run as runner
+from confbench.config import DatasetSpec, MethodSpec, RunConfig
+from confbench.executors import ProcessExecutor, SerialExecutor
+from confbench.frame import Inputs
+from confbench.isolation import IsolatedMethodDied, IsolatedMethodError, call_isolated
+from confbench.methods import get_method, register_method
+
+from synth import make_folder_dataset
+
+NAMES = ("_test_segv_on_f001", "_test_isolated_ok", "_test_isolated_raises")
+
+
+def _conf(inputs):
+    rng = np.random.default_rng(zlib.crc32((inputs.frame_id or "").encode()))
+    return rng.random(inputs.shape).astype(np.float32)
+
+
+def _segv_on_f001(inputs):
+    """Dies of SIGSEGV on f001 (stands for a native-code crash); a random map elsewhere."""
+    if inputs.frame_id == "f001":
+        os.kill(os.getpid(), signal.SIGSEGV)
+    return _conf(inputs)
+
+
+def _isolated_ok(inputs):
+    """A deterministic map, computed in the child (its pid differs from the test's)."""
+    assert os.getpid() != int(os.environ["CB_TEST_PARENT_PID"]), "ran in the test process, not a child"
+    return _conf(inputs)
+
+
+def _isolated_raises(inputs):
+    """Raises on f002."""
+    if inputs.frame_id == "f002":
+        raise ValueError("boom on f002")
+    return _conf(inputs)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _test_methods():
+    from confbench.methods.base import METHODS
+
+    os.environ["CB_TEST_PARENT_PID"] = str(os.getpid())  # process workers inherit it: their child differs too
+    for name, fn in zip(NAMES, (_segv_on_f001, _isolated_ok, _isolated_raises)):
+        register_method(name, family="other", needs={"disparity"}, crash_isolated=True)(fn)
+    yield
+    for name in NAMES:
+        METHODS._items.pop(name, None)
+        METHODS._meta.pop(name, None)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return make_folder_dataset(tmp_path_factory.mktemp("synth"), n=3, shape=(24, 40))
+
+
+def _cfg(root):
+    return RunConfig(datasets=[DatasetSpec(name="folder", root=str(root), label="synth")],
+                     inputs=[{"name": "sgbm"}], methods=[MethodSpec(m) for m in ("da", *NAMES)],
+                     reldepth={"type": "simulated", "strength": 0.3, "seed": 0}, warmup=0, repeats=1)
+
+
+def test_call_isolated_reports_the_death_and_recovers():
+    inp = Inputs(disparity=np.ones((6, 8), np.float32), dataset="synth", frame_id="f001")
+    with pytest.raises(IsolatedMethodDied, match=r"^the process running _test_segv_on_f001 died with signal 11 "
+                                                 r"\(SIGSEGV\) on synth/f001 \(last Python frame: _segv_on_f001 "
+                                                 r"in \S*tests/test_isolation.py:\d+\); the method fails on this frame"):
+        call_isolated(get_method("_test_segv_on_f001"), inp, 0, 1)
+    inp.frame_id = "f000"  # a fresh child serves the next call
+    conf, t = call_isolated(get_method("_test_segv_on_f001"), inp, 1, 2)
+    np.testing.assert_array_equal(conf, _conf(inp))
+    assert t["repeats"] == 2 and t["warmup"] == 1 and t["median_s"] >= 0
+    inp.frame_id = "f002"
+    with pytest.raises(IsolatedMethodError, match=r"^ValueError: boom on f002$"):
+        call_isolated(get_method("_test_isolated_raises"), inp, 0, 1)
+
+
+@pytest.mark.parametrize("executor", ["serial", "processes"])
+def test_a_segfaulting_method_fails_one_task_and_the_run_saves_the_rest(dataset, tmp_path, executor):
+    ex = SerialExecutor() if executor == "serial" else ProcessExecutor(2)
+    out = runner.run(_cfg(dataset), tmp_path / "run", executor=ex, progress=False, log=None, check=False)
+    meta, pf, sm, _ = results.read_results(out)
+    bad = pf[pf.status != "ok"]
+    assert sorted(zip(bad.method, bad.frame)) == [("_test_isolated_raises", "f002"), ("_test_segv_on_f001", "f001")]
+    segv = bad[bad.method == "_test_segv_on_f001"].reason.iloc[0]
+    assert segv.startswith("the process running _test_segv_on_f001 died with signal 11 (SIGSEGV) on synth/f001"), segv
+    assert bad[bad.method == "_test_isolated_raises"].reason.iloc[0] == "ValueError: boom on f002"
+    assert set(bad.status) == {"failed"} and len(meta["failures"]) == 2
+    ok = pf[pf.status == "ok"]
+    assert len(ok) == 3 * 5 - 2  # 3 frames x (4 methods + optimal), less the two failures
+    assert {"da", *NAMES, "optimal"} <= set(sm.method)
+    rec = {m["name"]: m for m in meta["methods"]} if isinstance(meta["methods"], list) else meta["methods"]
+    assert "child's compute time" in str(rec["_test_isolated_ok"]) and "isolation" not in str(rec["da"])
