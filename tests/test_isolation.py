@@ -88,9 +88,17 @@ def test_call_isolated_reports_the_death_and_recovers():
         call_isolated(get_method("_test_isolated_raises"), inp, 0, 1)
 
 
-@pytest.mark.parametrize("executor", ["serial", "processes"])
+def _executor(name):
+    if name == "dask":
+        from confbench.dask_executor import DaskExecutor
+
+        return DaskExecutor(workers=2)
+    return SerialExecutor() if name == "serial" else ProcessExecutor(2)
+
+
+@pytest.mark.parametrize("executor", ["serial", "processes", "dask"])
 def test_a_segfaulting_method_fails_one_task_and_the_run_saves_the_rest(dataset, tmp_path, executor):
-    ex = SerialExecutor() if executor == "serial" else ProcessExecutor(2)
+    ex = _executor(executor)
     out = runner.run(_cfg(dataset), tmp_path / "run", executor=ex, progress=False, log=None, check=False)
     meta, pf, sm, _ = results.read_results(out)
     bad = pf[pf.status != "ok"]
