@@ -86,9 +86,11 @@ def _pandora():
     return xr, Ambiguity, Risk
 
 
-#: bytes at the start of Pandora's freed minimum image the guard rows cover (its kernels overwrite
-#: 16 bytes of free-list pointers + 4 * n_disp + 16 of ``new float[n_disp]`` + a few small blocks)
-GUARD_BYTES = 1 << 16
+#: bytes at the start of Pandora's freed minimum image the guard rows cover beyond 4 * n_disp: its
+#: kernels overwrite 16 bytes of free-list pointers, 4 * n_disp + 16 of ``new float[n_disp]`` and a
+#: few blocks of < 100 bytes (``buffer_info``); 32 bytes were seen overwritten. Cost: KITTI (1242
+#: columns, 192 disparities) gets 4 guard rows beside its 375 (~1 % more pixels)
+GUARD_BYTES = 1 << 14
 
 
 def guard_rows(n_disp: int, width: int) -> int:
