@@ -25,6 +25,7 @@ Conventions:
 """
 from __future__ import annotations
 
+import atexit
 import os
 import pickle
 import signal
@@ -39,7 +40,8 @@ from .errors import ConfbenchError, MissingInputError
 TIMING_NOTE = ("run in a child process (crash-isolated): time_ms / cpu_ms are the child's compute "
                "time; sending the inputs to it and the map back is not counted")
 _LOCK = threading.Lock()
-_WORKER: Dict[str, "_Worker"] = {}
+#: one child per thread of this process (a threaded Dask worker runs several tasks at once)
+_WORKER: Dict[int, "_Worker"] = {}
 
 
 class IsolatedMethodDied(ConfbenchError):
@@ -101,8 +103,9 @@ class _Worker:
     def forward_stderr(self) -> str:
         """Copy what the child wrote to stderr since the last call to ours; returns it."""
         self.err.seek(self._err_seen)
-        text = self.err.read().decode(errors="replace")
-        self._err_seen += len(text.encode(errors="replace"))
+        raw = self.err.read()
+        self._err_seen += len(raw)
+        text = raw.decode(errors="replace")
         if text:
             sys.stderr.write(text)
         return text
@@ -120,21 +123,35 @@ class _Worker:
 
 
 def _worker() -> _Worker:
+    """This thread's child, started if there is none or it has ended."""
+    key = threading.get_ident()
     with _LOCK:
-        w = _WORKER.get("w")
+        w = _WORKER.get(key)
         if w is None or w.proc.poll() is not None:
-            w = _WORKER["w"] = _Worker()
+            if w is None and not _WORKER:
+                atexit.register(_stop_all)
+            w = _WORKER[key] = _Worker()
         return w
+
+
+def _forget(w: _Worker) -> None:
+    with _LOCK:
+        for k in [k for k, v in _WORKER.items() if v is w]:
+            del _WORKER[k]
+    w.stop()
+
+
+def _stop_all() -> None:
+    """At exit: end every child (each would also end at the EOF of its request pipe)."""
+    for w in list(_WORKER.values()):
+        _forget(w)
 
 
 def _died(w: _Worker, name: str, where: str) -> IsolatedMethodDied:
     """The error for a child that died during a call (and forget the child)."""
     code = w.proc.wait()
     frame = _last_frame(w.forward_stderr())
-    with _LOCK:
-        if _WORKER.get("w") is w:
-            del _WORKER["w"]
-    w.stop()
+    _forget(w)
     how = f"died with signal {-code} ({_signal_name(-code)})" if code < 0 else f"exited with code {code}"
     return IsolatedMethodDied(f"the process running {name} {how} on {where}"
                               + (f" (last Python frame: {frame})" if frame else "")
@@ -161,9 +178,7 @@ def call_isolated(method, inputs, warmup: int, repeats: int,
     except (EOFError, BrokenPipeError, pickle.UnpicklingError):
         raise _died(w, method.name, where) from None
     except BaseException:  # Ctrl-C while the child computes: the child cannot be left half-way
-        with _LOCK:
-            _WORKER.pop("w", None)
-        w.stop()
+        _forget(w)
         raise
     w.forward_stderr()
     if reply[0] == "ok":
@@ -181,9 +196,19 @@ def _reply_error(exc: BaseException):
     return ("error", "raised", type(exc).__name__, str(exc))
 
 
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this child when its parent dies (a terminated pool worker's child
+    must not go on computing); elsewhere the child ends at the EOF of its request pipe."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+
+
 def _serve(req_fd: int, rep_fd: int) -> None:
     """The child's loop: one request at a time until the parent closes its pipe."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _die_with_parent()
     req, rep = os.fdopen(req_fd, "rb"), os.fdopen(rep_fd, "wb")
 
     def send(msg):
