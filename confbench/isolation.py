@@ -98,6 +98,11 @@ class _Worker:
         self.req.flush()
 
     def recv(self):
+        """The next reply; waits in short polls so a Ctrl-C (delivered to any thread) is seen."""
+        import select
+
+        while not select.select([self.rep], [], [], 0.2)[0]:
+            pass
         return pickle.load(self.rep)
 
     def forward_stderr(self) -> str:

@@ -22,6 +22,7 @@ from confbench.methods import get_method, register_method
 from synth import make_folder_dataset
 
 NAMES = ("_test_segv_on_f001", "_test_isolated_ok", "_test_isolated_raises")
+SLOW = "_test_isolated_sleeps"
 
 
 def _conf(inputs):
@@ -49,15 +50,25 @@ def _isolated_raises(inputs):
     return _conf(inputs)
 
 
+def _sleeps(inputs):
+    """Writes its pid to $CB_TEST_PID_FILE, then sleeps 60 s (stands for a long native call)."""
+    import time
+
+    with open(os.environ["CB_TEST_PID_FILE"], "w") as fh:
+        fh.write(str(os.getpid()))
+    time.sleep(60)
+    return _conf(inputs)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _test_methods():
     from confbench.methods.base import METHODS
 
     os.environ["CB_TEST_PARENT_PID"] = str(os.getpid())  # process workers inherit it: their child differs too
-    for name, fn in zip(NAMES, (_segv_on_f001, _isolated_ok, _isolated_raises)):
+    for name, fn in zip((*NAMES, SLOW), (_segv_on_f001, _isolated_ok, _isolated_raises, _sleeps)):
         register_method(name, family="other", needs={"disparity"}, crash_isolated=True)(fn)
     yield
-    for name in NAMES:
+    for name in (*NAMES, SLOW):
         METHODS._items.pop(name, None)
         METHODS._meta.pop(name, None)
 
@@ -112,3 +123,28 @@ def test_a_segfaulting_method_fails_one_task_and_the_run_saves_the_rest(dataset,
     assert {"da", *NAMES, "optimal"} <= set(sm.method)
     rec = {m["name"]: m for m in meta["methods"]} if isinstance(meta["methods"], list) else meta["methods"]
     assert "child's compute time" in str(rec["_test_isolated_ok"]) and "isolation" not in str(rec["da"])
+
+
+def test_ctrl_c_during_an_isolated_call_ends_the_child(tmp_path, monkeypatch):
+    import threading
+    import time
+
+    pid_file = tmp_path / "pid"
+    monkeypatch.setenv("CB_TEST_PID_FILE", str(pid_file))
+    inp = Inputs(disparity=np.ones((6, 8), np.float32), dataset="synth", frame_id="f000")
+
+    def interrupt_when_started():
+        for _ in range(300):
+            if pid_file.exists() and pid_file.read_text():
+                break
+            time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGINT)  # as a Ctrl-C: to the process, whichever thread gets it
+
+    threading.Thread(target=interrupt_when_started, daemon=True).start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        call_isolated(get_method(SLOW), inp, 0, 1)
+    assert time.monotonic() - t0 < 30, "the interrupt waited for the child's call to end"
+    pid = int(pid_file.read_text())
+    with pytest.raises(ProcessLookupError):  # killed and reaped, not left computing
+        os.kill(pid, 0)
