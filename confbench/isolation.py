@@ -12,9 +12,9 @@ multiprocessing child, so a daemonic Dask worker may start it too.
 
 Conventions:
 
-* the child gets the parent's ``sys.path`` and allocator policy; its environment (thread caps)
-  is the parent's;
-* timing is the child's: it runs the warm-ups, then (after the parent has entered the timing
+* the child gets the parent's ``sys.path`` and allocator policy at its start, and the parent's
+  environment (``os.environ``) at each call;
+* timing is the child's: it runs the warm-ups (once per ``warm_key`` in that child), then (after the parent has entered the timing
   gate, :meth:`confbench.timing.TimingGate.timing`) the timed repeats, with
   :func:`confbench.timing.time_call`; sending the inputs and the map back is not counted
   (:data:`TIMING_NOTE`, recorded in run.json with the method);
@@ -164,8 +164,13 @@ def _died(w: _Worker, name: str, where: str) -> IsolatedMethodDied:
 
 
 def call_isolated(method, inputs, warmup: int, repeats: int,
-                  exclusive: Optional[Callable[[], ContextManager]] = None) -> Tuple[Any, Dict[str, float]]:
+                  exclusive: Optional[Callable[[], ContextManager]] = None,
+                  warm_key: Any = None) -> Tuple[Any, Dict[str, float]]:
     """``time_call(lambda: method(inputs), warmup, repeats, exclusive)`` in the child process.
+
+    ``warm_key`` (hashable, e.g. the runner's (label, params, shape)): the child skips the
+    warm-ups when it has already run a call with that key (a fresh child after a crash is cold
+    again, so it warms up again); None: always ``warmup`` warm-ups.
 
     Returns (confidence map, the child's timing stats); raises :class:`IsolatedMethodDied` when the
     child dies, :class:`IsolatedMethodError` / MissingInputError when the method raises."""
@@ -174,7 +179,8 @@ def call_isolated(method, inputs, warmup: int, repeats: int,
     where = f"{inputs.dataset or '?'}/{inputs.frame_id or '?'}"
     w = _worker()
     try:
-        w.send({"method": method, "inputs": inputs, "warmup": warmup, "repeats": repeats})
+        w.send({"method": method, "inputs": inputs, "warmup": warmup, "repeats": repeats, "warm_key": warm_key,
+                "environ": dict(os.environ)})
         reply = w.recv()
         if reply[0] == "warm":
             with (exclusive() if exclusive is not None else contextlib.nullcontext()):
@@ -226,20 +232,26 @@ def _serve(req_fd: int, rep_fd: int) -> None:
     from .timing import time_call
 
     allocator.apply(boot["allocator"])
+    warm = set()  # warm_keys of the calls this child has run
     while True:
         try:
             msg = pickle.load(req)
         except EOFError:
             return
         try:
-            method, inputs = msg["method"], msg["inputs"]
-            for _ in range(max(msg["warmup"], 0)):
+            if os.environ != msg["environ"]:  # the parent's environment at this call
+                os.environ.clear()
+                os.environ.update(msg["environ"])
+            method, inputs, key = msg["method"], msg["inputs"], msg["warm_key"]
+            warmup = 0 if key is not None and key in warm else max(msg["warmup"], 0)
+            for _ in range(warmup):
                 method(inputs)
             send(("warm",))
             if pickle.load(req) != "go":
                 return
             conf, t = time_call(lambda: method(inputs), warmup=0, repeats=max(msg["repeats"], 1))
-            send(("ok", conf, {**t, "warmup": max(msg["warmup"], 0)}))  # the warm-ups ran above
+            warm.add(key)
+            send(("ok", conf, {**t, "warmup": warmup}))  # the warm-ups ran above
         except Exception as exc:  # the method's own error, sent back as it is
             send(_reply_error(exc))
 

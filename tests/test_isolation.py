@@ -94,6 +94,8 @@ def test_call_isolated_reports_the_death_and_recovers():
     conf, t = call_isolated(get_method("_test_segv_on_f001"), inp, 1, 2)
     np.testing.assert_array_equal(conf, _conf(inp))
     assert t["repeats"] == 2 and t["warmup"] == 1 and t["median_s"] >= 0
+    warm = [call_isolated(get_method("_test_segv_on_f001"), inp, 1, 1, warm_key="k")[1]["warmup"] for _ in range(2)]
+    assert warm == [1, 0]  # warm-ups once per key in a child
     inp.frame_id = "f002"
     with pytest.raises(IsolatedMethodError, match=r"^ValueError: boom on f002$"):
         call_isolated(get_method("_test_isolated_raises"), inp, 0, 1)

@@ -244,7 +244,8 @@ def _run_method(task: Task, mp, inputs: Inputs, problems: dict, common: dict, gt
     warmup, exclusive = (0 if wkey in _WARM else max(task.warmup, 0)), (GATE.timing if task.isolate_timing else None)
     try:
         if m.record.crash_isolated:  # in a child process: its death fails this method here, not the run
-            conf, t = call_isolated(m, inputs, warmup, max(task.repeats, 1), exclusive)
+            # the child decides about warm-ups (a fresh one after a crash is cold again)
+            conf, t = call_isolated(m, inputs, max(task.warmup, 0), max(task.repeats, 1), exclusive, warm_key=wkey)
         else:
             conf, t = time_call(lambda: m(inputs), warmup=warmup, repeats=max(task.repeats, 1), exclusive=exclusive)
     except MissingInputError as exc:
