@@ -99,9 +99,11 @@ def test_upstream_reads_freed_memory(tmp_path):
     words = p.stdout.split()
     all_nan, finite = int(words[words.index("ALL_NAN") + 1]), int(words[words.index("FINITE_RISK_THERE") + 1])
     assert all_nan > 0, f"the reproduction has no all-NaN pixel: {p.stdout}"
-    assert finite > 0, (f"Pandora {version('pandora')} gives NaN risk at all {all_nan} all-NaN pixels: it no longer "
-                        "reads freed memory; fix: drop the guard rows of confbench/methods/pandora_measures.py, "
-                        "this test and the note in docs/cost_measures.md")
+    assert finite > 0, (f"Pandora {version('pandora')} gave NaN risk at all {all_nan} all-NaN pixels: either it no "
+                        "longer reads freed memory (see min_max_cost in cost_volume_confidence/cpp/src/"
+                        "cost_volume_confidence_tools.cpp; then drop the guard rows of confbench/methods/"
+                        "pandora_measures.py, this test and the note in docs/cost_measures.md) or this host's "
+                        "allocator left the freed block intact (then make the reproduction reuse it)")
 
 
 def test_measures_repeat_identically():
