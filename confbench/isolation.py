@@ -195,12 +195,17 @@ def call_isolated(method, inputs, warmup: int, repeats: int,
     if reply[0] == "ok":
         return reply[1], reply[2]
     _, kind, type_name, message = reply
+    if kind == "fatal":  # that child ends: the next call starts a fresh one
+        _forget(w)
     if kind == "missing":
         raise MissingInputError(*message)
     raise IsolatedMethodError(type_name, message)
 
 
-def _reply_error(exc: BaseException):
+def _reply_error(exc: BaseException, fatal: bool = False):
+    """The reply for an exception; ``fatal``: the child ends after sending it."""
+    if fatal:
+        return ("error", "fatal", type(exc).__name__, f"in the child process, reading the request: {exc}")
     if isinstance(exc, MissingInputError):
         why = str(exc).split(": ", 1)[1] if ": " in str(exc) else None
         return ("error", "missing", type(exc).__name__, (exc.method, exc.need, why))
@@ -238,23 +243,32 @@ def _serve(req_fd: int, rep_fd: int) -> None:
             msg = pickle.load(req)
         except EOFError:
             return
-        try:
-            if os.environ != msg["environ"]:  # the parent's environment at this call
-                os.environ.clear()
-                os.environ.update(msg["environ"])
-            method, inputs, key = msg["method"], msg["inputs"], msg["warm_key"]
-            warmup = 0 if key is not None and key in warm else max(msg["warmup"], 0)
-            for _ in range(warmup):
-                method(inputs)
-            send(("warm",))
-            if pickle.load(req) != "go":
-                return
-            conf, t = time_call(lambda: method(inputs), warmup=0, repeats=max(msg["repeats"], 1))
-            warm.add(key)
-            send(("ok", conf, {**t, "warmup": warmup}))  # the warm-ups ran above
-        except Exception as exc:  # the method's own error, sent back as it is
-            send(_reply_error(exc))
+        except Exception as exc:  # the request does not unpickle here (a module the child cannot import)
+            send(_reply_error(exc, fatal=True))  # the rest of the stream is unreadable: end this child
+            return
+        if not _one_call(msg, req, send, warm, time_call):
+            return
 
+
+def _one_call(msg, req, send, warm: set, time_call) -> bool:
+    """Serve one request (its inputs are freed on return); False when the parent said stop."""
+    try:
+        if os.environ != msg["environ"]:  # the parent's environment at this call
+            os.environ.clear()
+            os.environ.update(msg["environ"])
+        method, inputs, key = msg["method"], msg["inputs"], msg["warm_key"]
+        warmup = 0 if key is not None and key in warm else max(msg["warmup"], 0)
+        for _ in range(warmup):
+            method(inputs)
+        send(("warm",))
+        if pickle.load(req) != "go":
+            return False
+        conf, t = time_call(lambda: method(inputs), warmup=0, repeats=max(msg["repeats"], 1))
+        warm.add(key)
+        send(("ok", conf, {**t, "warmup": warmup}))  # the warm-ups ran above
+    except Exception as exc:  # the method's own error, sent back as it is
+        send(_reply_error(exc))
+    return True
 
 if __name__ == "__main__":
     _serve(int(sys.argv[1]), int(sys.argv[2]))

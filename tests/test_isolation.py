@@ -150,3 +150,28 @@ def test_ctrl_c_during_an_isolated_call_ends_the_child(tmp_path, monkeypatch):
     pid = int(pid_file.read_text())
     with pytest.raises(ProcessLookupError):  # killed and reaped, not left computing
         os.kill(pid, 0)
+
+
+def test_a_method_the_child_cannot_import_fails_clearly_and_the_next_call_works(tmp_path, monkeypatch):
+    import importlib
+    import sys
+
+    from confbench.methods.base import METHODS
+
+    inp = Inputs(disparity=np.ones((6, 8), np.float32), dataset="synth", frame_id="f000")
+    call_isolated(get_method("_test_isolated_ok"), inp, 0, 1)  # the child exists, with today's sys.path
+    (tmp_path / "cb_only_in_parent.py").write_text(
+        "import numpy as np\n\ndef conf(inputs):\n    return np.ones(inputs.shape, np.float32)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))  # after the child started: it cannot import the module
+    mod = importlib.import_module("cb_only_in_parent")
+    register_method("_test_parent_only", family="other", crash_isolated=True)(mod.conf)
+    try:
+        with pytest.raises(IsolatedMethodError, match=r"^ModuleNotFoundError: in the child process, reading the "
+                                                      r"request: No module named 'cb_only_in_parent'"):
+            call_isolated(get_method("_test_parent_only"), inp, 0, 1)
+        conf, _ = call_isolated(get_method("_test_isolated_ok"), inp, 0, 1)  # a fresh child serves the next call
+        np.testing.assert_array_equal(conf, _conf(inp))
+    finally:
+        METHODS._items.pop("_test_parent_only", None)
+        METHODS._meta.pop("_test_parent_only", None)
+        sys.modules.pop("cb_only_in_parent", None)
