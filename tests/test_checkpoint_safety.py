@@ -306,6 +306,8 @@ ALLOWED_CALLS = {
                                                   "weights_only=False only with --trust-checkpoint",
     ("pickle.Unpickler", "confbench/io/torchfile.py"): "subclassed with an allow-list find_class",
     ("pickle.loads", "confbench/run/driver.py"): "round-trips the process's own method objects (picklable?)",
+    ("pickle.load", "confbench/isolation.py"): "the replies of confbench's own child process running a "
+                                               "crash-isolated method (never a file a user hands in)",
 }
 UNSAFE = {"torch.load", "pickle.load", "pickle.loads", "pickle.Unpickler", "yaml.load", "yaml.unsafe_load",
           "marshal.load", "marshal.loads", "shelve.open", "dill.load", "dill.loads", "joblib.load", "eval", "exec",

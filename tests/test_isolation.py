@@ -142,10 +142,15 @@ def test_ctrl_c_during_an_isolated_call_ends_the_child(tmp_path, monkeypatch):
             time.sleep(0.05)
         os.kill(os.getpid(), signal.SIGINT)  # as a Ctrl-C: to the process, whichever thread gets it
 
-    threading.Thread(target=interrupt_when_started, daemon=True).start()
-    t0 = time.monotonic()
-    with pytest.raises(KeyboardInterrupt):
-        call_isolated(get_method(SLOW), inp, 0, 1)
+    # a Ctrl-C raises KeyboardInterrupt here even in a pytest-xdist worker (which ignores SIGINT)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Thread(target=interrupt_when_started, daemon=True).start()
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            call_isolated(get_method(SLOW), inp, 0, 1)
+    finally:
+        signal.signal(signal.SIGINT, old)
     assert time.monotonic() - t0 < 30, "the interrupt waited for the child's call to end"
     pid = int(pid_file.read_text())
     with pytest.raises(ProcessLookupError):  # killed and reaped, not left computing
