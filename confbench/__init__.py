@@ -16,6 +16,11 @@ The Python API (the CLI is built on the same calls)::
 """
 __version__ = "0.1.0"
 
+from ._environment import refuse_unsupported as _refuse_unsupported
+
+# an unsupported Python or dependency version is one line here, before any of it is used (#37)
+_refuse_unsupported()
+
 _LAZY = {
     "evaluate": ("confbench.api", "evaluate"),
     "read_disparity": ("confbench.io.disparity", "read_disparity"),

@@ -52,6 +52,10 @@ from numba import njit
 from ..errors import InputError
 from .buckets import _NO_WEIGHTS, _bucket_w, _Buckets
 
+#: NumPy >= 2.0's name of the trapezoidal rule; NumPy 1.x (>= 1.23 supported) calls the same
+#: function np.trapz
+_trapezoid = np.trapezoid if hasattr(np, "trapezoid") else np.trapz
+
 __all__ = [
     "density_grid", "prefix_lengths", "prefix_sums", "roc_curve", "optimal_curve",
     "auc", "optimal_bad_auc_closed_form", "auc_ratio", "percentile_thresholds",
@@ -304,8 +308,8 @@ def auc(curve, densities=None) -> float:
     if d.size != y.size:
         raise InputError(f"curve has {y.size} points but {d.size} densities")
     if _is_uniform_grid(d):
-        return float(np.trapezoid(y, dx=1.0 / (d.size - 1)))
-    return float(np.trapezoid(y, x=d))
+        return float(_trapezoid(y, dx=1.0 / (d.size - 1)))
+    return float(_trapezoid(y, x=d))
 
 
 def optimal_bad_auc_closed_form(eps) -> float:
@@ -450,7 +454,7 @@ def curve_area(curve, steps: int, thresholds: str = "prefix", density_zero: str 
     if y.size != int(steps) + 1:
         raise InputError(f"curve has {y.size} points, expected {int(steps) + 1}")
     if density_zero == "omit":
-        return float(np.trapezoid(y[1:], dx=1.0 / steps))
+        return float(_trapezoid(y[1:], dx=1.0 / steps))
     if thresholds == "percentile":
         return percentile_auc(y, steps)
     return auc(y, density_grid(steps))
@@ -477,4 +481,4 @@ def percentile_auc(curve, steps: int = None) -> float:
     steps = y.size - 1 if steps is None else int(steps)
     if y.size != steps + 1:
         raise InputError(f"percentile curve has {y.size} points, expected {steps + 1}")
-    return float(np.trapezoid(y[::-1], dx=1.0 / steps))
+    return float(_trapezoid(y[::-1], dx=1.0 / steps))
