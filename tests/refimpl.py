@@ -8,6 +8,9 @@ import math
 
 import numpy as np
 
+#: NumPy's trapezoidal rule: np.trapezoid from NumPy 2.0, np.trapz before (NumPy >= 1.23 supported)
+np_trapezoid = np.trapezoid if hasattr(np, "trapezoid") else np.trapz
+
 
 def exact_ties_curve(err, conf, steps: int = 20) -> np.ndarray:
     err = np.asarray(err, np.float64).ravel()

@@ -8,6 +8,7 @@ import pytest
 import confbench as cb
 from confbench.io.pfm import write_pfm
 
+from refimpl import np_trapezoid
 from synth import make_folder_dataset
 
 
@@ -25,7 +26,7 @@ def test_evaluate_equals_a_brute_force_curve():
     n = e.size
     curve = [0.0] + [e[order[: int(np.floor(k / 20 * n))]].mean() for k in range(1, 21)]
     assert np.allclose(r["curve"], curve, rtol=1e-6)
-    assert np.isclose(r["auc"], 100 * np.trapezoid(curve, dx=1 / 20), rtol=1e-6)
+    assert np.isclose(r["auc"], 100 * np_trapezoid(curve, dx=1 / 20), rtol=1e-6)
     # uncertainty: the negated map gives the same numbers
     assert np.isclose(cb.evaluate(disp, gt, -conf, higher_is_better=False)["auc"], r["auc"])
     # two frames pooled = one frame holding both

@@ -10,6 +10,8 @@ from confbench.metrics.roc import (auc, auc_ratio, density_grid, optimal_bad_auc
                                    optimal_curve, percentile_auc, percentile_curve, prefix_lengths,
                                    prefix_sums, roc_curve)
 
+from refimpl import np_trapezoid
+
 GRID = density_grid(20)
 
 
@@ -182,7 +184,7 @@ def _auc_py_reference(err_ind, conf, intervals=20):
     thresholds = [np.percentile(conf, q) for q in quants]
     pts = [err_ind[conf >= t].mean() for t in thresholds]
     roc = [err_ind.mean()] + pts + [0]
-    return roc, np.trapezoid(roc, dx=1.0 / intervals)
+    return roc, np_trapezoid(roc, dx=1.0 / intervals)
 
 
 @pytest.mark.parametrize("levels", [None, 4, 1])

@@ -8,6 +8,7 @@ from confbench.errors import ConfigError, InputError
 from confbench.metrics.pooling import CurveAccumulator, frame_result
 from confbench.metrics.criteria import criteria, parse_metrics
 from confbench.metrics.protocol import Protocol, get_protocol, prepare_confidence, select_pixels
+from refimpl import np_trapezoid
 
 
 def laf_reference(frames, theta=3.0, intervals=20):
@@ -22,7 +23,7 @@ def laf_reference(frames, theta=3.0, intervals=20):
         bad = np.abs(dd - g) > theta
         quants = [100.0 / intervals * t for t in range(1, intervals + 1)]
         roc = [bad[c <= np.percentile(c, q)].mean() for q in quants]
-        aucs.append(np.trapezoid(roc, dx=1.0 / intervals))
+        aucs.append(np_trapezoid(roc, dx=1.0 / intervals))
         b3 = bad.mean()
         opts.append(b3 + (1 - b3) * np.log(1 - b3))
     return float(np.mean(aucs)) * 100, float(np.mean(opts)) * 100
@@ -94,7 +95,7 @@ def sednet_argsort_reference(frames, maxdisp=192):
     e, c = np.concatenate(E), np.concatenate(C)
     order = (-c).argsort()
     cur = [0] + [np.average(e[order[:int(i)]].astype(np.float64)) for i in np.linspace(0, e.size, 21)[1:]]
-    return np.trapezoid(cur, dx=1 / 20) * 100
+    return np_trapezoid(cur, dx=1 / 20) * 100
 
 
 def test_numpy_argsort_reproduces_the_scripts_order_on_ties():

@@ -167,10 +167,8 @@ def _resolve_paths(obj, base: Path, where: str):
 def load_config(path) -> RunConfig:
     """Read a TOML run configuration; errors name the file and the key."""
     path = Path(path)
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        import tomli as tomllib
+    from .._toml import tomllib
+
     try:
         raw = tomllib.loads(path.read_text())
     except FileNotFoundError:

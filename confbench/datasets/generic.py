@@ -114,7 +114,8 @@ class FolderLayout:
             if path.suffix == ".json":
                 d = json.loads(text)
             else:
-                import tomllib
+                from .._toml import tomllib
+
                 d = tomllib.loads(text)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path}: cannot read the layout ({exc})") from None
