@@ -55,24 +55,25 @@ def problems():
         need = [r.split(";")[0].strip() for r in dist.requires or [] if r.startswith("packaging")]
         return [f"confbench needs {' '.join(need) or 'packaging'} (not installed): "
                 f"pip install '{' '.join(need) or 'packaging'}'"]
-    out = []
+    need, installed, missing = [], [], []
     for line in dist.requires or []:
         req = Requirement(line)
         if req.marker is not None and not req.marker.evaluate({"extra": ""}):
             continue  # an optional extra, or a dependency of other Pythons only
-        need = f"{req.name}{req.specifier}"
         try:
             have = metadata.version(req.name)
         except metadata.PackageNotFoundError:
-            out.append((need, f"{req.name} is not installed"))
-            continue
-        if not req.specifier.contains(have, prereleases=True):
-            out.append((need, f"{req.name} {have} is installed"))
-    if not out:
+            missing.append(req.name)
+        else:
+            if req.specifier.contains(have, prereleases=True):
+                continue
+            installed.append(f"{req.name} {have}")
+        need.append(f"{req.name}{req.specifier}")
+    if not need:
         return []
-    fix = " ".join(f"'{n}'" for n, _ in out)
-    return ["confbench needs " + ", ".join(n for n, _ in out) + " (" + "; ".join(w for _, w in out)
-            + f"): pip install --upgrade {fix}"]
+    found = "; ".join(f"{k}: {', '.join(v)}" for k, v in (("installed", installed), ("not installed", missing)) if v)
+    return [f"confbench needs {', '.join(need)} ({found}): pip install --upgrade "
+            + " ".join(f"'{n}'" for n in need)]
 
 
 def _one_line_hook(previous):

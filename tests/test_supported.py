@@ -100,7 +100,7 @@ def test_an_old_dependency_is_one_line_at_import(tmp_path, code):
 
     p = _run(meta, code, tmp_path)
     assert p.returncode == 1 and p.stdout == ""
-    assert p.stderr == (f"confbench: error: confbench needs numba>=999 (numba {numba.__version__} is installed): "
+    assert p.stderr == (f"confbench: error: confbench needs numba>=999 (installed: numba {numba.__version__}): "
                         f"pip install --upgrade 'numba>=999'\n")
 
 
@@ -108,7 +108,11 @@ def test_a_missing_dependency_and_an_old_python_are_one_line(tmp_path):
     meta = _fake_dist(tmp_path, requires=["no-such-dist-confbench>=1.0", "numba>=999"])
     p = _run(meta, ["-c", "import confbench"], tmp_path)
     assert p.returncode == 1 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
-    assert "confbench needs no-such-dist-confbench>=1.0, numba>=999 (no-such-dist-confbench is not installed; " in p.stderr
+    import numba
+
+    assert p.stderr.endswith(f"confbench needs no-such-dist-confbench>=1.0, numba>=999 (installed: numba "
+                             f"{numba.__version__}; not installed: no-such-dist-confbench): pip install --upgrade "
+                             f"'no-such-dist-confbench>=1.0' 'numba>=999'\n")
     old = _fake_dist(tmp_path / "py", requires_python=">=3.99", requires=["numba>=999"])
     p = _run(old, ["-c", "import confbench"], tmp_path)
     here = ".".join(map(str, sys.version_info[:3]))
