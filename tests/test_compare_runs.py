@@ -5,6 +5,7 @@ import pytest
 
 from confbench.cli import main
 from confbench.report.compare import compare_runs
+from confbench.results.csvread import read_results_csv
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,7 @@ def test_compare_cells_says_whether_two_folders_are_equal_apart_from_timings(run
     a, b, _ = runs
     copy = tmp_path / "A2"
     shutil.copytree(a, copy)
-    pf = pd.read_csv(copy / "per_frame.csv")
+    pf = read_results_csv(copy / "per_frame.csv")   # its floats exact (pandas < 3.1: not by default)
     pf["time_ms"] = pf["time_ms"] * 2          # timings may differ
     pf.to_csv(copy / "per_frame.csv", index=False, float_format="%.17g")
     assert main(["compare", str(a), str(copy), "--cells"]) == 0

@@ -18,14 +18,14 @@ def compare_folders(ref, out) -> dict:
     Returns per file ``{"identical", "rows", "differing_cells"}``, and for per_frame.csv rows lost,
     extra and differing by (dataset, input, frame, method); ``unreadable`` lists task files that
     cannot be read; ``identical`` is True when everything but timings agrees bit for bit."""
-    import pandas as pd
+    from .csvread import read_results_csv
 
     ref, out = Path(ref), Path(out)
     res: dict = {"unreadable": []}
     for name in ("per_frame.csv", "summary.csv"):
-        a = pd.read_csv(ref / name, keep_default_na=False, na_values=[""])
+        a = read_results_csv(ref / name)
         try:
-            b = pd.read_csv(out / name, keep_default_na=False, na_values=[""])
+            b = read_results_csv(out / name)
         except Exception as exc:  # a missing or corrupt file is a finding, not a crash
             res["unreadable"].append(f"{name}: {exc}")
             res[name] = {"rows": int(len(a)), "identical": False}

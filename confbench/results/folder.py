@@ -316,7 +316,7 @@ class Results(NamedTuple):
 
 def read_results(out) -> Results:
     """Load a results folder; errors name the missing file and the command that rebuilds it."""
-    import pandas as pd
+    from .csvread import read_results_csv
 
     out = Path(out)
     for n in [RUN_FILE, "per_frame.csv", "summary.csv", "curves.npz"]:
@@ -324,8 +324,8 @@ def read_results(out) -> Results:
             raise ConfigError(f"{out}: not a complete confbench results folder ({n} missing); "
                               f"rerun 'confbench run --out {out}' to resume it")
     meta = read_run_json(out)
-    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
-    sm = pd.read_csv(out / "summary.csv", keep_default_na=False, na_values=[""])
+    pf = read_results_csv(out / "per_frame.csv")
+    sm = read_results_csv(out / "summary.csv")
     with np.load(out / "curves.npz") as z:
         curves = {k: z[k] for k in z.files}
     return Results(meta, pf, sm, curves)

@@ -176,12 +176,12 @@ def compute_statistics(out, n_boot: int = DEFAULT_BOOT, seed: int = DEFAULT_SEED
     """Compute and store (statistics.json) the intervals of every AUC column Table II shows and the
     best-vs-runner-up test of every row of the primary criterion (``pool``: bin large entries'
     frames on a Dask cluster, :mod:`confbench.results.replicates`)."""
-    import pandas as pd
+    from .csvread import read_results_csv
 
     out = Path(out)
     meta = read_run_json(out)
-    pf = pd.read_csv(out / "per_frame.csv", keep_default_na=False, na_values=[""])
-    sm = pd.read_csv(out / "summary.csv", keep_default_na=False, na_values=[""])
+    pf = read_results_csv(out / "per_frame.csv")
+    sm = read_results_csv(out / "summary.csv")
     st = Statistics(n_boot=n_boot, seed=seed, level=level)
     cache: dict = {}
     for col in ["auc"] + [f"auc_{c}" for c in extra_criteria(meta)]:
