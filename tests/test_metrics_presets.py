@@ -14,6 +14,8 @@ from confbench.errors import ConfigError, InputError, MissingInputError, Unknown
 from confbench.metrics.pooling import CurveAccumulator
 from confbench.metrics.protocol import PRESETS, Protocol, get_protocol, select_pixels, valid_pixels
 
+from refimpl import np_trapezoid
+
 
 # ---------------------------------------------------------------- references
 def sednet_reference(frames, maxdisp=192):
@@ -37,8 +39,8 @@ def sednet_reference(frames, maxdisp=192):
         cur.append(e64[order[:idx]].mean())
         d1c.append(d1[order[:idx]].mean())
     b = d1.mean()
-    return {"auc": np.trapezoid(cur, dx=1 / 20) * 100, "opt_auc": np.trapezoid(opt, dx=1 / 20) * 100,
-            "auc_d1": np.trapezoid(d1c, dx=1 / 20) * 100, "opt_auc_d1": (b + (1 - b) * np.log(1 - b)) * 100,
+    return {"auc": np_trapezoid(cur, dx=1 / 20) * 100, "opt_auc": np_trapezoid(opt, dx=1 / 20) * 100,
+            "auc_d1": np_trapezoid(d1c, dx=1 / 20) * 100, "opt_auc_d1": (b + (1 - b) * np.log(1 - b)) * 100,
             "curve": cur, "n": e.size}
 
 
@@ -54,8 +56,8 @@ def poggi_reference(frames, tau=3.0, intervals=20):
         gconf = -np.abs(d - g)
         roc = [badm.mean()] + [badm[c >= np.percentile(c, q)].mean() for q in quants] + [0]
         opt = [badm.mean()] + [badm[gconf >= np.percentile(gconf, q)].mean() for q in quants] + [0]
-        aucs.append(np.trapezoid(roc, dx=1.0 / intervals))
-        opts.append(np.trapezoid(opt, dx=1.0 / intervals))
+        aucs.append(np_trapezoid(roc, dx=1.0 / intervals))
+        opts.append(np_trapezoid(opt, dx=1.0 / intervals))
     return float(np.mean(aucs)), float(np.mean(opts))
 
 
