@@ -79,6 +79,9 @@ def _sednet_table(text):
     return rows
 
 
+@pytest.mark.skipif(int(np.__version__.split(".")[0]) < 2, reason=(
+    "host lacks NumPy 2: the golden was made with NumPy 2, and SEDNet's script (and so the preset) orders "
+    "tied confidences by the installed NumPy's argsort"))
 @pytest.mark.parametrize("m", METHODS)
 def test_sednet_preset_as_shipped_equals_generate_statistic_py(z, m):
     """``protocol="sednet"`` with no other setting: the script's AUC(EPE), AUC(D1) and optimum (it
