@@ -5,6 +5,7 @@ run is refused before any work with the option named (not with advice to skip)."
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -117,3 +118,50 @@ def test_padding_arithmetic_matches_the_public_padders():
     d = np.arange(384 * 1248, dtype=np.float32).reshape(384, 1248)
     assert unpad(d, (375, 1242), "top-right")[0, 0] == d[9, 0]
     assert padded((375, 1242), (375, 1242)) is None and padded((500, 1242), (375, 1242)) is None
+
+
+@pytest.mark.parametrize("conv, padded_shape", [("top-right", (384, 1248)), ("split", (384, 1248)),
+                                                ("split-bottom", (384, 1248))])
+def test_real_kitti_predictions_padded_as_networks_write_them(conv, padded_shape, tmp_path, capsys):
+    """The shared KITTI 2015 frame with SGBM's map padded as PSMNet / GwcNet (top-right, 384x1248) and
+    IGEV's InputPadder (split / split-bottom, to a multiple of 32) write it: crop=<convention> and
+    crop=auto give the unpadded map's numbers exactly; without the option the refusal names it."""
+    from conftest import need_shared
+    from confbench.inputs.matchers import compute_matcher
+
+    kitti = need_shared("kitti2015")
+    fid = "000046_10"
+    left = cv2.imread(str(kitti / "training" / "image_2" / f"{fid}.png"))[..., ::-1]
+    right = cv2.imread(str(kitti / "training" / "image_3" / f"{fid}.png"))[..., ::-1]
+    d = compute_matcher("sgbm", left, right, 192, with_right=False, with_stack=False).disparity
+    h, w = d.shape
+    r, c = offsets(conv, padded_shape[0] - h, padded_shape[1] - w)
+    big = np.random.default_rng(0).uniform(0.5, 80, padded_shape).astype(np.float32)
+    big[r:r + h, c:c + w] = np.nan_to_num(d, nan=0.0)
+    plain, padded_dir = tmp_path / "plain", tmp_path / "padded"
+    plain.mkdir()
+    padded_dir.mkdir()
+    write_pfm(plain / f"{fid}.pfm", np.where(np.isfinite(d), d, np.inf).astype(np.float32))
+    write_pfm(padded_dir / f"{fid}.pfm", np.where(big > 0, big, np.inf).astype(np.float32))
+    args = ["run", "--dataset", "kitti2015", "--root", str(kitti), "--frames", fid, "--inputs", "", "--methods",
+            "da,var", "--reldepth", "none", "--quiet", "--no-plots", "--warmup", "0"]
+    assert main(args + ["--pred", f"net={plain}", "--out", str(tmp_path / "ref")]) == 0
+    ref = _numbers(tmp_path / "ref")
+    out = tmp_path / conv
+    assert main(args + ["--pred", f"net={padded_dir}:crop={conv}", "--out", str(out)]) == 0
+    pd.testing.assert_frame_equal(_numbers(out), ref, check_exact=False, rtol=0, atol=1e-9)
+    capsys.readouterr()
+    # auto: the right convention, or (split-bottom vs bottom-right differ by 3 columns on KITTI's
+    # smooth rows) a refusal that names the right one among the two it cannot tell apart; never a wrong one
+    rc = main(args + ["--pred", f"net={padded_dir}:crop=auto", "--out", str(tmp_path / "auto")])
+    err = capsys.readouterr().err
+    if conv in ("top-right", "split"):
+        assert rc == 0, err
+        pd.testing.assert_frame_equal(_numbers(tmp_path / "auto"), ref, check_exact=False, rtol=0, atol=1e-9)
+    else:
+        assert rc == 0 or ("cannot tell the padding apart" in err and f"crop={conv}" in err), err
+        if rc == 0:
+            pd.testing.assert_frame_equal(_numbers(tmp_path / "auto"), ref, check_exact=False, rtol=0, atol=1e-9)
+    assert main(args + ["--pred", f"net={padded_dir}", "--out", str(tmp_path / "no")]) == 1
+    err = capsys.readouterr().err
+    assert "looks padded" in err and "crop=auto" in err and not (tmp_path / "no").exists()
