@@ -126,9 +126,11 @@ def need_module(name: str, why: str):
 
 #: the reasons a test may skip for in CI (.ci/run sets CONFBENCH_STRICT_SKIPS=1): an optional runtime
 #: .ci/run does not install (torch, TensorFlow, the stereo_matching library), a licence, data or
-#: weights outside the repository, a CPU or OS feature of the host. A skip for any other reason (a
-#: dev-extra or core package missing, a new skip nobody listed) fails the run.
+#: weights outside the repository, a CPU or OS feature of the host, a system program .ci/run installs
+#: only where apt-get is usable (Chromium). A skip for any other reason (a dev-extra or core package
+#: missing, a new skip nobody listed) fails the run.
 ALLOWED_SKIPS = ("torch", "tensorflow", "licence", "stereo_matching", "host lacks", "explicit-simd backend",
+                 "chromium not installed",
                  "glibc", "fcntl", "/proc", "pdflatex", "shared data not available", "shared model not available",
                  "shared frame not available", "../shared", "checkpoint", "confbench_tf_python")
 _SKIPS: list = []
