@@ -312,13 +312,13 @@ def _parse_size(text) -> Optional[Tuple[int, int]]:
 def cmd_predict(args) -> int:
     """``confbench predict``: prints the number of maps written and the output folder."""
     from .datasets.base import get_dataset
-    from .inputs.onnx_stereo import output_path, predict_dataset
+    from .inputs.onnx_stereo import layout_format, output_path, predict_dataset
 
     frames = get_dataset(args.dataset).frames(args.root, split=getattr(args, "split", None),
                                               skip_missing=getattr(args, "skip_missing", False))
     out = Path(args.out)
     layout, name = getattr(args, "layout", "flat"), getattr(args, "result_name", "CB")
-    fmt = {"kitti": "kitti", "middlebury": "pfm"}.get(layout, args.fmt)
+    fmt = layout_format(layout, args.fmt)
     before = {p for p in (output_path(out, f, fmt, layout, name) for f in frames) if p.exists()}
     paths = predict_dataset(args.onnx, frames, out, preset=args.preset, input_size=_parse_size(args.input_size),
                             pad_multiple=args.pad_multiple, normalize=args.normalize,

@@ -387,6 +387,11 @@ def _check_sign(d: np.ndarray, frame_id: str, model) -> None:
 LAYOUTS = ("flat", "kitti", "middlebury")
 
 
+def layout_format(layout: str, fmt: str) -> str:
+    """The file format a layout writes: the submission layouts fix it (KITTI PNG, MiddEval3 PFM)."""
+    return {"kitti": "kitti", "middlebury": "pfm"}.get(layout, fmt)
+
+
 def output_path(out_dir, frame: Frame, fmt: str = "pfm", layout: str = "flat", name: str = "CB") -> Path:
     """Where ``frame``'s map goes under ``out_dir`` in ``layout`` (frame ids with '/' become sub-folders)."""
     if fmt not in OUT_FORMATS:
@@ -423,7 +428,7 @@ def predict_dataset(model_path, frames: Sequence[Frame], out_dir, *, preset: str
 
     frames = list(frames)
     out_dir = Path(out_dir)
-    fmt = {"kitti": "kitti", "middlebury": "pfm"}.get(layout, fmt)
+    fmt = layout_format(layout, fmt)
     paths = [output_path(out_dir, fr, fmt, layout, name) for fr in frames]
     todo = [(fr, p) for fr, p in zip(frames, paths) if overwrite or not p.exists()]
     if not todo:

@@ -29,11 +29,9 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..atomic import atomic_write_text
-from ..config.spec import CONFIDENCE_FORMATS, parse_save_confidence  # noqa: F401  (parse: the CLI's)
 from ..errors import ConfigError
 from ..naming import slug
 
-FORMATS = CONFIDENCE_FORMATS
 SUFFIX = {"pfm": ".pfm", "npy": ".npy", "png16": ".png"}
 MANIFEST = "manifest.json"
 PARTS = ".parts"
